@@ -1,0 +1,15 @@
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+
+# The sub-commands, as a library so tests/apps can call RunXxx directly.
+add_library(keylift_apps STATIC
+  demo_command.cc
+  refine_command.cc)
+target_include_directories(keylift_apps PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(keylift_apps PUBLIC
+  keylift::solver CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_options(keylift_apps PRIVATE -Wall -Wextra)
+
+add_executable(keylift keylift_main.cc)
+target_link_libraries(keylift PRIVATE keylift_apps)
+install(TARGETS keylift RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,12 @@
+// The keylift sub-commands. Each RunXxx(argc, argv) parses its own flags
+// (argv[0] is the sub-command name), returns the process exit code, and lives
+// in keylift_apps (a library) so tests can call it. apps/keylift_main.cc only
+// dispatches.
+#pragma once
+
+namespace keylift {
+
+int RunDemo(int argc, char** argv);
+int RunRefine(int argc, char** argv);
+
+}  // namespace keylift

@@ -1,0 +1,57 @@
+// keylift: one executable, COLMAP-style sub-commands. Every command catches
+// its own errors and returns non-zero with one clear line on stderr.
+#include <cstring>
+#include <exception>
+#include <iostream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "apps/commands.h"
+
+namespace {
+
+using Command = int (*)(int, char**);
+
+const std::vector<std::pair<std::string, std::pair<Command, const char*>>>&
+Commands() {
+  static const std::vector<std::pair<std::string, std::pair<Command, const char*>>>
+      commands = {
+          {"demo", {&keylift::RunDemo, "solver demo: lift + refine seeded KITTI-like cars"}},
+          {"refine", {&keylift::RunRefine, "refine 3D poses of objects given as JSON"}},
+      };
+  return commands;
+}
+
+void PrintUsage() {
+  std::cout << "keylift: monocular 3D car detection by geometric reasoning on keypoints\n\n"
+               "usage: keylift <command> [options]   (keylift <command> --help)\n\n"
+               "commands:\n";
+  for (const auto& [name, entry] : Commands()) {
+    std::cout << "  " << name << std::string(10 - std::min<size_t>(9, name.size()), ' ')
+              << entry.second << "\n";
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::strcmp(argv[1], "--help") == 0 ||
+      std::strcmp(argv[1], "-h") == 0 || std::strcmp(argv[1], "help") == 0) {
+    PrintUsage();
+    return argc < 2 ? 1 : 0;
+  }
+  const std::string name = argv[1];
+  for (const auto& [command_name, entry] : Commands()) {
+    if (command_name == name) {
+      try {
+        return entry.first(argc - 1, argv + 1);
+      } catch (const std::exception& e) {
+        std::cerr << "keylift " << name << ": error: " << e.what() << "\n";
+        return 1;
+      }
+    }
+  }
+  std::cerr << "keylift: unknown command '" << name << "' (see keylift --help)\n";
+  return 2;
+}

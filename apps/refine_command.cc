@@ -1,0 +1,13 @@
+#include <iostream>
+
+#include "apps/commands.h"
+
+namespace keylift {
+
+// Work in progress (issue 2): replaced by the real command before it lands.
+int RunRefine(int, char**) {
+  std::cerr << "keylift refine: not built yet\n";
+  return 1;
+}
+
+}  // namespace keylift

@@ -1,0 +1,1 @@
+# Filled by its issue; see DESIGN.md §1.

@@ -1,0 +1,3 @@
+keylift_add_library(NAME solver
+  SOURCES camera.cc box3d.cc cad_template.cc
+  PUBLIC_LINK Eigen3::Eigen Ceres::ceres glog::glog)

@@ -1,0 +1,48 @@
+#include "solver/box3d.h"
+
+#include <cmath>
+
+namespace keylift {
+
+bool Dimensions::IsValid() const {
+  return std::isfinite(h) && std::isfinite(w) && std::isfinite(l) && h > 0.0 &&
+         w > 0.0 && l > 0.0;
+}
+
+const std::array<Eigen::Vector3d, 8> kNormalisedBoxCorners = {
+    Eigen::Vector3d(0.5, 0.0, 0.5),   Eigen::Vector3d(0.5, 0.0, -0.5),
+    Eigen::Vector3d(-0.5, 0.0, -0.5), Eigen::Vector3d(-0.5, 0.0, 0.5),
+    Eigen::Vector3d(0.5, -1.0, 0.5),  Eigen::Vector3d(0.5, -1.0, -0.5),
+    Eigen::Vector3d(-0.5, -1.0, -0.5), Eigen::Vector3d(-0.5, -1.0, 0.5)};
+
+double Box3d::Alpha() const {
+  return AlphaFromYaw(yaw, location_in_cam.x(), location_in_cam.z());
+}
+
+Box3d Box3d::FromAlpha(const Eigen::Vector3d& location_in_cam,
+                       const Dimensions& dims,
+                       double alpha) {
+  Box3d box;
+  box.location_in_cam = location_in_cam;
+  box.dims = dims;
+  box.yaw = YawFromAlpha(alpha, location_in_cam.x(), location_in_cam.z());
+  return box;
+}
+
+std::array<Eigen::Vector3d, 8> Box3d::CornersInCamera() const {
+  std::array<Eigen::Vector3d, 8> corners;
+  for (int i = 0; i < 8; ++i) corners[i] = PointInCamera(kNormalisedBoxCorners[i]);
+  return corners;
+}
+
+Eigen::Vector3d Box3d::CentreInCamera() const {
+  return PointInCamera(Eigen::Vector3d(0.0, -0.5, 0.0));
+}
+
+Eigen::Vector3d Box3d::PointInCamera(
+    const Eigen::Vector3d& normalised_in_obj) const {
+  return ObjectPointInCamera<double>(location_in_cam, yaw, dims.AsHwl(),
+                                     normalised_in_obj);
+}
+
+}  // namespace keylift

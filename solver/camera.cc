@@ -1,0 +1,70 @@
+#include "solver/camera.h"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/LU>
+
+namespace keylift {
+
+Camera::Camera(const Eigen::Matrix<double, 3, 4>& projection)
+    : projection_(projection) {
+  if (!projection.allFinite()) {
+    std::ostringstream msg;
+    msg << "Camera: projection matrix has a non-finite entry:\n" << projection;
+    throw std::invalid_argument(msg.str());
+  }
+  intrinsics_ = projection.leftCols<3>();
+  if (projection(2, 0) != 0.0 || projection(2, 1) != 0.0 ||
+      !(projection(2, 2) > 0.0)) {
+    std::ostringstream msg;
+    msg << "Camera: last row of the projection must be [0 0 k t] with k > 0, got ["
+        << projection.row(2) << "]";
+    throw std::invalid_argument(msg.str());
+  }
+  const double det = intrinsics_.determinant();
+  if (!(std::abs(det) > 1e-12)) {
+    std::ostringstream msg;
+    msg << "Camera: left 3x3 block of the projection is singular (det " << det
+        << ")";
+    throw std::invalid_argument(msg.str());
+  }
+  intrinsics_inverse_ = intrinsics_.inverse();
+  translation_ = intrinsics_inverse_ * projection.col(3);
+}
+
+Camera Camera::KittiDefault() {
+  Eigen::Matrix<double, 3, 4> p2;
+  p2 << 7.070493e+02, 0.0, 6.040814e+02, 4.575831e+01,  //
+      0.0, 7.070493e+02, 1.805066e+02, -3.454157e-01,   //
+      0.0, 0.0, 1.0, 4.981016e-03;
+  return Camera(p2);
+}
+
+Eigen::Vector2d Camera::Project(const Eigen::Vector3d& point_in_cam) const {
+  const Eigen::Vector3d h =
+      intrinsics_ * point_in_cam + projection_.col(3);
+  return h.head<2>() / h(2);
+}
+
+double Camera::ProjectiveDepth(const Eigen::Vector3d& point_in_cam) const {
+  return projection_.row(2).head<3>().dot(point_in_cam) + projection_(2, 3);
+}
+
+Eigen::Vector3d Camera::BackProject(const Eigen::Vector2d& uv_in_image,
+                                    double depth_in_cam) const {
+  // point + t = s * K^-1 [u v 1]^T; choose s so that point.z == depth.
+  const Eigen::Vector3d d =
+      intrinsics_inverse_ * Eigen::Vector3d(uv_in_image(0), uv_in_image(1), 1.0);
+  const double s = (depth_in_cam + translation_(2)) / d(2);
+  return s * d - translation_;
+}
+
+Eigen::Vector3d Camera::RayDirection(const Eigen::Vector2d& uv_in_image) const {
+  return (intrinsics_inverse_ *
+          Eigen::Vector3d(uv_in_image(0), uv_in_image(1), 1.0))
+      .normalized();
+}
+
+}  // namespace keylift

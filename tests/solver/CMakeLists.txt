@@ -1,0 +1,1 @@
+keylift_add_test(camera_test.cc LINK keylift::solver)
