@@ -1,0 +1,1 @@
+keylift_add_test(rasteriser_test.cc LINK keylift::cad)
