@@ -1,0 +1,56 @@
+#include "solver/object_observation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "solver/geometry.h"
+
+namespace keylift {
+
+OrientationPrior OrientationPrior::FromBins(
+    const std::vector<double>& probabilities) {
+  if (probabilities.empty()) {
+    throw std::invalid_argument("orientation bins: empty distribution");
+  }
+  const int n = static_cast<int>(probabilities.size());
+  double sum = 0.0;
+  double sum_sin = 0.0;
+  double sum_cos = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double p = probabilities[i];
+    if (!std::isfinite(p) || p < 0.0) {
+      std::ostringstream msg;
+      msg << "orientation bins: bin " << i << " has probability " << p
+          << " (must be finite and >= 0)";
+      throw std::invalid_argument(msg.str());
+    }
+    const double centre = (i + 0.5) * 2.0 * kPi / n;
+    sum += p;
+    sum_sin += p * std::sin(centre);
+    sum_cos += p * std::cos(centre);
+  }
+  if (!(sum > 0.0)) {
+    throw std::invalid_argument("orientation bins: all probabilities are zero");
+  }
+  OrientationPrior prior;
+  const double resultant = std::hypot(sum_sin, sum_cos) / sum;
+  if (resultant < 1e-9) {
+    // Perfectly balanced (e.g. uniform): no direction at all.
+    prior.alpha = 0.0;
+    prior.sigma = kPi;
+    return prior;
+  }
+  prior.alpha = std::atan2(sum_sin, sum_cos);
+  const double half_bin = kPi / n;
+  prior.sigma = std::max(half_bin, std::sqrt(-2.0 * std::log(std::min(1.0, resultant))));
+  return prior;
+}
+
+int ObjectObservation::NumVisible() const {
+  return static_cast<int>(std::count_if(confidence.begin(), confidence.end(),
+                                        [](double c) { return c > 0.0; }));
+}
+
+}  // namespace keylift

@@ -1,0 +1,572 @@
+#include "solver/pose_refiner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iomanip>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+#include <ceres/ceres.h>
+#include <ceres/tiny_solver.h>
+#include <ceres/tiny_solver_autodiff_function.h>
+#include <Eigen/Eigenvalues>
+
+#include "solver/geometry.h"
+#include "solver/residuals.h"
+
+namespace keylift {
+namespace {
+
+// 14 keypoints x 2 + box 4 + orientation 1 + ground 1.
+constexpr int kMaxResiduals = 2 * kNumKeypoints + 4 + 1 + 1;
+
+// Everything one object contributes to the cost, built once and shared by
+// both back ends so that they minimise the same function.
+struct Terms {
+  struct Keypoint {
+    int id;
+    KeypointReprojectionError error;
+  };
+  std::vector<Keypoint> keypoints;
+  std::optional<BoxFitError> box;
+  std::optional<OrientationPriorError> orientation;
+  std::optional<GroundPlaneError> ground;
+  double keypoint_huber = 0.0;
+  double box_huber = 0.0;
+};
+
+Terms BuildTerms(const ObjectObservation& observation,
+                 const CadTemplate& cad_template,
+                 const Camera& camera,
+                 const RefineOptions& options) {
+  Terms terms;
+  terms.keypoint_huber = options.keypoint_huber;
+  terms.box_huber = options.box_huber;
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    if (!observation.IsVisible(i)) continue;
+    const double sigma =
+        options.keypoint_sigma_px / std::sqrt(std::min(1.0, observation.confidence[i]));
+    terms.keypoints.push_back(
+        {i, KeypointReprojectionError(camera.projection(), cad_template.keypoints[i],
+                                      observation.uv_in_image[i], sigma)});
+  }
+  if (options.use_box_fit && observation.box2d) {
+    const std::array<bool, 4> sides = BoxFitError::SidesInsideImage(
+        *observation.box2d, options.image_width, options.image_height,
+        options.border_margin_px);
+    if (std::any_of(sides.begin(), sides.end(), [](bool b) { return b; })) {
+      terms.box.emplace(camera.projection(), *observation.box2d, sides,
+                        options.box_sigma_px);
+    }
+  }
+  if (options.use_orientation_prior && observation.orientation) {
+    terms.orientation.emplace(observation.orientation->alpha,
+                              observation.orientation->sigma);
+  }
+  if (options.use_ground_prior) {
+    terms.ground.emplace(options.ground_normal, options.ground_offset_m,
+                         options.ground_sigma_m);
+  }
+  return terms;
+}
+
+// The whole object as one fixed-size residual vector for ceres::TinySolver.
+// Robust losses are folded into the residuals (ApplyHuberInPlace), so
+// 1/2 |f|^2 equals the ceres::Problem cost 1/2 sum rho(|r_i|^2).
+struct PoseCost {
+  const Terms* terms;
+  Eigen::Vector3d dims_hwl;
+
+  template <typename T>
+  bool operator()(const T* const pose, T* residuals) const {
+    const T dims[3] = {T(dims_hwl(0)), T(dims_hwl(1)), T(dims_hwl(2))};
+    int k = 0;
+    for (const Terms::Keypoint& keypoint : terms->keypoints) {
+      keypoint.error(pose, dims, residuals + k);
+      ApplyHuberInPlace(terms->keypoint_huber, 2, residuals + k);
+      k += 2;
+    }
+    if (terms->box) {
+      (*terms->box)(pose, dims, residuals + k);
+      ApplyHuberInPlace(terms->box_huber, 4, residuals + k);
+      k += 4;
+    }
+    if (terms->orientation) (*terms->orientation)(pose, residuals + k++);
+    if (terms->ground) (*terms->ground)(pose, residuals + k++);
+    for (; k < kMaxResiduals; ++k) residuals[k] = T(0);
+    return true;
+  }
+};
+
+using PoseCostFunction = ceres::TinySolverAutoDiffFunction<PoseCost, kMaxResiduals, 4>;
+
+struct Solution {
+  Eigen::Vector4d pose;
+  Eigen::Vector3d dims_hwl;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  int iterations = 0;
+  bool converged = false;
+  bool ok = false;
+};
+
+Solution SolveTiny(const Terms& terms,
+                   const Eigen::Vector4d& start,
+                   const Eigen::Vector3d& dims_hwl,
+                   const RefineOptions& options) {
+  const PoseCost cost{&terms, dims_hwl};
+  const PoseCostFunction function(cost);
+  ceres::TinySolver<PoseCostFunction> solver;
+  solver.options.max_num_iterations = options.max_iterations;
+  solver.options.gradient_tolerance = options.gradient_tolerance;
+  solver.options.parameter_tolerance = options.parameter_tolerance;
+  solver.options.function_tolerance = options.function_tolerance;
+  Eigen::Vector4d pose = start;
+  const auto& summary = solver.Solve(function, &pose);
+  Solution solution;
+  solution.pose = pose;
+  solution.dims_hwl = dims_hwl;
+  solution.initial_cost = summary.initial_cost;
+  solution.final_cost = summary.final_cost;
+  solution.iterations = summary.iterations;
+  solution.converged =
+      summary.status != ceres::TinySolver<PoseCostFunction>::HIT_MAX_ITERATIONS;
+  solution.ok = pose.allFinite() && std::isfinite(summary.final_cost);
+  return solution;
+}
+
+void AddCeresBlocks(const Terms& terms, double* pose, double* dims, ceres::Problem* problem) {
+  for (const Terms::Keypoint& keypoint : terms.keypoints) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<KeypointReprojectionError, 2, 4, 3>(
+            new KeypointReprojectionError(keypoint.error)),
+        new ceres::HuberLoss(terms.keypoint_huber), pose, dims);
+  }
+  if (terms.box) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(new BoxFitError(*terms.box)),
+        new ceres::HuberLoss(terms.box_huber), pose, dims);
+  }
+  if (terms.orientation) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<OrientationPriorError, 1, 4>(
+            new OrientationPriorError(*terms.orientation)),
+        nullptr, pose);
+  }
+  if (terms.ground) {
+    problem->AddResidualBlock(new ceres::AutoDiffCostFunction<GroundPlaneError, 1, 4>(
+                                  new GroundPlaneError(*terms.ground)),
+                              nullptr, pose);
+  }
+}
+
+Solution SolveCeres(const Terms& terms,
+                    const Eigen::Vector4d& start,
+                    const Eigen::Vector3d& dims_hwl,
+                    const RefineOptions& options,
+                    std::optional<Eigen::Matrix4d>* covariance,
+                    bool* covariance_failed) {
+  Solution solution;
+  solution.pose = start;
+  solution.dims_hwl = dims_hwl;
+  ceres::Problem problem;
+  double* pose = solution.pose.data();
+  double* dims = solution.dims_hwl.data();
+  problem.AddParameterBlock(pose, 4);
+  problem.AddParameterBlock(dims, 3);
+  AddCeresBlocks(terms, pose, dims, &problem);
+  if (options.refine_dimensions) {
+    problem.AddResidualBlock(DimensionPriorError::Create(dims_hwl, options.dims_sigma_m),
+                             nullptr, dims);
+    for (int i = 0; i < 3; ++i) problem.SetParameterLowerBound(dims, i, 0.05);
+  } else {
+    problem.SetParameterBlockConstant(dims);
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.gradient_tolerance = options.gradient_tolerance;
+  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  solution.initial_cost = summary.initial_cost;
+  solution.final_cost = summary.final_cost;
+  solution.iterations = static_cast<int>(summary.iterations.size());
+  solution.converged = summary.termination_type == ceres::CONVERGENCE;
+  solution.ok = summary.IsSolutionUsable() && solution.pose.allFinite() &&
+                solution.dims_hwl.allFinite();
+  if (covariance != nullptr && solution.ok) {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.algorithm_type = ceres::DENSE_SVD;
+    covariance_options.num_threads = 1;
+    ceres::Covariance estimator(covariance_options);
+    const std::vector<std::pair<const double*, const double*>> blocks = {{pose, pose}};
+    Eigen::Matrix<double, 4, 4, Eigen::RowMajor> matrix;
+    if (estimator.Compute(blocks, &problem) &&
+        estimator.GetCovarianceBlock(pose, pose, matrix.data()) && matrix.allFinite()) {
+      *covariance = Eigen::Matrix4d(matrix);
+    } else {
+      *covariance_failed = true;
+    }
+  }
+  return solution;
+}
+
+// (J^T J)^-1 of the TinySolver residuals at the solution.
+void TinyCovariance(const Terms& terms,
+                    const Solution& solution,
+                    std::optional<Eigen::Matrix4d>* covariance,
+                    bool* covariance_failed) {
+  const PoseCost cost{&terms, solution.dims_hwl};
+  const PoseCostFunction function(cost);
+  Eigen::Matrix<double, kMaxResiduals, 1> residuals;
+  Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
+  function(solution.pose.data(), residuals.data(), jacobian.data());
+  const Eigen::Matrix4d information = jacobian.transpose() * jacobian;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eigen(information);
+  const Eigen::Vector4d values = eigen.eigenvalues();
+  if (eigen.info() != Eigen::Success || !(values(0) > 1e-12 * values(3))) {
+    *covariance_failed = true;
+    return;
+  }
+  *covariance = eigen.eigenvectors() * values.cwiseInverse().asDiagonal() *
+                eigen.eigenvectors().transpose();
+}
+
+bool UseCeres(const RefineOptions& options) {
+  switch (options.backend) {
+    case RefineOptions::Backend::kTinySolver: return false;
+    case RefineOptions::Backend::kCeresProblem: return true;
+    case RefineOptions::Backend::kAuto: return options.refine_dimensions;
+  }
+  return true;
+}
+
+bool WeakOrientation(const ObjectObservation& observation, const RefineOptions& options) {
+  return !options.use_orientation_prior || !observation.orientation ||
+         observation.orientation->sigma > options.weak_orientation_sigma;
+}
+
+bool CheckInputs(const ObjectObservation& observation,
+                 const CadTemplate& cad_template,
+                 RefineResult* result) {
+  std::ostringstream msg;
+  if (!observation.dims.IsValid()) {
+    msg << "dimensions (h, w, l) = (" << observation.dims.h << ", " << observation.dims.w
+        << ", " << observation.dims.l << ") must be finite and > 0";
+  } else if (observation.NumVisible() == 0) {
+    msg << "needs >= 1 visible keypoint, got none";
+  } else if (observation.orientation && !(std::isfinite(observation.orientation->alpha) &&
+                                          observation.orientation->sigma > 0.0 &&
+                                          std::isfinite(observation.orientation->sigma))) {
+    msg << "orientation prior (alpha " << observation.orientation->alpha << ", sigma "
+        << observation.orientation->sigma << ") must be finite with sigma > 0";
+  } else if (observation.box2d && !observation.box2d->allFinite()) {
+    msg << "2D box is not finite";
+  } else {
+    for (int i = 0; i < kNumKeypoints; ++i) {
+      if (!std::isfinite(observation.confidence[i])) {
+        msg << "keypoint " << kKeypointNames[i] << " has a non-finite confidence";
+        break;
+      }
+      if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
+        msg << "keypoint " << kKeypointNames[i] << " is visible but not finite";
+        break;
+      }
+      if (!cad_template.keypoints[i].allFinite()) {
+        msg << "template '" << cad_template.name << "' keypoint " << kKeypointNames[i]
+            << " is not finite";
+        break;
+      }
+    }
+  }
+  if (msg.str().empty()) return true;
+  result->status = RefineStatus::kInvalidInput;
+  result->summary.message = msg.str();
+  return false;
+}
+
+bool RefineFromStarts(const ObjectObservation& observation,
+                      const CadTemplate& cad_template,
+                      const Camera& camera,
+                      const std::vector<Box3d>& starts,
+                      const RefineOptions& options,
+                      RefineResult* result) {
+  const Terms terms = BuildTerms(observation, cad_template, camera, options);
+  const bool use_ceres = UseCeres(options);
+  std::vector<Solution> solutions;
+  solutions.reserve(starts.size());
+  for (const Box3d& start : starts) {
+    const Eigen::Vector4d pose(start.location_in_cam.x(), start.location_in_cam.y(),
+                               start.location_in_cam.z(), start.yaw);
+    const Eigen::Vector3d dims = observation.dims.AsHwl();
+    solutions.push_back(use_ceres ? SolveCeres(terms, pose, dims, options, nullptr, nullptr)
+                                  : SolveTiny(terms, pose, dims, options));
+  }
+  int best = -1;
+  for (int i = 0; i < static_cast<int>(solutions.size()); ++i) {
+    if (!solutions[i].ok) continue;
+    if (best < 0 || solutions[i].final_cost < solutions[best].final_cost) best = i;
+  }
+  RefineSummary& summary = result->summary;
+  summary.num_starts = static_cast<int>(starts.size());
+  summary.num_visible_keypoints = static_cast<int>(terms.keypoints.size());
+  if (best < 0) {
+    result->status = RefineStatus::kSolverFailed;
+    summary.message = "the solver returned no finite solution from any start";
+    return false;
+  }
+  const Solution& solution = solutions[best];
+  for (int i = 0; i < static_cast<int>(solutions.size()); ++i) {
+    if (i == best || !solutions[i].ok) continue;
+    const double yaw_gap = std::abs(WrapAngle(solutions[i].pose(3) - solution.pose(3)));
+    if (yaw_gap > kPi / 6.0 && solutions[i].final_cost <= 1.1 * solution.final_cost + 1e-9) {
+      result->quality_flags |= kQualityYawAmbiguous;
+    }
+  }
+  summary.converged = solution.converged;
+  summary.iterations = solution.iterations;
+  summary.initial_cost = solution.initial_cost;
+  summary.final_cost = solution.final_cost;
+
+  Box3d& box = result->box;
+  box.location_in_cam = solution.pose.head<3>();
+  box.yaw = WrapAngle(solution.pose(3));
+  box.dims = Dimensions::FromHwl(solution.dims_hwl);
+
+  double max_residual = 0.0;
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    if (!observation.IsVisible(i)) continue;
+    const Eigen::Vector3d keypoint_in_cam = box.PointInCamera(cad_template.keypoints[i]);
+    const double residual =
+        (camera.Project(keypoint_in_cam) - observation.uv_in_image[i]).norm();
+    summary.keypoint_residual_px[i] = residual;
+    max_residual = std::max(max_residual, residual);
+  }
+  if (!summary.converged) result->quality_flags |= kQualityNotConverged;
+  if (summary.num_visible_keypoints < options.min_visible_keypoints) {
+    result->quality_flags |= kQualityFewKeypoints;
+  }
+  if (max_residual > options.max_keypoint_residual_px) {
+    result->quality_flags |= kQualityHighResidual;
+  }
+  if (!(camera.ProjectiveDepth(box.CentreInCamera()) > 0.0)) {
+    result->quality_flags |= kQualityBehindCamera;
+  }
+
+  if (options.compute_covariance) {
+    bool failed = false;
+    if (use_ceres) {
+      // Re-run from the optimum: ceres::Covariance needs the problem.
+      const Eigen::Vector4d pose(box.location_in_cam.x(), box.location_in_cam.y(),
+                                 box.location_in_cam.z(), box.yaw);
+      SolveCeres(terms, pose, solution.dims_hwl, options, &result->covariance, &failed);
+    } else {
+      Solution at_optimum = solution;
+      at_optimum.pose(3) = box.yaw;
+      TinyCovariance(terms, at_optimum, &result->covariance, &failed);
+    }
+    if (failed) result->quality_flags |= kQualityCovarianceFailed;
+  }
+  std::ostringstream msg;
+  msg << (use_ceres ? "ceres::Problem" : "ceres::TinySolver") << ", "
+      << (summary.converged ? "converged" : "not converged");
+  summary.message = msg.str();
+  result->status = RefineStatus::kOk;
+  return true;
+}
+
+std::vector<double> YawOffsets(const ObjectObservation& observation,
+                               const RefineOptions& options) {
+  std::vector<double> offsets = {0.0};
+  if (WeakOrientation(observation, options)) {
+    for (int k = 1; k < options.num_yaw_starts; ++k) {
+      offsets.push_back(2.0 * kPi * k / options.num_yaw_starts);
+    }
+  }
+  return offsets;
+}
+
+}  // namespace
+
+void RefineOptions::Check() const {
+  auto require = [](bool ok, const char* field, double value) {
+    if (!ok) {
+      std::ostringstream msg;
+      msg << "RefineOptions." << field << " = " << value << " is out of range";
+      throw std::invalid_argument(msg.str());
+    }
+  };
+  auto positive = [&](double v, const char* field) {
+    require(std::isfinite(v) && v > 0.0, field, v);
+  };
+  positive(keypoint_sigma_px, "keypoint_sigma_px");
+  positive(keypoint_huber, "keypoint_huber");
+  positive(box_sigma_px, "box_sigma_px");
+  positive(box_huber, "box_huber");
+  positive(weak_orientation_sigma, "weak_orientation_sigma");
+  positive(dims_sigma_m, "dims_sigma_m");
+  positive(ground_sigma_m, "ground_sigma_m");
+  positive(max_keypoint_residual_px, "max_keypoint_residual_px");
+  require(image_width > 0, "image_width", image_width);
+  require(image_height > 0, "image_height", image_height);
+  require(std::isfinite(border_margin_px) && border_margin_px >= 0.0, "border_margin_px",
+          border_margin_px);
+  require(num_yaw_starts >= 1 && num_yaw_starts <= 72, "num_yaw_starts", num_yaw_starts);
+  require(max_iterations >= 1, "max_iterations", max_iterations);
+  require(min_visible_keypoints >= 0, "min_visible_keypoints", min_visible_keypoints);
+  require(std::isfinite(ground_offset_m), "ground_offset_m", ground_offset_m);
+  require(ground_normal.allFinite() && ground_normal.norm() > 1e-9, "ground_normal.norm()",
+          ground_normal.norm());
+  for (double tolerance : {function_tolerance, gradient_tolerance, parameter_tolerance}) {
+    require(std::isfinite(tolerance) && tolerance >= 0.0, "tolerance", tolerance);
+  }
+  if (refine_dimensions && backend == Backend::kTinySolver) {
+    throw std::invalid_argument(
+        "RefineOptions.refine_dimensions needs backend kCeresProblem or kAuto");
+  }
+}
+
+std::string QualityFlagsToString(uint32_t flags) {
+  if (flags == kQualityOk) return "ok";
+  static const std::pair<uint32_t, const char*> kNames[] = {
+      {kQualityLiftFailed, "lift_failed"},
+      {kQualityNotConverged, "not_converged"},
+      {kQualityFewKeypoints, "few_keypoints"},
+      {kQualityHighResidual, "high_residual"},
+      {kQualityYawAmbiguous, "yaw_ambiguous"},
+      {kQualityCovarianceFailed, "covariance_failed"},
+      {kQualityBehindCamera, "behind_camera"}};
+  std::string text;
+  for (const auto& [bit, name] : kNames) {
+    if (flags & bit) text += (text.empty() ? "" : ",") + std::string(name);
+  }
+  return text;
+}
+
+const char* RefineStatusName(RefineStatus status) {
+  switch (status) {
+    case RefineStatus::kOk: return "ok";
+    case RefineStatus::kInvalidInput: return "invalid_input";
+    case RefineStatus::kLiftFailed: return "lift_failed";
+    case RefineStatus::kSolverFailed: return "solver_failed";
+  }
+  return "unknown";
+}
+
+std::string RefineSummary::BriefReport() const {
+  double max_residual = 0.0;
+  for (double r : keypoint_residual_px) max_residual = std::max(max_residual, r);
+  std::ostringstream out;
+  out << std::setprecision(6) << message << ": cost " << initial_cost << " -> "
+      << final_cost << ", " << iterations << " iterations, " << num_starts
+      << (num_starts == 1 ? " start, " : " starts, ") << num_visible_keypoints
+      << " keypoints, max residual " << std::setprecision(3) << max_residual << " px";
+  return out.str();
+}
+
+bool Refine(const ObjectObservation& observation,
+            const CadTemplate& cad_template,
+            const Camera& camera,
+            const Box3d& initial,
+            const RefineOptions& options,
+            RefineResult* result) {
+  options.Check();
+  *result = RefineResult();
+  if (!CheckInputs(observation, cad_template, result)) return false;
+  if (!initial.location_in_cam.allFinite() || !std::isfinite(initial.yaw)) {
+    result->status = RefineStatus::kInvalidInput;
+    result->summary.message = "initial box is not finite";
+    return false;
+  }
+  std::vector<Box3d> starts;
+  for (double offset : YawOffsets(observation, options)) {
+    Box3d start = initial;
+    start.yaw = WrapAngle(initial.yaw + offset);
+    starts.push_back(start);
+  }
+  return RefineFromStarts(observation, cad_template, camera, starts, options, result);
+}
+
+bool LiftAndRefine(const ObjectObservation& observation,
+                   const CadTemplate& cad_template,
+                   const Camera& camera,
+                   const RefineOptions& options,
+                   RefineResult* result) {
+  options.Check();
+  *result = RefineResult();
+  if (!CheckInputs(observation, cad_template, result)) return false;
+  LiftResult lifted;
+  if (Lift(observation, cad_template, camera, &lifted) != LiftStatus::kOk) {
+    result->status = RefineStatus::kLiftFailed;
+    result->quality_flags |= kQualityLiftFailed;
+    result->summary.message = "lift failed: " + lifted.message;
+    result->lift = lifted;
+    return false;
+  }
+  // Each yaw start is a full lift with a rotated alpha, so the location stays
+  // consistent with the vertical pair.
+  std::vector<Box3d> starts = {lifted.box};
+  const std::vector<double> offsets = YawOffsets(observation, options);
+  const double alpha = observation.orientation ? observation.orientation->alpha : 0.0;
+  for (size_t k = 1; k < offsets.size(); ++k) {
+    ObjectObservation rotated = observation;
+    rotated.orientation = OrientationPrior{WrapAngle(alpha + offsets[k]), kPi};
+    LiftResult other;
+    if (Lift(rotated, cad_template, camera, &other) == LiftStatus::kOk) {
+      starts.push_back(other.box);
+    }
+  }
+  const bool ok =
+      RefineFromStarts(observation, cad_template, camera, starts, options, result);
+  result->lift = lifted;
+  return ok;
+}
+
+std::vector<RefineResult> LiftAndRefineBatch(
+    const std::vector<ObjectObservation>& observations,
+    const std::vector<const CadTemplate*>& templates,
+    const Camera& camera,
+    const RefineOptions& options,
+    int num_threads) {
+  options.Check();
+  if (templates.size() != observations.size()) {
+    std::ostringstream msg;
+    msg << "LiftAndRefineBatch: " << observations.size() << " observations but "
+        << templates.size() << " templates";
+    throw std::invalid_argument(msg.str());
+  }
+  for (size_t i = 0; i < templates.size(); ++i) {
+    if (templates[i] == nullptr) {
+      throw std::invalid_argument("LiftAndRefineBatch: template " + std::to_string(i) +
+                                  " is null");
+    }
+  }
+  std::vector<RefineResult> results(observations.size());
+  if (num_threads <= 0) num_threads = std::max(1u, std::thread::hardware_concurrency());
+  const int n = static_cast<int>(observations.size());
+  num_threads = std::max(1, std::min(num_threads, n));
+  auto work = [&](int begin, int end) {
+    for (int i = begin; i < end; ++i) {
+      LiftAndRefine(observations[i], *templates[i], camera, options, &results[i]);
+    }
+  };
+  if (num_threads == 1) {
+    work(0, n);
+    return results;
+  }
+  std::vector<std::thread> threads;
+  for (int t = 0; t < num_threads; ++t) {
+    threads.emplace_back(work, n * t / num_threads, n * (t + 1) / num_threads);
+  }
+  for (std::thread& thread : threads) thread.join();
+  return results;
+}
+
+}  // namespace keylift
