@@ -1,1 +1,12 @@
-# Filled by its issue; see DESIGN.md §1.
+# keylift::kitti — KITTI label/calib/result/ImageSets I/O, keypoint labels,
+# the official AP evaluation and pose-error metrics. See DESIGN.md §1.
+find_package(Threads REQUIRED)
+keylift_add_library(NAME kitti
+  SOURCES
+    text_io.cc
+    label.cc
+    calib.cc
+    image_sets.cc
+    dataset.cc
+  PUBLIC_LINK keylift::solver
+  PRIVATE_LINK Threads::Threads)

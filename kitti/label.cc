@@ -1,0 +1,108 @@
+#include "kitti/label.h"
+
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include "kitti/text_io.h"
+
+namespace keylift::kitti {
+
+namespace {
+
+using internal::ParseFinite;
+using internal::ParseInteger;
+using internal::ThrowAt;
+
+constexpr const char* kColumnNames[16] = {
+    "type", "truncation", "occlusion", "alpha", "x1", "y1", "x2", "y2",
+    "h",    "w",          "l",         "x",     "y",  "z",  "rotation_y",
+    "score"};
+
+}  // namespace
+
+std::vector<Object> ParseLabelText(std::string_view text,
+                                   const std::string& path) {
+  std::vector<Object> objects;
+  std::vector<std::string_view> tokens;
+  tokens.reserve(17);
+  int line_number = 0;
+  size_t pos = 0;
+  while (pos < text.size()) {
+    size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view line = text.substr(pos, end - pos);
+    pos = end + 1;
+    ++line_number;
+    internal::SplitBlanks(line, &tokens);
+    if (tokens.empty()) continue;
+    if (tokens.size() != 15 && tokens.size() != 16) {
+      ThrowAt(path, line_number,
+              "expected 15 (label) or 16 (result) columns, got " +
+                  std::to_string(tokens.size()));
+    }
+    Object o;
+    o.type = std::string(tokens[0]);
+    double v[16];
+    for (size_t i = 1; i < tokens.size(); ++i) {
+      if (i == 2) continue;
+      v[i] = ParseFinite(tokens[i], path, line_number, kColumnNames[i]);
+    }
+    o.truncation = v[1];
+    o.occlusion = ParseInteger(tokens[2], path, line_number, kColumnNames[2]);
+    o.alpha = v[3];
+    o.box2d = Eigen::Vector4d(v[4], v[5], v[6], v[7]);
+    o.box.dims = Dimensions{v[8], v[9], v[10]};
+    o.box.location_in_cam = Eigen::Vector3d(v[11], v[12], v[13]);
+    o.box.yaw = v[14];
+    if (tokens.size() == 16) o.score = v[15];
+    objects.push_back(std::move(o));
+  }
+  return objects;
+}
+
+std::vector<Object> ReadLabelFile(const std::string& path) {
+  return ParseLabelText(internal::ReadWholeFile(path), path);
+}
+
+std::string FormatLabelLine(const Object& o) {
+  char buffer[512];
+  int n = std::snprintf(
+      buffer, sizeof(buffer),
+      "%s %.2f %d %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f %.2f",
+      o.type.c_str(), o.truncation, o.occlusion, o.alpha, o.box2d(0),
+      o.box2d(1), o.box2d(2), o.box2d(3), o.box.dims.h, o.box.dims.w,
+      o.box.dims.l, o.box.location_in_cam.x(), o.box.location_in_cam.y(),
+      o.box.location_in_cam.z(), o.box.yaw);
+  std::string line(buffer, n > 0 ? static_cast<size_t>(n) : 0);
+  if (o.score) {
+    n = std::snprintf(buffer, sizeof(buffer), " %.6g", *o.score);
+    line.append(buffer, n > 0 ? static_cast<size_t>(n) : 0);
+  }
+  return line;
+}
+
+void WriteLabelFile(const std::string& path, const std::vector<Object>& objects) {
+  std::string contents;
+  for (const Object& o : objects) {
+    if (o.type.empty() ||
+        o.type.find_first_of(" \t\r\n") != std::string::npos) {
+      throw std::runtime_error(path + ": object type '" + o.type +
+                               "' is empty or contains blanks");
+    }
+    const bool finite =
+        std::isfinite(o.truncation) && std::isfinite(o.alpha) &&
+        o.box2d.allFinite() && o.box.dims.AsHwl().allFinite() &&
+        o.box.location_in_cam.allFinite() && std::isfinite(o.box.yaw) &&
+        (!o.score || std::isfinite(*o.score));
+    if (!finite) {
+      throw std::runtime_error(path + ": object of type '" + o.type +
+                               "' has a non-finite value");
+    }
+    contents += FormatLabelLine(o);
+    contents += '\n';
+  }
+  internal::WriteFileAtomically(path, contents);
+}
+
+}  // namespace keylift::kitti
