@@ -384,6 +384,7 @@ struct Estimate {
   Eigen::Vector3d location_in_cam = Eigen::Vector3d::Zero();
   double yaw = 0.0;
   double tilt = 0.0;  // PnP: angle between R and the nearest pure y rotation
+  int iterations = 0;  // Lift + Refine: solver iterations of the kept start
 };
 
 struct Solvers {
@@ -462,6 +463,7 @@ Estimate RunMethod(Method method,
         estimate.ok = true;
         estimate.location_in_cam = result.box.location_in_cam;
         estimate.yaw = result.box.yaw;
+        estimate.iterations = result.summary.iterations;
       } else {
         estimate.no_pair = result.status == RefineStatus::kLiftFailed &&
                            result.lift.status == LiftStatus::kNoVisiblePair;
@@ -505,6 +507,7 @@ struct Row {
   double yaw_err_median_deg = 0.0;
   double yaw_flip_rate = 0.0;  // over successes
   double tilt_median_deg = 0.0;
+  double iterations_median = 0.0;  // lift+refine only
 };
 
 Row Evaluate(const Condition& condition,
@@ -518,7 +521,7 @@ Row Evaluate(const Condition& condition,
   row.num_outliers = condition.num_outliers;
   row.method = method;
   row.num_cars = static_cast<int>(cars.size());
-  std::vector<double> depth, yaw, tilt;
+  std::vector<double> depth, yaw, tilt, iterations;
   int flips = 0;
   for (size_t i = 0; i < cars.size(); ++i) {
     const Estimate& e = estimates[i];
@@ -534,6 +537,7 @@ Row Evaluate(const Condition& condition,
     yaw.push_back(yaw_err);
     if (yaw_err > kFlipDeg) ++flips;
     tilt.push_back(Deg(e.tilt));
+    iterations.push_back(e.iterations);
   }
   row.us_median = Quantile(times_us, 0.5);
   row.us_p90 = Quantile(times_us, 0.9);
@@ -542,6 +546,8 @@ Row Evaluate(const Condition& condition,
   row.yaw_err_median_deg = Quantile(yaw, 0.5);
   row.yaw_flip_rate = row.num_ok > 0 ? static_cast<double>(flips) / row.num_ok : 0.0;
   row.tilt_median_deg = IsPnp(method) ? Quantile(tilt, 0.5) : 0.0;
+  row.iterations_median =
+      method == Method::kLiftRefine ? Quantile(iterations, 0.5) : 0.0;
   return row;
 }
 
@@ -577,7 +583,10 @@ nlohmann::json ToJson(const Row& row) {
           {"yaw_err_median_deg", finite(row.yaw_err_median_deg)},
           {"yaw_err_gt30_rate", row.yaw_flip_rate},
           {"rotation_off_y_median_deg",
-           IsPnp(row.method) ? finite(row.tilt_median_deg) : nlohmann::json(nullptr)}};
+           IsPnp(row.method) ? finite(row.tilt_median_deg) : nlohmann::json(nullptr)},
+          {"refine_iterations_median", row.method == Method::kLiftRefine
+                                           ? finite(row.iterations_median)
+                                           : nlohmann::json(nullptr)}};
 }
 
 void WriteJsonAtomically(const std::string& path, const nlohmann::json& json) {
@@ -608,6 +617,7 @@ int Main(int argc, char** argv) {
   std::string visibility_name = "sides";
   std::string split = "all";
   std::string calib_path;
+  std::vector<std::string> method_names;
   bool check_targets = false;
   app.add_option("--seed", seed, "Seed of the car set and the noise")->capture_default_str();
   app.add_option("--cars", num_cars, "Number of cars")
@@ -627,6 +637,13 @@ int Main(int argc, char** argv) {
                  "Visible keypoints: 'sides' (camera-facing sides) or 'nearest' (8 nearest)")
       ->capture_default_str()
       ->check(CLI::IsMember({"sides", "nearest"}));
+  std::vector<std::string> all_method_names;
+  for (Method method : kMethods) all_method_names.push_back(MethodName(method));
+  app.add_option("--methods", method_names,
+                 "Comma-separated subset of the methods (default all; targets need "
+                 "lift+refine and pnp_sqpnp)")
+      ->delimiter(',')
+      ->check(CLI::IsMember(all_method_names));
   app.add_flag("--check-targets", check_targets,
                "Exit with status 2 when a target line says FAIL");
   CLI11_PARSE(app, argc, argv);
@@ -639,6 +656,14 @@ int Main(int argc, char** argv) {
       return 1;
     }
     kitti_dir = std::string(data) + "/kitti";
+  }
+  std::vector<Method> methods;
+  for (Method method : kMethods) {
+    if (method_names.empty() ||
+        std::find(method_names.begin(), method_names.end(), MethodName(method)) !=
+            method_names.end()) {
+      methods.push_back(method);
+    }
   }
   const Visibility visibility =
       visibility_name == "nearest" ? Visibility::kNearest : Visibility::kSides;
@@ -686,7 +711,7 @@ int Main(int argc, char** argv) {
     solvers.refine_options.image_width = kImageWidth;
     solvers.refine_options.image_height = kImageHeight;
     solvers.refine_options.Check();
-    for (Method method : kMethods) {
+    for (Method method : methods) {
       std::vector<Estimate> estimates(car_set.cars.size());
       std::vector<double> times_us(car_set.cars.size());
       for (size_t i = 0; i < car_set.cars.size(); ++i) {
@@ -704,29 +729,33 @@ int Main(int argc, char** argv) {
   std::printf("\nsolver_bench: %zu cars, seed %llu, visibility %s, one thread, %s\n",
               car_set.cars.size(), static_cast<unsigned long long>(seed),
               visibility_name.c_str(), CpuModel().c_str());
-  std::printf("%-14s %-14s %7s %7s %8s %8s %9s %9s %8s %8s %8s\n", "condition",
+  std::printf("%-14s %-14s %7s %7s %8s %8s %9s %9s %8s %8s %6s %5s\n", "condition",
               "method", "fail%", "nopair", "us_med", "us_p90", "dz/z_med",
-              "dz/z_p90", "yaw_med", "yaw>30", "off_y");
+              "dz/z_p90", "yaw_med", "yaw>30", "off_y", "iters");
   for (const Row& row : rows) {
     char off_y[32] = "-";
+    char iters[32] = "-";
     if (IsPnp(row.method)) std::snprintf(off_y, sizeof(off_y), "%.2f", row.tilt_median_deg);
-    std::printf("%-14s %-14s %6.2f%% %7d %8.2f %8.2f %9.4f %9.4f %8.2f %7.2f%% %8s\n",
+    if (row.method == Method::kLiftRefine) {
+      std::snprintf(iters, sizeof(iters), "%.0f", row.iterations_median);
+    }
+    std::printf("%-14s %-14s %6.2f%% %7d %8.2f %8.2f %9.4f %9.4f %8.2f %7.2f%% %6s %5s\n",
                 row.condition.c_str(), MethodName(row.method),
                 100.0 * row.num_failed / row.num_cars, row.num_no_pair,
                 row.us_median, row.us_p90, row.depth_rel_median,
                 row.depth_rel_p90, row.yaw_err_median_deg,
-                100.0 * row.yaw_flip_rate, off_y);
+                100.0 * row.yaw_flip_rate, off_y, iters);
   }
 
   // Targets of issue 2.
-  auto find = [&](const Condition& condition, Method method) -> const Row& {
+  auto find = [&](const Condition& condition, Method method) -> const Row* {
     for (const Row& row : rows) {
       if (row.sigma_px == condition.sigma_px &&
           row.num_outliers == condition.num_outliers && row.method == method) {
-        return row;
+        return &row;
       }
     }
-    throw std::logic_error("missing row");
+    return nullptr;  // method not selected with --methods
   };
   nlohmann::json targets = nlohmann::json::array();
   bool all_pass = true;
@@ -738,8 +767,11 @@ int Main(int argc, char** argv) {
   std::printf("\n");
   char detail[256];
   for (const Condition& condition : conditions) {
-    const Row& ours = find(condition, Method::kLiftRefine);
-    const Row& sqpnp = find(condition, Method::kSqpnp);
+    const Row* ours_row = find(condition, Method::kLiftRefine);
+    const Row* sqpnp_row = find(condition, Method::kSqpnp);
+    if (ours_row == nullptr || sqpnp_row == nullptr) continue;
+    const Row& ours = *ours_row;
+    const Row& sqpnp = *sqpnp_row;
     if (condition.num_outliers == 0) {
       const double speedup = sqpnp.us_median / ours.us_median;
       std::snprintf(detail, sizeof(detail),
