@@ -485,6 +485,14 @@ bool Refine(const ObjectObservation& observation,
     result->summary.message = "initial box is not finite";
     return false;
   }
+  if (!(camera.ProjectiveDepth(initial.CentreInCamera()) > 0.0)) {
+    std::ostringstream msg;
+    msg << "initial box centre (" << initial.CentreInCamera().transpose()
+        << ") is behind the camera";
+    result->status = RefineStatus::kInvalidInput;
+    result->summary.message = msg.str();
+    return false;
+  }
   std::vector<Box3d> starts;
   for (double offset : YawOffsets(observation, options)) {
     Box3d start = initial;

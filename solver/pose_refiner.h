@@ -69,7 +69,9 @@ struct RefineOptions {
   double weak_orientation_sigma = 0.6;  // rad (~35 deg)
   int num_yaw_starts = 4;
 
-  // Dimensions: refine [h, w, l] around the observation's dims.
+  // Dimensions: refine [h, w, l] around the observation's dims. One image
+  // fixes the car's shape but not its scale ((dims, location) and
+  // (s dims, s location) project alike), so the prior sets the scale.
   bool refine_dimensions = false;
   double dims_sigma_m = 0.15;
 
@@ -142,8 +144,8 @@ struct RefineResult {
   LiftResult lift;  // filled by LiftAndRefine
 };
 
-// Refines from `initial` (usually Lift()'s box). Needs >= 1 visible keypoint
-// and valid dims; returns false and fills result->status/summary.message
+// Refines from `initial` (usually Lift()'s box). Needs >= 1 visible keypoint,
+// valid dims and an initial box in front of the camera; returns false and fills result->status/summary.message
 // otherwise. Never returns a non-finite box with true.
 bool Refine(const ObjectObservation& observation,
             const CadTemplate& cad_template,

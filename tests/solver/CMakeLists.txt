@@ -1,1 +1,3 @@
-keylift_add_test(camera_test.cc LINK keylift::solver)
+foreach(test camera_test geometry_test residuals_test lifting_test pose_refiner_test)
+  keylift_add_test(${test}.cc LINK keylift::solver)
+endforeach()

@@ -1,0 +1,97 @@
+#include "solver/geometry.h"
+
+#include <ceres/jet.h>
+#include <Eigen/LU>
+#include <gtest/gtest.h>
+
+#include "solver/box3d.h"
+
+namespace keylift {
+namespace {
+
+using Jet4 = ceres::Jet<double, 4>;
+
+TEST(Geometry, RotationYMatchesKittiConvention) {
+  // yaw = pi/2: the car's front (+x in the object frame) points to -z
+  // (towards the camera) in KITTI's rotation_y convention.
+  const Eigen::Vector3d front = RotationY(kPi / 2) * Eigen::Vector3d::UnitX();
+  EXPECT_NEAR(front.x(), 0.0, 1e-15);
+  EXPECT_NEAR(front.z(), -1.0, 1e-15);
+  const Eigen::Matrix3d r = RotationY(0.7);
+  EXPECT_LT((r * r.transpose() - Eigen::Matrix3d::Identity()).norm(), 1e-15);
+  EXPECT_NEAR(r.determinant(), 1.0, 1e-15);
+}
+
+TEST(Geometry, AlphaAndYawAreInverseAndMatchKittiLabel) {
+  // KITTI training/label_2/000001.txt, the Car line: alpha 1.85, location
+  // (-16.53, 2.39, 58.49), rotation_y 1.57.
+  EXPECT_NEAR(AlphaFromYaw(1.57, -16.53, 58.49), 1.85, 0.005);
+  for (double yaw : {-3.1, -1.0, 0.0, 2.0, 3.14159}) {
+    const double alpha = AlphaFromYaw(yaw, 4.0, 12.0);
+    EXPECT_NEAR(WrapAngle(YawFromAlpha(alpha, 4.0, 12.0) - yaw), 0.0, 1e-12);
+    EXPECT_GT(alpha, -kPi);
+    EXPECT_LE(alpha, kPi);
+  }
+}
+
+TEST(Geometry, WrapAngleRange) {
+  EXPECT_NEAR(WrapAngle(3 * kPi), kPi, 1e-12);
+  EXPECT_NEAR(WrapAngle(-kPi / 2 + 4 * kPi), -kPi / 2, 1e-12);
+}
+
+// Every template instantiated with ceres::Jet; its derivative against central
+// differences of the double version.
+TEST(Geometry, TemplatesInstantiateWithJetAndDifferentiateCorrectly) {
+  const Eigen::Matrix<double, 3, 4> p2 = [] {
+    Eigen::Matrix<double, 3, 4> p;
+    p << 707.0, 0, 604.0, 45.7, 0, 707.0, 180.5, -0.34, 0, 0, 1, 0.005;
+    return p;
+  }();
+  const Eigen::Vector3d k_hat(0.3, -0.8, 0.2);
+  const double x0[4] = {2.0, 1.6, 15.0, 0.4};
+  auto f = [&](const auto* v) {
+    using T = std::remove_cv_t<std::remove_reference_t<decltype(v[0])>>;
+    const Eigen::Matrix<T, 3, 1> location(v[0], v[1], v[2]);
+    const Eigen::Matrix<T, 3, 1> dims(T(1.5), T(1.6), T(3.9));
+    const Eigen::Matrix<T, 3, 1> p = ObjectPointInCamera(location, v[3], dims, k_hat);
+    const Eigen::Matrix<T, 2, 1> uv = ProjectPoint(p2, p);
+    return Eigen::Matrix<T, 4, 1>(uv(0), uv(1), AlphaFromYaw(v[3], v[0], v[2]),
+                                  ProjectiveDepth(p2, p) + WrapAngle(v[3]) +
+                                      RotationY(v[3])(0, 2));
+  };
+  Jet4 xj[4];
+  for (int i = 0; i < 4; ++i) xj[i] = Jet4(x0[i], i);
+  const Eigen::Matrix<Jet4, 4, 1> out = f(xj);
+  const double h = 1e-6;
+  for (int i = 0; i < 4; ++i) {
+    double xp[4], xm[4];
+    std::copy(x0, x0 + 4, xp);
+    std::copy(x0, x0 + 4, xm);
+    xp[i] += h;
+    xm[i] -= h;
+    const Eigen::Vector4d numeric = (f(xp) - f(xm)) / (2 * h);
+    for (int r = 0; r < 4; ++r) {
+      EXPECT_NEAR(out(r).v(i), numeric(r), 1e-5 * std::max(1.0, std::abs(numeric(r))))
+          << "output " << r << " parameter " << i;
+    }
+  }
+}
+
+TEST(Box3d, CornersFollowTheDocumentedOrder) {
+  Box3d box;
+  box.location_in_cam = Eigen::Vector3d(1.0, 1.65, 10.0);
+  box.dims = {1.5, 1.6, 4.0};
+  box.yaw = 0.0;
+  const auto corners = box.CornersInCamera();
+  EXPECT_TRUE(corners[0].isApprox(Eigen::Vector3d(3.0, 1.65, 10.8)));
+  EXPECT_TRUE(corners[6].isApprox(Eigen::Vector3d(-1.0, 0.15, 9.2)));
+  EXPECT_TRUE(box.CentreInCamera().isApprox(Eigen::Vector3d(1.0, 0.9, 10.0)));
+  const Box3d from_alpha = Box3d::FromAlpha(box.location_in_cam, box.dims, box.Alpha());
+  EXPECT_NEAR(from_alpha.yaw, box.yaw, 1e-12);
+  EXPECT_FALSE((Dimensions{0.0, 1.0, 1.0}).IsValid());
+  EXPECT_FALSE((Dimensions{1.0, -1.0, 1.0}).IsValid());
+  EXPECT_FALSE((Dimensions{1.0, 1.0, std::nan("")}).IsValid());
+}
+
+}  // namespace
+}  // namespace keylift

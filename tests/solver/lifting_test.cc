@@ -1,0 +1,124 @@
+#include "solver/lifting.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "solver_test_util.h"
+
+namespace keylift {
+namespace {
+
+using testing::MakeBox;
+using testing::NearestKeypoints;
+using testing::Observe;
+using testing::SedanTemplate;
+
+TEST(OrientationPrior, CircularMeanAcrossThePiSeam) {
+  // Mass on the bins either side of 180 deg: the circular mean is pi, a
+  // linear mean of the wrapped centres would be ~0 (the car facing away).
+  std::vector<double> bins(kNumOrientationBins, 0.0);
+  bins[35] = 0.5;  // centre 177.5 deg
+  bins[36] = 0.5;  // centre 182.5 deg = -177.5 deg
+  const OrientationPrior prior = OrientationPrior::FromBins(bins);
+  EXPECT_NEAR(std::abs(prior.alpha), kPi, 1e-9);
+  EXPECT_LT(prior.sigma, 0.1);
+  // One-hot at bin 9 (centre 47.5 deg): sigma floored at half a bin.
+  std::vector<double> one_hot(kNumOrientationBins, 0.0);
+  one_hot[9] = 3.0;  // unnormalised weights are fine
+  const OrientationPrior sharp = OrientationPrior::FromBins(one_hot);
+  EXPECT_NEAR(sharp.alpha, 47.5 * kPi / 180, 1e-12);
+  EXPECT_NEAR(sharp.sigma, kPi / kNumOrientationBins, 1e-12);
+  // Uniform: no direction.
+  EXPECT_NEAR(OrientationPrior::FromBins(std::vector<double>(72, 1.0)).sigma, kPi, 1e-12);
+  EXPECT_THROW(OrientationPrior::FromBins({}), std::invalid_argument);
+  EXPECT_THROW(OrientationPrior::FromBins({1.0, std::nan("")}), std::invalid_argument);
+  EXPECT_THROW(OrientationPrior::FromBins({0.0, 0.0}), std::invalid_argument);
+  EXPECT_THROW(OrientationPrior::FromBins({1.0, -0.5}), std::invalid_argument);
+}
+
+TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
+  const Camera camera = Camera::KittiDefault();
+  const CadTemplate t = SedanTemplate(true);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> x(-12, 12), z(6, 60), yaw(-kPi, kPi);
+  for (int trial = 0; trial < 200; ++trial) {
+    const Box3d truth = MakeBox(x(rng), z(rng), yaw(rng));
+    ObjectObservation obs = Observe(truth, t, camera, NearestKeypoints(truth, t, 8));
+    obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+    LiftResult lifted;
+    if (Lift(obs, t, camera, &lifted) == LiftStatus::kNoVisiblePair) continue;
+    ASSERT_EQ(lifted.status, LiftStatus::kOk) << lifted.message;
+    EXPECT_LT((lifted.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
+    EXPECT_LT(std::abs(WrapAngle(lifted.box.yaw - truth.yaw)), 1e-9);
+  }
+}
+
+TEST(Lift, PicksTheTallestVisiblePair) {
+  const Camera camera = Camera::KittiDefault();
+  const CadTemplate t = SedanTemplate(true);
+  // Seen from the front left: the windshield's left side is the closest.
+  const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, t, camera, all);
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  LiftResult lifted;
+  ASSERT_EQ(Lift(obs, t, camera, &lifted), LiftStatus::kOk);
+  double best = 0;
+  int best_pair = -1;
+  for (int p = 0; p < kNumVerticalPairs; ++p) {
+    const Eigen::Vector3d top = truth.PointInCamera(t.keypoints[kVerticalPairs[p].top]);
+    const double height = std::abs(camera.Project(top).y() -
+                                   camera.Project(truth.PointInCamera(
+                                       t.keypoints[kVerticalPairs[p].bottom])).y());
+    if (height > best) best = height, best_pair = p;
+  }
+  EXPECT_EQ(lifted.vertical_pair, best_pair);
+  EXPECT_NEAR(lifted.pair_height_px, best, 1e-9);
+}
+
+TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
+  const Camera camera = Camera::KittiDefault();
+  const CadTemplate t = SedanTemplate(true);
+  const Box3d truth = MakeBox(1.0, 15.0, 0.3);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  const ObjectObservation good = Observe(truth, t, camera, all);
+  LiftResult r;
+
+  ObjectObservation none = good;
+  none.confidence.fill(0.0);
+  EXPECT_EQ(Lift(none, t, camera, &r), LiftStatus::kNoVisiblePair);
+  EXPECT_FALSE(r.message.empty());
+
+  ObjectObservation one = none;
+  one.confidence[kWindshieldTopL] = 1.0;
+  EXPECT_EQ(Lift(one, t, camera, &r), LiftStatus::kNoVisiblePair);
+
+  ObjectObservation row = good;  // every keypoint on one image row
+  for (auto& uv : row.uv_in_image) uv.y() = 180.0;
+  EXPECT_EQ(Lift(row, t, camera, &r), LiftStatus::kDegeneratePair);
+
+  ObjectObservation nan = good;
+  nan.uv_in_image[kWindshieldBottomL].x() = std::nan("");
+  EXPECT_EQ(Lift(nan, t, camera, &r), LiftStatus::kInvalidInput);
+
+  for (Dimensions dims : {Dimensions{0, 1.6, 3.9}, Dimensions{1.5, -1.6, 3.9},
+                          Dimensions{1.5, 1.6, std::nan("")}}) {
+    ObjectObservation bad_dims = good;
+    bad_dims.dims = dims;
+    EXPECT_EQ(Lift(bad_dims, t, camera, &r), LiftStatus::kInvalidInput);
+  }
+
+  // A metric pair height so small that the lifted depth lands behind the
+  // camera's minimum depth is refused, with a finite depth reported.
+  ObjectObservation behind = good;
+  behind.dims.h = 1e-4;  // tiny metric height -> depth below min_depth_m
+  EXPECT_EQ(Lift(behind, t, camera, &r), LiftStatus::kBehindCamera);
+  EXPECT_TRUE(std::isfinite(r.pair_depth_m));
+}
+
+}  // namespace
+}  // namespace keylift

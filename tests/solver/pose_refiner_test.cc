@@ -1,0 +1,284 @@
+#include "solver/pose_refiner.h"
+
+#include <cmath>
+#include <iostream>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <gtest/gtest.h>
+
+#include "solver_test_util.h"
+
+namespace keylift {
+namespace {
+
+using testing::MakeBox;
+using testing::NearestKeypoints;
+using testing::Observe;
+using testing::SedanTemplate;
+
+double YawError(double a, double b) { return std::abs(WrapAngle(a - b)); }
+
+class PoseRefinerTest : public ::testing::Test {
+ protected:
+  const Camera camera_ = Camera::KittiDefault();
+  const CadTemplate template_ = SedanTemplate(false);  // leaning pillars: Lift is approximate
+  std::mt19937 rng_{42};
+};
+
+TEST_F(PoseRefinerTest, NoiseFreeRoundTripRecoversThePose) {
+  std::uniform_real_distribution<double> x(-10, 10), z(6, 50), yaw(-kPi, kPi);
+  int tested = 0;
+  double worst_lift = 0.0;
+  for (int trial = 0; trial < 100; ++trial) {
+    const Box3d truth = MakeBox(x(rng_), z(rng_), yaw(rng_));
+    ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+    obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+    for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+      RefineOptions options;
+      options.backend = backend;
+      RefineResult result;
+      if (!LiftAndRefine(obs, template_, camera_, options, &result)) {
+        ASSERT_EQ(result.status, RefineStatus::kLiftFailed) << result.summary.message;
+        continue;
+      }
+      ++tested;
+      worst_lift = std::max(worst_lift, (result.lift.box.location_in_cam - truth.location_in_cam).norm());
+      EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6)
+          << result.summary.BriefReport();
+      EXPECT_LT(YawError(result.box.yaw, truth.yaw), 1e-6);
+      EXPECT_TRUE(result.summary.converged);
+      EXPECT_EQ(result.quality_flags & kQualityHighResidual, 0u);
+    }
+  }
+  EXPECT_GT(tested, 100);
+  // The refinement had something to do: leaning pillars bias the closed form.
+  EXPECT_GT(worst_lift, 1e-3);
+}
+
+TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
+  for (int trial = 0; trial < 30; ++trial) {
+    const Box3d truth = MakeBox(-3.0 + 0.2 * trial, 10.0 + trial, 0.1 * trial);
+    ObjectObservation obs =
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 2.0, &rng_);
+    obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
+    obs.uv_in_image[obs.confidence[0] > 0 ? 0 : 13] += Eigen::Vector2d(30, -20);  // an outlier
+    RefineOptions tiny, ceres_problem;
+    tiny.backend = RefineOptions::Backend::kTinySolver;
+    tiny.keypoint_sigma_px = ceres_problem.keypoint_sigma_px = 2.0;
+    ceres_problem.backend = RefineOptions::Backend::kCeresProblem;
+    RefineResult a, b;
+    ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tiny, &a)) << a.summary.message;
+    ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, ceres_problem, &b)) << b.summary.message;
+    EXPECT_NEAR(a.summary.final_cost, b.summary.final_cost, 1e-6 * (1 + b.summary.final_cost));
+    EXPECT_LT((a.box.location_in_cam - b.box.location_in_cam).norm(), 1e-4);
+    EXPECT_LT(YawError(a.box.yaw, b.box.yaw), 1e-5);
+  }
+}
+
+TEST_F(PoseRefinerTest, PerKeypointHuberResistsTwoOutliers) {
+  int flips = 0;
+  const int trials = 200;
+  std::uniform_real_distribution<double> x(-8, 8), z(8, 40), yaw(-kPi, kPi), mag(20, 60),
+      angle(-kPi, kPi);
+  for (int trial = 0; trial < trials; ++trial) {
+    const Box3d truth = MakeBox(x(rng_), z(rng_), yaw(rng_));
+    const std::vector<int> visible = NearestKeypoints(truth, template_, 8);
+    ObjectObservation obs = Observe(truth, template_, camera_, visible, 1.0, &rng_);
+    obs.orientation = OrientationPrior{truth.Alpha() + 0.1, 0.17};
+    for (int k = 0; k < 2; ++k) {
+      const double a = angle(rng_);
+      obs.uv_in_image[visible[(trial + 3 * k) % 8]] += mag(rng_) * Eigen::Vector2d(std::cos(a), std::sin(a));
+    }
+    RefineOptions options;
+    RefineResult result;
+    if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
+    if (YawError(result.box.yaw, truth.yaw) > kPi / 6) ++flips;
+  }
+  EXPECT_LE(flips, trials / 100);
+}
+
+TEST_F(PoseRefinerTest, FourYawStartsRecoverWithoutOrientationPrior) {
+  int flips = 0, refined = 0;
+  std::uniform_real_distribution<double> x(-8, 8), z(8, 35), yaw(-kPi, kPi);
+  for (int trial = 0; trial < 100; ++trial) {
+    const Box3d truth = MakeBox(x(rng_), z(rng_), yaw(rng_));
+    ObjectObservation obs =
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10), 0.5, &rng_);
+    RefineOptions options;  // no orientation prior at all
+    RefineResult result;
+    if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
+    ++refined;
+    EXPECT_EQ(result.summary.num_starts, 4);
+    if (YawError(result.box.yaw, truth.yaw) > kPi / 6) ++flips;
+  }
+  EXPECT_GT(refined, 50);
+  EXPECT_LE(flips, refined / 50);
+}
+
+TEST_F(PoseRefinerTest, RefinesDimensionsWithPrior) {
+  const Box3d truth = MakeBox(2.0, 14.0, 0.8, {1.45, 1.75, 4.3});
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, template_, camera_, all);
+  obs.dims = {1.52, 1.63, 3.88};  // the class mean, not the truth
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  RefineOptions options;
+  options.refine_dimensions = true;
+  options.dims_sigma_m = 10.0;  // weak prior: the keypoints decide
+  RefineResult result;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result)) << result.summary.message;
+  // One image fixes the car's shape, not its scale: (dims, location) and
+  // (s dims, s location) project alike (up to P2's 5 mm t_z), so the prior
+  // sets the scale. The shape must match the truth, and the fit be exact.
+  const Dimensions& d = result.box.dims;
+  EXPECT_NEAR(d.l / d.h, 4.3 / 1.45, 1e-3);
+  EXPECT_NEAR(d.w / d.h, 1.75 / 1.45, 1e-3);
+  const double scale = d.h / 1.45;
+  EXPECT_LT((result.box.location_in_cam - scale * truth.location_in_cam).norm(), 0.01);
+  for (double r : result.summary.keypoint_residual_px) EXPECT_LT(r, 1e-3);
+  // Shape moved away from the class mean (l/h 2.55) towards the truth (2.97).
+  EXPECT_GT(d.l / d.h, 2.9);
+  options.backend = RefineOptions::Backend::kTinySolver;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
+TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
+  const Box3d truth = MakeBox(1.0, 15.0, 0.3);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  const ObjectObservation good = Observe(truth, template_, camera_, all);
+  const RefineOptions options;
+  RefineResult r;
+  auto expect_clean = [&](const RefineResult& result) {
+    EXPECT_FALSE(result.summary.message.empty());
+    EXPECT_TRUE(result.box.location_in_cam.allFinite());
+  };
+
+  ObjectObservation none = good;
+  none.confidence.fill(0.0);
+  EXPECT_FALSE(LiftAndRefine(none, template_, camera_, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  expect_clean(r);
+
+  ObjectObservation one = none;
+  one.confidence[kWheelFl] = 1.0;
+  EXPECT_FALSE(LiftAndRefine(one, template_, camera_, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kLiftFailed);
+  EXPECT_EQ(r.lift.status, LiftStatus::kNoVisiblePair);
+  expect_clean(r);
+  // Refine from a given box with one keypoint: runs, flags few keypoints.
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &r));
+  EXPECT_TRUE(r.quality_flags & kQualityFewKeypoints);
+  EXPECT_TRUE(r.box.location_in_cam.allFinite());
+
+  ObjectObservation row = good;
+  for (auto& uv : row.uv_in_image) uv.y() = 180.0;
+  EXPECT_FALSE(LiftAndRefine(row, template_, camera_, options, &r));
+  EXPECT_EQ(r.lift.status, LiftStatus::kDegeneratePair);
+
+  ObjectObservation nan = good;
+  nan.uv_in_image[kHeadlightL].y() = std::nan("");
+  EXPECT_FALSE(LiftAndRefine(nan, template_, camera_, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  EXPECT_NE(r.summary.message.find("headlight_l"), std::string::npos);
+
+  Box3d behind = truth;
+  behind.location_in_cam.z() = -15.0;
+  EXPECT_FALSE(Refine(good, template_, camera_, behind, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  EXPECT_NE(r.summary.message.find("behind"), std::string::npos);
+
+  for (Dimensions dims : {Dimensions{0, 1.6, 3.9}, Dimensions{-1.5, 1.6, 3.9}}) {
+    ObjectObservation bad = good;
+    bad.dims = dims;
+    EXPECT_FALSE(LiftAndRefine(bad, template_, camera_, options, &r));
+    EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  }
+
+  RefineOptions bad_options;
+  bad_options.keypoint_sigma_px = -1.0;
+  EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
+}
+
+// Mean normalised estimation error squared of [x, y, z, yaw] under the
+// reported covariance: chi-square with 4 dof when calibrated, mean 4. With
+// 400 trials the sampling sd of the mean is sqrt(8 / 400) = 0.14; the
+// tolerance [3.4, 4.6] leaves room for the mild non-linearity.
+TEST_F(PoseRefinerTest, CovarianceIsCalibrated) {
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> x(-6, 6), z(8, 25), yaw(-kPi, kPi);
+    std::normal_distribution<double> prior_noise(0.0, 0.15);
+    double sum = 0.0;
+    int n = 0;
+    for (int trial = 0; trial < 400; ++trial) {
+      const Box3d truth = MakeBox(x(rng), z(rng), yaw(rng));
+      ObjectObservation obs =
+          Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10), 1.0, &rng);
+      obs.box2d.reset();
+      obs.orientation = OrientationPrior{truth.Alpha() + prior_noise(rng), 0.15};
+      RefineOptions options;
+      options.backend = backend;
+      options.keypoint_huber = 1e3;  // pure least squares: Gaussian noise here
+      options.compute_covariance = true;
+      RefineResult result;
+      if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
+      ASSERT_TRUE(result.covariance.has_value());
+      Eigen::Vector4d error;
+      error << result.box.location_in_cam - truth.location_in_cam,
+          WrapAngle(result.box.yaw - truth.yaw);
+      sum += error.dot(result.covariance->ldlt().solve(error));
+      ++n;
+    }
+    ASSERT_GT(n, 300);
+    const double mean = sum / n;
+    std::cout << "backend " << static_cast<int>(backend) << ": mean NEES " << mean
+              << " over " << n << " trials\n";
+    EXPECT_GT(mean, 3.4) << "backend " << static_cast<int>(backend);
+    EXPECT_LT(mean, 4.6) << "backend " << static_cast<int>(backend);
+  }
+}
+
+TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
+  std::vector<ObjectObservation> observations;
+  std::vector<const CadTemplate*> templates;
+  for (int i = 0; i < 60; ++i) {
+    const Box3d truth = MakeBox(-5 + 0.15 * i, 8 + 0.5 * i, -3 + 0.1 * i);
+    observations.push_back(
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_));
+    templates.push_back(&template_);
+  }
+  const RefineOptions options;
+  const auto one = LiftAndRefineBatch(observations, templates, camera_, options, 1);
+  const auto three = LiftAndRefineBatch(observations, templates, camera_, options, 3);
+  ASSERT_EQ(one.size(), observations.size());
+  for (size_t i = 0; i < one.size(); ++i) {
+    RefineResult serial;
+    LiftAndRefine(observations[i], template_, camera_, options, &serial);
+    EXPECT_EQ(one[i].status, serial.status);
+    EXPECT_EQ(one[i].box.location_in_cam, serial.box.location_in_cam);
+    EXPECT_EQ(three[i].box.location_in_cam, serial.box.location_in_cam);
+    EXPECT_EQ(three[i].box.yaw, serial.box.yaw);
+  }
+  templates.pop_back();
+  EXPECT_THROW(LiftAndRefineBatch(observations, templates, camera_, options, 2),
+               std::invalid_argument);
+}
+
+TEST_F(PoseRefinerTest, BriefReportAndFlagsAreReadable) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  RefineResult result;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, RefineOptions(), &result));
+  const std::string report = result.summary.BriefReport();
+  EXPECT_NE(report.find("converged"), std::string::npos) << report;
+  EXPECT_NE(report.find("8 keypoints"), std::string::npos) << report;
+  EXPECT_EQ(QualityFlagsToString(kQualityOk), "ok");
+  EXPECT_EQ(QualityFlagsToString(kQualityFewKeypoints | kQualityYawAmbiguous),
+            "few_keypoints,yaw_ambiguous");
+}
+
+}  // namespace
+}  // namespace keylift
