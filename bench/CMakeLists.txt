@@ -4,9 +4,9 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
 # solver_bench: Lift / Lift + Refine against cv::solvePnP on KITTI-like cars.
-if(TARGET keylift::solver AND TARGET keylift::kitti)
+if(TARGET keylift::solver AND TARGET keylift::cad AND TARGET keylift::kitti)
   add_executable(solver_bench solver_bench.cc)
   target_link_libraries(solver_bench PRIVATE
-    keylift::solver keylift::kitti ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
+    keylift::solver keylift::cad keylift::kitti ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(solver_bench PRIVATE -Wall -Wextra)
 endif()

@@ -28,6 +28,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -38,6 +39,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
@@ -108,40 +110,16 @@ PosePool ReadCarPoses(const kitti::Dataset& dataset, const std::string& split) {
 }
 
 struct TemplateSet {
-  std::vector<CadTemplate> templates;
+  std::vector<cad::TemplateEntry> entries;
   std::string source;
+  const CadTemplate& at(int index) const { return entries.at(index).cad; }
+  int size() const { return static_cast<int>(entries.size()); }
 };
 
-// TEMPORARY: a plausible sedan until cad_models/templates.json and the
-// keylift::cad loader land.
-TemplateSet LoadTemplates() {
-  CadTemplate sedan;
-  sedan.name = "builtin_sedan";
-  sedan.mean_dims = Dimensions{1.53, 1.63, 3.88};
-  auto set = [&](int id, double x, double y, double z) {
-    sedan.keypoints[id] = Eigen::Vector3d(x, y, z);
-  };
-  set(kWheelFl, 0.32, -0.21, 0.46);
-  set(kWheelFr, 0.32, -0.21, -0.46);
-  set(kWheelRl, -0.32, -0.21, 0.46);
-  set(kWheelRr, -0.32, -0.21, -0.46);
-  set(kWindshieldTopL, 0.06, -0.98, 0.40);
-  set(kWindshieldTopR, 0.06, -0.98, -0.40);
-  set(kWindshieldBottomL, 0.16, -0.66, 0.45);
-  set(kWindshieldBottomR, 0.16, -0.66, -0.45);
-  set(kRearwindowTopL, -0.24, -0.98, 0.40);
-  set(kRearwindowTopR, -0.24, -0.98, -0.40);
-  set(kRearwindowBottomL, -0.36, -0.68, 0.44);
-  set(kRearwindowBottomR, -0.36, -0.68, -0.44);
-  set(kHeadlightL, 0.49, -0.45, 0.38);
-  set(kHeadlightR, 0.49, -0.45, -0.38);
-  sedan.Check();
-  return TemplateSet{{sedan}, "built-in sedan (bench/solver_bench.cc)"};
-}
-
-int AssignTemplate(const TemplateSet& set, const LabelPose&, std::mt19937_64* rng) {
-  return std::uniform_int_distribution<int>(
-      0, static_cast<int>(set.templates.size()) - 1)(*rng);
+// The car's template: keylift::cad's geometric-class assignment of the
+// label's own dims.
+int AssignTemplate(const TemplateSet& set, const LabelPose& pose) {
+  return cad::AssignTemplate(pose.dims, set.entries);
 }
 
 // ---------------------------------------------------------------------------
@@ -228,6 +206,7 @@ struct CarSet {
   int rejected_draws = 0;  // label draws outside [5, 60] m or behind the camera
   int num_no_pair = 0;
   double mean_visible = 0.0;
+  std::vector<int> cars_per_template;
 };
 
 CarSet MakeCars(const PosePool& pool,
@@ -241,6 +220,7 @@ CarSet MakeCars(const PosePool& pool,
   std::uniform_int_distribution<size_t> pick(0, pool.poses.size() - 1);
   std::normal_distribution<double> unit(0.0, 1.0);
   CarSet set;
+  set.cars_per_template.assign(templates.size(), 0);
   int total_visible = 0;
   const int max_draws = 100 * num_cars + 1000;
   int draws = 0;
@@ -250,8 +230,8 @@ CarSet MakeCars(const PosePool& pool,
     }
     const LabelPose& pose = pool.poses[pick(rng)];
     Car car;
-    car.template_index = AssignTemplate(templates, pose, &rng);
-    const CadTemplate& tmpl = templates.templates[car.template_index];
+    car.template_index = AssignTemplate(templates, pose);
+    const CadTemplate& tmpl = templates.at(car.template_index);
     const Dimensions& mean = tmpl.mean_dims;
     car.truth.location_in_cam = pose.location_in_cam;
     car.truth.yaw = WrapAngle(pose.yaw);
@@ -278,6 +258,7 @@ CarSet MakeCars(const PosePool& pool,
     }
     for (bool v : car.visible) total_visible += v ? 1 : 0;
     if (!car.has_visible_pair) ++set.num_no_pair;
+    ++set.cars_per_template[car.template_index];
     set.cars.push_back(car);
   }
   set.mean_visible = static_cast<double>(total_visible) / num_cars;
@@ -617,6 +598,7 @@ int Main(int argc, char** argv) {
   std::string visibility_name = "sides";
   std::string split = "all";
   std::string calib_path;
+  std::string templates_path = cad::DefaultTemplatesPath();
   std::vector<std::string> method_names;
   bool check_targets = false;
   app.add_option("--seed", seed, "Seed of the car set and the noise")->capture_default_str();
@@ -633,6 +615,8 @@ int Main(int argc, char** argv) {
   app.add_option("--calib", calib_path,
                  "KITTI calib file whose P2 is the camera (default "
                  "<kitti>/training/calib/000000.txt)");
+  app.add_option("--templates", templates_path, "CAD templates (templates.json)")
+      ->capture_default_str();
   app.add_option("--visibility", visibility_name,
                  "Visible keypoints: 'sides' (camera-facing sides) or 'nearest' (8 nearest)")
       ->capture_default_str()
@@ -672,12 +656,12 @@ int Main(int argc, char** argv) {
   if (calib_path.empty()) calib_path = dataset.CalibPath("000000");
   const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
   const PosePool pool = ReadCarPoses(dataset, split);
-  const TemplateSet templates = LoadTemplates();
+  const TemplateSet templates{cad::LoadTemplates(templates_path), templates_path};
   const CarSet car_set =
       MakeCars(pool, templates, camera, visibility, num_cars, seed);
   std::cerr << "solver_bench: " << car_set.cars.size() << " cars from "
             << pool.poses.size() << " KITTI Car labels in " << pool.num_frames
-            << " frames, " << templates.templates.size() << " templates, "
+            << " frames, " << templates.size() << " templates, "
             << car_set.mean_visible << " visible keypoints per car\n";
 
   Solvers solvers;
@@ -703,7 +687,7 @@ int Main(int argc, char** argv) {
     std::vector<ObjectObservation> observations;
     observations.reserve(car_set.cars.size());
     for (const Car& car : car_set.cars) {
-      observations.push_back(Observe(car, templates.templates[car.template_index],
+      observations.push_back(Observe(car, templates.at(car.template_index),
                                      camera, condition, &rng));
     }
     solvers.refine_options = RefineOptions();
@@ -715,8 +699,7 @@ int Main(int argc, char** argv) {
       std::vector<Estimate> estimates(car_set.cars.size());
       std::vector<double> times_us(car_set.cars.size());
       for (size_t i = 0; i < car_set.cars.size(); ++i) {
-        const CadTemplate& tmpl =
-            templates.templates[car_set.cars[i].template_index];
+        const CadTemplate& tmpl = templates.at(car_set.cars[i].template_index);
         const auto start = std::chrono::steady_clock::now();
         estimates[i] = RunMethod(method, observations[i], tmpl, solvers);
         const auto stop = std::chrono::steady_clock::now();
@@ -793,12 +776,15 @@ int Main(int argc, char** argv) {
 
   if (!json_path.empty()) {
     nlohmann::json json;
+    std::vector<std::string> template_names;
+    for (int t = 0; t < templates.size(); ++t) template_names.push_back(templates.at(t).name);
     json["bench"] = "solver_bench";
     json["seed"] = seed;
     json["cars"] = car_set.cars.size();
     json["visibility"] = visibility_name;
     json["threads"] = 1;
     json["machine"] = {{"cpu", CpuModel()},
+                       {"hardware_threads", std::thread::hardware_concurrency()},
                        {"compiler", __VERSION__},
                        {"opencv", CV_VERSION},
                        {"ceres", CERES_VERSION_STRING}};
@@ -810,7 +796,8 @@ int Main(int argc, char** argv) {
                     {"cars_without_visible_pair", car_set.num_no_pair},
                     {"mean_visible_keypoints", car_set.mean_visible},
                     {"templates", templates.source},
-                    {"num_templates", templates.templates.size()}};
+                    {"template_names", template_names},
+                    {"cars_per_template", car_set.cars_per_template}};
     std::vector<double> p2_row_major;
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 4; ++c) p2_row_major.push_back(camera.projection()(r, c));
