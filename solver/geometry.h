@@ -35,12 +35,13 @@ Eigen::Matrix<T, 3, 3> RotationY(const T& theta) {
 
 // Projects a point in camera 0 with the full 3x4 matrix (translation column
 // included). The caller guarantees positive depth; Jets propagate through.
+// The double matrix multiplies the Jet vector directly (ceres/jet.h declares
+// the mixed scalar products), which is cheaper than casting it to Jets.
 template <typename T>
 Eigen::Matrix<T, 2, 1> ProjectPoint(const Eigen::Matrix<double, 3, 4>& projection,
                                     const Eigen::Matrix<T, 3, 1>& point_in_cam) {
-  const Eigen::Matrix<T, 3, 1> h =
-      projection.leftCols<3>().cast<T>() * point_in_cam +
-      projection.col(3).cast<T>();
+  const Eigen::Matrix<T, 3, 1> h = projection.leftCols<3>() * point_in_cam +
+                                   projection.col(3).cast<T>();
   return Eigen::Matrix<T, 2, 1>(h(0) / h(2), h(1) / h(2));
 }
 
@@ -49,7 +50,7 @@ Eigen::Matrix<T, 2, 1> ProjectPoint(const Eigen::Matrix<double, 3, 4>& projectio
 template <typename T>
 T ProjectiveDepth(const Eigen::Matrix<double, 3, 4>& projection,
                   const Eigen::Matrix<T, 3, 1>& point_in_cam) {
-  return projection.row(2).leftCols<3>().cast<T>().dot(point_in_cam) +
+  return projection.row(2).template leftCols<3>().dot(point_in_cam) +
          T(projection(2, 3));
 }
 
@@ -84,19 +85,32 @@ T YawFromAlpha(const T& alpha, const T& x, const T& z) {
 }
 
 // A normalised CAD point k_hat (DESIGN §2) scaled to metres and placed in the
-// camera: RotationY(yaw) * diag(l, h, w) * k_hat + location.
+// camera: cam_from_obj_rotation * diag(l, h, w) * k_hat + location. Takes the
+// rotation so that callers placing many points compute RotationY(yaw) once.
 // dims_hwl = (h, w, l), KITTI order.
+// The dimensions may be plain doubles while the pose is a Jet (D = double):
+// a pose-only Jacobian then skips the dims' zero derivatives.
+template <typename T, typename D>
+Eigen::Matrix<T, 3, 1> ObjectPointInCamera(
+    const Eigen::Matrix<T, 3, 1>& location_in_cam,
+    const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
+    const Eigen::Matrix<D, 3, 1>& dims_hwl,
+    const Eigen::Matrix<double, 3, 1>& normalised_point_in_obj) {
+  const Eigen::Matrix<D, 3, 1> point_in_obj(
+      dims_hwl(2) * normalised_point_in_obj(0),
+      dims_hwl(0) * normalised_point_in_obj(1),
+      dims_hwl(1) * normalised_point_in_obj(2));
+  return cam_from_obj_rotation * point_in_obj + location_in_cam;
+}
+
 template <typename T>
 Eigen::Matrix<T, 3, 1> ObjectPointInCamera(
     const Eigen::Matrix<T, 3, 1>& location_in_cam,
     const T& yaw,
     const Eigen::Matrix<T, 3, 1>& dims_hwl,
     const Eigen::Matrix<double, 3, 1>& normalised_point_in_obj) {
-  const Eigen::Matrix<T, 3, 1> point_in_obj(
-      dims_hwl(2) * T(normalised_point_in_obj(0)),
-      dims_hwl(0) * T(normalised_point_in_obj(1)),
-      dims_hwl(1) * T(normalised_point_in_obj(2)));
-  return RotationY(yaw) * point_in_obj + location_in_cam;
+  return ObjectPointInCamera(location_in_cam, RotationY(yaw), dims_hwl,
+                             normalised_point_in_obj);
 }
 
 }  // namespace keylift

@@ -81,15 +81,17 @@ struct PoseCost {
 
   template <typename T>
   bool operator()(const T* const pose, T* residuals) const {
-    const T dims[3] = {T(dims_hwl(0)), T(dims_hwl(1)), T(dims_hwl(2))};
+    const Eigen::Matrix<T, 3, 1> location_in_cam(pose[0], pose[1], pose[2]);
+    const Eigen::Matrix<T, 3, 3> cam_from_obj_rotation = RotationY(pose[3]);
     int k = 0;
     for (const Terms::Keypoint& keypoint : terms->keypoints) {
-      keypoint.error(pose, dims, residuals + k);
+      keypoint.error.Evaluate(location_in_cam, cam_from_obj_rotation, dims_hwl,
+                              residuals + k);
       ApplyHuberInPlace(terms->keypoint_huber, 2, residuals + k);
       k += 2;
     }
     if (terms->box) {
-      (*terms->box)(pose, dims, residuals + k);
+      terms->box->Evaluate(location_in_cam, cam_from_obj_rotation, dims_hwl, residuals + k);
       ApplyHuberInPlace(terms->box_huber, 4, residuals + k);
       k += 4;
     }
@@ -341,9 +343,12 @@ bool RefineFromStarts(const ObjectObservation& observation,
   box.dims = Dimensions::FromHwl(solution.dims_hwl);
 
   double max_residual = 0.0;
+  const Eigen::Matrix3d cam_from_obj_rotation = RotationY(box.yaw);
+  const Eigen::Vector3d dims_hwl = box.dims.AsHwl();
   for (int i = 0; i < kNumKeypoints; ++i) {
     if (!observation.IsVisible(i)) continue;
-    const Eigen::Vector3d keypoint_in_cam = box.PointInCamera(cad_template.keypoints[i]);
+    const Eigen::Vector3d keypoint_in_cam = ObjectPointInCamera(
+        box.location_in_cam, cam_from_obj_rotation, dims_hwl, cad_template.keypoints[i]);
     const double residual =
         (camera.Project(keypoint_in_cam) - observation.uv_in_image[i]).norm();
     summary.keypoint_residual_px[i] = residual;
@@ -374,10 +379,8 @@ bool RefineFromStarts(const ObjectObservation& observation,
     }
     if (failed) result->quality_flags |= kQualityCovarianceFailed;
   }
-  std::ostringstream msg;
-  msg << (use_ceres ? "ceres::Problem" : "ceres::TinySolver") << ", "
-      << (summary.converged ? "converged" : "not converged");
-  summary.message = msg.str();
+  summary.message = std::string(use_ceres ? "ceres::Problem" : "ceres::TinySolver") +
+                    (summary.converged ? ", converged" : ", not converged");
   result->status = RefineStatus::kOk;
   return true;
 }

@@ -82,9 +82,9 @@ struct RefineOptions {
   double ground_sigma_m = 0.15;
 
   int max_iterations = 50;
-  double function_tolerance = 1e-12;
-  double gradient_tolerance = 1e-12;
-  double parameter_tolerance = 1e-12;
+  double function_tolerance = 1e-10;
+  double gradient_tolerance = 1e-10;
+  double parameter_tolerance = 1e-8;
 
   // 4x4 covariance of [x, y, z, yaw] at the solution.
   bool compute_covariance = false;

@@ -36,9 +36,8 @@ constexpr double kMinProjectiveDepth = 1e-3;
 template <typename T>
 Eigen::Matrix<T, 2, 1> ProjectClamped(const Eigen::Matrix<double, 3, 4>& projection,
                                       const Eigen::Matrix<T, 3, 1>& point_in_cam) {
-  const Eigen::Matrix<T, 3, 1> h =
-      projection.leftCols<3>().cast<T>() * point_in_cam +
-      projection.col(3).cast<T>();
+  const Eigen::Matrix<T, 3, 1> h = projection.leftCols<3>() * point_in_cam +
+                                   projection.col(3).cast<T>();
   T depth = h(2);
   if (depth < T(kMinProjectiveDepth)) depth = T(kMinProjectiveDepth);
   return Eigen::Matrix<T, 2, 1>(h(0) / depth, h(1) / depth);
@@ -57,14 +56,24 @@ struct KeypointReprojectionError {
 
   template <typename T>
   bool operator()(const T* const pose, const T* const dims, T* residuals) const {
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> location_in_cam(pose);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> dims_hwl(dims);
-    const Eigen::Matrix<T, 3, 1> keypoint_in_cam = ObjectPointInCamera(
-        Eigen::Matrix<T, 3, 1>(location_in_cam), pose[3],
-        Eigen::Matrix<T, 3, 1>(dims_hwl), normalised_keypoint_in_obj);
+    const Eigen::Matrix<T, 3, 1> location_in_cam(pose[0], pose[1], pose[2]);
+    const Eigen::Matrix<T, 3, 1> dims_hwl(dims[0], dims[1], dims[2]);
+    return Evaluate(location_in_cam, RotationY(pose[3]), dims_hwl, residuals);
+  }
+
+  // The same residual with the rotation computed by the caller, for costs
+  // that place many keypoints of one pose (solver/pose_refiner.cc).
+  template <typename T, typename D>
+  bool Evaluate(const Eigen::Matrix<T, 3, 1>& location_in_cam,
+                const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
+                const Eigen::Matrix<D, 3, 1>& dims_hwl,
+                T* residuals) const {
+    const Eigen::Matrix<T, 3, 1> keypoint_in_cam =
+        ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
+                            normalised_keypoint_in_obj);
     const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(projection, keypoint_in_cam);
-    residuals[0] = (uv(0) - T(uv_in_image(0))) * T(inverse_sigma);
-    residuals[1] = (uv(1) - T(uv_in_image(1))) * T(inverse_sigma);
+    residuals[0] = (uv(0) - uv_in_image(0)) * inverse_sigma;
+    residuals[1] = (uv(1) - uv_in_image(1)) * inverse_sigma;
     return true;
   }
 
@@ -112,11 +121,19 @@ struct BoxFitError {
   bool operator()(const T* const pose, const T* const dims, T* residuals) const {
     const Eigen::Matrix<T, 3, 1> location_in_cam(pose[0], pose[1], pose[2]);
     const Eigen::Matrix<T, 3, 1> dims_hwl(dims[0], dims[1], dims[2]);
+    return Evaluate(location_in_cam, RotationY(pose[3]), dims_hwl, residuals);
+  }
+
+  template <typename T, typename D>
+  bool Evaluate(const Eigen::Matrix<T, 3, 1>& location_in_cam,
+                const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
+                const Eigen::Matrix<D, 3, 1>& dims_hwl,
+                T* residuals) const {
     // rect = (u_min, v_min, u_max, v_max) over the 8 corners.
     T rect[4] = {T(0), T(0), T(0), T(0)};
     for (int i = 0; i < 8; ++i) {
       const Eigen::Matrix<T, 3, 1> corner_in_cam = ObjectPointInCamera(
-          location_in_cam, pose[3], dims_hwl, kNormalisedBoxCorners[i]);
+          location_in_cam, cam_from_obj_rotation, dims_hwl, kNormalisedBoxCorners[i]);
       const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(projection, corner_in_cam);
       for (int axis = 0; axis < 2; ++axis) {
         if (i == 0 || uv(axis) < rect[axis]) rect[axis] = uv(axis);
@@ -124,7 +141,7 @@ struct BoxFitError {
       }
     }
     for (int s = 0; s < 4; ++s) {
-      residuals[s] = use_side[s] ? (rect[s] - T(box2d(s))) * T(inverse_sigma) : T(0);
+      residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma) : T(0);
     }
     return true;
   }
