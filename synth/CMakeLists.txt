@@ -1,1 +1,13 @@
-# Filled by its issue; see DESIGN.md §1.
+# keylift::synth — synthetic KITTI-format scenes rendered from the CAD meshes.
+# See DESIGN.md §1 and the README section "Synthetic scenes".
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(Threads REQUIRED)
+keylift_add_library(NAME synth
+  SOURCES
+    car_distribution.cc
+    car_distribution_default.cc
+    scene.cc
+    scene_labels.cc
+    scene_renderer.cc
+  PUBLIC_LINK keylift::cad keylift::kitti opencv_core opencv_imgproc opencv_imgcodecs
+  PRIVATE_LINK Threads::Threads)

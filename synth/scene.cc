@@ -1,0 +1,364 @@
+#include "synth/scene.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#include "solver/geometry.h"
+#include "synth/random.h"
+
+namespace keylift::synth {
+namespace {
+
+constexpr double kDeg = kPi / 180.0;
+
+// An oriented rectangle in bird's-eye view (camera x, z).
+struct Footprint {
+  Eigen::Vector2d centre;
+  Eigen::Vector2d axis_l;  // unit, along the length
+  Eigen::Vector2d axis_w;  // unit, across
+  double half_l = 0.0;
+  double half_w = 0.0;
+};
+
+Footprint MakeFootprint(double x, double z, double yaw, double length, double width,
+                        double margin) {
+  Footprint f;
+  f.centre = Eigen::Vector2d(x, z);
+  // RotationY(yaw) maps object x to (cos, -sin) and object z to (sin, cos) in (x, z).
+  f.axis_l = Eigen::Vector2d(std::cos(yaw), -std::sin(yaw));
+  f.axis_w = Eigen::Vector2d(std::sin(yaw), std::cos(yaw));
+  f.half_l = 0.5 * length + margin;
+  f.half_w = 0.5 * width + margin;
+  return f;
+}
+
+double ProjectedRadius(const Footprint& f, const Eigen::Vector2d& axis) {
+  return f.half_l * std::abs(f.axis_l.dot(axis)) + f.half_w * std::abs(f.axis_w.dot(axis));
+}
+
+// Separating-axis test for two oriented rectangles.
+bool Overlap(const Footprint& a, const Footprint& b) {
+  const Eigen::Vector2d d = b.centre - a.centre;
+  for (const Eigen::Vector2d& axis : {a.axis_l, a.axis_w, b.axis_l, b.axis_w}) {
+    if (std::abs(d.dot(axis)) > ProjectedRadius(a, axis) + ProjectedRadius(b, axis)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool OverlapsAny(const Footprint& f, const std::vector<Footprint>& others) {
+  for (const Footprint& o : others) {
+    if (Overlap(f, o)) return true;
+  }
+  return false;
+}
+
+Eigen::Vector3f Jitter(Rng* rng, const Eigen::Vector3f& c, double amount) {
+  Eigen::Vector3f out;
+  const float scale = static_cast<float>(1.0 + rng->Uniform(-amount, amount));
+  for (int k = 0; k < 3; ++k) {
+    out[k] = std::clamp(c[k] * scale + static_cast<float>(rng->Uniform(-0.02, 0.02)), 0.0f,
+                        1.0f);
+  }
+  return out;
+}
+
+// Car paints, RGB in [0, 1], weighted roughly like European traffic.
+Eigen::Vector3f SampleCarPaint(Rng* rng) {
+  struct Paint {
+    float r, g, b;
+    double weight;
+  };
+  static const std::array<Paint, 12> kPaints = {{
+      {0.88f, 0.88f, 0.86f, 0.20},  // white
+      {0.62f, 0.63f, 0.65f, 0.18},  // silver
+      {0.36f, 0.37f, 0.39f, 0.16},  // grey
+      {0.06f, 0.06f, 0.07f, 0.16},  // black
+      {0.10f, 0.16f, 0.40f, 0.08},  // dark blue
+      {0.20f, 0.35f, 0.70f, 0.04},  // blue
+      {0.70f, 0.08f, 0.07f, 0.07},  // red
+      {0.40f, 0.05f, 0.06f, 0.03},  // dark red
+      {0.12f, 0.30f, 0.16f, 0.03},  // green
+      {0.62f, 0.55f, 0.42f, 0.02},  // beige
+      {0.90f, 0.70f, 0.10f, 0.02},  // yellow
+      {0.45f, 0.28f, 0.15f, 0.01},  // brown
+  }};
+  std::vector<double> weights;
+  for (const Paint& p : kPaints) weights.push_back(p.weight);
+  const Paint& p = kPaints[rng->Categorical(weights)];
+  return Jitter(rng, Eigen::Vector3f(p.r, p.g, p.b), 0.12);
+}
+
+// The bottom-centre point of road coordinates (along, lateral) on the ground.
+Eigen::Vector3d RoadPoint(const Road& road, const GroundPlane& ground, double along,
+                          double lateral) {
+  const double s = std::sin(road.heading);
+  const double c = std::cos(road.heading);
+  const double x = along * s + lateral * c;
+  const double z = along * c - lateral * s;
+  return Eigen::Vector3d(x, ground.YAt(x, z), z);
+}
+
+class DistractorPlacer {
+ public:
+  DistractorPlacer(Scene* scene, const std::vector<Footprint>& car_footprints)
+      : scene_(scene), cars_(car_footprints) {}
+
+  // Adds a road-aligned box at (along, lateral) unless it would stand on a
+  // car or on the camera. Returns whether it was added.
+  bool Add(double along, double lateral, const Eigen::Vector3d& size, const Eigen::Vector3f& albedo,
+           Material material, double extra_yaw = 0.0) {
+    SceneBox box;
+    box.bottom_centre_in_cam = RoadPoint(scene_->road, scene_->ground, along, lateral);
+    box.yaw = scene_->road.heading - 0.5 * kPi + extra_yaw;
+    box.size = size;
+    box.albedo = albedo;
+    box.material = material;
+    const Footprint f = MakeFootprint(box.bottom_centre_in_cam.x(), box.bottom_centre_in_cam.z(),
+                                      box.yaw, size.x(), size.z(), 0.2);
+    const Footprint camera = MakeFootprint(0.0, -0.5, 0.5 * kPi, 2.0, 6.0, 0.3);
+    if (OverlapsAny(f, cars_) || Overlap(f, camera)) return false;
+    scene_->distractors.push_back(box);
+    return true;
+  }
+
+ private:
+  Scene* scene_;
+  const std::vector<Footprint>& cars_;
+};
+
+void SampleLighting(Rng* rng, Scene* scene) {
+  Lighting& light = scene->lighting;
+  const bool overcast = rng->Bernoulli(0.3);
+  const double elevation = rng->Uniform(15.0, 70.0) * kDeg;
+  const double azimuth = rng->Uniform(0.0, 2.0 * kPi);
+  const Eigen::Vector3d up = scene->ground.up;
+  light.sun_in_cam = (std::cos(elevation) * Eigen::Vector3d(std::cos(azimuth), 0.0,
+                                                            std::sin(azimuth)) +
+                      std::sin(elevation) * up)
+                         .normalized();
+  if (overcast) {
+    light.sun = static_cast<float>(rng->Uniform(0.1, 0.25));
+    light.ambient = static_cast<float>(rng->Uniform(0.65, 0.85));
+    const float g = static_cast<float>(rng->Uniform(0.62, 0.82));
+    light.sky_zenith = Eigen::Vector3f(g * 0.92f, g * 0.94f, g);
+    light.sky_horizon = Eigen::Vector3f(g + 0.08f, g + 0.08f, g + 0.09f).cwiseMin(1.0f);
+    light.fog_distance = rng->Uniform(150.0, 300.0);
+  } else {
+    light.sun = static_cast<float>(rng->Uniform(0.5, 0.8));
+    light.ambient = static_cast<float>(rng->Uniform(0.3, 0.5));
+    light.sky_zenith = Jitter(rng, Eigen::Vector3f(0.28f, 0.48f, 0.85f), 0.15);
+    light.sky_horizon = Jitter(rng, Eigen::Vector3f(0.78f, 0.85f, 0.93f), 0.06);
+    light.fog_distance = rng->Uniform(250.0, 600.0);
+  }
+}
+
+void SampleRoad(Rng* rng, Scene* scene) {
+  Road& road = scene->road;
+  road.heading = rng->Uniform(-6.0, 6.0) * kDeg;
+  road.lane_width = rng->Uniform(3.0, 3.8);
+  const int num_lanes = rng->UniformInt(2, 4);
+  const int camera_lane = rng->UniformInt(0, num_lanes - 1);
+  road.left_edge = -(camera_lane + rng->Uniform(0.35, 0.65)) * road.lane_width;
+  road.right_edge = road.left_edge + num_lanes * road.lane_width;
+  road.sidewalk_width = rng->Uniform(1.5, 4.0);
+  road.dashed_centre = rng->Bernoulli(0.8);
+  const float a = static_cast<float>(rng->Uniform(0.16, 0.32));
+  scene->asphalt = Eigen::Vector3f(a, a, a * 1.04f);
+  const bool dry = rng->Bernoulli(0.35);
+  scene->verge = dry ? Jitter(rng, Eigen::Vector3f(0.42f, 0.38f, 0.24f), 0.15)
+                     : Jitter(rng, Eigen::Vector3f(0.22f, 0.34f, 0.13f), 0.2);
+}
+
+void SampleDistractors(Rng* rng, const SceneOptions& options,
+                       const std::vector<Footprint>& car_footprints, Scene* scene) {
+  DistractorPlacer placer(scene, car_footprints);
+  const Road& road = scene->road;
+  const Eigen::Vector3f kerb_stone(0.55f, 0.55f, 0.53f);
+  for (int side = 0; side < 2; ++side) {
+    const double sign = side == 0 ? -1.0 : 1.0;
+    const double edge = side == 0 ? road.left_edge : road.right_edge;
+    // Kerbs: 8 m stones along the road edge.
+    if (rng->Bernoulli(0.8)) {
+      for (double along = -4.0; along < 140.0; along += 8.0) {
+        placer.Add(along + 4.0, edge + sign * 0.15, Eigen::Vector3d(7.9, 0.14, 0.3),
+                   Jitter(rng, kerb_stone, 0.05), Material::kMatte);
+      }
+    }
+    const double outer = edge + sign * road.sidewalk_width;
+    // A wall or fence behind the sidewalk.
+    if (rng->Bernoulli(0.35)) {
+      const double start = rng->Uniform(0.0, 30.0);
+      const double length = rng->Uniform(10.0, 50.0);
+      const Eigen::Vector3f colour = Jitter(rng, Eigen::Vector3f(0.6f, 0.57f, 0.5f), 0.25);
+      const double height = rng->Uniform(0.6, 2.5);
+      for (double along = start; along < start + length; along += 5.0) {
+        placer.Add(along + 2.5, outer + sign * 0.3, Eigen::Vector3d(5.0, height, 0.3), colour,
+                   Material::kMatte);
+      }
+    }
+    // Buildings.
+    if (rng->Bernoulli(0.7)) {
+      double along = rng->Uniform(-5.0, 20.0);
+      while (along < 130.0) {
+        const double length = rng->Uniform(8.0, 25.0);
+        const double depth = rng->Uniform(8.0, 15.0);
+        const double setback = rng->Uniform(0.5, 8.0);
+        const double height = rng->Uniform(4.0, 18.0);
+        const Eigen::Vector3f colour = Jitter(
+            rng,
+            rng->Bernoulli(0.5) ? Eigen::Vector3f(0.72f, 0.66f, 0.55f)
+                                : Eigen::Vector3f(0.55f, 0.38f, 0.30f),
+            0.3);
+        placer.Add(along + 0.5 * length, outer + sign * (setback + 0.5 * depth),
+                   Eigen::Vector3d(length, height, depth), colour, Material::kBuilding);
+        along += length + rng->Uniform(0.0, 12.0);
+      }
+    }
+  }
+  // Poles, trees and clutter on the sidewalks and verges.
+  const int num_extra = rng->UniformInt(0, options.max_distractors);
+  for (int i = 0; i < num_extra; ++i) {
+    const bool left = rng->Bernoulli(0.5);
+    const double sign = left ? -1.0 : 1.0;
+    const double edge = left ? road.left_edge : road.right_edge;
+    const double along = rng->Uniform(4.0, 70.0);
+    const int kind = rng->Categorical({0.4, 0.25, 0.35});
+    if (kind == 0) {  // pole (sign post, street light)
+      const double lateral = edge + sign * rng->Uniform(0.4, 1.0);
+      const double t = rng->Uniform(0.08, 0.2);
+      placer.Add(along, lateral, Eigen::Vector3d(t, rng->Uniform(2.5, 8.0), t),
+                 Jitter(rng, Eigen::Vector3f(0.45f, 0.46f, 0.45f), 0.3), Material::kMatte);
+    } else if (kind == 1) {  // tree: trunk and a canopy
+      const double lateral = edge + sign * rng->Uniform(1.0, road.sidewalk_width + 3.0);
+      const double trunk = rng->Uniform(1.8, 3.0);
+      const double canopy = rng->Uniform(2.0, 4.5);
+      if (placer.Add(along, lateral, Eigen::Vector3d(0.3, trunk, 0.3),
+                     Jitter(rng, Eigen::Vector3f(0.3f, 0.22f, 0.14f), 0.2), Material::kMatte)) {
+        SceneBox crown = scene->distractors.back();
+        crown.size = Eigen::Vector3d(canopy, canopy * rng->Uniform(0.7, 1.1), canopy);
+        // Lifted to the top of the trunk (up points to -y).
+        crown.bottom_centre_in_cam += scene->ground.up * trunk;
+        crown.albedo = Jitter(rng, Eigen::Vector3f(0.16f, 0.3f, 0.1f), 0.3);
+        crown.yaw += rng->Uniform(-0.5, 0.5);
+        const Footprint f = MakeFootprint(crown.bottom_centre_in_cam.x(),
+                                          crown.bottom_centre_in_cam.z(), crown.yaw,
+                                          crown.size.x(), crown.size.z(), 0.2);
+        if (!OverlapsAny(f, car_footprints)) scene->distractors.push_back(crown);
+      }
+    } else {  // clutter: bins, boxes, booths, on the far side of the kerb
+      const double lateral = edge + sign * rng->Uniform(0.5, road.sidewalk_width + 6.0);
+      const Eigen::Vector3d size(rng->Uniform(0.4, 3.0), rng->Uniform(0.4, 2.5),
+                                 rng->Uniform(0.4, 2.0));
+      placer.Add(along, lateral, size,
+                 Jitter(rng, Eigen::Vector3f(static_cast<float>(rng->Uniform(0.1, 0.8)),
+                                             static_cast<float>(rng->Uniform(0.1, 0.8)),
+                                             static_cast<float>(rng->Uniform(0.1, 0.8))),
+                        0.1),
+                 Material::kMatte, rng->Uniform(-0.4, 0.4));
+    }
+  }
+}
+
+}  // namespace
+
+void SceneOptions::Check() const {
+  auto fail = [](const std::string& field, double value) {
+    std::ostringstream out;
+    out << "SceneOptions: " << field << " = " << value << " is out of range";
+    throw std::invalid_argument(out.str());
+  };
+  if (width < 16 || width > 16384) fail("width", width);
+  if (height < 16 || height > 16384) fail("height", height);
+  if (max_cars < 0 || max_cars > 64) fail("max_cars", max_cars);
+  if (!(camera_height > 0.1 && camera_height < 10.0)) fail("camera_height", camera_height);
+  if (!(max_pitch_deg >= 0.0 && max_pitch_deg <= 10.0)) fail("max_pitch_deg", max_pitch_deg);
+  if (!(max_roll_deg >= 0.0 && max_roll_deg <= 10.0)) fail("max_roll_deg", max_roll_deg);
+  if (max_distractors < 0 || max_distractors > 1000) fail("max_distractors", max_distractors);
+  if (!(blur_probability >= 0.0 && blur_probability <= 1.0)) {
+    fail("blur_probability", blur_probability);
+  }
+  if (!(max_blur_sigma >= 0.0 && max_blur_sigma <= 10.0)) fail("max_blur_sigma", max_blur_sigma);
+  if (!(max_noise_sigma >= 0.0 && max_noise_sigma <= 64.0)) {
+    fail("max_noise_sigma", max_noise_sigma);
+  }
+}
+
+double Road::Along(double x, double z) const {
+  return x * std::sin(heading) + z * std::cos(heading);
+}
+
+double Road::Lateral(double x, double z) const {
+  return x * std::cos(heading) - z * std::sin(heading);
+}
+
+Scene SampleScene(const SceneOptions& options,
+                  const CarDistribution& distribution,
+                  const std::vector<cad::TemplateEntry>& templates,
+                  const Camera& camera,
+                  uint64_t seed,
+                  int num_backgrounds) {
+  options.Check();
+  if (templates.empty()) throw std::invalid_argument("SampleScene: empty template library");
+  Rng rng(seed);
+  Scene scene;
+  scene.seed = seed;
+  scene.projection = camera.projection();
+  scene.width = options.width;
+  scene.height = options.height;
+
+  // Ground plane: camera height with a small pitch/roll jitter.
+  const double pitch = rng.Uniform(-options.max_pitch_deg, options.max_pitch_deg) * kDeg;
+  const double roll = rng.Uniform(-options.max_roll_deg, options.max_roll_deg) * kDeg;
+  scene.ground.up =
+      Eigen::Vector3d(std::sin(roll), -std::cos(roll) * std::cos(pitch), std::sin(pitch))
+          .normalized();
+  scene.ground.height = options.camera_height;
+
+  SampleRoad(&rng, &scene);
+  SampleLighting(&rng, &scene);
+
+  // Cars, rejection-sampled until they fit without overlapping.
+  const int wanted = std::min(distribution.SampleCount(&rng), options.max_cars);
+  std::vector<Footprint> footprints;
+  const Footprint ego = MakeFootprint(0.0, -0.5, 0.5 * kPi, 5.0, 2.2, 0.3);
+  for (int attempt = 0; attempt < 30 * wanted && static_cast<int>(scene.cars.size()) < wanted;
+       ++attempt) {
+    const CarSample sample = distribution.Sample(&rng);
+    SceneCar car;
+    car.box.dims = sample.dims;
+    car.box.yaw = sample.yaw;
+    car.box.location_in_cam =
+        Eigen::Vector3d(sample.x, scene.ground.YAt(sample.x, sample.z), sample.z);
+    bool in_front = true;
+    for (const Eigen::Vector3d& corner : car.box.CornersInCamera()) {
+      if (camera.ProjectiveDepth(corner) < 1.0) in_front = false;
+    }
+    if (!in_front) continue;
+    const Footprint f =
+        MakeFootprint(sample.x, sample.z, sample.yaw, sample.dims.l, sample.dims.w, 0.25);
+    if (Overlap(f, ego) || OverlapsAny(f, footprints)) continue;
+    footprints.push_back(f);
+    car.template_id = cad::AssignTemplate(car.box.dims, templates);
+    car.albedo = SampleCarPaint(&rng);
+    scene.cars.push_back(car);
+  }
+
+  SampleDistractors(&rng, options, footprints, &scene);
+
+  if (num_backgrounds > 0 && rng.Bernoulli(0.5)) {
+    scene.background_index = rng.UniformInt(0, num_backgrounds - 1);
+  }
+  if (rng.Bernoulli(options.blur_probability)) {
+    scene.blur_sigma = rng.Uniform(0.3, std::max(0.3, options.max_blur_sigma));
+  }
+  scene.noise_sigma = rng.Uniform(0.0, options.max_noise_sigma);
+  return scene;
+}
+
+}  // namespace keylift::synth

@@ -1,0 +1,138 @@
+// Scene: everything one synthetic frame contains, as plain data, and
+// SampleScene(), which draws it from a seed.
+//
+// A scene is a KITTI camera above a ground plane (camera height 1.65 m with a
+// small pitch/roll jitter), a straight road with lanes, kerbs, sidewalks and
+// verges, distractor boxes (buildings, walls, poles, kerbs, clutter), 0-12
+// cars whose locations, yaws and dimensions come from a CarDistribution, and
+// the lighting (sun direction, ambient, sky). Cars stand on the ground plane
+// and never overlap each other or a distractor in bird's-eye view; every
+// point of a car is at least 1 m in front of the camera.
+//
+// Example:
+//   keylift::synth::Scene scene = keylift::synth::SampleScene(
+//       options, distribution, templates, camera, keylift::synth::FrameSeed(7, 0));
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "cad_models/rasteriser.h"
+#include "cad_models/template_library.h"
+#include "solver/box3d.h"
+#include "solver/cad_template.h"
+#include "solver/camera.h"
+#include "synth/car_distribution.h"
+
+namespace keylift::synth {
+
+struct SceneOptions {
+  int width = 1242;
+  int height = 375;
+  int max_cars = CarDistribution::kMaxCarsPerFrame;  // cap on the sampled count
+  double camera_height = 1.65;    // m, KITTI
+  double max_pitch_deg = 1.5;     // ground plane tilt jitter, uniform +-
+  double max_roll_deg = 1.0;
+  int max_distractors = 24;       // clutter boxes and poles beyond kerbs/walls
+  double blur_probability = 0.25; // chance of a Gaussian blur on the image
+  double max_blur_sigma = 1.2;    // px
+  double max_noise_sigma = 4.0;   // sensor noise, 8-bit levels, uniform in [0, max]
+  // Throws std::invalid_argument naming the field and value.
+  void Check() const;
+};
+
+// Ground plane: points p on it satisfy up.dot(p) == -height (up ~ (0, -1, 0),
+// camera 0 frame).
+struct GroundPlane {
+  Eigen::Vector3d up = Eigen::Vector3d(0.0, -1.0, 0.0);
+  double height = 1.65;
+  // y of the ground below (x, z).
+  double YAt(double x, double z) const {
+    return (-height - up.x() * x - up.z() * z) / up.y();
+  }
+};
+
+// A straight road through the camera position. Road coordinates of a ground
+// point (x, z): along = x sin(heading) + z cos(heading), lateral = x
+// cos(heading) - z sin(heading) (metres, lateral positive to the right).
+struct Road {
+  double heading = 0.0;      // rad, road direction relative to camera z
+  double left_edge = -5.0;   // lateral of the left kerb line, m (< 0)
+  double right_edge = 5.0;   // lateral of the right kerb line, m (> 0)
+  double lane_width = 3.5;
+  double sidewalk_width = 2.5;
+  bool dashed_centre = true;
+  double Along(double x, double z) const;
+  double Lateral(double x, double z) const;
+};
+
+enum class Material : int {
+  kBody = 0,
+  kGlass = 1,
+  kTyre = 2,
+  kLight = 3,
+  kMatte = 4,     // distractors: diffuse only
+  kBuilding = 5,  // diffuse with a window pattern
+};
+
+struct SceneCar {
+  int template_id = 0;          // index into the template library
+  Box3d box;                    // KITTI label box (bottom centre, dims, yaw)
+  Eigen::Vector3f albedo = Eigen::Vector3f(0.5f, 0.5f, 0.5f);  // linear RGB
+};
+
+// A distractor: an axis box in its own frame (the car convention: bottom
+// centre, x along `size.x()`, y up to -size.y(), z across `size.z()`).
+struct SceneBox {
+  Eigen::Vector3d bottom_centre_in_cam = Eigen::Vector3d::Zero();
+  double yaw = 0.0;
+  Eigen::Vector3d size = Eigen::Vector3d::Ones();  // (length, height, width), m
+  Eigen::Vector3f albedo = Eigen::Vector3f(0.5f, 0.5f, 0.5f);
+  Material material = Material::kMatte;
+};
+
+struct Lighting {
+  Eigen::Vector3d sun_in_cam = Eigen::Vector3d(0.3, -0.8, 0.5);  // unit, towards the sun
+  float ambient = 0.45f;
+  float sun = 0.6f;
+  Eigen::Vector3f sky_zenith = Eigen::Vector3f(0.25f, 0.45f, 0.85f);
+  Eigen::Vector3f sky_horizon = Eigen::Vector3f(0.75f, 0.82f, 0.9f);
+  double fog_distance = 250.0;  // m, e-folding distance of the haze
+};
+
+struct Scene {
+  uint64_t seed = 0;  // the frame seed it was drawn from
+  Eigen::Matrix<double, 3, 4> projection = Eigen::Matrix<double, 3, 4>::Zero();  // P2
+  int width = 0;
+  int height = 0;
+  GroundPlane ground;
+  Road road;
+  Lighting lighting;
+  std::vector<SceneCar> cars;
+  std::vector<SceneBox> distractors;
+  Eigen::Vector3f asphalt = Eigen::Vector3f(0.2f, 0.2f, 0.21f);
+  Eigen::Vector3f verge = Eigen::Vector3f(0.25f, 0.35f, 0.15f);
+  int background_index = -1;  // -1: procedural sky; else a background photo
+  double blur_sigma = 0.0;    // 0: no blur
+  double noise_sigma = 0.0;   // 8-bit levels
+};
+
+// Instance ids in the render buffers: car i has id i, distractor j has
+// kFirstDistractorId + j.
+constexpr int32_t kFirstDistractorId = 1000;
+
+// Draws a scene. Each car's template is cad::AssignTemplate of its sampled
+// dimensions (the geometric class a KITTI box of that shape gets).
+// `num_backgrounds` photos are available (0: none; otherwise each frame uses
+// one with probability 1/2). Throws std::invalid_argument on bad options or
+// an empty template library.
+Scene SampleScene(const SceneOptions& options,
+                  const CarDistribution& distribution,
+                  const std::vector<cad::TemplateEntry>& templates,
+                  const Camera& camera,
+                  uint64_t seed,
+                  int num_backgrounds = 0);
+
+}  // namespace keylift::synth

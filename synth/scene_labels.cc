@@ -1,0 +1,145 @@
+#include "synth/scene_labels.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "solver/geometry.h"
+
+namespace keylift::synth {
+namespace {
+
+struct PixelStats {
+  int count = 0;
+  int min_x = std::numeric_limits<int>::max();
+  int min_y = std::numeric_limits<int>::max();
+  int max_x = -1;
+  int max_y = -1;
+};
+
+// Pixels of one instance rendered alone, inside the image. Renders only the
+// image window under the car's projected 3D box (the mesh lies inside the
+// box), through a camera whose principal point is shifted by the window's
+// integer origin so that pixel centres coincide with the full frame's.
+int UnoccludedPixels(const cad::MeshInstance& instance, const Camera& camera, int width,
+                     int height, const Eigen::Vector4d& box_rect) {
+  const int x0 = std::clamp(static_cast<int>(std::floor(box_rect[0])) - 1, 0, width - 1);
+  const int y0 = std::clamp(static_cast<int>(std::floor(box_rect[1])) - 1, 0, height - 1);
+  const int x1 = std::clamp(static_cast<int>(std::ceil(box_rect[2])) + 1, 0, width - 1);
+  const int y1 = std::clamp(static_cast<int>(std::ceil(box_rect[3])) + 1, 0, height - 1);
+  if (x1 < x0 || y1 < y0) return 0;
+  Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+  shift(0, 2) = -x0;
+  shift(1, 2) = -y0;
+  const Camera window_camera(shift * camera.projection());
+  cad::RenderBuffers buffers;
+  cad::RasteriserOptions options;
+  options.num_threads = 1;
+  cad::Rasterise({instance}, window_camera, x1 - x0 + 1, y1 - y0 + 1, &buffers, options);
+  int count = 0;
+  for (int32_t id : buffers.instance_id) count += id == instance.instance_id;
+  return count;
+}
+
+}  // namespace
+
+void LabelOptions::Check() const {
+  if (!(partly_visible_fraction > 0.0 && partly_visible_fraction <= fully_visible_fraction &&
+        fully_visible_fraction <= 1.0)) {
+    throw std::invalid_argument("LabelOptions: need 0 < partly_visible_fraction (" +
+                                std::to_string(partly_visible_fraction) +
+                                ") <= fully_visible_fraction (" +
+                                std::to_string(fully_visible_fraction) + ") <= 1");
+  }
+  if (min_visible_pixels < 1) {
+    throw std::invalid_argument("LabelOptions: min_visible_pixels = " +
+                                std::to_string(min_visible_pixels) + " must be >= 1");
+  }
+}
+
+std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
+                                       const SceneRenderer& renderer,
+                                       const cad::RenderBuffers& buffers,
+                                       const LabelOptions& options) {
+  options.Check();
+  if (buffers.width != scene.width || buffers.height != scene.height ||
+      buffers.instance_id.size() != static_cast<size_t>(scene.width) * scene.height) {
+    throw std::invalid_argument("ComputeCarLabels: buffers are " + std::to_string(buffers.width) +
+                                "x" + std::to_string(buffers.height) + ", scene is " +
+                                std::to_string(scene.width) + "x" + std::to_string(scene.height));
+  }
+  const Camera camera(scene.projection);
+  const int num_cars = static_cast<int>(scene.cars.size());
+  std::vector<PixelStats> stats(num_cars);
+  for (int y = 0; y < buffers.height; ++y) {
+    for (int x = 0; x < buffers.width; ++x) {
+      const int32_t id = buffers.instance_id[buffers.index(x, y)];
+      if (id < 0 || id >= num_cars) continue;
+      PixelStats& s = stats[id];
+      ++s.count;
+      s.min_x = std::min(s.min_x, x);
+      s.max_x = std::max(s.max_x, x);
+      s.min_y = std::min(s.min_y, y);
+      s.max_y = std::max(s.max_y, y);
+    }
+  }
+  const std::vector<cad::MeshInstance> instances = renderer.Instances(scene);
+  std::vector<CarLabel> labels;
+  for (int i = 0; i < num_cars; ++i) {
+    const PixelStats& s = stats[i];
+    if (s.count == 0) continue;
+    const SceneCar& car = scene.cars[i];
+    // Rectangle around the projected 3D box (all corners are in front of the
+    // camera: SampleScene guarantees it).
+    Eigen::Vector4d rect(std::numeric_limits<double>::infinity(),
+                         std::numeric_limits<double>::infinity(),
+                         -std::numeric_limits<double>::infinity(),
+                         -std::numeric_limits<double>::infinity());
+    for (const Eigen::Vector3d& corner : car.box.CornersInCamera()) {
+      if (camera.ProjectiveDepth(corner) <= 0.0) {
+        throw std::invalid_argument("ComputeCarLabels: car " + std::to_string(i) +
+                                    " has a corner behind the camera");
+      }
+      const Eigen::Vector2d uv = camera.Project(corner);
+      rect[0] = std::min(rect[0], uv.x());
+      rect[1] = std::min(rect[1], uv.y());
+      rect[2] = std::max(rect[2], uv.x());
+      rect[3] = std::max(rect[3], uv.y());
+    }
+    const double area = (rect[2] - rect[0]) * (rect[3] - rect[1]);
+    const double inside_w =
+        std::max(0.0, std::min(rect[2], scene.width - 0.5) - std::max(rect[0], -0.5));
+    const double inside_h =
+        std::max(0.0, std::min(rect[3], scene.height - 0.5) - std::max(rect[1], -0.5));
+    const double truncation = area > 0.0 ? 1.0 - inside_w * inside_h / area : 0.0;
+
+    CarLabel label;
+    label.car_index = i;
+    label.visible_pixels = s.count;
+    label.unoccluded_pixels =
+        std::max(s.count, UnoccludedPixels(instances[i], camera, scene.width, scene.height, rect));
+    label.visible_fraction = static_cast<double>(s.count) / label.unoccluded_pixels;
+    kitti::Object& o = label.object;
+    o.type = "Car";
+    o.truncation = std::clamp(truncation, 0.0, 1.0);
+    if (s.count < options.min_visible_pixels) {
+      o.occlusion = 3;
+    } else if (label.visible_fraction >= options.fully_visible_fraction) {
+      o.occlusion = 0;
+    } else if (label.visible_fraction >= options.partly_visible_fraction) {
+      o.occlusion = 1;
+    } else {
+      o.occlusion = 2;
+    }
+    o.box = car.box;
+    o.box.yaw = WrapAngle(car.box.yaw);
+    o.alpha = AlphaFromYaw(o.box.yaw, o.box.location_in_cam.x(), o.box.location_in_cam.z());
+    o.box2d = Eigen::Vector4d(s.min_x, s.min_y, s.max_x, s.max_y);
+    labels.push_back(label);
+  }
+  return labels;
+}
+
+}  // namespace keylift::synth

@@ -1,0 +1,53 @@
+// KITTI labels of a rendered scene, computed from the frame's own z-buffer the
+// way KITTI defines them:
+//
+//   2D box      the extent of the car's visible pixels in the instance
+//               buffer: x1 = leftmost pixel column, x2 = rightmost, y1, y2
+//               likewise (pixel-centre coordinates, so a box lies inside
+//               [0, width-1] x [0, height-1] as in KITTI's label_2);
+//   truncation  fraction of the rectangle around the 8 projected corners of
+//               the 3D box that falls outside the image [-1/2, W-1/2] x
+//               [-1/2, H-1/2];
+//   occlusion   from the visible fraction f = visible pixels / pixels of the
+//               car rendered alone (clipped to the image, so truncation does
+//               not count as occlusion):
+//                 f >= 0.80 -> 0 (fully visible),
+//                 f >= 0.40 -> 1 (partly occluded),
+//                 f >  0    -> 2 (largely occluded),
+//               and 3 (unknown) when fewer than min_visible_pixels pixels are
+//               visible; a car with no visible pixel gets no label at all;
+//   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw).
+#pragma once
+
+#include <vector>
+
+#include "cad_models/rasteriser.h"
+#include "kitti/label.h"
+#include "synth/scene.h"
+#include "synth/scene_renderer.h"
+
+namespace keylift::synth {
+
+struct LabelOptions {
+  double fully_visible_fraction = 0.80;   // f >= this: occlusion 0
+  double partly_visible_fraction = 0.40;  // f >= this: occlusion 1, else 2
+  int min_visible_pixels = 10;            // fewer (but > 0): occlusion 3
+  void Check() const;                     // throws std::invalid_argument
+};
+
+struct CarLabel {
+  int car_index = 0;         // into Scene::cars (== its instance id)
+  kitti::Object object;      // type "Car"
+  int visible_pixels = 0;    // pixels of this car in the frame
+  int unoccluded_pixels = 0; // pixels of this car rendered alone, in the image
+  double visible_fraction = 0.0;
+};
+
+// Labels of the cars with at least one visible pixel, in Scene::cars order.
+// `buffers` must be the frame's render of `scene` (SceneRenderer::Render).
+std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
+                                       const SceneRenderer& renderer,
+                                       const cad::RenderBuffers& buffers,
+                                       const LabelOptions& options = LabelOptions());
+
+}  // namespace keylift::synth
