@@ -9,7 +9,8 @@
 // 2 gross outliers) the same noisy observations go to five methods on one
 // thread: Lift only, Lift + Refine, and cv::solvePnP EPNP / SQPNP / ITERATIVE
 // on the same 2D-3D correspondences with known dims. Each car is timed on its
-// own with std::chrono::steady_clock (data generation excluded); the bench
+// own with std::chrono::steady_clock (data generation excluded; the methods
+// take turns car by car); the bench
 // prints a table, PASS/FAIL lines for the targets and writes JSON.
 //
 //   ./build/bench/solver_bench --cars 10000 --json solver_bench.json
@@ -23,6 +24,7 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <map>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -366,6 +368,7 @@ struct Estimate {
   double yaw = 0.0;
   double tilt = 0.0;  // PnP: angle between R and the nearest pure y rotation
   int iterations = 0;  // Lift + Refine: solver iterations of the kept start
+  std::string failure;  // why, when !ok
 };
 
 struct Solvers {
@@ -398,10 +401,13 @@ Estimate SolvePnpCar(const ObjectObservation& observation,
   try {
     if (!cv::solvePnP(object_points, image_points, solvers.intrinsics,
                       cv::noArray(), rvec, tvec, false, flag)) {
+      estimate.failure = "solvePnP returned false";
       return estimate;
     }
   } catch (const cv::Exception&) {
-    return estimate;  // e.g. ITERATIVE's DLT start with < 6 non-planar points
+    // e.g. ITERATIVE's DLT start with < 6 non-planar points.
+    estimate.failure = "cv::Exception";
+    return estimate;
   }
   cv::Matx33d r;
   cv::Rodrigues(rvec, r);
@@ -417,6 +423,7 @@ Estimate SolvePnpCar(const ObjectObservation& observation,
       std::acos(std::clamp((residual.trace() - 1.0) / 2.0, -1.0, 1.0));
   estimate.ok = estimate.location_in_cam.allFinite() && std::isfinite(estimate.yaw) &&
                 solvers.camera->ProjectiveDepth(estimate.location_in_cam) > 0.0;
+  if (!estimate.ok) estimate.failure = "non-finite or behind the camera";
   return estimate;
 }
 
@@ -434,6 +441,8 @@ Estimate RunMethod(Method method,
         estimate.ok = true;
         estimate.location_in_cam = lifted.box.location_in_cam;
         estimate.yaw = lifted.box.yaw;
+      } else {
+        estimate.failure = std::string("lift ") + LiftStatusName(status);
       }
       return estimate;
     }
@@ -448,6 +457,9 @@ Estimate RunMethod(Method method,
       } else {
         estimate.no_pair = result.status == RefineStatus::kLiftFailed &&
                            result.lift.status == LiftStatus::kNoVisiblePair;
+        estimate.failure = result.status == RefineStatus::kLiftFailed
+                               ? std::string("lift ") + LiftStatusName(result.lift.status)
+                               : std::string("refine ") + RefineStatusName(result.status);
       }
       return estimate;
     }
@@ -489,6 +501,7 @@ struct Row {
   double yaw_flip_rate = 0.0;  // over successes
   double tilt_median_deg = 0.0;
   double iterations_median = 0.0;  // lift+refine only
+  std::map<std::string, int> failures;  // reason -> count
 };
 
 Row Evaluate(const Condition& condition,
@@ -509,6 +522,7 @@ Row Evaluate(const Condition& condition,
     if (!e.ok) {
       ++row.num_failed;
       if (e.no_pair) ++row.num_no_pair;
+      ++row.failures[e.failure];
       continue;
     }
     ++row.num_ok;
@@ -556,6 +570,7 @@ nlohmann::json ToJson(const Row& row) {
           {"ok", row.num_ok},
           {"failures", row.num_failed},
           {"failure_rate", static_cast<double>(row.num_failed) / row.num_cars},
+          {"failure_reasons", row.failures},
           {"no_pair", row.num_no_pair},
           {"us_per_car_median", finite(row.us_median)},
           {"us_per_car_p90", finite(row.us_p90)},
@@ -695,17 +710,25 @@ int Main(int argc, char** argv) {
     solvers.refine_options.image_width = kImageWidth;
     solvers.refine_options.image_height = kImageHeight;
     solvers.refine_options.Check();
-    for (Method method : methods) {
-      std::vector<Estimate> estimates(car_set.cars.size());
-      std::vector<double> times_us(car_set.cars.size());
-      for (size_t i = 0; i < car_set.cars.size(); ++i) {
-        const CadTemplate& tmpl = templates.at(car_set.cars[i].template_index);
+    // Methods take turns car by car, so that load from other processes on a
+    // shared machine falls on all of them alike and their ratio holds.
+    const size_t num_methods = methods.size();
+    std::vector<std::vector<Estimate>> estimates(
+        num_methods, std::vector<Estimate>(car_set.cars.size()));
+    std::vector<std::vector<double>> times_us(
+        num_methods, std::vector<double>(car_set.cars.size()));
+    for (size_t i = 0; i < car_set.cars.size(); ++i) {
+      const CadTemplate& tmpl = templates.at(car_set.cars[i].template_index);
+      for (size_t m = 0; m < num_methods; ++m) {
         const auto start = std::chrono::steady_clock::now();
-        estimates[i] = RunMethod(method, observations[i], tmpl, solvers);
+        estimates[m][i] = RunMethod(methods[m], observations[i], tmpl, solvers);
         const auto stop = std::chrono::steady_clock::now();
-        times_us[i] = std::chrono::duration<double, std::micro>(stop - start).count();
+        times_us[m][i] = std::chrono::duration<double, std::micro>(stop - start).count();
       }
-      rows.push_back(Evaluate(condition, method, car_set.cars, estimates, times_us));
+    }
+    for (size_t m = 0; m < num_methods; ++m) {
+      rows.push_back(
+          Evaluate(condition, methods[m], car_set.cars, estimates[m], times_us[m]));
     }
   }
 
