@@ -4,10 +4,15 @@ find_package(nlohmann_json 3 REQUIRED)
 # The sub-commands, as a library so tests/apps can call RunXxx directly.
 add_library(keylift_apps STATIC
   demo_command.cc
+  eval_command.cc
   refine_command.cc)
 target_include_directories(keylift_apps PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(keylift_apps PUBLIC
   keylift::solver CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(keylift_apps PUBLIC keylift::cad keylift::kitti)
+# OpenCV draws the precision-recall PNGs of `keylift eval`.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+target_link_libraries(keylift_apps PRIVATE ${OpenCV_LIBS})
 target_compile_options(keylift_apps PRIVATE -Wall -Wextra)
 
 add_executable(keylift keylift_main.cc)

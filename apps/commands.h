@@ -7,6 +7,7 @@
 namespace keylift {
 
 int RunDemo(int argc, char** argv);
+int RunEval(int argc, char** argv);
 int RunRefine(int argc, char** argv);
 
 }  // namespace keylift

@@ -18,6 +18,7 @@ Commands() {
   static const std::vector<std::pair<std::string, std::pair<Command, const char*>>>
       commands = {
           {"demo", {&keylift::RunDemo, "solver demo: lift + refine seeded KITTI-like cars"}},
+          {"eval", {&keylift::RunEval, "official KITTI AP (2D/AOS/BEV/3D, R11+R40) and pose errors"}},
           {"refine", {&keylift::RunRefine, "refine 3D poses of objects given as JSON"}},
       };
   return commands;

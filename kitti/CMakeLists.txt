@@ -1,5 +1,6 @@
 # keylift::kitti — KITTI label/calib/result/ImageSets I/O, keypoint labels,
 # the official AP evaluation and pose-error metrics. See DESIGN.md §1.
+# No OpenCV here: the precision-recall PNGs are drawn by `keylift eval`.
 find_package(Threads REQUIRED)
 keylift_add_library(NAME kitti
   SOURCES
@@ -8,5 +9,9 @@ keylift_add_library(NAME kitti
     calib.cc
     image_sets.cc
     dataset.cc
+    box_overlap.cc
+    evaluation.cc
+    evaluation_io.cc
+    pose_errors.cc
   PUBLIC_LINK keylift::solver
   PRIVATE_LINK Threads::Threads)

@@ -21,8 +21,10 @@ constexpr const char* kColumnNames[16] = {
 
 }  // namespace
 
-std::vector<Object> ParseLabelText(std::string_view text,
-                                   const std::string& path) {
+namespace {
+
+// required_columns: 0 accepts 15 or 16, otherwise exactly that many.
+std::vector<Object> Parse(std::string_view text, const std::string& path, int required_columns) {
   std::vector<Object> objects;
   std::vector<std::string_view> tokens;
   tokens.reserve(17);
@@ -40,6 +42,10 @@ std::vector<Object> ParseLabelText(std::string_view text,
       ThrowAt(path, line_number,
               "expected 15 (label) or 16 (result) columns, got " +
                   std::to_string(tokens.size()));
+    }
+    if (required_columns == 16 && tokens.size() != 16) {
+      ThrowAt(path, line_number,
+              "result line has 15 columns, expected 16 (the score is missing)");
     }
     Object o;
     o.type = std::string(tokens[0]);
@@ -61,8 +67,22 @@ std::vector<Object> ParseLabelText(std::string_view text,
   return objects;
 }
 
+}  // namespace
+
+std::vector<Object> ParseLabelText(std::string_view text, const std::string& path) {
+  return Parse(text, path, 0);
+}
+
+std::vector<Object> ParseResultText(std::string_view text, const std::string& path) {
+  return Parse(text, path, 16);
+}
+
 std::vector<Object> ReadLabelFile(const std::string& path) {
-  return ParseLabelText(internal::ReadWholeFile(path), path);
+  return Parse(internal::ReadWholeFile(path), path, 0);
+}
+
+std::vector<Object> ReadResultFile(const std::string& path) {
+  return Parse(internal::ReadWholeFile(path), path, 16);
 }
 
 std::string FormatLabelLine(const Object& o) {

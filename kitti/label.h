@@ -44,6 +44,11 @@ std::vector<Object> ReadLabelFile(const std::string& path);
 std::vector<Object> ParseLabelText(std::string_view text,
                                    const std::string& path);
 
+// Result files: like ReadLabelFile but every line must have 16 columns
+// ("path:line: result line has 15 columns, expected 16 (the score is missing)").
+std::vector<Object> ReadResultFile(const std::string& path);
+std::vector<Object> ParseResultText(std::string_view text, const std::string& path);
+
 // Writes one line per object (FormatLabelLine), atomically: a temporary file
 // in the same folder, then rename. Throws std::runtime_error on I/O failure.
 void WriteLabelFile(const std::string& path, const std::vector<Object>& objects);
