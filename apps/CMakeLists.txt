@@ -4,8 +4,11 @@ find_package(nlohmann_json 3 REQUIRED)
 # The sub-commands, as a library so tests/apps can call RunXxx directly.
 add_library(keylift_apps STATIC
   demo_command.cc
+  object_json.cc
   eval_command.cc
-  refine_command.cc)
+  refine_command.cc
+  synth_command.cc
+  templates_command.cc)
 target_include_directories(keylift_apps PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(keylift_apps PUBLIC
   keylift::solver CLI11::CLI11 nlohmann_json::nlohmann_json)
@@ -13,6 +16,8 @@ target_link_libraries(keylift_apps PUBLIC keylift::cad keylift::kitti)
 # OpenCV draws the precision-recall PNGs of `keylift eval`.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 target_link_libraries(keylift_apps PRIVATE ${OpenCV_LIBS})
+# keylift synth: the synthetic dataset generator.
+target_link_libraries(keylift_apps PUBLIC keylift::synth)
 target_compile_options(keylift_apps PRIVATE -Wall -Wextra)
 
 add_executable(keylift keylift_main.cc)

@@ -1,13 +1,105 @@
+// keylift refine: Lift + Refine for objects given as JSON (schema in
+// README.md, "keylift refine"), writing poses as JSON and KITTI result lines.
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
 #include <iostream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "apps/commands.h"
+#include "apps/object_json.h"
+#include "cad_models/template_library.h"
+#include "kitti/calib.h"
+#include "kitti/label.h"
+#include "kitti/text_io.h"
+#include "solver/pose_refiner.h"
 
 namespace keylift {
 
-// Work in progress (issue 2): replaced by the real command before it lands.
-int RunRefine(int, char**) {
-  std::cerr << "keylift refine: not built yet\n";
-  return 1;
+int RunRefine(int argc, char** argv) {
+  CLI::App app{
+      "Refines the 3D pose of cars from 2D keypoints: the paper's closed-form lifting, then a "
+      "Ceres problem over [x, y, z, yaw] (README.md documents the JSON schema).",
+      "keylift refine"};
+  std::string objects_path, calib_path, out_path, kitti_out_path;
+  std::string templates_path = cad::DefaultTemplatesPath();
+  RefineOptions options;
+  int threads = 1;
+  app.add_option("--objects", objects_path, "input objects (JSON)")->required();
+  app.add_option("--calib", calib_path, "KITTI calib file (P2 is used)")->required();
+  app.add_option("--out", out_path, "output poses as JSON (default: stdout)");
+  app.add_option("--kitti-out", kitti_out_path, "also write KITTI result lines (16 columns)");
+  app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
+  app.add_option("--keypoint-sigma", options.keypoint_sigma_px,
+                 "keypoint pixel sigma at confidence 1")
+      ->capture_default_str();
+  app.add_option("--huber", options.keypoint_huber, "per-keypoint Huber threshold (sigmas)")
+      ->capture_default_str();
+  app.add_flag("!--no-box-fit", options.use_box_fit, "ignore the 2D boxes");
+  app.add_flag("--refine-dims", options.refine_dimensions,
+               "also refine (h, w, l) around the given dims (prior --dims-sigma)");
+  app.add_option("--dims-sigma", options.dims_sigma_m, "dimension prior sigma (m)")
+      ->capture_default_str();
+  app.add_flag("--ground", options.use_ground_prior, "ground-plane prior (camera height)");
+  app.add_option("--camera-height", options.ground_offset_m, "camera height above ground (m)")
+      ->capture_default_str();
+  app.add_flag("--covariance", options.compute_covariance,
+               "report the 4x4 covariance of [x, y, z, yaw]");
+  app.add_option("--threads", threads, "threads for the batch")->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+
+  const kitti::Calib calib = kitti::ReadCalibFile(calib_path);
+  const Camera camera = calib.camera2();
+  const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
+  const ObjectsFile input = ReadObjectsJson(objects_path, library);
+  options.image_width = input.image_width;
+  options.image_height = input.image_height;
+  options.Check();
+
+  std::vector<const CadTemplate*> templates;
+  for (const ObjectRecord& record : input.objects) {
+    templates.push_back(&library[record.template_id].cad);
+  }
+  std::vector<ObjectObservation> observations;
+  for (const ObjectRecord& record : input.objects) observations.push_back(record.observation);
+  const std::vector<RefineResult> results =
+      LiftAndRefineBatch(observations, templates, camera, options, threads);
+
+  int failed = 0;
+  nlohmann::json out = {{"format", "keylift-poses-1"}, {"objects", nlohmann::json::array()}};
+  std::vector<kitti::Object> kitti_objects;
+  for (size_t i = 0; i < results.size(); ++i) {
+    const RefineResult& result = results[i];
+    out["objects"].push_back(PoseToJson(input.objects[i], result));
+    if (result.status != RefineStatus::kOk) {
+      ++failed;
+      std::cerr << "keylift refine: " << objects_path << ": objects[" << i << "] ("
+                << input.objects[i].id << "): " << RefineStatusName(result.status) << ": "
+                << result.summary.message << "\n";
+      continue;
+    }
+    kitti_objects.push_back(ToKittiResult(input.objects[i], result, camera, input.image_width,
+                                          input.image_height));
+  }
+  const std::string text = out.dump(2) + "\n";
+  if (out_path.empty()) {
+    std::cout << text;
+  } else {
+    kitti::internal::WriteFileAtomically(out_path, text);
+  }
+  if (!kitti_out_path.empty()) kitti::WriteLabelFile(kitti_out_path, kitti_objects);
+  std::cerr << "keylift refine: " << results.size() - failed << " of " << results.size()
+            << " objects refined\n";
+  return failed == 0 ? 0 : 3;
 }
 
 }  // namespace keylift

@@ -1,0 +1,281 @@
+#include "apps/object_json.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace keylift {
+namespace {
+
+using nlohmann::json;
+
+class FieldError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+[[noreturn]] void Fail(const std::string& field, const std::string& problem) {
+  throw FieldError(field + ": " + problem);
+}
+
+double Number(const json& value, const std::string& field) {
+  if (!value.is_number()) Fail(field, "expected a number, got " + value.dump());
+  const double x = value.get<double>();
+  if (!std::isfinite(x)) Fail(field, "is not finite");
+  return x;
+}
+
+std::vector<double> Numbers(const json& value, const std::string& field, size_t count) {
+  if (!value.is_array() || (count > 0 && value.size() != count)) {
+    Fail(field, "expected an array of " + std::to_string(count) + " numbers, got " +
+                    value.dump().substr(0, 80));
+  }
+  std::vector<double> numbers;
+  for (size_t i = 0; i < value.size(); ++i) {
+    numbers.push_back(Number(value[i], field + "[" + std::to_string(i) + "]"));
+  }
+  return numbers;
+}
+
+void ParseKeypoint(const json& value, const std::string& field, ObjectObservation* obs, int k) {
+  if (!value.is_array() || (value.size() != 2 && value.size() != 3)) {
+    Fail(field, "expected [u, v] or [u, v, confidence], got " + value.dump().substr(0, 80));
+  }
+  const std::vector<double> numbers = Numbers(value, field, value.size());
+  const double confidence = numbers.size() == 3 ? numbers[2] : 1.0;
+  if (confidence < 0.0 || confidence > 1.0) {
+    Fail(field + "[2]", "confidence must be in [0, 1], got " + std::to_string(confidence));
+  }
+  obs->uv_in_image[k] = Eigen::Vector2d(numbers[0], numbers[1]);
+  obs->confidence[k] = confidence;
+}
+
+int TemplateId(const json& value,
+               const std::string& field,
+               const std::vector<cad::TemplateEntry>& templates) {
+  if (value.is_number_integer()) {
+    const int id = value.get<int>();
+    if (id < 0 || id >= static_cast<int>(templates.size())) {
+      Fail(field, "template id " + std::to_string(id) + " is not in 0.." +
+                      std::to_string(templates.size() - 1));
+    }
+    return id;
+  }
+  if (value.is_string()) {
+    for (size_t i = 0; i < templates.size(); ++i) {
+      if (templates[i].cad.name == value.get<std::string>()) return static_cast<int>(i);
+    }
+    Fail(field, "unknown template name " + value.dump());
+  }
+  Fail(field, "expected a template id or name, got " + value.dump());
+}
+
+ObjectRecord ParseObject(const json& value,
+                         const std::string& field,
+                         const std::vector<cad::TemplateEntry>& templates) {
+  if (!value.is_object()) Fail(field, "expected an object");
+  for (const char* required : {"dims_hwl", "keypoints"}) {
+    if (!value.contains(required)) Fail(field, std::string("missing field \"") + required + "\"");
+  }
+  ObjectRecord record;
+  record.id = value.contains("id") ? (value["id"].is_string() ? value["id"].get<std::string>()
+                                                               : value["id"].dump())
+                                   : field;
+  if (value.contains("template")) {
+    record.template_id = TemplateId(value["template"], field + ".template", templates);
+  } else {
+    const std::vector<double> d = Numbers(value["dims_hwl"], field + ".dims_hwl", 3);
+    record.template_id = cad::AssignTemplate(Dimensions{d[0], d[1], d[2]}, templates);
+  }
+  ObjectObservation& obs = record.observation;
+  const std::vector<double> dims = Numbers(value["dims_hwl"], field + ".dims_hwl", 3);
+  obs.dims = Dimensions{dims[0], dims[1], dims[2]};
+  if (!obs.dims.IsValid()) Fail(field + ".dims_hwl", "dimensions must be > 0");
+
+  const json& keypoints = value["keypoints"];
+  if (keypoints.is_array()) {
+    if (keypoints.size() != kNumKeypoints) {
+      Fail(field + ".keypoints", "expected " + std::to_string(kNumKeypoints) +
+                                     " entries in DESIGN order, got " +
+                                     std::to_string(keypoints.size()));
+    }
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      ParseKeypoint(keypoints[k], field + ".keypoints[" + std::to_string(k) + "]", &obs, k);
+    }
+  } else if (keypoints.is_object()) {
+    for (const auto& [name, entry] : keypoints.items()) {
+      const int k = KeypointIndexFromName(name);
+      if (k < 0) Fail(field + ".keypoints", "unknown keypoint name \"" + name + "\"");
+      ParseKeypoint(entry, field + ".keypoints." + name, &obs, k);
+    }
+  } else {
+    Fail(field + ".keypoints", "expected an array of 14 [u, v, confidence] or an object by name");
+  }
+
+  if (value.contains("alpha") && value.contains("orientation_bins")) {
+    Fail(field, "give either \"alpha\" or \"orientation_bins\", not both");
+  }
+  if (value.contains("alpha")) {
+    OrientationPrior prior;
+    prior.alpha = Number(value["alpha"], field + ".alpha");
+    prior.sigma = value.contains("alpha_sigma")
+                      ? Number(value["alpha_sigma"], field + ".alpha_sigma")
+                      : 10.0 * kPi / 180.0;
+    if (!(prior.sigma > 0.0)) Fail(field + ".alpha_sigma", "must be > 0");
+    obs.orientation = prior;
+  } else if (value.contains("orientation_bins")) {
+    const std::vector<double> bins =
+        Numbers(value["orientation_bins"], field + ".orientation_bins", kNumOrientationBins);
+    try {
+      obs.orientation = OrientationPrior::FromBins(bins);
+    } catch (const std::invalid_argument& e) {
+      Fail(field + ".orientation_bins", e.what());
+    }
+  }
+  if (value.contains("box2d")) {
+    const std::vector<double> b = Numbers(value["box2d"], field + ".box2d", 4);
+    if (!(b[2] > b[0] && b[3] > b[1])) Fail(field + ".box2d", "needs x2 > x1 and y2 > y1");
+    obs.box2d = Eigen::Vector4d(b[0], b[1], b[2], b[3]);
+  }
+  if (value.contains("score")) record.score = Number(value["score"], field + ".score");
+  return record;
+}
+
+json MaybeNumber(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+}  // namespace
+
+ObjectsFile ParseObjectsJson(const json& document,
+                             const std::string& path,
+                             const std::vector<cad::TemplateEntry>& templates) {
+  try {
+    if (!document.is_object() || !document.contains("objects") ||
+        !document["objects"].is_array()) {
+      Fail("(top level)", "expected {\"objects\": [...]}");
+    }
+    ObjectsFile file;
+    if (document.contains("image_width")) {
+      file.image_width = static_cast<int>(Number(document["image_width"], "image_width"));
+    }
+    if (document.contains("image_height")) {
+      file.image_height = static_cast<int>(Number(document["image_height"], "image_height"));
+    }
+    if (file.image_width <= 0 || file.image_height <= 0) {
+      Fail("image_width/image_height", "must be > 0");
+    }
+    const json& objects = document["objects"];
+    for (size_t i = 0; i < objects.size(); ++i) {
+      file.objects.push_back(
+          ParseObject(objects[i], "objects[" + std::to_string(i) + "]", templates));
+    }
+    return file;
+  } catch (const FieldError& e) {
+    throw std::runtime_error(path + ": " + e.what());
+  }
+}
+
+ObjectsFile ReadObjectsJson(const std::string& path,
+                            const std::vector<cad::TemplateEntry>& templates) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open objects file");
+  json document;
+  try {
+    document = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw std::runtime_error(path + ": malformed JSON at byte " + std::to_string(e.byte) +
+                             ": " + e.what());
+  }
+  return ParseObjectsJson(document, path, templates);
+}
+
+json ObjectToJson(const ObjectRecord& record) {
+  const ObjectObservation& obs = record.observation;
+  json keypoints = json::array();
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    keypoints.push_back({obs.uv_in_image[k].x(), obs.uv_in_image[k].y(), obs.confidence[k]});
+  }
+  json value = {{"id", record.id},
+                {"template", record.template_id},
+                {"dims_hwl", {obs.dims.h, obs.dims.w, obs.dims.l}},
+                {"keypoints", keypoints},
+                {"score", record.score}};
+  if (obs.orientation) {
+    value["alpha"] = obs.orientation->alpha;
+    value["alpha_sigma"] = obs.orientation->sigma;
+  }
+  if (obs.box2d) value["box2d"] = {(*obs.box2d)(0), (*obs.box2d)(1), (*obs.box2d)(2), (*obs.box2d)(3)};
+  return value;
+}
+
+json PoseToJson(const ObjectRecord& record, const RefineResult& result) {
+  json value = {{"id", record.id},
+                {"template", record.template_id},
+                {"status", RefineStatusName(result.status)},
+                {"message", result.summary.message},
+                {"quality_flags", QualityFlagsToString(result.quality_flags)}};
+  value["lift"] = {{"status", LiftStatusName(result.lift.status)},
+                   {"vertical_pair", result.lift.vertical_pair},
+                   {"pair_height_px", result.lift.pair_height_px},
+                   {"pair_depth_m", result.lift.pair_depth_m}};
+  if (result.status != RefineStatus::kOk) return value;
+  const Box3d& box = result.box;
+  value["location"] = {box.location_in_cam.x(), box.location_in_cam.y(), box.location_in_cam.z()};
+  value["yaw"] = box.yaw;
+  value["alpha"] = box.Alpha();
+  value["dims_hwl"] = {box.dims.h, box.dims.w, box.dims.l};
+  json residuals = json::array();
+  for (double r : result.summary.keypoint_residual_px) residuals.push_back(r < 0 ? json(nullptr) : json(r));
+  value["summary"] = {{"converged", result.summary.converged},
+                      {"iterations", result.summary.iterations},
+                      {"num_starts", result.summary.num_starts},
+                      {"num_visible_keypoints", result.summary.num_visible_keypoints},
+                      {"initial_cost", MaybeNumber(result.summary.initial_cost)},
+                      {"final_cost", MaybeNumber(result.summary.final_cost)},
+                      {"keypoint_residual_px", residuals},
+                      {"brief_report", result.summary.BriefReport()}};
+  if (result.covariance) {
+    json rows = json::array();
+    for (int r = 0; r < 4; ++r) {
+      rows.push_back({(*result.covariance)(r, 0), (*result.covariance)(r, 1),
+                      (*result.covariance)(r, 2), (*result.covariance)(r, 3)});
+    }
+    value["covariance_xyz_yaw"] = rows;
+  } else {
+    value["covariance_xyz_yaw"] = nullptr;
+  }
+  return value;
+}
+
+kitti::Object ToKittiResult(const ObjectRecord& record,
+                            const RefineResult& result,
+                            const Camera& camera,
+                            int image_width,
+                            int image_height) {
+  kitti::Object o;
+  o.type = "Car";
+  o.truncation = -1.0;
+  o.occlusion = -1;
+  o.box = result.box;
+  o.alpha = result.box.Alpha();
+  o.score = record.score;
+  if (record.observation.box2d) {
+    o.box2d = *record.observation.box2d;
+  } else {
+    Eigen::Vector4d rect(1e30, 1e30, -1e30, -1e30);
+    for (const Eigen::Vector3d& corner : result.box.CornersInCamera()) {
+      const Eigen::Vector2d uv = camera.Project(corner);
+      rect = Eigen::Vector4d(std::min(rect(0), uv.x()), std::min(rect(1), uv.y()),
+                             std::max(rect(2), uv.x()), std::max(rect(3), uv.y()));
+    }
+    rect(0) = std::clamp(rect(0), 0.0, image_width - 1.0);
+    rect(2) = std::clamp(rect(2), 0.0, image_width - 1.0);
+    rect(1) = std::clamp(rect(1), 0.0, image_height - 1.0);
+    rect(3) = std::clamp(rect(3), 0.0, image_height - 1.0);
+    o.box2d = rect;
+  }
+  return o;
+}
+
+}  // namespace keylift

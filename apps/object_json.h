@@ -1,0 +1,53 @@
+// The JSON schema of `keylift refine` (documented in README.md): reading
+// objects, writing refined poses, and the KITTI result line of a pose.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "cad_models/template_library.h"
+#include "kitti/label.h"
+#include "solver/camera.h"
+#include "solver/pose_refiner.h"
+
+namespace keylift {
+
+struct ObjectRecord {
+  std::string id;
+  int template_id = 0;
+  double score = 1.0;
+  ObjectObservation observation;
+};
+
+struct ObjectsFile {
+  int image_width = 1242;
+  int image_height = 375;
+  std::vector<ObjectRecord> objects;
+};
+
+// Throws std::runtime_error("path: objects[3].keypoints[5]: ...") naming the
+// offending field, for malformed JSON (with the parser's byte position),
+// missing or mistyped fields, NaN/inf, wrong counts and unknown templates.
+ObjectsFile ReadObjectsJson(const std::string& path,
+                            const std::vector<cad::TemplateEntry>& templates);
+ObjectsFile ParseObjectsJson(const nlohmann::json& document,
+                             const std::string& path,
+                             const std::vector<cad::TemplateEntry>& templates);
+
+// The inverse of ParseObjectsJson for one object (used by `keylift demo`).
+nlohmann::json ObjectToJson(const ObjectRecord& record);
+
+nlohmann::json PoseToJson(const ObjectRecord& record, const RefineResult& result);
+
+// A KITTI result line: type Car, truncation/occlusion -1, the 2D box given in
+// the input or else the projected box clipped to the image, the refined box
+// and the input score.
+kitti::Object ToKittiResult(const ObjectRecord& record,
+                            const RefineResult& result,
+                            const Camera& camera,
+                            int image_width,
+                            int image_height);
+
+}  // namespace keylift
