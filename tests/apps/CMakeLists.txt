@@ -1,0 +1,1 @@
+keylift_add_test(refine_command_test.cc LINK keylift_apps)

@@ -1,0 +1,119 @@
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "apps/commands.h"
+#include "kitti/calib.h"
+#include "kitti/label.h"
+
+namespace keylift {
+namespace {
+
+namespace fs = std::filesystem;
+
+int Run(int (*command)(int, char**), std::vector<std::string> args) {
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  return command(static_cast<int>(argv.size()), argv.data());
+}
+
+class RefineCommandTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("keylift_refine_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+    objects_ = (dir_ / "objects.json").string();
+    calib_ = (dir_ / "calib.txt").string();
+    ASSERT_EQ(Run(&RunDemo, {"demo", "--cars", "6", "--seed", "3", "--sigma", "0.5",
+                             "--objects-out", objects_, "--calib-out", calib_}),
+              0);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  void WriteObjects(const std::string& text) {
+    std::ofstream(objects_) << text;
+  }
+
+  fs::path dir_;
+  std::string objects_, calib_;
+};
+
+TEST_F(RefineCommandTest, RefinesDemoCarsToJsonAndKittiLines) {
+  const std::string out = (dir_ / "poses.json").string();
+  const std::string kitti_out = (dir_ / "000000.txt").string();
+  ASSERT_EQ(Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out,
+                             "--kitti-out", kitti_out, "--covariance"}),
+            0);
+  std::ifstream in(out);
+  const nlohmann::json poses = nlohmann::json::parse(in);
+  ASSERT_EQ(poses["objects"].size(), 6u);
+  for (const auto& pose : poses["objects"]) {
+    EXPECT_EQ(pose["status"], "ok");
+    EXPECT_EQ(pose["location"].size(), 3u);
+    EXPECT_EQ(pose["covariance_xyz_yaw"].size(), 4u);
+    EXPECT_GT(pose["location"][2].get<double>(), 3.0);
+  }
+  const std::vector<kitti::Object> results = kitti::ReadLabelFile(kitti_out);
+  ASSERT_EQ(results.size(), 6u);
+  EXPECT_NEAR(results[0].box.location_in_cam.z(), poses["objects"][0]["location"][2].get<double>(),
+              0.006);
+  EXPECT_TRUE(results[0].score.has_value());
+}
+
+TEST_F(RefineCommandTest, BadFieldsNameTheField) {
+  auto expect_error = [&](const std::string& text, const std::string& needle) {
+    WriteObjects(text);
+    try {
+      Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
+      ADD_FAILURE() << "no error for " << text;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(objects_), std::string::npos) << e.what();
+    }
+  };
+  expect_error("{\"objects\": [", "malformed JSON");
+  expect_error("{\"objects\": [{\"keypoints\": []}]}", "objects[0]: missing field \"dims_hwl\"");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6], \"keypoints\": {}}]}",
+               "objects[0].dims_hwl");
+  expect_error(
+      "{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": {\"wheel_fl\": [1, \"x\"]}}]}",
+      "objects[0].keypoints.wheel_fl[1]");
+  expect_error(
+      "{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": {\"mirror\": [1, 2]}}]}",
+      "unknown keypoint name \"mirror\"");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"template\": 9, "
+               "\"keypoints\": {}}]}",
+               "objects[0].template");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, -4], \"keypoints\": {}}]}",
+               "dimensions must be > 0");
+}
+
+TEST_F(RefineCommandTest, UnrefinableObjectGivesStatusAndNonZeroExit) {
+  WriteObjects(
+      "{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": {\"wheel_fl\": [600, 200]}}]}");
+  const std::string out = (dir_ / "poses.json").string();
+  EXPECT_EQ(Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out}), 3);
+  std::ifstream in(out);
+  const nlohmann::json poses = nlohmann::json::parse(in);
+  EXPECT_EQ(poses["objects"][0]["status"], "lift_failed");
+  EXPECT_EQ(poses["objects"][0]["lift"]["status"], "no_visible_vertical_pair");
+}
+
+TEST_F(RefineCommandTest, MissingCalibNamesTheFile) {
+  try {
+    Run(&RunRefine, {"refine", "--objects", objects_, "--calib", "/nonexistent/calib.txt"});
+    ADD_FAILURE() << "no error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/calib.txt"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace keylift
