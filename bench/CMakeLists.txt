@@ -10,3 +10,10 @@ if(TARGET keylift::solver AND TARGET keylift::cad AND TARGET keylift::kitti)
     keylift::solver keylift::cad keylift::kitti ${OpenCV_LIBS} CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(solver_bench PRIVATE -Wall -Wextra)
 endif()
+
+# eval_bench: KITTI evaluation wall time against frames and threads (needs KEYLIFT_DATA).
+if(TARGET keylift::kitti)
+  add_executable(eval_bench eval_bench.cc)
+  target_link_libraries(eval_bench PRIVATE keylift::kitti CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(eval_bench PRIVATE -Wall -Wextra)
+endif()

@@ -54,6 +54,7 @@ struct PreparedFrame {
   std::vector<int> det_height;  // truncated to int, as the devkit does
   std::vector<double> det_score;
   std::vector<double> det_alpha;
+  std::vector<double> scores_descending;  // det_score sorted, for threshold reuse
   int num_dc = 0;
   // [metric][det * num_gt + gt]: IoU; [metric][det * num_dc + k]: overlap of
   // the detection with DontCare region k over the detection's own area.
@@ -82,6 +83,8 @@ PreparedFrame Prepare(const EvalFrame& frame) {
     p.det_score.push_back(d.score.value_or(0.0));
     p.det_alpha.push_back(d.alpha);
   }
+  p.scores_descending = p.det_score;
+  std::sort(p.scores_descending.begin(), p.scores_descending.end(), std::greater<double>());
   for (int m = 0; m < kNumEvalMetrics; ++m) {
     p.iou[m].assign(static_cast<size_t>(p.num_det) * p.num_gt, 0.0);
     p.dc_overlap[m].assign(static_cast<size_t>(p.num_det) * p.num_dc, 0.0);
@@ -255,10 +258,20 @@ PrCurve EvaluateCurve(const std::vector<PreparedFrame>& frames,
   std::vector<FrameStats> totals(n);
   for (const PreparedFrame& f : frames) {
     CleanFrame(f, cls, difficulty, &ignored_gt, &ignored_det);
+    // A frame's statistics depend on the threshold only through the set of
+    // detections scoring >= it; thresholds descend, so that set only grows and
+    // a frame needs at most num_det + 1 evaluations instead of 41.
+    int active = 0;
+    int evaluated_active = -1;
+    FrameStats s;
     for (int t = 0; t < n; ++t) {
-      FrameStats s;
-      MatchFrame(f, metric, ignored_gt, ignored_det, min_overlap, true, thresholds[t],
-                 compute_aos, &assigned, nullptr, &s);
+      while (active < f.num_det && f.scores_descending[active] >= thresholds[t]) ++active;
+      if (active != evaluated_active) {
+        s = FrameStats();
+        MatchFrame(f, metric, ignored_gt, ignored_det, min_overlap, true, thresholds[t],
+                   compute_aos, &assigned, nullptr, &s);
+        evaluated_active = active;
+      }
       totals[t].tp += s.tp;
       totals[t].fp += s.fp;
       totals[t].fn += s.fn;
