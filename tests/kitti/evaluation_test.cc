@@ -116,6 +116,27 @@ TEST(EvaluationTest, OneFalsePositiveAboveAllTruePositives) {
   EXPECT_NEAR(r.Get(kCar, EvalMetric::kImage).curves[0].AosR40(), 4100.0 / 42, 1e-9);
 }
 
+TEST(EvaluationTest, ManyDetectionsInOneFrame) {
+  // The same numbers as above with all 41 cars and the FP in one frame, so
+  // that one frame sees the set of detections above the threshold grow.
+  EvalFrame f;
+  for (int i = 0; i < 41; ++i) {
+    f.ground_truth.push_back(MakeObject("Car", 50.0 * i, 100, 50, 5.0 * i, 20));
+    Object d = f.ground_truth.back();
+    d.score = 0.5 + 0.01 * i;
+    f.detections.push_back(d);
+  }
+  f.detections.push_back(MakeObject("Car", 100, 300, 60, -30, 50, 0.95));
+  const EvaluationResult r = Evaluate({f}, {});
+  for (int m = 0; m < kNumEvalMetrics; ++m) {
+    EXPECT_NEAR(Ap(r, static_cast<EvalMetric>(m), Difficulty::kEasy, false), 4100.0 / 42, 1e-9);
+    EXPECT_NEAR(Ap(r, static_cast<EvalMetric>(m), Difficulty::kEasy, true), 4100.0 / 42, 1e-9);
+  }
+  // Without the FP: 100.
+  f.detections.pop_back();
+  EXPECT_NEAR(Ap(Evaluate({f}, {}), EvalMetric::k3d, Difficulty::kHard, true), 100.0, 1e-9);
+}
+
 TEST(EvaluationTest, DontCareRegionsSuppressFalsePositivesIn2dOnly) {
   // The same FP inside a DontCare region (detection area fully inside): not a
   // FP in 2D. DontCare rows carry location -1000, so in BEV and 3D they cover
