@@ -9,5 +9,6 @@ namespace keylift {
 int RunDemo(int argc, char** argv);
 int RunEval(int argc, char** argv);
 int RunRefine(int argc, char** argv);
+int RunTemplates(int argc, char** argv);
 
 }  // namespace keylift

@@ -1,0 +1,65 @@
+// Procedural car meshes for the five geometric classes: the generator behind
+// cad_models/templates/*.obj and the keypoints of cad_models/templates.json
+// (`keylift templates --generate DIR` writes them).
+//
+// A car is lofted from a side profile: at every station x (front = +x) the
+// cross-section is a lower body of full width, a shoulder ledge at the belt
+// line and a greenhouse (side glass, rounded roof) above it; wheel arches cut
+// the lower body and four wheels (tyre + hub) sit in them. Everything is built
+// in the normalised frame of DESIGN §2 (x in [-1/2, 1/2] by length, y in
+// [-1, 0] by height with y down and 0 on the ground, z in [-1/2, 1/2] by width,
+// driver's left = +z).
+//
+// Keypoints (DESIGN §3) lie on the surface:
+//   windshield_top_*     front end of the side window at the roof edge (where
+//                        the windshield meets the roof, A-pillar top);
+//   windshield_bottom_*  the belt-line point straight below it (same x and z):
+//                        the pair is exactly vertical in the object frame, as
+//                        instance depth needs;
+//   rearwindow_*         the same at the rear end of the side window (C-pillar);
+//   wheel_*              centre of the outer hub face;
+//   headlight_*          on the front face near its top corners.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "cad_models/rasteriser.h"
+#include "solver/cad_template.h"
+
+namespace keylift::cad {
+
+// Side profile and proportions of one car, all x/y/z normalised (see above).
+struct CarProfile {
+  std::string name;
+  Dimensions reference_dims;  // (h, w, l) metres: wheel roundness, ratios
+  // Top line front to rear as (x, y), x decreasing from +0.5 to -0.5.
+  std::vector<Eigen::Vector2d> top_line;
+  double belt_y = -0.6;        // belt line (side-window bottom)
+  double a_pillar_x = 0.0;     // front end of the side glass (windshield top)
+  double c_pillar_x = -0.3;    // rear end of the side glass (rear window top)
+  double b_pillar_x = -0.12;   // centre of the B-pillar
+  double clearance = 0.1;      // floor height
+  double wheel_radius_m = 0.32;
+  double front_axle_x = 0.3;
+  double rear_axle_x = -0.32;
+};
+
+// Face groups of a generated mesh (OBJ `g` names: body, glass, wheel).
+enum class CarPart : int { kBody = 0, kGlass = 1, kWheel = 2 };
+const char* CarPartName(CarPart part);
+
+struct GeneratedCar {
+  CadTemplate cad;                // keypoints, name, mean_dims = reference_dims
+  TriangleMesh mesh;              // normalised, CCW from outside
+  std::vector<CarPart> face_parts;  // one per face
+};
+
+// The five default profiles: sedan, hatchback, estate, suv, van.
+std::vector<CarProfile> DefaultCarProfiles();
+
+// Throws std::invalid_argument for an inconsistent profile (non-monotonic top
+// line, pillars outside the greenhouse, ...).
+GeneratedCar GenerateCar(const CarProfile& profile);
+
+}  // namespace keylift::cad

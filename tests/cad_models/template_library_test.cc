@@ -1,0 +1,226 @@
+#include "cad_models/template_library.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "cad_models/car_generator.h"
+#include "solver/box3d.h"
+
+namespace keylift::cad {
+namespace {
+
+std::string SourceTemplates() {
+  const char* dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  return std::string(dir ? dir : KEYLIFT_TEST_SOURCE_DIR) + "/cad_models/templates.json";
+}
+
+double PointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                             const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  // Closest point on a triangle (Ericson, Real-Time Collision Detection 5.1.5).
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return (p - a).norm();
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return (p - b).norm();
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).norm();
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return (p - c).norm();
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  return (p - (a + ab * vb * denom + ac * vc * denom)).norm();
+}
+
+double DistanceToMesh(const Eigen::Vector3d& p, const TriangleMesh& mesh) {
+  double best = 1e9;
+  for (const auto& f : mesh.faces) {
+    best = std::min(best, PointTriangleDistance(p, mesh.vertices[f(0)].cast<double>(),
+                                                mesh.vertices[f(1)].cast<double>(),
+                                                mesh.vertices[f(2)].cast<double>()));
+  }
+  return best;
+}
+
+class TemplatesTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { library_ = new std::vector<TemplateEntry>(LoadTemplates(SourceTemplates())); }
+  static void TearDownTestSuite() { delete library_; }
+  static std::vector<TemplateEntry>* library_;
+};
+std::vector<TemplateEntry>* TemplatesTest::library_ = nullptr;
+
+TEST_F(TemplatesTest, FiveTemplatesWithFourteenNamedKeypoints) {
+  const auto& library = *library_;
+  ASSERT_EQ(library.size(), 5u);
+  std::set<std::string> names;
+  for (const TemplateEntry& e : library) {
+    names.insert(e.cad.name);
+    EXPECT_NO_THROW(e.cad.Check());
+    EXPECT_GE(e.mesh.faces.size(), 300u) << e.cad.name;
+    EXPECT_LE(e.mesh.faces.size(), 5000u) << e.cad.name;
+    EXPECT_TRUE(e.cad.mean_dims.IsValid());
+    for (int p = 0; p < kNumVerticalPairs; ++p) {
+      EXPECT_EQ(e.cad.vertical_pairs[p].top, kVerticalPairs[p].top);
+      EXPECT_EQ(e.cad.vertical_pairs[p].bottom, kVerticalPairs[p].bottom);
+    }
+  }
+  EXPECT_EQ(names.size(), 5u);
+}
+
+TEST_F(TemplatesTest, KeypointsLieOnTheMeshSurface) {
+  for (const TemplateEntry& e : *library_) {
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      EXPECT_LT(DistanceToMesh(e.cad.keypoints[k], e.mesh), 1e-4)
+          << e.cad.name << " " << kKeypointNames[k];
+    }
+  }
+}
+
+TEST_F(TemplatesTest, MeshesAreNormalisedClosedAndFaceOutwards) {
+  for (const TemplateEntry& e : *library_) {
+    Eigen::Vector3f lo = e.mesh.vertices[0], hi = lo;
+    for (const auto& v : e.mesh.vertices) {
+      lo = lo.cwiseMin(v);
+      hi = hi.cwiseMax(v);
+    }
+    EXPECT_TRUE(lo.isApprox(Eigen::Vector3f(-0.5f, -1.0f, -0.5f), 1e-5f)) << e.cad.name;
+    EXPECT_NEAR(hi.x(), 0.5f, 1e-5f);
+    EXPECT_NEAR(hi.y(), 0.0f, 1e-5f);
+    EXPECT_NEAR(hi.z(), 0.5f, 1e-5f);
+    // Divergence theorem: CCW-from-outside closed pieces give a positive
+    // volume; inward or open pieces would cancel or flip it.
+    double volume = 0.0;
+    for (const auto& f : e.mesh.faces) {
+      volume += e.mesh.vertices[f(0)].cast<double>().dot(
+                    e.mesh.vertices[f(1)].cast<double>().cross(e.mesh.vertices[f(2)].cast<double>())) /
+                6.0;
+    }
+    EXPECT_GT(volume, 0.45) << e.cad.name;
+    EXPECT_LT(volume, 0.9) << e.cad.name;
+  }
+}
+
+TEST_F(TemplatesTest, VerticalPairsAreVerticalInTheImageAtKittiPoses) {
+  const Camera camera = Camera::KittiDefault();
+  for (const TemplateEntry& e : *library_) {
+    for (double x : {-8.0, -3.0, 0.0, 4.0, 9.0}) {
+      for (double z : {6.0, 15.0, 35.0}) {
+        for (int k = 0; k < 12; ++k) {
+          Box3d box;
+          box.location_in_cam = Eigen::Vector3d(x, 1.65, z);
+          box.dims = e.cad.mean_dims;
+          box.yaw = -kPi + k * kPi / 6.0;
+          for (const VerticalPair& pair : e.cad.vertical_pairs) {
+            const Eigen::Vector2d top = camera.Project(box.PointInCamera(e.cad.keypoints[pair.top]));
+            const Eigen::Vector2d bottom =
+                camera.Project(box.PointInCamera(e.cad.keypoints[pair.bottom]));
+            const double dv = bottom.y() - top.y();
+            ASSERT_GT(dv, 0.0) << e.cad.name;
+            const double degrees = std::atan2(std::abs(bottom.x() - top.x()), dv) * 180.0 / kPi;
+            EXPECT_LT(degrees, 2.0) << e.cad.name << " x " << x << " z " << z << " yaw " << box.yaw;
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST_F(TemplatesTest, AssignmentFollowsTheRatios) {
+  const auto& library = *library_;
+  for (size_t t = 0; t < library.size(); ++t) {
+    // A car with exactly the template's ratios, at any size, gets it.
+    for (double l : {3.5, 4.5}) {
+      const Dimensions dims{library[t].h_over_l * l, library[t].w_over_l * l, l};
+      EXPECT_EQ(AssignTemplate(dims, library), static_cast<int>(t));
+    }
+  }
+  // A tall short car is not the long low estate.
+  const int tall = AssignTemplate(Dimensions{2.0, 1.8, 4.6}, library);
+  EXPECT_EQ(library[tall].cad.name, "van");
+  EXPECT_THROW(AssignTemplate(Dimensions{0.0, 1.0, 1.0}, library), std::invalid_argument);
+  EXPECT_THROW(AssignTemplate(Dimensions{NAN, 1.0, 1.0}, library), std::invalid_argument);
+  EXPECT_THROW(AssignTemplate(Dimensions{1.5, 1.6, 4.0}, {}), std::invalid_argument);
+}
+
+TEST(GenerateCarTest, BadProfileThrows) {
+  CarProfile p = DefaultCarProfiles()[0];
+  p.a_pillar_x = 0.3;  // on the hood, not in the greenhouse
+  EXPECT_THROW(GenerateCar(p), std::invalid_argument);
+  p = DefaultCarProfiles()[0];
+  p.top_line[3].x() = 0.6;
+  EXPECT_THROW(GenerateCar(p), std::invalid_argument);
+}
+
+// Writes a modified copy of the repository's templates.json next to copies of
+// its meshes and expects LoadTemplates to fail with `needle` in the message.
+void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit, const std::string& needle) {
+  std::ifstream in(SourceTemplates());
+  nlohmann::json root = nlohmann::json::parse(in);
+  for (auto& t : root["templates"]) {
+    t["mesh"] = std::filesystem::path(SourceTemplates()).parent_path().string() + "/" +
+                t["mesh"].get<std::string>();
+  }
+  edit(&root);
+  const auto path = std::filesystem::temp_directory_path() / "keylift_bad_templates.json";
+  std::ofstream(path) << root.dump();
+  try {
+    LoadTemplates(path.string());
+    ADD_FAILURE() << "no error for " << needle;
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(path.string()), std::string::npos) << what;
+    EXPECT_NE(what.find(needle), std::string::npos) << what;
+  }
+}
+
+TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
+  EXPECT_THROW(LoadTemplates("/nonexistent/templates.json"), std::runtime_error);
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][1]["keypoints"].erase(3); },
+                  "expected 14 keypoints");
+  ExpectLoadError(
+      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_middle"; },
+      "unknown keypoint name 'wheel_middle'");
+  ExpectLoadError(
+      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_fl"; },
+      "given twice");
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][2]["mesh"] = "/nonexistent/car.obj"; },
+                  "/nonexistent/car.obj");
+  ExpectLoadError(
+      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][0]["xyz"][1] = "nan"; },
+      "expected a number");
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][0]["xyz"][1] = 2.0; },
+                  "outside the normalised box");
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][3]["id"] = 7; }, "id must be 3");
+  ExpectLoadError(
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["vertical_pairs"][0] = {"headlight_l", "wheel_fl"};
+      },
+      "vertical pair 0");
+  // Broken JSON.
+  const auto path = std::filesystem::temp_directory_path() / "keylift_broken.json";
+  std::ofstream(path) << "{\"templates\": [";
+  try {
+    LoadTemplates(path.string());
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("invalid JSON"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace keylift::cad
