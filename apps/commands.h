@@ -9,6 +9,7 @@ namespace keylift {
 int RunDemo(int argc, char** argv);
 int RunEval(int argc, char** argv);
 int RunRefine(int argc, char** argv);
+int RunSynth(int argc, char** argv);
 int RunTemplates(int argc, char** argv);
 
 }  // namespace keylift

@@ -20,6 +20,7 @@ Commands() {
           {"demo", {&keylift::RunDemo, "solver demo: lift + refine seeded KITTI-like cars"}},
           {"eval", {&keylift::RunEval, "official KITTI AP (2D/AOS/BEV/3D, R11+R40) and pose errors"}},
           {"refine", {&keylift::RunRefine, "refine 3D poses of objects given as JSON"}},
+          {"synth", {&keylift::RunSynth, "render a synthetic KITTI-format dataset of road scenes"}},
           {"templates", {&keylift::RunTemplates, "generate CAD templates, recompute class mean dims"}},
       };
   return commands;

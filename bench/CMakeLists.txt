@@ -17,3 +17,10 @@ if(TARGET keylift::kitti)
   target_link_libraries(eval_bench PRIVATE keylift::kitti CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(eval_bench PRIVATE -Wall -Wextra)
 endif()
+
+# synth_bench: frames/s of the synthetic dataset generator with 1 and 2 threads.
+if(TARGET keylift::synth)
+  add_executable(synth_bench synth_bench.cc)
+  target_link_libraries(synth_bench PRIVATE keylift::synth CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(synth_bench PRIVATE -Wall -Wextra)
+endif()

@@ -33,7 +33,7 @@ struct SceneOptions {
   int height = 375;
   int max_cars = CarDistribution::kMaxCarsPerFrame;  // cap on the sampled count
   double camera_height = 1.65;    // m, KITTI
-  double max_pitch_deg = 1.5;     // ground plane tilt jitter, uniform +-
+  double max_pitch_deg = 1.0;     // ground plane tilt jitter, uniform +-
   double max_roll_deg = 1.0;
   int max_distractors = 24;       // clutter boxes and poles beyond kerbs/walls
   double blur_probability = 0.25; // chance of a Gaussian blur on the image

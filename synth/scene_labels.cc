@@ -142,4 +142,56 @@ std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
   return labels;
 }
 
+std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
+    const Scene& scene,
+    const std::vector<CarLabel>& cars,
+    const std::vector<cad::TemplateEntry>& templates,
+    const cad::RenderBuffers& buffers,
+    const kitti::KeypointLabelOptions& options) {
+  const Camera camera(scene.projection);
+  std::vector<kitti::Object> objects(scene.cars.size());
+  for (size_t i = 0; i < scene.cars.size(); ++i) {
+    objects[i].type = "Car";
+    objects[i].box = scene.cars[i].box;
+    if (cad::AssignTemplate(scene.cars[i].box.dims, templates) != scene.cars[i].template_id) {
+      throw std::invalid_argument("ComputeCarKeypoints: car " + std::to_string(i) +
+                                  " is rendered with template " +
+                                  std::to_string(scene.cars[i].template_id) +
+                                  " but its dims give template " +
+                                  std::to_string(cad::AssignTemplate(scene.cars[i].box.dims,
+                                                                     templates)));
+    }
+  }
+  const std::vector<kitti::KeypointLabel> all =
+      kitti::ComputeKeypointLabels(objects, camera, scene.width, scene.height, templates, options);
+  std::vector<kitti::KeypointLabel> labels;
+  labels.reserve(cars.size());
+  for (const CarLabel& car : cars) {
+    kitti::KeypointLabel label = all[car.car_index];
+    const CadTemplate& cad = templates[label.template_id].cad;
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      if (!label.visible[k]) continue;
+      // Visible among the cars; still visible in the whole scene when one of
+      // the four pixel centres around it shows nothing nearer than the
+      // tolerance (kitti/keypoint_label.h, "Visibility rule").
+      const double z = scene.cars[car.car_index].box.PointInCamera(cad.keypoints[k]).z();
+      const double threshold = z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
+      const Eigen::Vector2d& uv = label.uv_in_image[k];
+      const int x0 = std::clamp(static_cast<int>(std::floor(uv.x())), 0, scene.width - 1);
+      const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, scene.height - 1);
+      const int x1 = std::min(x0 + 1, scene.width - 1);
+      const int y1 = std::min(y0 + 1, scene.height - 1);
+      bool visible = false;
+      for (int y : {y0, y1}) {
+        for (int x : {x0, x1}) {
+          if (buffers.depth[buffers.index(x, y)] >= threshold) visible = true;
+        }
+      }
+      label.visible[k] = visible;
+    }
+    labels.push_back(label);
+  }
+  return labels;
+}
+
 }  // namespace keylift::synth

@@ -16,12 +16,19 @@
 //                 f >  0    -> 2 (largely occluded),
 //               and 3 (unknown) when fewer than min_visible_pixels pixels are
 //               visible; a car with no visible pixel gets no label at all;
-//   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw).
+//   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw);
+//   keypoints   kitti::ComputeKeypointLabels (the code `keylift label` runs
+//               on real KITTI) on all cars of the scene, then hidden where the
+//               frame's own z-buffer shows a nearer distractor: the same
+//               four-pixel depth test with the same tolerances, evaluated on
+//               the full scene buffer (ComputeKeypointLabels only renders
+//               cars and takes no buffers in).
 #pragma once
 
 #include <vector>
 
 #include "cad_models/rasteriser.h"
+#include "kitti/keypoint_label.h"
 #include "kitti/label.h"
 #include "synth/scene.h"
 #include "synth/scene_renderer.h"
@@ -49,5 +56,17 @@ std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
                                        const SceneRenderer& renderer,
                                        const cad::RenderBuffers& buffers,
                                        const LabelOptions& options = LabelOptions());
+
+// Keypoint labels of `cars` (ComputeCarLabels' output), one per car, same
+// order. Every car of the scene is an occluder; distractors occlude through
+// `buffers` (the frame's render). Precondition: each scene car's template_id
+// is cad::AssignTemplate of its dims (SampleScene draws them so); throws
+// std::invalid_argument otherwise.
+std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
+    const Scene& scene,
+    const std::vector<CarLabel>& cars,
+    const std::vector<cad::TemplateEntry>& templates,
+    const cad::RenderBuffers& buffers,
+    const kitti::KeypointLabelOptions& options = kitti::KeypointLabelOptions());
 
 }  // namespace keylift::synth

@@ -1,0 +1,236 @@
+// Labels of rendered scenes agree with the rendered pixels.
+#include "synth/scene_labels.h"
+
+#include <algorithm>
+#include <limits>
+
+#include <gtest/gtest.h>
+
+#include "solver/geometry.h"
+#include "synth/random.h"
+#include "synth/scene_renderer.h"
+#include "tests/synth/synth_test_util.h"
+
+namespace keylift::synth {
+namespace {
+
+using testing::CarAt;
+using testing::EmptyScene;
+using testing::Templates;
+
+struct Extent {
+  int count = 0;
+  int min_x = std::numeric_limits<int>::max(), min_y = std::numeric_limits<int>::max();
+  int max_x = -1, max_y = -1;
+};
+
+Extent MaskExtent(const cad::RenderBuffers& buffers, int id) {
+  Extent e;
+  for (int y = 0; y < buffers.height; ++y) {
+    for (int x = 0; x < buffers.width; ++x) {
+      if (buffers.instance_id[buffers.index(x, y)] != id) continue;
+      ++e.count;
+      e.min_x = std::min(e.min_x, x);
+      e.max_x = std::max(e.max_x, x);
+      e.min_y = std::min(e.min_y, y);
+      e.max_y = std::max(e.max_y, y);
+    }
+  }
+  return e;
+}
+
+TEST(SceneLabels, BoxIsTheExtentOfTheInstanceMaskInSampledScenes) {
+  const SceneRenderer renderer(Templates());
+  const CarDistribution distribution = CarDistribution::Default();
+  SceneOptions options;
+  int num_labels = 0;
+  int num_occluded = 0;
+  for (int frame = 0; frame < 8; ++frame) {
+    const Scene scene = SampleScene(options, distribution, Templates(), Camera::KittiDefault(),
+                                    FrameSeed(11, frame));
+    const RenderedScene render = renderer.Render(scene);
+    const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+    std::vector<bool> labelled(scene.cars.size(), false);
+    for (const CarLabel& label : labels) {
+      labelled[label.car_index] = true;
+      const Extent e = MaskExtent(render.buffers, label.car_index);
+      ASSERT_GT(e.count, 0);
+      EXPECT_EQ(label.visible_pixels, e.count);
+      EXPECT_EQ(label.object.box2d, Eigen::Vector4d(e.min_x, e.min_y, e.max_x, e.max_y));
+      EXPECT_LE(label.visible_pixels, label.unoccluded_pixels);
+      EXPECT_EQ(label.object.type, "Car");
+      const Box3d& truth = scene.cars[label.car_index].box;
+      EXPECT_NEAR(label.object.alpha,
+                  AlphaFromYaw(truth.yaw, truth.location_in_cam.x(), truth.location_in_cam.z()),
+                  1e-12);
+      EXPECT_EQ(label.object.box.location_in_cam, truth.location_in_cam);
+      // Occlusion levels follow the documented thresholds.
+      const LabelOptions thresholds;
+      const int expected = label.visible_pixels < thresholds.min_visible_pixels ? 3
+                           : label.visible_fraction >= 0.8                        ? 0
+                           : label.visible_fraction >= 0.4                        ? 1
+                                                                                  : 2;
+      EXPECT_EQ(label.object.occlusion, expected);
+      num_occluded += label.object.occlusion > 0;
+      ++num_labels;
+    }
+    // Cars without a label have no pixel at all.
+    for (size_t i = 0; i < scene.cars.size(); ++i) {
+      if (!labelled[i]) {
+        EXPECT_EQ(MaskExtent(render.buffers, static_cast<int>(i)).count, 0);
+      }
+    }
+  }
+  EXPECT_GT(num_labels, 10);
+  EXPECT_GT(num_occluded, 0);
+}
+
+TEST(SceneLabels, FullyHiddenCarIsDroppedAndHalfHiddenCarIsOccluded) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  scene.cars.push_back(CarAt(0.0, 20.0, -0.5 * kPi));  // behind the wall
+  scene.cars.push_back(CarAt(2.6, 14.0, 0.0));         // half behind the wall's end
+  SceneBox wall;
+  wall.bottom_centre_in_cam = Eigen::Vector3d(0.0, 1.65, 12.0);
+  wall.yaw = 0.0;
+  wall.size = Eigen::Vector3d(6.0, 3.0, 0.3);  // 6 m wide across x, 3 m tall
+  scene.distractors.push_back(wall);
+  const RenderedScene render = renderer.Render(scene);
+  ASSERT_EQ(MaskExtent(render.buffers, 0).count, 0) << "car 0 should be hidden";
+  const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+  ASSERT_EQ(labels.size(), 1u);
+  EXPECT_EQ(labels[0].car_index, 1);
+  EXPECT_LT(labels[0].visible_fraction, 0.8);
+  EXPECT_GT(labels[0].visible_fraction, 0.0);
+  EXPECT_GE(labels[0].object.occlusion, 1);
+  EXPECT_NEAR(labels[0].object.truncation, 0.0, 1e-12);
+}
+
+TEST(SceneLabels, CarAtTheBorderIsTruncatedAndItsBoxIsClipped) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  scene.cars.push_back(CarAt(-7.0, 8.0, 0.0));  // crosses the left border
+  const RenderedScene render = renderer.Render(scene);
+  const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+  ASSERT_EQ(labels.size(), 1u);
+  EXPECT_EQ(labels[0].object.box2d[0], 0.0);
+  EXPECT_GT(labels[0].object.truncation, 0.05);
+  EXPECT_LT(labels[0].object.truncation, 0.95);
+  // Truncation is not occlusion: nothing stands in front of it.
+  EXPECT_EQ(labels[0].object.occlusion, 0);
+  EXPECT_NEAR(labels[0].visible_fraction, 1.0, 0.01);
+}
+
+TEST(SceneLabels, RejectsBadOptionsAndMismatchedBuffers) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  const RenderedScene render = renderer.Render(scene);
+  LabelOptions bad;
+  bad.partly_visible_fraction = 0.9;  // above fully_visible_fraction
+  EXPECT_THROW(ComputeCarLabels(scene, renderer, render.buffers, bad), std::invalid_argument);
+  Scene smaller = EmptyScene(620, 188);
+  EXPECT_THROW(ComputeCarLabels(smaller, renderer, render.buffers), std::invalid_argument);
+}
+
+// The four pixel centres kitti/keypoint_label.h samples around a keypoint.
+std::vector<int> NeighbourPixels(const cad::RenderBuffers& buffers, const Eigen::Vector2d& uv) {
+  const int x0 = std::clamp(static_cast<int>(std::floor(uv.x())), 0, buffers.width - 1);
+  const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, buffers.height - 1);
+  const int x1 = std::min(x0 + 1, buffers.width - 1);
+  const int y1 = std::min(y0 + 1, buffers.height - 1);
+  return {buffers.index(x0, y0), buffers.index(x1, y0), buffers.index(x0, y1),
+          buffers.index(x1, y1)};
+}
+
+TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
+  const SceneRenderer renderer(Templates());
+  const CarDistribution distribution = CarDistribution::Default();
+  const kitti::KeypointLabelOptions options;
+  int visible = 0;
+  int visible_on_own_pixels = 0;
+  int hidden_in_image = 0;
+  for (int frame = 0; frame < 8; ++frame) {
+    const Scene scene = SampleScene({}, distribution, Templates(), Camera::KittiDefault(),
+                                    FrameSeed(12, frame));
+    const RenderedScene render = renderer.Render(scene);
+    const std::vector<CarLabel> cars = ComputeCarLabels(scene, renderer, render.buffers);
+    const std::vector<kitti::KeypointLabel> keypoints =
+        ComputeCarKeypoints(scene, cars, Templates(), render.buffers);
+    ASSERT_EQ(keypoints.size(), cars.size());
+    for (size_t c = 0; c < cars.size(); ++c) {
+      const SceneCar& car = scene.cars[cars[c].car_index];
+      const kitti::KeypointLabel& label = keypoints[c];
+      ASSERT_EQ(label.type, "Car");
+      ASSERT_EQ(label.template_id, car.template_id);
+      const CadTemplate& cad = Templates()[car.template_id].cad;
+      for (int k = 0; k < kNumKeypoints; ++k) {
+        const Eigen::Vector3d p = car.box.PointInCamera(cad.keypoints[k]);
+        const Eigen::Vector2d& uv = label.uv_in_image[k];
+        const bool in_image = uv.x() >= -0.5 && uv.x() < scene.width - 0.5 && uv.y() >= -0.5 &&
+                              uv.y() < scene.height - 0.5;
+        if (!in_image) {
+          EXPECT_FALSE(label.visible[k]);
+          continue;
+        }
+        const double threshold =
+            p.z() - (options.depth_tolerance_m + options.depth_tolerance_rel * p.z());
+        bool open = false;  // some neighbour shows nothing nearer than the keypoint
+        bool own = false;   // some neighbour is this car
+        for (int index : NeighbourPixels(render.buffers, uv)) {
+          open |= render.buffers.depth[index] >= threshold;
+          own |= render.buffers.instance_id[index] == cars[c].car_index;
+        }
+        EXPECT_EQ(label.visible[k], open) << "frame " << frame << " car " << c << " kp " << k;
+        if (label.visible[k]) {
+          ++visible;
+          visible_on_own_pixels += own;
+        } else {
+          ++hidden_in_image;
+        }
+      }
+    }
+  }
+  EXPECT_GT(visible, 50);
+  EXPECT_GT(hidden_in_image, 20);
+  // A visible keypoint lies on its car's visible surface: its pixels are the
+  // car's own, except at the silhouette (a wheel hub seen edge-on).
+  EXPECT_GT(visible_on_own_pixels, 0.95 * visible);
+}
+
+TEST(SceneKeypoints, DistractorsHideKeypointsThatOnlyCarsWouldNot) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  scene.cars.push_back(CarAt(2.6, 14.0, 0.0));  // half behind the wall's end
+  SceneBox wall;
+  wall.bottom_centre_in_cam = Eigen::Vector3d(0.0, 1.65, 12.0);
+  wall.size = Eigen::Vector3d(6.0, 3.0, 0.3);
+  scene.distractors.push_back(wall);
+  const RenderedScene render = renderer.Render(scene);
+  const std::vector<CarLabel> cars = ComputeCarLabels(scene, renderer, render.buffers);
+  ASSERT_EQ(cars.size(), 1u);
+  const kitti::KeypointLabel in_scene =
+      ComputeCarKeypoints(scene, cars, Templates(), render.buffers)[0];
+  kitti::Object object;
+  object.type = "Car";
+  object.box = scene.cars[0].box;
+  const kitti::KeypointLabel cars_only = kitti::ComputeKeypointLabels(
+      {object}, Camera::KittiDefault(), scene.width, scene.height, Templates())[0];
+  int hidden_by_wall = 0;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    EXPECT_EQ(in_scene.uv_in_image[k], cars_only.uv_in_image[k]);
+    EXPECT_LE(in_scene.visible[k], cars_only.visible[k]);
+    bool all_wall = true;
+    for (int index : NeighbourPixels(render.buffers, in_scene.uv_in_image[k])) {
+      all_wall &= render.buffers.instance_id[index] == kFirstDistractorId;
+    }
+    if (all_wall) {
+      EXPECT_FALSE(in_scene.visible[k]) << "keypoint " << k << " is behind the wall";
+      hidden_by_wall += cars_only.visible[k];
+    }
+  }
+  EXPECT_GT(hidden_by_wall, 0) << "the wall should hide a keypoint the cars alone show";
+  EXPECT_GT(in_scene.num_visible(), 0);
+}
+
+}  // namespace
+}  // namespace keylift::synth

@@ -1,0 +1,74 @@
+// keylift synth end to end: flags, exit codes, the folder it writes.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/commands.h"
+#include "kitti/image_sets.h"
+#include "tests/synth/synth_test_util.h"
+
+namespace keylift {
+namespace {
+
+using synth::testing::TempDir;
+
+int RunSynthWith(std::vector<std::string> args) {
+  args.insert(args.begin(), "synth");
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  return RunSynth(static_cast<int>(argv.size()), argv.data());
+}
+
+TEST(SynthCommand, HelpAndMissingOutput) {
+  EXPECT_EQ(RunSynthWith({"--help"}), 0);
+  EXPECT_NE(RunSynthWith({"--frames", "1"}), 0);           // no --out
+  EXPECT_NE(RunSynthWith({"--out", "/tmp/x", "--frames", "-3"}), 0);
+  EXPECT_NE(RunSynthWith({"--out", "/tmp/x", "--bogus"}), 0);
+}
+
+TEST(SynthCommand, WritesASmallDataset) {
+  TempDir dir("command");
+  const std::string out = dir.path() + "/data";
+  ASSERT_EQ(RunSynthWith({"--out", out, "--frames", "3", "--seed", "4", "--threads", "2",
+                          "--width", "320", "--height", "120", "--val-fraction", "0.34"}),
+            0);
+  for (const char* id : {"000000", "000001", "000002"}) {
+    const cv::Mat image = cv::imread(out + "/training/image_2/" + id + ".png");
+    ASSERT_EQ(image.cols, 320);
+    ASSERT_EQ(image.rows, 120);
+    EXPECT_TRUE(std::filesystem::exists(out + "/training/label_2/" + id + ".txt"));
+    EXPECT_TRUE(std::filesystem::exists(out + "/training/calib/" + id + ".txt"));
+    EXPECT_TRUE(std::filesystem::exists(out + "/training/keypoints_2/" + id + ".txt"));
+  }
+  EXPECT_EQ(kitti::ReadImageSet(out + "/ImageSets/train.txt").size(), 2u);
+  EXPECT_EQ(kitti::ReadImageSet(out + "/ImageSets/val.txt").size(), 1u);
+}
+
+TEST(SynthCommand, MissingInputsNameTheFile) {
+  TempDir dir("missing");
+  const std::string out = dir.path() + "/data";
+  try {
+    RunSynthWith({"--out", out, "--frames", "1", "--calib", "/nonexistent/calib.txt"});
+    FAIL() << "expected an exception";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/calib.txt"), std::string::npos);
+  }
+  try {
+    RunSynthWith({"--out", out, "--frames", "1", "--templates", "/nonexistent/t.json"});
+    FAIL() << "expected an exception";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/t.json"), std::string::npos);
+  }
+  try {
+    RunSynthWith({"--out", out, "--frames", "1", "--meshes", "/nonexistent/meshes"});
+    FAIL() << "expected an exception";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/meshes"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace keylift
