@@ -97,7 +97,8 @@ int RunSynth(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
-  app.add_option("--png-compression", options.png_compression, "zlib level of the PNGs, 0..9")
+  app.add_option("--png-compression", options.png_compression,
+                 "zlib level of the PNGs, 0..9; -1: OpenCV's speed preset (SUB filter, level 1)")
       ->capture_default_str();
   app.add_flag("--print-distribution", print_distribution,
                "print the car distribution (C++ initialisers of CarDistribution::Default) and "

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -65,6 +66,9 @@ int main(int argc, char** argv) {
   app.add_option("--templates", templates_path, "templates.json")->capture_default_str();
   app.add_option("--width", options.scene.width, "image width")->capture_default_str();
   app.add_option("--height", options.scene.height, "image height")->capture_default_str();
+  app.add_option("--png-compression", options.png_compression,
+                 "zlib level 0..9, -1 = OpenCV's speed preset")
+      ->capture_default_str();
   app.add_option("--out", out_dir, "scratch folder (removed at the end)")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON here");
   CLI11_PARSE(app, argc, argv);
@@ -116,8 +120,7 @@ int main(int argc, char** argv) {
   keylift::synth::SynthFrame frame;
   keylift::synth::RenderedScene render_out;
   std::vector<uchar> png;
-  const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, options.png_compression,
-                                       cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE};
+  const std::vector<int> png_params = keylift::synth::PngParams(options.png_compression);
   const keylift::Camera& camera = generator.camera();
   for (int i = 0; i < frames; ++i) {
     const auto t0 = Clock::now();

@@ -12,10 +12,3 @@ keylift_add_library(NAME synth
     scene_renderer.cc
   PUBLIC_LINK keylift::cad keylift::kitti opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK Threads::Threads)
-# Transition: kitti/keypoint_label.cc (keypoint labels, shared with `keylift
-# label`) is not yet listed by kitti/CMakeLists.txt; compile it here until it
-# is, never twice.
-get_target_property(_kitti_sources keylift_kitti SOURCES)
-if(NOT "keypoint_label.cc" IN_LIST _kitti_sources)
-  target_sources(keylift_synth PRIVATE ${PROJECT_SOURCE_DIR}/kitti/keypoint_label.cc)
-endif()

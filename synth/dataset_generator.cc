@@ -68,10 +68,18 @@ void GeneratorOptions::Check() const {
     throw std::invalid_argument("GeneratorOptions: val_fraction = " +
                                 std::to_string(val_fraction) + " is not in [0, 1]");
   }
-  if (png_compression < 0 || png_compression > 9) {
+  if (png_compression < -1 || png_compression > 9) {
     throw std::invalid_argument("GeneratorOptions: png_compression = " +
-                                std::to_string(png_compression) + " is not in 0..9");
+                                std::to_string(png_compression) + " is not in -1..9");
   }
+}
+
+std::vector<int> PngParams(int png_compression) {
+  // No parameter selects OpenCV's speed preset; an explicit level makes
+  // libpng try all five row filters.
+  if (png_compression < 0) return {};
+  return {cv::IMWRITE_PNG_COMPRESSION, png_compression, cv::IMWRITE_PNG_STRATEGY,
+          cv::IMWRITE_PNG_STRATEGY_RLE};
 }
 
 bool IsValFrame(int index, double val_fraction) {
@@ -188,9 +196,7 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
   auto worker = [&]() {
     SynthFrame frame;
     std::vector<uchar> png;
-    const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, options_.png_compression,
-                                         cv::IMWRITE_PNG_STRATEGY,
-                                         cv::IMWRITE_PNG_STRATEGY_RLE};
+    const std::vector<int> png_params = PngParams(options_.png_compression);
     while (!failed) {
       const int index = next++;
       if (index >= num_frames) break;

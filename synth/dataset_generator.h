@@ -38,9 +38,15 @@ struct GeneratorOptions {
   SceneOptions scene;
   LabelOptions labels;
   double val_fraction = 0.2;  // share of frames listed in ImageSets/val.txt
-  int png_compression = 1;    // zlib level 0..9 (1: fast, ~10% larger)
+  // zlib level 0..9 of the PNGs, or -1 for OpenCV's speed preset (SUB
+  // filter, level 1, RLE): measured 14.5 ms against 24 ms for level 1 with
+  // libpng's adaptive filters on a 1242x375 frame, 5% larger files.
+  int png_compression = -1;
   void Check() const;         // throws std::invalid_argument
 };
+
+// The cv::imencode parameters for a png_compression setting.
+std::vector<int> PngParams(int png_compression);
 
 // One generated frame, in memory.
 struct SynthFrame {
