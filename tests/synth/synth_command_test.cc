@@ -7,7 +7,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "apps/commands.h"
+#include "cad_models/mesh_io.h"
 #include "kitti/image_sets.h"
+#include "kitti/label.h"
+#include "synth/scene_renderer.h"
 #include "tests/synth/synth_test_util.h"
 
 namespace keylift {
@@ -68,6 +71,37 @@ TEST(SynthCommand, MissingInputsNameTheFile) {
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/meshes"), std::string::npos);
   }
+}
+
+TEST(SynthCommand, MeshesFolderReplacesTheTemplateMeshes) {
+  TempDir dir("meshes");
+  const std::string meshes = dir.path() + "/meshes";
+  std::filesystem::create_directories(meshes);
+  // Boxes in place of the car meshes, one per template, in the template's name.
+  const cad::TriangleMesh box = synth::UnitBoxMesh();
+  const auto& templates = synth::testing::Templates();
+  for (size_t t = 0; t + 1 < templates.size(); ++t) {
+    const std::string stem = std::filesystem::path(templates[t].mesh_file).stem().string();
+    cad::WriteObj(meshes + "/" + stem + ".obj", box);
+  }
+  const std::string out = dir.path() + "/data";
+  // The last template has no mesh yet: the error names it.
+  const std::string last = templates.back().cad.name;
+  try {
+    RunSynthWith({"--out", out, "--frames", "1", "--meshes", meshes});
+    FAIL() << "expected an exception";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find(last), std::string::npos) << e.what();
+  }
+  cad::WriteObj(meshes + "/" +
+                    std::filesystem::path(templates.back().mesh_file).stem().string() + ".obj",
+                box);
+  ASSERT_EQ(RunSynthWith({"--out", out, "--frames", "2", "--meshes", meshes, "--width", "400",
+                          "--height", "150"}),
+            0);
+  EXPECT_TRUE(std::filesystem::exists(out + "/training/image_2/000001.png"));
+  // Labels are still read back by the KITTI reader.
+  kitti::ReadLabelFile(out + "/training/label_2/000000.txt");
 }
 
 }  // namespace
