@@ -37,14 +37,18 @@ std::vector<cad::TemplateEntry> Generate(const std::string& dir) {
     e.w_over_l = profile.reference_dims.w / profile.reference_dims.l;
     std::vector<int> groups(car.face_parts.size());
     for (size_t f = 0; f < groups.size(); ++f) groups[f] = static_cast<int>(car.face_parts[f]);
-    cad::WriteObj(dir + "/" + e.mesh_file, car.mesh,
-                  {cad::CarPartName(cad::CarPart::kBody), cad::CarPartName(cad::CarPart::kGlass),
-                   cad::CarPartName(cad::CarPart::kWheel)},
-                  groups);
+    std::vector<std::string> names;
+    for (int part = 0; part < cad::kNumCarParts; ++part) {
+      names.push_back(cad::CarPartName(static_cast<cad::CarPart>(part)));
+    }
+    cad::WriteObj(dir + "/" + e.mesh_file, car.mesh, names, groups);
     std::cerr << "templates: wrote " << dir << "/" << e.mesh_file << " ("
               << car.mesh.vertices.size() << " vertices, " << car.mesh.faces.size()
               << " triangles)\n";
+    std::vector<std::string> face_groups;
+    for (int g : groups) face_groups.push_back(names[g]);
     e.mesh = std::move(car.mesh);
+    cad::SplitWindowGroups(face_groups, &e);
     entries.push_back(std::move(e));
   }
   return entries;

@@ -110,8 +110,12 @@ const char* CarPartName(CarPart part) {
   switch (part) {
     case CarPart::kBody:
       return "body";
-    case CarPart::kGlass:
-      return "glass";
+    case CarPart::kSideGlass:
+      return "side_glass";
+    case CarPart::kWindshield:
+      return "windshield";
+    case CarPart::kRearWindow:
+      return "rear_window";
     case CarPart::kWheel:
       return "wheel";
   }
@@ -285,11 +289,10 @@ GeneratedCar GenerateCar(const CarProfile& p) {
       const bool top_glass = (j >= 4 && j <= 6);
       if (in_greenhouse && side_glass && x_mid < p.a_pillar_x && x_mid > p.c_pillar_x &&
           std::abs(x_mid - p.b_pillar_x) > kBPillarHalfWidth) {
-        part = CarPart::kGlass;
+        part = CarPart::kSideGlass;
       }
-      if (in_greenhouse && top_glass && (x_mid > p.a_pillar_x || x_mid < p.c_pillar_x)) {
-        part = CarPart::kGlass;
-      }
+      if (in_greenhouse && top_glass && x_mid > p.a_pillar_x) part = CarPart::kWindshield;
+      if (in_greenhouse && top_glass && x_mid < p.c_pillar_x) part = CarPart::kRearWindow;
       const int base0 = static_cast<int>(i) * kSectionPoints;
       const int base1 = base0 + kSectionPoints;
       builder.AddQuad(base0 + j, base0 + k, base1 + k, base1 + j, outward, part);

@@ -45,8 +45,18 @@ struct CarProfile {
   double rear_axle_x = -0.32;
 };
 
-// Face groups of a generated mesh (OBJ `g` names: body, glass, wheel).
-enum class CarPart : int { kBody = 0, kGlass = 1, kWheel = 2 };
+// Face groups of a generated mesh, written as OBJ `g` names (body,
+// side_glass, windshield, rear_window, wheel). Keypoint visibility looks
+// through the windshield for the windshield keypoints and through the rear
+// window for the rear-window ones (kitti/keypoint_label.h).
+enum class CarPart : int {
+  kBody = 0,
+  kSideGlass = 1,
+  kWindshield = 2,
+  kRearWindow = 3,
+  kWheel = 4,
+};
+constexpr int kNumCarParts = 5;
 const char* CarPartName(CarPart part);
 
 struct GeneratedCar {

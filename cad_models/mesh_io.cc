@@ -19,7 +19,8 @@ void Collect(const aiScene& scene,
              const aiNode& node,
              const aiMatrix4x4& parent,
              const std::string& path,
-             TriangleMesh* out) {
+             TriangleMesh* out,
+             std::vector<std::string>* face_groups) {
   const aiMatrix4x4 transform = parent * node.mTransformation;
   for (unsigned m = 0; m < node.mNumMeshes; ++m) {
     const aiMesh& mesh = *scene.mMeshes[node.mMeshes[m]];
@@ -46,13 +47,14 @@ void Collect(const aiScene& scene,
           throw std::runtime_error(msg.str());
         }
       }
+      if (face_groups != nullptr) face_groups->push_back(mesh.mName.C_Str());
       out->faces.emplace_back(base + static_cast<int>(face.mIndices[0]),
                               base + static_cast<int>(face.mIndices[1]),
                               base + static_cast<int>(face.mIndices[2]));
     }
   }
   for (unsigned c = 0; c < node.mNumChildren; ++c) {
-    Collect(scene, *node.mChildren[c], transform, path, out);
+    Collect(scene, *node.mChildren[c], transform, path, out, face_groups);
   }
 }
 
@@ -84,7 +86,7 @@ void RejectNonFiniteTokens(const std::string& path, std::ifstream& in) {
 
 }  // namespace
 
-TriangleMesh LoadMesh(const std::string& path) {
+TriangleMesh LoadMesh(const std::string& path, std::vector<std::string>* face_groups) {
   {
     std::ifstream probe(path, std::ios::binary);
     if (!probe) throw std::runtime_error(path + ": cannot open mesh file");
@@ -108,7 +110,8 @@ TriangleMesh LoadMesh(const std::string& path) {
     throw std::runtime_error(path + ": cannot read mesh: " + importer.GetErrorString());
   }
   TriangleMesh mesh;
-  Collect(*scene, *scene->mRootNode, aiMatrix4x4(), path, &mesh);
+  if (face_groups != nullptr) face_groups->clear();
+  Collect(*scene, *scene->mRootNode, aiMatrix4x4(), path, &mesh, face_groups);
   if (mesh.faces.empty()) throw std::runtime_error(path + ": mesh has no triangles");
   return mesh;
 }

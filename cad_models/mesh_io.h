@@ -18,8 +18,9 @@ namespace keylift::cad {
 // triangulated, identical vertices merged) into one triangle mesh; points and
 // lines are dropped. Throws std::runtime_error naming the file when it is
 // missing, assimp cannot parse it, it holds no triangle, or a vertex is not
-// finite.
-TriangleMesh LoadMesh(const std::string& path);
+// finite. `face_groups`, when not null, receives one name per face: the
+// name of the assimp mesh it came from (OBJ `g` group), empty if unnamed.
+TriangleMesh LoadMesh(const std::string& path, std::vector<std::string>* face_groups = nullptr);
 
 // Maps the mesh's axis-aligned bounding box onto [-1/2, 1/2] x [-1, 0] x
 // [-1/2, 1/2] (x by length, y by height with 0 at the bottom, z by width), the

@@ -140,14 +140,28 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     const std::string mesh_path =
         e.mesh_file.rfind('/', 0) == 0 ? e.mesh_file : Directory(json_path) + "/" + e.mesh_file;
     try {
-      e.mesh = LoadMesh(mesh_path);
+      std::vector<std::string> face_groups;
+      e.mesh = LoadMesh(mesh_path, &face_groups);
       NormaliseToUnitBox(&e.mesh);
+      SplitWindowGroups(face_groups, &e);
     } catch (const std::exception& err) {
       Fail(json_path, where, err.what());
     }
     entries.push_back(std::move(e));
   }
   return entries;
+}
+
+void SplitWindowGroups(const std::vector<std::string>& face_groups, TemplateEntry* entry) {
+  entry->mesh_without_windshield.vertices = entry->mesh.vertices;
+  entry->mesh_without_windshield.faces.clear();
+  entry->mesh_without_rear_window.vertices = entry->mesh.vertices;
+  entry->mesh_without_rear_window.faces.clear();
+  for (size_t f = 0; f < entry->mesh.faces.size(); ++f) {
+    const std::string group = f < face_groups.size() ? face_groups[f] : std::string();
+    if (group != "windshield") entry->mesh_without_windshield.faces.push_back(entry->mesh.faces[f]);
+    if (group != "rear_window") entry->mesh_without_rear_window.faces.push_back(entry->mesh.faces[f]);
+  }
 }
 
 void WriteTemplates(const std::string& json_path, const std::vector<TemplateEntry>& entries) {

@@ -33,6 +33,11 @@ namespace keylift::cad {
 struct TemplateEntry {
   CadTemplate cad;
   TriangleMesh mesh;           // normalised
+  // The mesh without its "windshield" / "rear_window" face groups (equal to
+  // `mesh` when it has no such group): the keypoints of a window are seen
+  // through that window's glass, not through the other one.
+  TriangleMesh mesh_without_windshield;
+  TriangleMesh mesh_without_rear_window;
   std::string mesh_file;       // as written in the JSON (relative to it)
   double h_over_l = 0.0;       // shape ratios used for the assignment
   double w_over_l = 0.0;
@@ -44,6 +49,10 @@ struct TemplateEntry {
 // than 14, an unknown or repeated keypoint name, vertical pairs that are not
 // the four of DESIGN §3, non-finite numbers, or ids not equal to 0..n-1.
 std::vector<TemplateEntry> LoadTemplates(const std::string& json_path);
+
+// Fills mesh_without_windshield / mesh_without_rear_window from `mesh` and
+// one group name per face (see LoadMesh).
+void SplitWindowGroups(const std::vector<std::string>& face_groups, TemplateEntry* entry);
 
 // Writes templates.json atomically; meshes are not written (see WriteObj).
 void WriteTemplates(const std::string& json_path, const std::vector<TemplateEntry>& entries);

@@ -13,5 +13,6 @@ keylift_add_library(NAME kitti
     evaluation.cc
     evaluation_io.cc
     pose_errors.cc
-  PUBLIC_LINK keylift::solver
+    keypoint_label.cc
+  PUBLIC_LINK keylift::solver keylift::cad
   PRIVATE_LINK Threads::Threads)

@@ -1,5 +1,6 @@
 #include "cad_models/mesh_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -53,9 +54,13 @@ TEST(MeshIoTest, ObjAndPlyOfTheSameCarLoadToTheSameGeometry) {
   const std::string ply = TempPath("car.ply");
   std::vector<int> groups(car.face_parts.size());
   for (size_t f = 0; f < groups.size(); ++f) groups[f] = static_cast<int>(car.face_parts[f]);
-  WriteObj(obj, car.mesh, {"body", "glass", "wheel"}, groups);
+  WriteObj(obj, car.mesh, {"body", "side_glass", "windshield", "rear_window", "wheel"}, groups);
   WritePly(ply, car.mesh);
-  TriangleMesh from_obj = LoadMesh(obj);
+  std::vector<std::string> face_groups;
+  TriangleMesh from_obj = LoadMesh(obj, &face_groups);
+  ASSERT_EQ(face_groups.size(), from_obj.faces.size());
+  EXPECT_EQ(std::count(face_groups.begin(), face_groups.end(), "windshield"),
+            std::count(car.face_parts.begin(), car.face_parts.end(), CarPart::kWindshield));
   TriangleMesh from_ply = LoadMesh(ply);
   EXPECT_EQ(from_obj.faces.size(), car.mesh.faces.size());
   EXPECT_EQ(from_ply.faces.size(), car.mesh.faces.size());
