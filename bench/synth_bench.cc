@@ -5,9 +5,11 @@
 // times each, and reports the median wall-clock frames/s and the CPU seconds
 // per frame (getrusage: on a shared machine wall time depends on the other
 // jobs, CPU time much less). A second table splits one thread's time per
-// frame into its stages (median over the frames).
+// frame into its stages (median over the frames). "frames per CPU-s" is
+// frames / CPU seconds used: what one free core sustains.
 //
 //   ./build/bench/synth_bench --frames 60 --repeats 3 --json synth_bench.json
+//   ./build/bench/synth_bench --seed 7 --example-frame 11 --example out.png  # labels drawn
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -23,6 +25,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "cad_models/template_library.h"
 #include "synth/dataset_generator.h"
@@ -49,6 +52,46 @@ double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
+// Draws a frame's labels: 2D boxes coloured by occlusion level (green 0,
+// yellow 1, orange 2, red 3), the 3D box edges, and the keypoints (filled:
+// visible, ring: hidden).
+cv::Mat DrawLabels(const keylift::synth::SynthFrame& frame, const keylift::Camera& camera) {
+  cv::Mat out = frame.render.image.clone();
+  const cv::Scalar occlusion_colour[4] = {{0, 220, 0}, {0, 230, 255}, {0, 140, 255}, {0, 0, 255}};
+  for (size_t c = 0; c < frame.labels.size(); ++c) {
+    const keylift::kitti::Object& o = frame.labels[c];
+    const auto corners = o.box.CornersInCamera();
+    std::array<cv::Point2d, 8> uv;
+    for (int i = 0; i < 8; ++i) {
+      const Eigen::Vector2d p = camera.Project(corners[i]);
+      uv[i] = cv::Point2d(p.x(), p.y());
+    }
+    const int edges[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
+                              {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+    for (const auto& e : edges) {
+      cv::line(out, uv[e[0]], uv[e[1]], cv::Scalar(255, 200, 0), 1, cv::LINE_AA);
+    }
+    const cv::Scalar colour = occlusion_colour[std::clamp(o.occlusion, 0, 3)];
+    cv::rectangle(out, cv::Point2d(o.box2d[0], o.box2d[1]), cv::Point2d(o.box2d[2], o.box2d[3]),
+                  colour, 2);
+    char text[64];
+    std::snprintf(text, sizeof(text), "o%d t%.2f", o.occlusion, o.truncation);
+    cv::putText(out, text, cv::Point2d(o.box2d[0] + 2, std::max(12.0, o.box2d[1] - 4)),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, colour, 1, cv::LINE_AA);
+    const keylift::kitti::KeypointLabel& k = frame.keypoints[c];
+    for (int i = 0; i < keylift::kNumKeypoints; ++i) {
+      if (k.uv_in_image[i].x() == -1.0 && k.uv_in_image[i].y() == -1.0) continue;
+      const cv::Point2d p(k.uv_in_image[i].x(), k.uv_in_image[i].y());
+      if (k.visible[i]) {
+        cv::circle(out, p, 3, cv::Scalar(255, 0, 255), -1, cv::LINE_AA);
+      } else {
+        cv::circle(out, p, 3, cv::Scalar(255, 0, 255), 1, cv::LINE_AA);
+      }
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -71,12 +114,29 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--out", out_dir, "scratch folder (removed at the end)")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON here");
+  std::string example_path;
+  int example_frame = 0;
+  app.add_option("--example", example_path,
+                 "only draw frame --example-frame of --seed with its labels into this PNG");
+  app.add_option("--example-frame", example_frame, "frame index for --example");
   CLI11_PARSE(app, argc, argv);
 
   const auto templates = keylift::cad::LoadTemplates(templates_path);
   const keylift::synth::DatasetGenerator generator(
       templates, keylift::synth::CarDistribution::Default(), keylift::synth::DefaultSynthCalib(),
       {}, options);
+
+  if (!example_path.empty()) {
+    keylift::synth::SynthFrame frame;
+    generator.Generate(seed, example_frame, &frame);
+    if (!cv::imwrite(example_path, DrawLabels(frame, generator.camera()))) {
+      std::cerr << "synth_bench: cannot write " << example_path << "\n";
+      return 1;
+    }
+    std::printf("wrote %s: frame %d of seed %llu, %zu labelled cars\n", example_path.c_str(),
+                example_frame, static_cast<unsigned long long>(seed), frame.labels.size());
+    return 0;
+  }
 
   nlohmann::json json;
   json["frames"] = frames;
@@ -87,8 +147,10 @@ int main(int argc, char** argv) {
 
   std::printf("synth_bench: %d frames of %dx%d per run, %d runs per thread count\n\n", frames,
               options.scene.width, options.scene.height, repeats);
-  std::printf("| threads | frames/s (median wall) | min..max frames/s | CPU ms/frame |\n");
-  std::printf("|--------:|-----------------------:|------------------:|-------------:|\n");
+  std::printf(
+      "| threads | frames/s (median wall) | min..max frames/s | CPU ms/frame | frames per CPU-s |\n");
+  std::printf(
+      "|--------:|-----------------------:|------------------:|-------------:|-----------------:|\n");
   for (int threads : {1, 2}) {
     std::vector<double> fps;
     std::vector<double> cpu_ms;
@@ -103,9 +165,10 @@ int main(int argc, char** argv) {
       cpu_ms.push_back((cpu1 - cpu0) * 1000.0 / frames);
     }
     const double median_fps = Median(fps);
-    std::printf("| %7d | %22.1f | %7.1f..%-7.1f | %12.1f |\n", threads, median_fps,
+    std::printf("| %7d | %22.1f | %7.1f..%-7.1f | %12.1f | %16.1f |\n", threads, median_fps,
                 *std::min_element(fps.begin(), fps.end()),
-                *std::max_element(fps.begin(), fps.end()), Median(cpu_ms));
+                *std::max_element(fps.begin(), fps.end()), Median(cpu_ms),
+                1000.0 / Median(cpu_ms));
     nlohmann::json entry;
     entry["threads"] = threads;
     entry["fps_median"] = median_fps;
