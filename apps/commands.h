@@ -11,5 +11,7 @@ int RunEval(int argc, char** argv);
 int RunRefine(int argc, char** argv);
 int RunSynth(int argc, char** argv);
 int RunTemplates(int argc, char** argv);
+int RunLabel(int argc, char** argv);
+int RunShow(int argc, char** argv);
 
 }  // namespace keylift

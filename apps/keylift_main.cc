@@ -22,6 +22,8 @@ Commands() {
           {"refine", {&keylift::RunRefine, "refine 3D poses of objects given as JSON"}},
           {"synth", {&keylift::RunSynth, "render a synthetic KITTI-format dataset of road scenes"}},
           {"templates", {&keylift::RunTemplates, "generate CAD templates, recompute class mean dims"}},
+          {"label", {&keylift::RunLabel, "keypoint labels (keypoints_2) from KITTI 3D ground truth"}},
+          {"show", {&keylift::RunShow, "draw a frame's boxes, template wireframes and keypoints"}},
       };
   return commands;
 }
