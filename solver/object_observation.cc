@@ -15,9 +15,9 @@ OrientationPrior OrientationPrior::FromBins(
     throw std::invalid_argument("orientation bins: empty distribution");
   }
   const int n = static_cast<int>(probabilities.size());
-  double sum = 0.0;
-  double sum_sin = 0.0;
-  double sum_cos = 0.0;
+  // Weights are divided by the largest one so that huge (unnormalised) values
+  // cannot overflow the sums below into inf/NaN.
+  double max_weight = 0.0;
   for (int i = 0; i < n; ++i) {
     const double p = probabilities[i];
     if (!std::isfinite(p) || p < 0.0) {
@@ -26,13 +26,20 @@ OrientationPrior OrientationPrior::FromBins(
           << " (must be finite and >= 0)";
       throw std::invalid_argument(msg.str());
     }
+    max_weight = std::max(max_weight, p);
+  }
+  if (!(max_weight > 0.0)) {
+    throw std::invalid_argument("orientation bins: all probabilities are zero");
+  }
+  double sum = 0.0;
+  double sum_sin = 0.0;
+  double sum_cos = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double p = probabilities[i] / max_weight;
     const double centre = (i + 0.5) * 2.0 * kPi / n;
     sum += p;
     sum_sin += p * std::sin(centre);
     sum_cos += p * std::cos(centre);
-  }
-  if (!(sum > 0.0)) {
-    throw std::invalid_argument("orientation bins: all probabilities are zero");
   }
   OrientationPrior prior;
   const double resultant = std::hypot(sum_sin, sum_cos) / sum;

@@ -38,6 +38,28 @@ TEST(OrientationPrior, CircularMeanAcrossThePiSeam) {
   EXPECT_THROW(OrientationPrior::FromBins({1.0, -0.5}), std::invalid_argument);
 }
 
+TEST(OrientationPrior, SigmaIsTheCircularStdAndHugeWeightsDoNotOverflow) {
+  // Two bins 10 deg apart (centres 22.5 and 32.5 deg), weights 1:1: mean
+  // 27.5 deg, resultant length R = cos(5 deg), sigma = sqrt(-2 ln R), above
+  // the half-bin floor (2.5 deg).
+  std::vector<double> bins(kNumOrientationBins, 0.0);
+  bins[4] = 1.0;
+  bins[6] = 1.0;
+  const OrientationPrior prior = OrientationPrior::FromBins(bins);
+  const double five_deg = 5.0 * kPi / 180.0;
+  EXPECT_NEAR(prior.alpha, 27.5 * kPi / 180.0, 1e-12);
+  EXPECT_NEAR(prior.sigma, std::sqrt(-2.0 * std::log(std::cos(five_deg))), 1e-12);
+  // The same shape with weights near DBL_MAX: the sums must not overflow.
+  std::vector<double> huge = bins;
+  for (double& p : huge) p *= 1.5e308;
+  const OrientationPrior same = OrientationPrior::FromBins(huge);
+  EXPECT_NEAR(same.alpha, prior.alpha, 1e-12);
+  EXPECT_NEAR(same.sigma, prior.sigma, 1e-12);
+  huge.assign(kNumOrientationBins, 0.0);
+  for (int i = 3; i < 6; ++i) huge[i] = 1e308;  // centres 17.5, 22.5, 27.5 deg
+  EXPECT_NEAR(OrientationPrior::FromBins(huge).alpha, 22.5 * kPi / 180.0, 1e-12);
+}
+
 TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);
