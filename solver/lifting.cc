@@ -104,9 +104,10 @@ LiftStatus Lift(const ObjectObservation& observation,
     return Fail(result, LiftStatus::kInvalidInput,
                 "template '" + cad_template.name + "' vertical pair has no height");
   }
-  // Δv = K11 ΔY / (K22 (z + t_z)) for a segment parallel to camera y.
-  const double projective_depth =
-      camera.fy() * metric_height / (camera.intrinsics()(2, 2) * best_height);
+  // |Δv| = |K11| ΔY / (K22 (z + t_z)) for a segment parallel to camera y
+  // (|K11|: a camera whose image v axis points up has K11 < 0).
+  const double projective_depth = std::abs(camera.fy()) * metric_height /
+                                  (camera.intrinsics()(2, 2) * best_height);
   const double depth = projective_depth - camera.translation().z();
   result->vertical_pair = best;
   result->pair_height_px = best_height;

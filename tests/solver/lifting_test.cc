@@ -144,3 +144,24 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
 
 }  // namespace
 }  // namespace keylift
+
+namespace keylift {
+namespace {
+
+// A camera whose image v axis points up (K11 < 0) is a valid projection; the
+// depth from the pair height must use |f_y|.
+TEST(Lift, ExactWithAnUpwardImageAxis) {
+  Eigen::Matrix<double, 3, 4> p2 = Camera::KittiDefault().projection();
+  p2.row(1) *= -1.0;
+  const Camera camera(p2);
+  const CadTemplate t = SedanTemplate(true);
+  const Box3d truth = MakeBox(-2.0, 18.0, 0.7);
+  ObjectObservation obs = Observe(truth, t, camera, NearestKeypoints(truth, t, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  LiftResult lifted;
+  ASSERT_EQ(Lift(obs, t, camera, &lifted), LiftStatus::kOk) << lifted.message;
+  EXPECT_LT((lifted.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
+}
+
+}  // namespace
+}  // namespace keylift
