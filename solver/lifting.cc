@@ -51,9 +51,22 @@ LiftStatus Lift(const ObjectObservation& observation,
         << ") must be finite and > 0";
     return Fail(result, LiftStatus::kInvalidInput, msg.str());
   }
+  // CadTemplate is plain data: its vertical-pair indices index the
+  // observation's arrays below, so they are checked before any use.
+  try {
+    cad_template.Check();
+  } catch (const std::invalid_argument& e) {
+    return Fail(result, LiftStatus::kInvalidInput, e.what());
+  }
   for (int i = 0; i < kNumKeypoints; ++i) {
-    if (!std::isfinite(observation.confidence[i]) ||
-        (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite())) {
+    const double confidence = observation.confidence[i];
+    if (!(confidence >= 0.0 && confidence <= 1.0)) {
+      std::ostringstream msg;
+      msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
+          << " (must be in [0, 1])";
+      return Fail(result, LiftStatus::kInvalidInput, msg.str());
+    }
+    if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
       return Fail(result, LiftStatus::kInvalidInput,
                   std::string("keypoint ") + kKeypointNames[i] +
                       " is visible but not finite");

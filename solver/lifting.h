@@ -30,7 +30,8 @@ namespace keylift {
 
 enum class LiftStatus {
   kOk = 0,
-  kInvalidInput,     // non-finite keypoint/prior, dims <= 0 or not finite
+  kInvalidInput,     // non-finite keypoint/prior, confidence outside [0, 1],
+                     // dims <= 0 or not finite, template failing Check()
   kNoVisiblePair,    // needs >= 1 vertical pair with both keypoints visible
   kDegeneratePair,   // every visible pair has h_p below LiftOptions::min_pair_height_px
   kBehindCamera,     // the lifted point or box centre is not in front of the camera
@@ -57,8 +58,10 @@ struct LiftResult {
   bool alpha_guessed = false;
 };
 
-// Preconditions: observation has >= 1 visible vertical pair, dims > 0.
-// Never returns a non-finite box with kOk.
+// Preconditions: observation has >= 1 visible vertical pair, dims > 0,
+// confidences in [0, 1], cad_template passes Check(); a violated one gives a
+// status and result->message, never a crash. Never returns a non-finite box
+// with kOk.
 LiftStatus Lift(const ObjectObservation& observation,
                 const CadTemplate& cad_template,
                 const Camera& camera,

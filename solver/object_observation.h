@@ -36,13 +36,14 @@ struct ObjectObservation {
   // Keypoint pixels in DESIGN §3 order.
   std::array<Eigen::Vector2d, kNumKeypoints> uv_in_image;
   // 0 = not visible (ignored). In (0, 1]: visible, and the keypoint's pixel
-  // sigma is RefineOptions::keypoint_sigma_px / sqrt(confidence).
+  // sigma is RefineOptions::keypoint_sigma_px / sqrt(confidence). Lift and
+  // Refine reject values outside [0, 1] (kInvalidInput).
   std::array<double, kNumKeypoints> confidence;
   // Dimensions (h, w, l), metres: the dims head's output or known sizes.
   Dimensions dims;
   // Local orientation; absent means "unknown" (Refine then tries several yaws).
   std::optional<OrientationPrior> orientation;
-  // 2D box (x1, y1, x2, y2) in pixels, optional.
+  // 2D box (x1, y1, x2, y2) in pixels, optional; needs x2 > x1, y2 > y1.
   std::optional<Eigen::Vector4d> box2d;
 
   ObjectObservation() {

@@ -269,22 +269,29 @@ bool CheckInputs(const ObjectObservation& observation,
                                           std::isfinite(observation.orientation->sigma))) {
     msg << "orientation prior (alpha " << observation.orientation->alpha << ", sigma "
         << observation.orientation->sigma << ") must be finite with sigma > 0";
-  } else if (observation.box2d && !observation.box2d->allFinite()) {
-    msg << "2D box is not finite";
+  } else if (observation.box2d &&
+             !(observation.box2d->allFinite() && (*observation.box2d)(2) > (*observation.box2d)(0) &&
+               (*observation.box2d)(3) > (*observation.box2d)(1))) {
+    msg << "2D box (" << observation.box2d->transpose()
+        << ") must be finite with x2 > x1 and y2 > y1";
   } else {
     for (int i = 0; i < kNumKeypoints; ++i) {
-      if (!std::isfinite(observation.confidence[i])) {
-        msg << "keypoint " << kKeypointNames[i] << " has a non-finite confidence";
+      const double confidence = observation.confidence[i];
+      if (!(confidence >= 0.0 && confidence <= 1.0)) {
+        msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
+            << " (must be in [0, 1])";
         break;
       }
       if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
         msg << "keypoint " << kKeypointNames[i] << " is visible but not finite";
         break;
       }
-      if (!cad_template.keypoints[i].allFinite()) {
-        msg << "template '" << cad_template.name << "' keypoint " << kKeypointNames[i]
-            << " is not finite";
-        break;
+    }
+    if (msg.str().empty()) {
+      try {
+        cad_template.Check();
+      } catch (const std::invalid_argument& e) {
+        msg << e.what();
       }
     }
   }
@@ -488,9 +495,12 @@ bool Refine(const ObjectObservation& observation,
     result->summary.message = "initial box is not finite";
     return false;
   }
-  if (!(camera.ProjectiveDepth(initial.CentreInCamera()) > 0.0)) {
+  // The refinement uses the observation's dims, whatever initial.dims holds.
+  Box3d initial_with_dims = initial;
+  initial_with_dims.dims = observation.dims;
+  if (!(camera.ProjectiveDepth(initial_with_dims.CentreInCamera()) > 0.0)) {
     std::ostringstream msg;
-    msg << "initial box centre (" << initial.CentreInCamera().transpose()
+    msg << "initial box centre (" << initial_with_dims.CentreInCamera().transpose()
         << ") is behind the camera";
     result->status = RefineStatus::kInvalidInput;
     result->summary.message = msg.str();

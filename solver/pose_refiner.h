@@ -112,7 +112,9 @@ std::string QualityFlagsToString(uint32_t flags);
 
 enum class RefineStatus {
   kOk = 0,
-  kInvalidInput,   // bad options, non-finite input, dims <= 0, no visible keypoint
+  kInvalidInput,   // non-finite input, dims <= 0, no visible keypoint, confidence
+                   // outside [0, 1], 2D box with x2 <= x1 or y2 <= y1, template
+                   // failing CadTemplate::Check() (bad options throw instead)
   kLiftFailed,     // LiftAndRefine only: Lift() failed (see RefineResult::lift)
   kSolverFailed,   // the solver returned a non-finite or no solution
 };
@@ -144,9 +146,12 @@ struct RefineResult {
   LiftResult lift;  // filled by LiftAndRefine
 };
 
-// Refines from `initial` (usually Lift()'s box). Needs >= 1 visible keypoint,
-// valid dims and an initial box in front of the camera; returns false and fills result->status/summary.message
-// otherwise. Never returns a non-finite box with true.
+// Refines from `initial` (usually Lift()'s box): its location and yaw are the
+// start, its dims are ignored (observation.dims are the dims used). Needs >= 1
+// visible keypoint, valid dims and an initial box centre in front of the
+// camera; returns false and fills result->status/summary.message otherwise.
+// Throws std::invalid_argument for bad options. Never returns a non-finite box
+// with true.
 bool Refine(const ObjectObservation& observation,
             const CadTemplate& cad_template,
             const Camera& camera,

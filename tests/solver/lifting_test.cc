@@ -134,6 +134,25 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
     EXPECT_EQ(Lift(bad_dims, t, camera, &r), LiftStatus::kInvalidInput);
   }
 
+  // Confidence outside [0, 1] is a caller error, not "more visible".
+  for (double confidence : {1.5, -0.5}) {
+    ObjectObservation bad = good;
+    bad.confidence[kWheelRr] = confidence;
+    EXPECT_EQ(Lift(bad, t, camera, &r), LiftStatus::kInvalidInput);
+    EXPECT_NE(r.message.find("wheel_rr"), std::string::npos) << r.message;
+  }
+
+  // A template is plain data: a vertical pair indexing past the 14 keypoints
+  // or a keypoint outside the normalised box is refused (no out-of-bounds read).
+  CadTemplate bad_pair = t;
+  bad_pair.vertical_pairs[2].top = 1000000;
+  EXPECT_EQ(Lift(good, bad_pair, camera, &r), LiftStatus::kInvalidInput);
+  EXPECT_NE(r.message.find("vertical pair"), std::string::npos) << r.message;
+  CadTemplate outside = t;
+  outside.keypoints[kHeadlightL].x() = 0.9;
+  EXPECT_EQ(Lift(good, outside, camera, &r), LiftStatus::kInvalidInput);
+  EXPECT_NE(r.message.find("headlight_l"), std::string::npos) << r.message;
+
   // A metric pair height so small that the lifted depth lands behind the
   // camera's minimum depth is refused, with a finite depth reported.
   ObjectObservation behind = good;

@@ -196,6 +196,41 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
     EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
   }
 
+  for (double confidence : {1.5, -0.5, std::nan("")}) {
+    ObjectObservation bad = good;
+    bad.confidence[kWheelFr] = confidence;
+    EXPECT_FALSE(Refine(bad, template_, camera_, truth, options, &r));
+    EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+    EXPECT_NE(r.summary.message.find("wheel_fr"), std::string::npos) << r.summary.message;
+  }
+
+  ObjectObservation inverted = good;  // x2 < x1
+  *inverted.box2d = Eigen::Vector4d(700, 100, 500, 300);
+  EXPECT_FALSE(Refine(inverted, template_, camera_, truth, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  EXPECT_NE(r.summary.message.find("2D box"), std::string::npos) << r.summary.message;
+
+  // A template whose vertical pair indexes past the keypoints: a status, no
+  // out-of-bounds read, also on the batch's worker threads.
+  CadTemplate bad_template = template_;
+  bad_template.vertical_pairs[0].bottom = -7;
+  EXPECT_FALSE(LiftAndRefine(good, bad_template, camera_, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  EXPECT_FALSE(Refine(good, bad_template, camera_, truth, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
+  const std::vector<RefineResult> batch =
+      LiftAndRefineBatch({good, good}, {&template_, &bad_template}, camera_, options, 2);
+  EXPECT_EQ(batch[0].status, RefineStatus::kOk);
+  EXPECT_EQ(batch[1].status, RefineStatus::kInvalidInput);
+
+  // Refine uses the observation's dims; the initial box's dims do not matter
+  // (not even NaN ones, which made its centre NaN and read as "behind").
+  Box3d no_dims = truth;
+  no_dims.dims = Dimensions{std::nan(""), 0.0, 0.0};
+  ASSERT_TRUE(Refine(good, template_, camera_, no_dims, options, &r)) << r.summary.message;
+  EXPECT_LT((r.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
+  EXPECT_EQ(r.box.dims.h, good.dims.h);
+
   RefineOptions bad_options;
   bad_options.keypoint_sigma_px = -1.0;
   EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
