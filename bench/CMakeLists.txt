@@ -24,3 +24,12 @@ if(TARGET keylift::synth)
   target_link_libraries(synth_bench PRIVATE keylift::synth CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(synth_bench PRIVATE -Wall -Wextra)
 endif()
+
+# rasteriser_bench: cad::Rasterise (1 and 2 threads) and keypoint labels vs cv::fillConvexPoly.
+if(TARGET keylift::cad AND TARGET keylift::kitti)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+  add_executable(rasteriser_bench rasteriser_bench.cc)
+  target_link_libraries(rasteriser_bench PRIVATE
+    keylift::cad keylift::kitti opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(rasteriser_bench PRIVATE -Wall -Wextra)
+endif()

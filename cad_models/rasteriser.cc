@@ -66,6 +66,12 @@ void ClipPolygon(const std::vector<Homogeneous>& in,
   }
 }
 
+// Round half away from zero, inline (std::llround is a libm call); the
+// guard band keeps |v| far below 2^62.
+inline int64_t RoundToInt64(double v) {
+  return static_cast<int64_t>(v >= 0.0 ? v + 0.5 : v - 0.5);
+}
+
 std::string Describe(int instance_index, int32_t instance_id) {
   std::ostringstream s;
   s << "instance " << instance_index << " (id " << instance_id << ")";
@@ -139,8 +145,8 @@ class TriangleSetup {
     const Homogeneous* v[3] = {&a, &b, &c};
     for (int i = 0; i < 3; ++i) {
       const double w = v[i]->z();
-      t.x[i] = std::llround(v[i]->x() / w * kSubPixel);
-      t.y[i] = std::llround(v[i]->y() / w * kSubPixel);
+      t.x[i] = RoundToInt64(v[i]->x() / w * kSubPixel);
+      t.y[i] = RoundToInt64(v[i]->y() / w * kSubPixel);
       t.inv_w[i] = 1.0 / w;
     }
     const int64_t area = (t.x[1] - t.x[0]) * (t.y[2] - t.y[0]) -
@@ -155,13 +161,10 @@ class TriangleSetup {
     const int64_t max_x = std::max({t.x[0], t.x[1], t.x[2]});
     const int64_t min_y = std::min({t.y[0], t.y[1], t.y[2]});
     const int64_t max_y = std::max({t.y[0], t.y[1], t.y[2]});
-    // Pixel centres p * kSubPixel inside [min, max].
-    auto ceil_div = [](int64_t v) {
-      return static_cast<int64_t>(std::ceil(static_cast<double>(v) / kSubPixel));
-    };
-    auto floor_div = [](int64_t v) {
-      return static_cast<int64_t>(std::floor(static_cast<double>(v) / kSubPixel));
-    };
+    // Pixel centres p * kSubPixel inside [min, max] (arithmetic shifts
+    // floor towards -inf).
+    auto floor_div = [](int64_t v) { return v >> kSubPixelBits; };
+    auto ceil_div = [](int64_t v) { return -((-v) >> kSubPixelBits); };
     t.min_x = static_cast<int>(std::max<int64_t>(0, ceil_div(min_x)));
     t.max_x = static_cast<int>(std::min<int64_t>(width_ - 1, floor_div(max_x)));
     t.min_y = static_cast<int>(std::max<int64_t>(0, ceil_div(min_y)));
@@ -218,9 +221,24 @@ void DrawTriangle(const ScreenTriangle& t,
   int32_t* instance = buffers->instance_id.data();
   int32_t* face = buffers->face_id.data();
   for (int y = y0; y <= y1; ++y) {
-    int64_t e0 = row_value[0], e1 = row_value[1], e2 = row_value[2];
+    // The span of this row where every edge value is >= 0: e(k) = row +
+    // k * step for the k-th pixel from min_x, solved exactly per edge.
+    int64_t k_begin = 0, k_end = t.max_x - t.min_x;  // inclusive
+    for (int e = 0; e < 3 && k_begin <= k_end; ++e) {
+      const int64_t r = row_value[e], s = step_x[e];
+      if (s == 0) {
+        if (r < 0) k_end = -1;
+      } else if (s > 0) {
+        if (r < 0) k_begin = std::max(k_begin, (-r + s - 1) / s);
+      } else {
+        k_end = r < 0 ? -1 : std::min(k_end, r / -s);
+      }
+    }
+    int64_t e0 = row_value[0] + k_begin * step_x[0];
+    int64_t e1 = row_value[1] + k_begin * step_x[1];
+    int64_t e2 = row_value[2] + k_begin * step_x[2];
     const int row = y * width;
-    for (int x = t.min_x; x <= t.max_x; ++x) {
+    for (int x = t.min_x + static_cast<int>(k_begin); x <= t.min_x + k_end; ++x) {
       if ((e0 | e1 | e2) >= 0) {
         // Edge values with the top-left bias added back are exact
         // barycentric weights times the area.
