@@ -99,11 +99,11 @@ struct RefineOptions {
 // Bits of RefineResult::quality_flags.
 enum QualityFlag : uint32_t {
   kQualityOk = 0,
-  kQualityLiftFailed = 1u << 0,        // Refine started from the given box
+  kQualityLiftFailed = 1u << 0,        // LiftAndRefine: Lift() failed, nothing refined
   kQualityNotConverged = 1u << 1,
   kQualityFewKeypoints = 1u << 2,      // < min_visible_keypoints visible
   kQualityHighResidual = 1u << 3,      // a keypoint residual > max_keypoint_residual_px
-  kQualityYawAmbiguous = 1u << 4,      // another yaw start reached a cost within 10%
+  kQualityYawAmbiguous = 1u << 4,      // a start > 30 deg of yaw away reached a cost within 10%
   kQualityCovarianceFailed = 1u << 5,  // requested but rank deficient
   kQualityBehindCamera = 1u << 6,      // the refined box centre is not in front
 };

@@ -77,7 +77,7 @@ TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
 }
 
 TEST_F(PoseRefinerTest, PerKeypointHuberResistsTwoOutliers) {
-  int flips = 0;
+  int flips = 0, refined = 0;
   const int trials = 200;
   std::uniform_real_distribution<double> x(-8, 8), z(8, 40), yaw(-kPi, kPi), mag(20, 60),
       angle(-kPi, kPi);
@@ -93,8 +93,12 @@ TEST_F(PoseRefinerTest, PerKeypointHuberResistsTwoOutliers) {
     RefineOptions options;
     RefineResult result;
     if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
+    ++refined;
     if (YawError(result.box.yaw, truth.yaw) > kPi / 6) ++flips;
   }
+  // Most cars lift (8 nearest keypoints hold a vertical pair); a run where
+  // nothing refines must not pass for "no flips".
+  EXPECT_GT(refined, trials * 3 / 4);
   EXPECT_LE(flips, trials / 100);
 }
 
@@ -299,6 +303,35 @@ TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
   templates.pop_back();
   EXPECT_THROW(LiftAndRefineBatch(observations, templates, camera_, options, 2),
                std::invalid_argument);
+}
+
+// Each prior and the box fit are wired into both back ends: a ground prior
+// far stronger than the keypoints moves the bottom centre onto its plane, and
+// a box side at the image border is dropped (it would pull the pose 30 px).
+TEST_F(PoseRefinerTest, GroundPriorAndBorderSidesReachBothBackends) {
+  const Box3d truth = MakeBox(1.5, 16.0, 0.4);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.backend = backend;
+    options.use_ground_prior = true;
+    options.ground_offset_m = 1.80;  // truth: 1.65
+    options.ground_sigma_m = 1e-5;
+    RefineResult result;
+    ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
+    EXPECT_NEAR(result.box.location_in_cam.y(), 1.80, 1e-4);
+
+    ObjectObservation cut = obs;
+    ASSERT_GT((*cut.box2d)(0), 30.0);
+    (*cut.box2d)(0) = 0.0;  // left side on the border: no information
+    options.use_ground_prior = false;
+    ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
+    EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
+    (*cut.box2d)(0) = 3.0 + options.border_margin_px;  // inside: it counts
+    ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
+    EXPECT_GT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
+  }
 }
 
 TEST_F(PoseRefinerTest, BriefReportAndFlagsAreReadable) {
