@@ -171,9 +171,10 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     const CadTemplate& cad = templates[label.template_id].cad;
     for (int k = 0; k < kNumKeypoints; ++k) {
       if (!label.visible[k]) continue;
-      // Visible among the cars; still visible in the whole scene when one of
-      // the four pixel centres around it shows nothing nearer than the
-      // tolerance (kitti/keypoint_label.h, "Visibility rule").
+      // Visible among the cars (their glass rules included); hidden in the
+      // scene when all four pixel centres around it (kitti/keypoint_label.h,
+      // "Visibility rule") show a distractor nearer than the keypoint minus
+      // the same tolerance. A pixel showing a car was judged by the car pass.
       const double z = scene.cars[car.car_index].box.PointInCamera(cad.keypoints[k]).z();
       const double threshold = z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
       const Eigen::Vector2d& uv = label.uv_in_image[k];
@@ -181,13 +182,15 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
       const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, scene.height - 1);
       const int x1 = std::min(x0 + 1, scene.width - 1);
       const int y1 = std::min(y0 + 1, scene.height - 1);
-      bool visible = false;
+      bool blocked = true;
       for (int y : {y0, y1}) {
         for (int x : {x0, x1}) {
-          if (buffers.depth[buffers.index(x, y)] >= threshold) visible = true;
+          const int index = buffers.index(x, y);
+          blocked &= buffers.instance_id[index] >= kFirstDistractorId &&
+                     buffers.depth[index] < threshold;
         }
       }
-      label.visible[k] = visible;
+      label.visible[k] = !blocked;
     }
     labels.push_back(label);
   }

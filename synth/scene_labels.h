@@ -18,11 +18,12 @@
 //               visible; a car with no visible pixel gets no label at all;
 //   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw);
 //   keypoints   kitti::ComputeKeypointLabels (the code `keylift label` runs
-//               on real KITTI) on all cars of the scene, then hidden where the
-//               frame's own z-buffer shows a nearer distractor: the same
-//               four-pixel depth test with the same tolerances, evaluated on
-//               the full scene buffer (ComputeKeypointLabels only renders
-//               cars and takes no buffers in).
+//               on real KITTI, glass rules included) on all cars of the
+//               scene; a keypoint it finds visible is then hidden when all
+//               four pixel centres around it show a distractor nearer than
+//               the keypoint minus the same tolerance, in the frame's own
+//               z-buffer (ComputeKeypointLabels renders only cars and takes
+//               no buffers in).
 #pragma once
 
 #include <vector>

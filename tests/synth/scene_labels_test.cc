@@ -149,21 +149,34 @@ TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
   int visible = 0;
   int visible_on_own_pixels = 0;
   int hidden_in_image = 0;
-  for (int frame = 0; frame < 8; ++frame) {
+  int hidden_by_distractor = 0;
+  for (int frame = 0; frame < 10; ++frame) {
     const Scene scene = SampleScene({}, distribution, Templates(), Camera::KittiDefault(),
                                     FrameSeed(12, frame));
     const RenderedScene render = renderer.Render(scene);
     const std::vector<CarLabel> cars = ComputeCarLabels(scene, renderer, render.buffers);
     const std::vector<kitti::KeypointLabel> keypoints =
         ComputeCarKeypoints(scene, cars, Templates(), render.buffers);
+    // The same cars through the KITTI label code alone (no distractors).
+    std::vector<kitti::Object> objects;
+    for (const SceneCar& car : scene.cars) {
+      kitti::Object o;
+      o.type = "Car";
+      o.box = car.box;
+      objects.push_back(o);
+    }
+    const std::vector<kitti::KeypointLabel> cars_only = kitti::ComputeKeypointLabels(
+        objects, Camera::KittiDefault(), scene.width, scene.height, Templates());
     ASSERT_EQ(keypoints.size(), cars.size());
     for (size_t c = 0; c < cars.size(); ++c) {
       const SceneCar& car = scene.cars[cars[c].car_index];
       const kitti::KeypointLabel& label = keypoints[c];
+      const kitti::KeypointLabel& reference = cars_only[cars[c].car_index];
       ASSERT_EQ(label.type, "Car");
       ASSERT_EQ(label.template_id, car.template_id);
       const CadTemplate& cad = Templates()[car.template_id].cad;
       for (int k = 0; k < kNumKeypoints; ++k) {
+        EXPECT_EQ(label.uv_in_image[k], reference.uv_in_image[k]);
         const Eigen::Vector3d p = car.box.PointInCamera(cad.keypoints[k]);
         const Eigen::Vector2d& uv = label.uv_in_image[k];
         const bool in_image = uv.x() >= -0.5 && uv.x() < scene.width - 0.5 && uv.y() >= -0.5 &&
@@ -174,24 +187,28 @@ TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
         }
         const double threshold =
             p.z() - (options.depth_tolerance_m + options.depth_tolerance_rel * p.z());
-        bool open = false;  // some neighbour shows nothing nearer than the keypoint
-        bool own = false;   // some neighbour is this car
+        bool blocked = true;  // every neighbour shows a nearer distractor
+        bool own = false;     // some neighbour is this car
         for (int index : NeighbourPixels(render.buffers, uv)) {
-          open |= render.buffers.depth[index] >= threshold;
+          blocked &= render.buffers.instance_id[index] >= kFirstDistractorId &&
+                     render.buffers.depth[index] < threshold;
           own |= render.buffers.instance_id[index] == cars[c].car_index;
         }
-        EXPECT_EQ(label.visible[k], open) << "frame " << frame << " car " << c << " kp " << k;
+        EXPECT_EQ(label.visible[k], reference.visible[k] && !blocked)
+            << "frame " << frame << " car " << c << " kp " << k;
         if (label.visible[k]) {
           ++visible;
           visible_on_own_pixels += own;
         } else {
           ++hidden_in_image;
+          hidden_by_distractor += reference.visible[k];
         }
       }
     }
   }
   EXPECT_GT(visible, 50);
   EXPECT_GT(hidden_in_image, 20);
+  EXPECT_GT(hidden_by_distractor, 0) << "no keypoint hidden by a distractor in 10 frames";
   // A visible keypoint lies on its car's visible surface: its pixels are the
   // car's own, except at the silhouette (a wheel hub seen edge-on).
   EXPECT_GT(visible_on_own_pixels, 0.95 * visible);
