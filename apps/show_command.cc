@@ -3,20 +3,18 @@
 // that the z-buffer shows) and its 14 keypoints (visible filled, hidden
 // hollow); optionally a result set's boxes in red.
 #include <CLI/CLI.hpp>
-
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <set>
 #include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "apps/commands.h"
 #include "cad_models/template_library.h"
@@ -38,16 +36,21 @@ cv::Scalar KeypointColour(int k) {
   return cv::Scalar(0, 255, 255);
 }
 
-void DrawBox3d(cv::Mat* image, const Camera& camera, const Box3d& box, const cv::Scalar& colour) {
+void DrawBox3d(cv::Mat* image,
+               const Camera& camera,
+               const Box3d& box,
+               const cv::Scalar& colour) {
   const auto corners = box.CornersInCamera();
   for (const Eigen::Vector3d& c : corners) {
-    if (!(camera.ProjectiveDepth(c) > 0.1)) return;  // behind the camera: skip the box
+    if (!(camera.ProjectiveDepth(c) > 0.1))
+      return;  // behind the camera: skip the box
   }
   std::array<cv::Point2d, 8> p;
   for (int i = 0; i < 8; ++i) p[i] = ToCv(camera.Project(corners[i]));
   const int edges[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
                             {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
-  for (const auto& e : edges) cv::line(*image, p[e[0]], p[e[1]], colour, 1, cv::LINE_AA);
+  for (const auto& e : edges)
+    cv::line(*image, p[e[0]], p[e[1]], colour, 1, cv::LINE_AA);
   // Front face (corners 0, 1, 4, 5 are at +l/2) crossed.
   cv::line(*image, p[0], p[5], colour, 1, cv::LINE_AA);
   cv::line(*image, p[1], p[4], colour, 1, cv::LINE_AA);
@@ -56,41 +59,50 @@ void DrawBox3d(cv::Mat* image, const Camera& camera, const Box3d& box, const cv:
 }  // namespace
 
 int RunShow(int argc, char** argv) {
-  CLI::App app{"Draw a KITTI frame's ground truth: 2D/3D boxes, template wireframes and "
-               "keypoints (visible filled, hidden hollow)",
-               "keylift show"};
+  CLI::App app{
+      "Draw a KITTI frame's ground truth: 2D/3D boxes, template wireframes and "
+      "keypoints (visible filled, hidden hollow)",
+      "keylift show"};
   std::string kitti_root, id, results_dir, keypoints_dir, out, calib_fallback;
   std::string templates_path = cad::DefaultTemplatesPath();
   bool with_van = false;
   app.add_option("--kitti-root", kitti_root, "KITTI object root")->required();
   app.add_option("--id", id, "frame id, e.g. 000001")->required();
-  app.add_option("--results", results_dir, "KITTI result folder: its boxes are drawn in red");
+  app.add_option("--results", results_dir,
+                 "KITTI result folder: its boxes are drawn in red");
   app.add_option("--keypoints", keypoints_dir,
                  "keypoints_2 folder to draw instead of computing the labels");
   app.add_option("--out", out, "output PNG")->required();
-  app.add_option("--calib", calib_fallback, "calib file when the frame has none");
+  app.add_option("--calib", calib_fallback,
+                 "calib file when the frame has none");
   app.add_flag("--with-van", with_van, "label Van boxes too");
-  app.add_option("--templates", templates_path, "templates.json")->capture_default_str();
+  app.add_option("--templates", templates_path, "templates.json")
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
   const kitti::Dataset dataset(kitti_root);
-  const std::vector<kitti::Object> objects = kitti::ReadLabelFile(dataset.LabelPath(id));
-  const std::string calib_path = dataset.HasCalib(id) ? dataset.CalibPath(id) : calib_fallback;
+  const std::vector<kitti::Object> objects =
+      kitti::ReadLabelFile(dataset.LabelPath(id));
+  const std::string calib_path =
+      dataset.HasCalib(id) ? dataset.CalibPath(id) : calib_fallback;
   if (calib_path.empty()) {
-    throw std::runtime_error(dataset.CalibPath(id) + ": no calib file (pass --calib FILE)");
+    throw std::runtime_error(dataset.CalibPath(id) +
+                             ": no calib file (pass --calib FILE)");
   }
   const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
   cv::Mat image;
   if (dataset.HasImage(id)) {
     image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
-    if (image.empty()) throw std::runtime_error(dataset.ImagePath(id) + ": cannot read image");
+    if (image.empty())
+      throw std::runtime_error(dataset.ImagePath(id) + ": cannot read image");
   } else {
     image = cv::Mat(375, 1242, CV_8UC3, cv::Scalar(40, 40, 40));
   }
-  const std::vector<cad::TemplateEntry> templates = cad::LoadTemplates(templates_path);
+  const std::vector<cad::TemplateEntry> templates =
+      cad::LoadTemplates(templates_path);
   kitti::KeypointLabelOptions options;
   options.with_van = with_van;
   cad::RenderBuffers render;
@@ -100,8 +112,9 @@ int RunShow(int argc, char** argv) {
     const std::string path = keypoints_dir + "/" + id + ".txt";
     std::vector<kitti::KeypointLabel> read = kitti::ReadKeypointFile(path);
     if (read.size() != objects.size()) {
-      throw std::runtime_error(path + ": " + std::to_string(read.size()) + " lines for " +
-                               std::to_string(objects.size()) + " label_2 objects");
+      throw std::runtime_error(path + ": " + std::to_string(read.size()) +
+                               " lines for " + std::to_string(objects.size()) +
+                               " label_2 objects");
     }
     labels = std::move(read);
   }
@@ -109,20 +122,24 @@ int RunShow(int argc, char** argv) {
   // Wireframes: edges of the faces the z-buffer shows, per object.
   std::vector<std::set<int32_t>> shown_faces(objects.size());
   for (size_t i = 0; i < render.instance_id.size(); ++i) {
-    if (render.instance_id[i] >= 0) shown_faces[render.instance_id[i]].insert(render.face_id[i]);
+    if (render.instance_id[i] >= 0)
+      shown_faces[render.instance_id[i]].insert(render.face_id[i]);
   }
   cv::Mat overlay = image.clone();
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
     if (shown_faces[i].empty() || !kitti::IsOccluderType(o.type)) continue;
-    const cad::TriangleMesh& mesh = templates[cad::AssignTemplate(o.box.dims, templates)].mesh;
+    const cad::TriangleMesh& mesh =
+        templates[cad::AssignTemplate(o.box.dims, templates)].mesh;
     for (int32_t f : shown_faces[i]) {
       cv::Point2d p[3];
       for (int v = 0; v < 3; ++v) {
-        p[v] = ToCv(camera.Project(o.box.PointInCamera(mesh.vertices[mesh.faces[f](v)].cast<double>())));
+        p[v] = ToCv(camera.Project(o.box.PointInCamera(
+            mesh.vertices[mesh.faces[f](v)].cast<double>())));
       }
       for (int v = 0; v < 3; ++v) {
-        cv::line(overlay, p[v], p[(v + 1) % 3], cv::Scalar(255, 255, 0), 1, cv::LINE_AA);
+        cv::line(overlay, p[v], p[(v + 1) % 3], cv::Scalar(255, 255, 0), 1,
+                 cv::LINE_AA);
       }
     }
   }
@@ -131,40 +148,48 @@ int RunShow(int argc, char** argv) {
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
     const bool car = kitti::IsOccluderType(o.type);
-    const cv::Scalar box_colour = car ? cv::Scalar(0, 255, 0) : cv::Scalar(160, 160, 160);
-    cv::rectangle(image, cv::Point2d(o.box2d(0), o.box2d(1)), cv::Point2d(o.box2d(2), o.box2d(3)),
-                  box_colour, 1);
+    const cv::Scalar box_colour =
+        car ? cv::Scalar(0, 255, 0) : cv::Scalar(160, 160, 160);
+    cv::rectangle(image, cv::Point2d(o.box2d(0), o.box2d(1)),
+                  cv::Point2d(o.box2d(2), o.box2d(3)), box_colour, 1);
     if (o.type != "DontCare" && o.box.dims.IsValid()) {
-      DrawBox3d(&image, camera, o.box, car ? cv::Scalar(0, 200, 255) : cv::Scalar(160, 160, 160));
+      DrawBox3d(&image, camera, o.box,
+                car ? cv::Scalar(0, 200, 255) : cv::Scalar(160, 160, 160));
     }
     const kitti::KeypointLabel& label = labels[i];
     if (!label.labelled()) continue;
     cv::putText(image, templates[label.template_id].cad.name,
-                cv::Point2d(o.box2d(0), o.box2d(1) - 3), cv::FONT_HERSHEY_SIMPLEX, 0.4,
-                cv::Scalar(0, 255, 0), 1, cv::LINE_AA);
+                cv::Point2d(o.box2d(0), o.box2d(1) - 3),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 255, 0), 1,
+                cv::LINE_AA);
     for (int k = 0; k < kNumKeypoints; ++k) {
       const Eigen::Vector2d& uv = label.uv_in_image[k];
       if (uv.x() == -1.0 && uv.y() == -1.0) continue;
-      cv::circle(image, ToCv(uv), 3, KeypointColour(k), label.visible[k] ? cv::FILLED : 1,
-                 cv::LINE_AA);
+      cv::circle(image, ToCv(uv), 3, KeypointColour(k),
+                 label.visible[k] ? cv::FILLED : 1, cv::LINE_AA);
     }
   }
   if (!results_dir.empty()) {
-    for (const kitti::Object& r : kitti::ReadLabelFile(results_dir + "/" + id + ".txt")) {
-      cv::rectangle(image, cv::Point2d(r.box2d(0), r.box2d(1)), cv::Point2d(r.box2d(2), r.box2d(3)),
-                    cv::Scalar(0, 0, 255), 1);
-      if (r.box.dims.IsValid()) DrawBox3d(&image, camera, r.box, cv::Scalar(0, 0, 255));
+    for (const kitti::Object& r :
+         kitti::ReadLabelFile(results_dir + "/" + id + ".txt")) {
+      cv::rectangle(image, cv::Point2d(r.box2d(0), r.box2d(1)),
+                    cv::Point2d(r.box2d(2), r.box2d(3)), cv::Scalar(0, 0, 255),
+                    1);
+      if (r.box.dims.IsValid())
+        DrawBox3d(&image, camera, r.box, cv::Scalar(0, 0, 255));
     }
   }
   // Atomic write: encode, write a temp file, rename.
   std::vector<unsigned char> png;
-  if (!cv::imencode(".png", image, png)) throw std::runtime_error(out + ": PNG encoding failed");
+  if (!cv::imencode(".png", image, png))
+    throw std::runtime_error(out + ": PNG encoding failed");
   const std::string tmp = out + ".tmp";
   {
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (f == nullptr) throw std::runtime_error(out + ": cannot write " + tmp);
     const bool ok = std::fwrite(png.data(), 1, png.size(), f) == png.size();
-    if (std::fclose(f) != 0 || !ok) throw std::runtime_error(out + ": write failed");
+    if (std::fclose(f) != 0 || !ok)
+      throw std::runtime_error(out + ": write failed");
   }
   std::filesystem::rename(tmp, out);
   std::cerr << "show: wrote " << out << "\n";

@@ -5,7 +5,6 @@
 //   keylift templates --kitti-root K --split K/ImageSets/train.txt
 //       --write cad_models/templates.json
 #include <CLI/CLI.hpp>
-
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -36,15 +35,16 @@ std::vector<cad::TemplateEntry> Generate(const std::string& dir) {
     e.h_over_l = profile.reference_dims.h / profile.reference_dims.l;
     e.w_over_l = profile.reference_dims.w / profile.reference_dims.l;
     std::vector<int> groups(car.face_parts.size());
-    for (size_t f = 0; f < groups.size(); ++f) groups[f] = static_cast<int>(car.face_parts[f]);
+    for (size_t f = 0; f < groups.size(); ++f)
+      groups[f] = static_cast<int>(car.face_parts[f]);
     std::vector<std::string> names;
     for (int part = 0; part < cad::kNumCarParts; ++part) {
       names.push_back(cad::CarPartName(static_cast<cad::CarPart>(part)));
     }
     cad::WriteObj(dir + "/" + e.mesh_file, car.mesh, names, groups);
     std::cerr << "templates: wrote " << dir << "/" << e.mesh_file << " ("
-              << car.mesh.vertices.size() << " vertices, " << car.mesh.faces.size()
-              << " triangles)\n";
+              << car.mesh.vertices.size() << " vertices, "
+              << car.mesh.faces.size() << " triangles)\n";
     std::vector<std::string> face_groups;
     for (int g : groups) face_groups.push_back(names[g]);
     e.mesh = std::move(car.mesh);
@@ -75,37 +75,46 @@ void Recompute(const std::string& kitti_root,
   }
   int total = 0;
   for (int c : count) total += c;
-  std::printf("class histogram over %s: %d frames, %d Car boxes\n", split.c_str(), frames, total);
-  std::printf("%-3s %-10s %7s %7s %8s %8s %8s %8s %8s\n", "id", "template", "cars", "share",
-              "h/l", "w/l", "mean_h", "mean_w", "mean_l");
+  std::printf("class histogram over %s: %d frames, %d Car boxes\n",
+              split.c_str(), frames, total);
+  std::printf("%-3s %-10s %7s %7s %8s %8s %8s %8s %8s\n", "id", "template",
+              "cars", "share", "h/l", "w/l", "mean_h", "mean_w", "mean_l");
   for (size_t t = 0; t < n; ++t) {
     cad::TemplateEntry& e = (*entries)[t];
     e.num_train_cars = count[t];
     if (count[t] > 0) e.cad.mean_dims = Dimensions::FromHwl(sum[t] / count[t]);
-    std::printf("%-3zu %-10s %7d %6.1f%% %8.3f %8.3f %8.3f %8.3f %8.3f\n", t, e.cad.name.c_str(),
-                count[t], total > 0 ? 100.0 * count[t] / total : 0.0, e.h_over_l, e.w_over_l,
-                e.cad.mean_dims.h, e.cad.mean_dims.w, e.cad.mean_dims.l);
+    std::printf("%-3zu %-10s %7d %6.1f%% %8.3f %8.3f %8.3f %8.3f %8.3f\n", t,
+                e.cad.name.c_str(), count[t],
+                total > 0 ? 100.0 * count[t] / total : 0.0, e.h_over_l,
+                e.w_over_l, e.cad.mean_dims.h, e.cad.mean_dims.w,
+                e.cad.mean_dims.l);
   }
 }
 
 }  // namespace
 
 int RunTemplates(int argc, char** argv) {
-  CLI::App app{"CAD templates: generate the meshes and templates.json, recompute the class "
-               "mean dimensions and histogram over a KITTI split",
-               "keylift templates"};
+  CLI::App app{
+      "CAD templates: generate the meshes and templates.json, recompute the "
+      "class "
+      "mean dimensions and histogram over a KITTI split",
+      "keylift templates"};
   std::string templates_path = cad::DefaultTemplatesPath();
   std::string generate_dir, kitti_root, split, write_path;
   app.add_option("--templates", templates_path, "templates.json to read")
       ->capture_default_str();
-  app.add_option("--generate", generate_dir,
-                 "write DIR/templates/<name>.obj and DIR/templates.json from the built-in "
-                 "profiles (instead of reading --templates)");
-  app.add_option("--kitti-root", kitti_root, "KITTI object root (training/label_2)");
-  app.add_option("--split", split, "ImageSets file whose Car boxes set the mean dims");
-  app.add_option("--write", write_path,
-                 "write the updated templates.json here (mesh paths are kept as written, "
-                 "relative to the JSON)");
+  app.add_option(
+      "--generate", generate_dir,
+      "write DIR/templates/<name>.obj and DIR/templates.json from the built-in "
+      "profiles (instead of reading --templates)");
+  app.add_option("--kitti-root", kitti_root,
+                 "KITTI object root (training/label_2)");
+  app.add_option("--split", split,
+                 "ImageSets file whose Car boxes set the mean dims");
+  app.add_option(
+      "--write", write_path,
+      "write the updated templates.json here (mesh paths are kept as written, "
+      "relative to the JSON)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -126,11 +135,13 @@ int RunTemplates(int argc, char** argv) {
   if (kitti_root.empty() && generate_dir.empty()) {
     for (size_t t = 0; t < entries.size(); ++t) {
       const cad::TemplateEntry& e = entries[t];
-      std::printf("%zu %-10s %s  h/l %.3f w/l %.3f  mean dims (h, w, l) %.3f %.3f %.3f  "
-                  "(%d train cars)  %zu triangles\n",
-                  t, e.cad.name.c_str(), e.mesh_file.c_str(), e.h_over_l, e.w_over_l,
-                  e.cad.mean_dims.h, e.cad.mean_dims.w, e.cad.mean_dims.l, e.num_train_cars,
-                  e.mesh.faces.size());
+      std::printf(
+          "%zu %-10s %s  h/l %.3f w/l %.3f  mean dims (h, w, l) %.3f %.3f %.3f "
+          " "
+          "(%d train cars)  %zu triangles\n",
+          t, e.cad.name.c_str(), e.mesh_file.c_str(), e.h_over_l, e.w_over_l,
+          e.cad.mean_dims.h, e.cad.mean_dims.w, e.cad.mean_dims.l,
+          e.num_train_cars, e.mesh.faces.size());
     }
   }
   if (!write_path.empty()) {

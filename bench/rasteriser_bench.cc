@@ -13,19 +13,18 @@
 // for the cars of each frame.
 //
 //   ./build/bench/rasteriser_bench --frames 200 --json rasteriser_bench.json
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <random>
-#include <string>
-#include <vector>
-
-#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "cad_models/rasteriser.h"
 #include "cad_models/template_library.h"
@@ -79,15 +78,18 @@ int main(int argc, char** argv) {
   app.add_option("--json", json_path, "write the results here");
   CLI11_PARSE(app, argc, argv);
 
-  const std::vector<cad::TemplateEntry> templates = cad::LoadTemplates(templates_path);
+  const std::vector<cad::TemplateEntry> templates =
+      cad::LoadTemplates(templates_path);
   const Camera camera = Camera::KittiDefault();
   cad::TriangleMesh ground;
-  ground.vertices = {{-100, 0, -100}, {100, 0, -100}, {100, 0, 100}, {-100, 0, 100}};
+  ground.vertices = {
+      {-100, 0, -100}, {100, 0, -100}, {100, 0, 100}, {-100, 0, 100}};
   ground.faces = {{0, 1, 2}, {0, 2, 3}};
   const cad::TriangleMesh cuboid = Cuboid();
 
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> x(-12, 12), z(5, 60), yaw(-kPi, kPi), u(0, 1);
+  std::uniform_real_distribution<double> x(-12, 12), z(5, 60), yaw(-kPi, kPi),
+      u(0, 1);
   std::vector<Scene> scenes(frames);
   for (Scene& scene : scenes) {
     cad::MeshInstance g;
@@ -116,7 +118,8 @@ int main(int argc, char** argv) {
       m.mesh = &cuboid;
       m.rotation = RotationY(yaw(rng));
       m.translation = Eigen::Vector3d(x(rng) * 1.5, 1.65, z(rng));
-      m.scale = Eigen::Vector3d(0.5 + 2 * u(rng), 0.5 + 3 * u(rng), 0.5 + 2 * u(rng));
+      m.scale =
+          Eigen::Vector3d(0.5 + 2 * u(rng), 0.5 + 3 * u(rng), 0.5 + 2 * u(rng));
       m.instance_id = 1 + num_cars + d;
       scene.instances.push_back(m);
     }
@@ -136,11 +139,16 @@ int main(int argc, char** argv) {
         bool ok = true;
         for (int v = 0; v < 3; ++v) {
           const Eigen::Vector3d q = m.rotation * m.scale.asDiagonal() *
-                                        m.mesh->vertices[f(v)].cast<double>() + m.translation;
-          if (camera.ProjectiveDepth(q) < 0.05) { ok = false; break; }
+                                        m.mesh->vertices[f(v)].cast<double>() +
+                                    m.translation;
+          if (camera.ProjectiveDepth(q) < 0.05) {
+            ok = false;
+            break;
+          }
           const Eigen::Vector2d uv = camera.Project(q);
-          p[v] = cv::Point(static_cast<int>(std::clamp(uv.x(), -1e5, 1e5) * 256),
-                           static_cast<int>(std::clamp(uv.y(), -1e5, 1e5) * 256));
+          p[v] =
+              cv::Point(static_cast<int>(std::clamp(uv.x(), -1e5, 1e5) * 256),
+                        static_cast<int>(std::clamp(uv.y(), -1e5, 1e5) * 256));
         }
         if (ok) polys.push_back(p);
       }
@@ -149,21 +157,31 @@ int main(int argc, char** argv) {
     canvas.setTo(cv::Scalar(0, 0, 0));
     int colour = 0;
     for (const auto& p : polys) {
-      cv::fillConvexPoly(canvas, p.data(), 3, cv::Scalar(colour & 255, 128, 64), cv::LINE_8, 8);
+      cv::fillConvexPoly(canvas, p.data(), 3, cv::Scalar(colour & 255, 128, 64),
+                         cv::LINE_8, 8);
       ++colour;
     }
-    peer_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    peer_ms.push_back(std::chrono::duration<double, std::milli>(
+                          std::chrono::steady_clock::now() - t0)
+                          .count());
   }
 
   nlohmann::json results = nlohmann::json::array();
-  std::printf("rasteriser_bench: %d frames %dx%d, %d cars + ground + 5 boxes (%zu triangles), "
-              "medians\n", frames, kWidth, kHeight, num_cars, triangles);
-  std::printf("%-44s %10s %10s %12s\n", "method", "ms/frame", "frames/s", "vs peer");
+  std::printf(
+      "rasteriser_bench: %d frames %dx%d, %d cars + ground + 5 boxes (%zu "
+      "triangles), "
+      "medians\n",
+      frames, kWidth, kHeight, num_cars, triangles);
+  std::printf("%-44s %10s %10s %12s\n", "method", "ms/frame", "frames/s",
+              "vs peer");
   const double peer = Median(peer_ms);
   auto row = [&](const std::string& name, const std::vector<double>& ms) {
     const double m = Median(ms);
-    std::printf("%-44s %10.3f %10.1f %11.2fx\n", name.c_str(), m, 1000.0 / m, m / peer);
-    results.push_back({{"method", name}, {"median_ms", m}, {"frames_per_s", 1000.0 / m},
+    std::printf("%-44s %10.3f %10.1f %11.2fx\n", name.c_str(), m, 1000.0 / m,
+                m / peer);
+    results.push_back({{"method", name},
+                       {"median_ms", m},
+                       {"frames_per_s", 1000.0 / m},
                        {"ratio_to_peer", m / peer}});
   };
   row("cv::fillConvexPoly (peer, 2D fill, no depth)", peer_ms);
@@ -174,8 +192,11 @@ int main(int argc, char** argv) {
     cad::RenderBuffers buffers;
     for (const Scene& scene : scenes) {
       const auto t0 = std::chrono::steady_clock::now();
-      cad::Rasterise(scene.instances, camera, kWidth, kHeight, &buffers, options);
-      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      cad::Rasterise(scene.instances, camera, kWidth, kHeight, &buffers,
+                     options);
+      ms.push_back(std::chrono::duration<double, std::milli>(
+                       std::chrono::steady_clock::now() - t0)
+                       .count());
     }
     row("cad::Rasterise, " + std::to_string(threads) + " thread(s)", ms);
   }
@@ -184,15 +205,23 @@ int main(int argc, char** argv) {
     kitti::KeypointLabelOptions options;
     for (const Scene& scene : scenes) {
       const auto t0 = std::chrono::steady_clock::now();
-      kitti::ComputeKeypointLabels(scene.cars, camera, kWidth, kHeight, templates, options);
-      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      kitti::ComputeKeypointLabels(scene.cars, camera, kWidth, kHeight,
+                                   templates, options);
+      ms.push_back(std::chrono::duration<double, std::milli>(
+                       std::chrono::steady_clock::now() - t0)
+                       .count());
     }
     row("kitti::ComputeKeypointLabels (cars), 1 thread", ms);
   }
   if (!json_path.empty()) {
-    nlohmann::json root = {{"bench", "rasteriser_bench"}, {"frames", frames}, {"cars", num_cars},
-                           {"triangles", triangles}, {"width", kWidth}, {"height", kHeight},
-                           {"seed", seed}, {"results", results}};
+    nlohmann::json root = {{"bench", "rasteriser_bench"},
+                           {"frames", frames},
+                           {"cars", num_cars},
+                           {"triangles", triangles},
+                           {"width", kWidth},
+                           {"height", kHeight},
+                           {"seed", seed},
+                           {"results", results}};
     std::ofstream(json_path) << root.dump(2) << "\n";
     std::cerr << "rasteriser_bench: wrote " << json_path << "\n";
   }

@@ -1,23 +1,22 @@
 #include "cad_models/car_generator.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
 
-#include <Eigen/Geometry>
-
 namespace keylift::cad {
 namespace {
 
-constexpr double kLowerHalfWidth = 0.5;    // body side
-constexpr double kFloorHalfWidth = 0.47;   // body side at the floor
-constexpr double kGlassHalfWidth = 0.46;   // side glass (shoulder ledge inboard)
-constexpr double kRoofHalfWidth = 0.40;    // flat part of the roof
-constexpr double kRoofRounding = 0.035;    // roof-edge rounding height
-constexpr double kWheelOuterZ = 0.485;     // outer hub face, inside the body side
+constexpr double kLowerHalfWidth = 0.5;   // body side
+constexpr double kFloorHalfWidth = 0.47;  // body side at the floor
+constexpr double kGlassHalfWidth = 0.46;  // side glass (shoulder ledge inboard)
+constexpr double kRoofHalfWidth = 0.40;   // flat part of the roof
+constexpr double kRoofRounding = 0.035;   // roof-edge rounding height
+constexpr double kWheelOuterZ = 0.485;  // outer hub face, inside the body side
 constexpr double kTyreWidthM = 0.21;
-constexpr double kArchScale = 1.15;        // arch radius / wheel radius
+constexpr double kArchScale = 1.15;  // arch radius / wheel radius
 constexpr double kBPillarHalfWidth = 0.015;
 constexpr int kWheelSegments = 20;
 constexpr int kSectionPoints = 12;
@@ -27,7 +26,8 @@ double Interpolate(const std::vector<Eigen::Vector2d>& line, double x) {
     const Eigen::Vector2d& a = line[i];
     const Eigen::Vector2d& b = line[i + 1];
     if (x <= a.x() && x >= b.x()) {
-      const double t = (a.x() - b.x()) > 0 ? (a.x() - x) / (a.x() - b.x()) : 0.0;
+      const double t =
+          (a.x() - b.x()) > 0 ? (a.x() - x) / (a.x() - b.x()) : 0.0;
       return a.y() + t * (b.y() - a.y());
     }
   }
@@ -42,7 +42,8 @@ class MeshBuilder {
   }
   // Adds a triangle wound so that its normal points along `outward`; drops
   // degenerate ones (collapsed parts of a section).
-  void AddTriangle(int a, int b, int c, const Eigen::Vector3d& outward, CarPart part) {
+  void AddTriangle(
+      int a, int b, int c, const Eigen::Vector3d& outward, CarPart part) {
     const Eigen::Vector3d pa = mesh_.vertices[a].cast<double>();
     const Eigen::Vector3d n = (mesh_.vertices[b].cast<double>() - pa)
                                   .cross(mesh_.vertices[c].cast<double>() - pa);
@@ -51,7 +52,12 @@ class MeshBuilder {
     mesh_.faces.emplace_back(a, b, c);
     parts_.push_back(part);
   }
-  void AddQuad(int a, int b, int c, int d, const Eigen::Vector3d& outward, CarPart part) {
+  void AddQuad(int a,
+               int b,
+               int c,
+               int d,
+               const Eigen::Vector3d& outward,
+               CarPart part) {
     AddTriangle(a, b, c, outward, part);
     AddTriangle(a, c, d, outward, part);
   }
@@ -68,7 +74,8 @@ void Fail(const CarProfile& p, const std::string& what) {
 }
 
 void CheckProfile(const CarProfile& p) {
-  if (!p.reference_dims.IsValid()) Fail(p, "reference dimensions must be finite and > 0");
+  if (!p.reference_dims.IsValid())
+    Fail(p, "reference dimensions must be finite and > 0");
   if (p.top_line.size() < 3) Fail(p, "top line needs at least 3 points");
   if (std::abs(p.top_line.front().x() - 0.5) > 1e-9 ||
       std::abs(p.top_line.back().x() + 0.5) > 1e-9) {
@@ -82,7 +89,8 @@ void CheckProfile(const CarProfile& p) {
     }
     min_y = std::min(min_y, p.top_line[i].y());
   }
-  if (std::abs(min_y + 1.0) > 1e-9) Fail(p, "the roof (top line minimum) must be at y = -1");
+  if (std::abs(min_y + 1.0) > 1e-9)
+    Fail(p, "the roof (top line minimum) must be at y = -1");
   const double front = p.top_line.front().y();
   const double rear = p.top_line.back().y();
   if (!(front >= p.belt_y && rear >= p.belt_y)) {
@@ -100,7 +108,8 @@ void CheckProfile(const CarProfile& p) {
     Fail(p, "pillars must be ordered A > B > C along x");
   }
   if (!(p.wheel_radius_m > 0.0 && p.front_axle_x > p.rear_axle_x)) {
-    Fail(p, "wheel radius must be > 0 and the front axle ahead of the rear one");
+    Fail(p,
+         "wheel radius must be > 0 and the front axle ahead of the rear one");
   }
 }
 
@@ -127,9 +136,10 @@ std::vector<CarProfile> DefaultCarProfiles() {
   auto& sedan = profiles[0];
   sedan.name = "sedan";
   sedan.reference_dims = {1.44, 1.76, 4.50};
-  sedan.top_line = {{0.5, -0.40},  {0.47, -0.50},  {0.40, -0.55},  {0.16, -0.63},
-                    {0.0, -0.97},  {-0.04, -1.0},  {-0.20, -1.0},  {-0.25, -0.96},
-                    {-0.38, -0.64}, {-0.47, -0.62}, {-0.5, -0.50}};
+  sedan.top_line = {{0.5, -0.40},   {0.47, -0.50},  {0.40, -0.55},
+                    {0.16, -0.63},  {0.0, -0.97},   {-0.04, -1.0},
+                    {-0.20, -1.0},  {-0.25, -0.96}, {-0.38, -0.64},
+                    {-0.47, -0.62}, {-0.5, -0.50}};
   sedan.belt_y = -0.64;
   sedan.a_pillar_x = 0.0;
   sedan.b_pillar_x = -0.12;
@@ -142,9 +152,10 @@ std::vector<CarProfile> DefaultCarProfiles() {
   auto& hatch = profiles[1];
   hatch.name = "hatchback";
   hatch.reference_dims = {1.46, 1.70, 3.65};
-  hatch.top_line = {{0.5, -0.42},  {0.46, -0.52},  {0.38, -0.57},  {0.20, -0.62},
-                    {0.03, -0.97},  {-0.01, -1.0}, {-0.36, -0.99}, {-0.40, -0.95},
-                    {-0.48, -0.66}, {-0.5, -0.56}};
+  hatch.top_line = {{0.5, -0.42},   {0.46, -0.52},  {0.38, -0.57},
+                    {0.20, -0.62},  {0.03, -0.97},  {-0.01, -1.0},
+                    {-0.36, -0.99}, {-0.40, -0.95}, {-0.48, -0.66},
+                    {-0.5, -0.56}};
   hatch.belt_y = -0.62;
   hatch.a_pillar_x = 0.03;
   hatch.b_pillar_x = -0.16;
@@ -157,9 +168,10 @@ std::vector<CarProfile> DefaultCarProfiles() {
   auto& estate = profiles[2];
   estate.name = "estate";
   estate.reference_dims = {1.48, 1.80, 5.00};
-  estate.top_line = {{0.5, -0.40},  {0.47, -0.50},  {0.40, -0.55},  {0.17, -0.63},
-                     {0.02, -0.97},  {-0.02, -1.0}, {-0.42, -1.0},  {-0.45, -0.97},
-                     {-0.49, -0.66}, {-0.5, -0.58}};
+  estate.top_line = {{0.5, -0.40},  {0.47, -0.50},  {0.40, -0.55},
+                     {0.17, -0.63}, {0.02, -0.97},  {-0.02, -1.0},
+                     {-0.42, -1.0}, {-0.45, -0.97}, {-0.49, -0.66},
+                     {-0.5, -0.58}};
   estate.belt_y = -0.64;
   estate.a_pillar_x = 0.02;
   estate.b_pillar_x = -0.14;
@@ -172,8 +184,8 @@ std::vector<CarProfile> DefaultCarProfiles() {
   auto& suv = profiles[3];
   suv.name = "suv";
   suv.reference_dims = {1.78, 1.90, 4.55};
-  suv.top_line = {{0.5, -0.45},  {0.46, -0.54},  {0.38, -0.56},  {0.25, -0.58},
-                  {0.09, -0.97},  {0.05, -1.0},  {-0.40, -1.0},  {-0.43, -0.96},
+  suv.top_line = {{0.5, -0.45},   {0.46, -0.54}, {0.38, -0.56}, {0.25, -0.58},
+                  {0.09, -0.97},  {0.05, -1.0},  {-0.40, -1.0}, {-0.43, -0.96},
                   {-0.48, -0.62}, {-0.5, -0.52}};
   suv.belt_y = -0.59;
   suv.a_pillar_x = 0.09;
@@ -187,9 +199,10 @@ std::vector<CarProfile> DefaultCarProfiles() {
   auto& van = profiles[4];
   van.name = "van";
   van.reference_dims = {1.98, 1.86, 4.80};
-  van.top_line = {{0.5, -0.42},   {0.45, -0.52}, {0.36, -0.545}, {0.22, -0.88},
-                  {0.16, -0.97},  {0.12, -1.0},  {-0.45, -1.0},  {-0.47, -0.97},
-                  {-0.495, -0.58}, {-0.5, -0.50}};
+  van.top_line = {{0.5, -0.42},  {0.45, -0.52},  {0.36, -0.545},
+                  {0.22, -0.88}, {0.16, -0.97},  {0.12, -1.0},
+                  {-0.45, -1.0}, {-0.47, -0.97}, {-0.495, -0.58},
+                  {-0.5, -0.50}};
   van.belt_y = -0.55;
   van.a_pillar_x = 0.16;
   van.b_pillar_x = -0.10;
@@ -213,7 +226,8 @@ GeneratedCar GenerateCar(const CarProfile& p) {
     for (double axle : axles) {
       const double u = (x - axle) / (kArchScale * wheel_rx);
       if (std::abs(u) < 1.0) {
-        y = std::min(y, -wheel_ry - kArchScale * wheel_ry * std::sqrt(1.0 - u * u));
+        y = std::min(
+            y, -wheel_ry - kArchScale * wheel_ry * std::sqrt(1.0 - u * u));
       }
     }
     return y;
@@ -232,16 +246,19 @@ GeneratedCar GenerateCar(const CarProfile& p) {
     const Eigen::Vector2d& a = p.top_line[i];
     const Eigen::Vector2d& b = p.top_line[i + 1];
     if ((a.y() - p.belt_y) * (b.y() - p.belt_y) < 0.0) {
-      stations.push_back(a.x() + (p.belt_y - a.y()) / (b.y() - a.y()) * (b.x() - a.x()));
+      stations.push_back(a.x() + (p.belt_y - a.y()) / (b.y() - a.y()) *
+                                     (b.x() - a.x()));
     }
   }
   for (double axle : axles) {
-    for (int k = -8; k <= 8; ++k) stations.push_back(axle + kArchScale * wheel_rx * k / 8.0);
+    for (int k = -8; k <= 8; ++k)
+      stations.push_back(axle + kArchScale * wheel_rx * k / 8.0);
   }
   std::sort(stations.begin(), stations.end(), std::greater<double>());
-  stations.erase(std::unique(stations.begin(), stations.end(),
-                             [](double a, double b) { return std::abs(a - b) < 1e-6; }),
-                 stations.end());
+  stations.erase(
+      std::unique(stations.begin(), stations.end(),
+                  [](double a, double b) { return std::abs(a - b) < 1e-6; }),
+      stations.end());
 
   MeshBuilder builder;
   // Section point j at station i: (z, y); index i * kSectionPoints + j.
@@ -266,7 +283,8 @@ GeneratedCar GenerateCar(const CarProfile& p) {
         Eigen::Vector2d(-kLowerHalfWidth, belt),
         Eigen::Vector2d(-kLowerHalfWidth, shoulder),
         Eigen::Vector2d(-kFloorHalfWidth, low)};
-    for (const Eigen::Vector2d& zy : s) builder.AddVertex(Eigen::Vector3d(x, zy.y(), zy.x()));
+    for (const Eigen::Vector2d& zy : s)
+      builder.AddVertex(Eigen::Vector3d(x, zy.y(), zy.x()));
     sections.push_back(s);
     greenhouse.push_back(top < p.belt_y - 1e-9);
   }
@@ -280,30 +298,37 @@ GeneratedCar GenerateCar(const CarProfile& p) {
       // Outward direction in the (z, y) plane: away from the section centre.
       const Eigen::Vector2d a = sections[i][j], b = sections[i][k];
       const Eigen::Vector2d mid = 0.5 * (a + b);
-      const Eigen::Vector2d centre(0.0, 0.5 * (sections[i][0].y() + sections[i][5].y()));
+      const Eigen::Vector2d centre(
+          0.0, 0.5 * (sections[i][0].y() + sections[i][5].y()));
       Eigen::Vector2d n(b.y() - a.y(), -(b.x() - a.x()));
       if (n.dot(mid - centre) < 0.0) n = -n;
       const Eigen::Vector3d outward(0.0, n.y(), n.x());
       CarPart part = CarPart::kBody;
       const bool side_glass = (j == 3 || j == 7);
       const bool top_glass = (j >= 4 && j <= 6);
-      if (in_greenhouse && side_glass && x_mid < p.a_pillar_x && x_mid > p.c_pillar_x &&
+      if (in_greenhouse && side_glass && x_mid < p.a_pillar_x &&
+          x_mid > p.c_pillar_x &&
           std::abs(x_mid - p.b_pillar_x) > kBPillarHalfWidth) {
         part = CarPart::kSideGlass;
       }
-      if (in_greenhouse && top_glass && x_mid > p.a_pillar_x) part = CarPart::kWindshield;
-      if (in_greenhouse && top_glass && x_mid < p.c_pillar_x) part = CarPart::kRearWindow;
+      if (in_greenhouse && top_glass && x_mid > p.a_pillar_x)
+        part = CarPart::kWindshield;
+      if (in_greenhouse && top_glass && x_mid < p.c_pillar_x)
+        part = CarPart::kRearWindow;
       const int base0 = static_cast<int>(i) * kSectionPoints;
       const int base1 = base0 + kSectionPoints;
-      builder.AddQuad(base0 + j, base0 + k, base1 + k, base1 + j, outward, part);
+      builder.AddQuad(base0 + j, base0 + k, base1 + k, base1 + j, outward,
+                      part);
     }
   }
   // End caps: fans from the section centroid (the end sections are convex).
   for (int end = 0; end < 2; ++end) {
     const size_t i = end == 0 ? 0 : stations.size() - 1;
     Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
-    for (const Eigen::Vector2d& zy : sections[i]) centroid += zy / kSectionPoints;
-    const int c = builder.AddVertex(Eigen::Vector3d(stations[i], centroid.y(), centroid.x()));
+    for (const Eigen::Vector2d& zy : sections[i])
+      centroid += zy / kSectionPoints;
+    const int c = builder.AddVertex(
+        Eigen::Vector3d(stations[i], centroid.y(), centroid.x()));
     const Eigen::Vector3d outward(end == 0 ? 1.0 : -1.0, 0.0, 0.0);
     const int base = static_cast<int>(i) * kSectionPoints;
     for (int j = 0; j < kSectionPoints; ++j) {
@@ -322,7 +347,8 @@ GeneratedCar GenerateCar(const CarProfile& p) {
       const Eigen::Vector3d centre(axle, -wheel_ry, z_out);
       wheel_centres[w++] = centre;
       const int hub_out = builder.AddVertex(centre);
-      const int hub_in = builder.AddVertex(Eigen::Vector3d(axle, -wheel_ry, z_in));
+      const int hub_in =
+          builder.AddVertex(Eigen::Vector3d(axle, -wheel_ry, z_in));
       std::vector<int> ring_out, ring_in;
       for (int s = 0; s < kWheelSegments; ++s) {
         const double t = 2.0 * M_PI * s / kWheelSegments;
@@ -335,8 +361,8 @@ GeneratedCar GenerateCar(const CarProfile& p) {
         const int s1 = (s + 1) % kWheelSegments;
         const double t = 2.0 * M_PI * (s + 0.5) / kWheelSegments;
         const Eigen::Vector3d radial(std::cos(t), std::sin(t), 0.0);
-        builder.AddQuad(ring_out[s], ring_out[s1], ring_in[s1], ring_in[s], radial,
-                        CarPart::kWheel);
+        builder.AddQuad(ring_out[s], ring_out[s1], ring_in[s1], ring_in[s],
+                        radial, CarPart::kWheel);
         builder.AddTriangle(hub_out, ring_out[s], ring_out[s1],
                             Eigen::Vector3d(0, 0, side), CarPart::kWheel);
         builder.AddTriangle(hub_in, ring_in[s], ring_in[s1],
@@ -355,7 +381,8 @@ GeneratedCar GenerateCar(const CarProfile& p) {
   auto pillar = [&](double x, double side, bool top) {
     const double roof = Interpolate(p.top_line, x);
     const double rounding = std::min(kRoofRounding, p.belt_y - roof);
-    return Eigen::Vector3d(x, top ? roof + rounding : p.belt_y, side * kGlassHalfWidth);
+    return Eigen::Vector3d(x, top ? roof + rounding : p.belt_y,
+                           side * kGlassHalfWidth);
   };
   car.cad.keypoints[kWindshieldTopL] = pillar(p.a_pillar_x, 1.0, true);
   car.cad.keypoints[kWindshieldTopR] = pillar(p.a_pillar_x, -1.0, true);

@@ -16,9 +16,9 @@
 //   windshield_bottom_*  the belt-line point straight below it (same x and z):
 //                        the pair is exactly vertical in the object frame, as
 //                        instance depth needs;
-//   rearwindow_*         the same at the rear end of the side window (C-pillar);
-//   wheel_*              centre of the outer hub face;
-//   headlight_*          on the front face near its top corners.
+//   rearwindow_*         the same at the rear end of the side window
+//   (C-pillar); wheel_*              centre of the outer hub face; headlight_*
+//   on the front face near its top corners.
 #pragma once
 
 #include <string>
@@ -35,11 +35,11 @@ struct CarProfile {
   Dimensions reference_dims;  // (h, w, l) metres: wheel roundness, ratios
   // Top line front to rear as (x, y), x decreasing from +0.5 to -0.5.
   std::vector<Eigen::Vector2d> top_line;
-  double belt_y = -0.6;        // belt line (side-window bottom)
-  double a_pillar_x = 0.0;     // front end of the side glass (windshield top)
-  double c_pillar_x = -0.3;    // rear end of the side glass (rear window top)
-  double b_pillar_x = -0.12;   // centre of the B-pillar
-  double clearance = 0.1;      // floor height
+  double belt_y = -0.6;       // belt line (side-window bottom)
+  double a_pillar_x = 0.0;    // front end of the side glass (windshield top)
+  double c_pillar_x = -0.3;   // rear end of the side glass (rear window top)
+  double b_pillar_x = -0.12;  // centre of the B-pillar
+  double clearance = 0.1;     // floor height
   double wheel_radius_m = 0.32;
   double front_axle_x = 0.3;
   double rear_axle_x = -0.32;
@@ -60,8 +60,8 @@ constexpr int kNumCarParts = 5;
 const char* CarPartName(CarPart part);
 
 struct GeneratedCar {
-  CadTemplate cad;                // keypoints, name, mean_dims = reference_dims
-  TriangleMesh mesh;              // normalised, CCW from outside
+  CadTemplate cad;    // keypoints, name, mean_dims = reference_dims
+  TriangleMesh mesh;  // normalised, CCW from outside
   std::vector<CarPart> face_parts;  // one per face
 };
 

@@ -1,15 +1,15 @@
 #include "cad_models/mesh_io.h"
 
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <assimp/Importer.hpp>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
-
-#include <assimp/Importer.hpp>
-#include <assimp/postprocess.h>
-#include <assimp/scene.h>
 
 namespace keylift::cad {
 namespace {
@@ -43,7 +43,8 @@ void Collect(const aiScene& scene,
         if (face.mIndices[k] >= mesh.mNumVertices) {
           std::ostringstream msg;
           msg << path << ": face " << f << " of mesh '" << mesh.mName.C_Str()
-              << "' indexes vertex " << face.mIndices[k] << " of " << mesh.mNumVertices;
+              << "' indexes vertex " << face.mIndices[k] << " of "
+              << mesh.mNumVertices;
           throw std::runtime_error(msg.str());
         }
       }
@@ -73,11 +74,14 @@ void RejectNonFiniteTokens(const std::string& path, std::ifstream& in) {
     std::string token;
     while (tokens >> token) {
       std::string t;
-      for (char c : token) t += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      for (char c : token)
+        t += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
       if (!t.empty() && (t[0] == '+' || t[0] == '-')) t.erase(0, 1);
-      if (t == "nan" || t == "inf" || t == "infinity" || t.rfind("nan(", 0) == 0) {
+      if (t == "nan" || t == "inf" || t == "infinity" ||
+          t.rfind("nan(", 0) == 0) {
         std::ostringstream msg;
-        msg << path << ":" << line_number << ": non-finite number '" << token << "'";
+        msg << path << ":" << line_number << ": non-finite number '" << token
+            << "'";
         throw std::runtime_error(msg.str());
       }
     }
@@ -86,7 +90,8 @@ void RejectNonFiniteTokens(const std::string& path, std::ifstream& in) {
 
 }  // namespace
 
-TriangleMesh LoadMesh(const std::string& path, std::vector<std::string>* face_groups) {
+TriangleMesh LoadMesh(const std::string& path,
+                      std::vector<std::string>* face_groups) {
   {
     std::ifstream probe(path, std::ios::binary);
     if (!probe) throw std::runtime_error(path + ": cannot open mesh file");
@@ -95,24 +100,28 @@ TriangleMesh LoadMesh(const std::string& path, std::vector<std::string>* face_gr
     std::string head(4096, '\0');
     probe.read(head.data(), static_cast<std::streamsize>(head.size()));
     head.resize(static_cast<size_t>(probe.gcount()));
-    if (head.rfind("ply", 0) == 0 && head.find("end_header") == std::string::npos) {
-      throw std::runtime_error(path + ": PLY header has no end_header in its first 4 KiB");
+    if (head.rfind("ply", 0) == 0 &&
+        head.find("end_header") == std::string::npos) {
+      throw std::runtime_error(
+          path + ": PLY header has no end_header in its first 4 KiB");
     }
-    if (head.find('\0') == std::string::npos) RejectNonFiniteTokens(path, probe);
+    if (head.find('\0') == std::string::npos)
+      RejectNonFiniteTokens(path, probe);
   }
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(
       path, aiProcess_ValidateDataStructure | aiProcess_Triangulate |
-                aiProcess_JoinIdenticalVertices |
-                aiProcess_SortByPType);
+                aiProcess_JoinIdenticalVertices | aiProcess_SortByPType);
   if (scene == nullptr || scene->mRootNode == nullptr ||
       (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE)) {
-    throw std::runtime_error(path + ": cannot read mesh: " + importer.GetErrorString());
+    throw std::runtime_error(
+        path + ": cannot read mesh: " + importer.GetErrorString());
   }
   TriangleMesh mesh;
   if (face_groups != nullptr) face_groups->clear();
   Collect(*scene, *scene->mRootNode, aiMatrix4x4(), path, &mesh, face_groups);
-  if (mesh.faces.empty()) throw std::runtime_error(path + ": mesh has no triangles");
+  if (mesh.faces.empty())
+    throw std::runtime_error(path + ": mesh has no triangles");
   return mesh;
 }
 
@@ -163,7 +172,8 @@ void WriteObj(const std::string& path,
         current = group;
       }
       const Eigen::Vector3i& face = mesh.faces[f];
-      out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1 << "\n";
+      out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
+          << "\n";
     }
     if (!out.flush()) throw std::runtime_error(path + ": write failed");
   }

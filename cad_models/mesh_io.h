@@ -4,7 +4,8 @@
 //
 // Example:
 //   keylift::cad::TriangleMesh mesh = keylift::cad::LoadMesh("car.ply");
-//   keylift::cad::NormaliseToUnitBox(&mesh);  // x, z in [-1/2, 1/2], y in [-1, 0]
+//   keylift::cad::NormaliseToUnitBox(&mesh);  // x, z in [-1/2, 1/2], y in [-1,
+//   0]
 #pragma once
 
 #include <string>
@@ -20,7 +21,8 @@ namespace keylift::cad {
 // missing, assimp cannot parse it, it holds no triangle, or a vertex is not
 // finite. `face_groups`, when not null, receives one name per face: the
 // name of the assimp mesh it came from (OBJ `g` group), empty if unnamed.
-TriangleMesh LoadMesh(const std::string& path, std::vector<std::string>* face_groups = nullptr);
+TriangleMesh LoadMesh(const std::string& path,
+                      std::vector<std::string>* face_groups = nullptr);
 
 // Maps the mesh's axis-aligned bounding box onto [-1/2, 1/2] x [-1, 0] x
 // [-1/2, 1/2] (x by length, y by height with 0 at the bottom, z by width), the

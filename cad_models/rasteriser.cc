@@ -168,7 +168,8 @@ class TriangleSetup {
     t.min_x = static_cast<int>(std::max<int64_t>(0, ceil_div(min_x)));
     t.max_x = static_cast<int>(std::min<int64_t>(width_ - 1, floor_div(max_x)));
     t.min_y = static_cast<int>(std::max<int64_t>(0, ceil_div(min_y)));
-    t.max_y = static_cast<int>(std::min<int64_t>(height_ - 1, floor_div(max_y)));
+    t.max_y =
+        static_cast<int>(std::min<int64_t>(height_ - 1, floor_div(max_y)));
     if (t.min_x > t.max_x || t.min_y > t.max_y) return;
     t.instance_id = instance_id;
     t.face_id = face_id;
@@ -185,9 +186,9 @@ class TriangleSetup {
 };
 
 // Draws the part of a triangle that lies in rows [row_begin, row_end).
-// Edge function of edge a->b at p: (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x - a.x),
-// positive inside after the orientation fix. Top-left rule: a centre exactly
-// on an edge is drawn only for a left edge (b.y < a.y) or a top edge
+// Edge function of edge a->b at p: (b.x - a.x)(p.y - a.y) - (b.y - a.y)(p.x -
+// a.x), positive inside after the orientation fix. Top-left rule: a centre
+// exactly on an edge is drawn only for a left edge (b.y < a.y) or a top edge
 // (b.y == a.y, b.x > a.x), image y pointing down.
 void DrawTriangle(const ScreenTriangle& t,
                   int row_begin,
@@ -238,7 +239,8 @@ void DrawTriangle(const ScreenTriangle& t,
     int64_t e1 = row_value[1] + k_begin * step_x[1];
     int64_t e2 = row_value[2] + k_begin * step_x[2];
     const int row = y * width;
-    for (int x = t.min_x + static_cast<int>(k_begin); x <= t.min_x + k_end; ++x) {
+    for (int x = t.min_x + static_cast<int>(k_begin); x <= t.min_x + k_end;
+         ++x) {
       if ((e0 | e1 | e2) >= 0) {
         // Edge values with the top-left bias added back are exact
         // barycentric weights times the area.
@@ -246,7 +248,8 @@ void DrawTriangle(const ScreenTriangle& t,
                               static_cast<double>(e1 + bias[1]) * t.inv_w[1] +
                               static_cast<double>(e2 + bias[2]) * t.inv_w[2]) *
                              inv_area;
-        const float z = static_cast<float>((1.0 / inv_w - depth_offset) * depth_scale);
+        const float z =
+            static_cast<float>((1.0 / inv_w - depth_offset) * depth_scale);
         const int i = row + x;
         if (z < depth[i]) {
           depth[i] = z;
@@ -268,12 +271,14 @@ void DrawTriangle(const ScreenTriangle& t,
 
 void RasteriserOptions::Check() const {
   if (num_threads < 0) {
-    throw std::invalid_argument("RasteriserOptions: num_threads must be >= 0, got " +
-                                std::to_string(num_threads));
+    throw std::invalid_argument(
+        "RasteriserOptions: num_threads must be >= 0, got " +
+        std::to_string(num_threads));
   }
   if (!std::isfinite(near_plane) || !(near_plane > 0.0)) {
     std::ostringstream msg;
-    msg << "RasteriserOptions: near_plane must be finite and > 0, got " << near_plane;
+    msg << "RasteriserOptions: near_plane must be finite and > 0, got "
+        << near_plane;
     throw std::invalid_argument(msg.str());
   }
 }
@@ -285,15 +290,18 @@ void Rasterise(const std::vector<MeshInstance>& instances,
                RenderBuffers* buffers,
                const RasteriserOptions& options) {
   options.Check();
-  if (buffers == nullptr) throw std::invalid_argument("Rasterise: buffers is null");
+  if (buffers == nullptr)
+    throw std::invalid_argument("Rasterise: buffers is null");
   if (width <= 0 || height <= 0) {
     std::ostringstream msg;
-    msg << "Rasterise: image size must be positive, got " << width << "x" << height;
+    msg << "Rasterise: image size must be positive, got " << width << "x"
+        << height;
     throw std::invalid_argument(msg.str());
   }
   if (width > kMaxImageSide || height > kMaxImageSide) {
     std::ostringstream msg;
-    msg << "Rasterise: image size " << width << "x" << height << " is too large";
+    msg << "Rasterise: image size " << width << "x" << height
+        << " is too large";
     throw std::invalid_argument(msg.str());
   }
   const Eigen::Matrix<double, 3, 4>& projection = camera.projection();
@@ -307,21 +315,25 @@ void Rasterise(const std::vector<MeshInstance>& instances,
     const MeshInstance& instance = instances[k];
     const int ik = static_cast<int>(k);
     if (instance.mesh == nullptr) {
-      throw std::invalid_argument("Rasterise: " + Describe(ik, instance.instance_id) +
-                                  " has a null mesh");
+      throw std::invalid_argument(
+          "Rasterise: " + Describe(ik, instance.instance_id) +
+          " has a null mesh");
     }
     if (instance.instance_id < 0) {
-      throw std::invalid_argument("Rasterise: " + Describe(ik, instance.instance_id) +
-                                  " has a negative instance_id");
+      throw std::invalid_argument(
+          "Rasterise: " + Describe(ik, instance.instance_id) +
+          " has a negative instance_id");
     }
     if (!instance.rotation.allFinite() || !instance.translation.allFinite() ||
         !instance.scale.allFinite()) {
-      throw std::invalid_argument("Rasterise: " + Describe(ik, instance.instance_id) +
-                                  " has a non-finite rotation, translation or scale");
+      throw std::invalid_argument(
+          "Rasterise: " + Describe(ik, instance.instance_id) +
+          " has a non-finite rotation, translation or scale");
     }
     const TriangleMesh& mesh = *instance.mesh;
     Eigen::Matrix<double, 3, 4> cam_from_mesh;
-    cam_from_mesh.leftCols<3>() = instance.rotation * instance.scale.asDiagonal();
+    cam_from_mesh.leftCols<3>() =
+        instance.rotation * instance.scale.asDiagonal();
     cam_from_mesh.col(3) = instance.translation;
     const Eigen::Matrix3d image_from_mesh =
         projection.leftCols<3>() * cam_from_mesh.leftCols<3>();
@@ -332,20 +344,22 @@ void Rasterise(const std::vector<MeshInstance>& instances,
       const Eigen::Vector3f& vertex = mesh.vertices[v];
       if (!vertex.allFinite()) {
         std::ostringstream msg;
-        msg << "Rasterise: " << Describe(ik, instance.instance_id) << ": vertex " << v
-            << " is not finite (" << vertex.transpose() << ")";
+        msg << "Rasterise: " << Describe(ik, instance.instance_id)
+            << ": vertex " << v << " is not finite (" << vertex.transpose()
+            << ")";
         throw std::invalid_argument(msg.str());
       }
-      vertices_in_image[v] = image_from_mesh * vertex.cast<double>() + image_offset;
+      vertices_in_image[v] =
+          image_from_mesh * vertex.cast<double>() + image_offset;
     }
     const int num_vertices = static_cast<int>(mesh.vertices.size());
     for (size_t f = 0; f < mesh.faces.size(); ++f) {
       const Eigen::Vector3i& face = mesh.faces[f];
       if (face.minCoeff() < 0 || face.maxCoeff() >= num_vertices) {
         std::ostringstream msg;
-        msg << "Rasterise: " << Describe(ik, instance.instance_id) << ": face " << f
-            << " (" << face.transpose() << ") indexes outside the " << num_vertices
-            << " vertices";
+        msg << "Rasterise: " << Describe(ik, instance.instance_id) << ": face "
+            << f << " (" << face.transpose() << ") indexes outside the "
+            << num_vertices << " vertices";
         throw std::invalid_argument(msg.str());
       }
       setup.AddFace(vertices_in_image[face(0)], vertices_in_image[face(1)],
@@ -363,13 +377,15 @@ void Rasterise(const std::vector<MeshInstance>& instances,
       ++tile_start[tile + 1];
     }
   }
-  for (int tile = 0; tile < num_tiles; ++tile) tile_start[tile + 1] += tile_start[tile];
+  for (int tile = 0; tile < num_tiles; ++tile)
+    tile_start[tile + 1] += tile_start[tile];
   std::vector<uint32_t> tile_triangles(tile_start[num_tiles]);
   {
     std::vector<uint32_t> cursor(tile_start.begin(), tile_start.end() - 1);
     for (size_t i = 0; i < triangles.size(); ++i) {
       const ScreenTriangle& t = triangles[i];
-      for (int tile = t.min_y / kTileRows; tile <= t.max_y / kTileRows; ++tile) {
+      for (int tile = t.min_y / kTileRows; tile <= t.max_y / kTileRows;
+           ++tile) {
         tile_triangles[cursor[tile]++] = static_cast<uint32_t>(i);
       }
     }
@@ -395,8 +411,8 @@ void Rasterise(const std::vector<MeshInstance>& instances,
       const int row_begin = tile * kTileRows;
       const int row_end = std::min(height, row_begin + kTileRows);
       for (uint32_t j = tile_start[tile]; j < tile_start[tile + 1]; ++j) {
-        DrawTriangle(triangles[tile_triangles[j]], row_begin, row_end, depth_scale,
-                     depth_offset, buffers);
+        DrawTriangle(triangles[tile_triangles[j]], row_begin, row_end,
+                     depth_scale, depth_offset, buffers);
       }
     }
   };

@@ -5,11 +5,10 @@
 #include <cstdlib>
 #include <fstream>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <stdexcept>
-
-#include <nlohmann/json.hpp>
 
 #include "cad_models/mesh_io.h"
 
@@ -23,24 +22,33 @@ std::string Directory(const std::string& path) {
   return slash == std::string::npos ? std::string(".") : path.substr(0, slash);
 }
 
-[[noreturn]] void Fail(const std::string& file, const std::string& where, const std::string& what) {
+[[noreturn]] void Fail(const std::string& file,
+                       const std::string& where,
+                       const std::string& what) {
   throw std::runtime_error(file + ": " + where + ": " + what);
 }
 
-double Number(const json& j, const std::string& file, const std::string& where) {
+double Number(const json& j,
+              const std::string& file,
+              const std::string& where) {
   if (!j.is_number()) Fail(file, where, "expected a number, got " + j.dump());
   const double v = j.get<double>();
   if (!std::isfinite(v)) Fail(file, where, "not finite");
   return v;
 }
 
-Eigen::Vector3d Vector3(const json& j, const std::string& file, const std::string& where) {
-  if (!j.is_array() || j.size() != 3) Fail(file, where, "expected [x, y, z], got " + j.dump());
+Eigen::Vector3d Vector3(const json& j,
+                        const std::string& file,
+                        const std::string& where) {
+  if (!j.is_array() || j.size() != 3)
+    Fail(file, where, "expected [x, y, z], got " + j.dump());
   return Eigen::Vector3d(Number(j[0], file, where), Number(j[1], file, where),
                          Number(j[2], file, where));
 }
 
-const json& Field(const json& object, const char* key, const std::string& file,
+const json& Field(const json& object,
+                  const char* key,
+                  const std::string& file,
                   const std::string& where) {
   if (!object.is_object() || !object.contains(key)) {
     Fail(file, where, std::string("missing field '") + key + "'");
@@ -64,15 +72,18 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     throw std::runtime_error(json_path + ": invalid JSON: " + e.what());
   }
   const json& list = Field(root, "templates", json_path, "top level");
-  if (!list.is_array() || list.empty()) Fail(json_path, "templates", "expected a non-empty array");
+  if (!list.is_array() || list.empty())
+    Fail(json_path, "templates", "expected a non-empty array");
   std::vector<TemplateEntry> entries;
   for (size_t t = 0; t < list.size(); ++t) {
     const json& item = list[t];
     std::string where = "template " + std::to_string(t);
     TemplateEntry e;
     const json& id = Field(item, "id", json_path, where);
-    if (!id.is_number_integer() || id.get<int64_t>() != static_cast<int64_t>(t)) {
-      Fail(json_path, where, "id must be " + std::to_string(t) + ", got " + id.dump());
+    if (!id.is_number_integer() ||
+        id.get<int64_t>() != static_cast<int64_t>(t)) {
+      Fail(json_path, where,
+           "id must be " + std::to_string(t) + ", got " + id.dump());
     }
     const json& name = Field(item, "name", json_path, where);
     if (!name.is_string() || name.get<std::string>().empty()) {
@@ -81,13 +92,18 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     e.cad.name = name.get<std::string>();
     where += " '" + e.cad.name + "'";
     const json& ratios = Field(item, "ratios", json_path, where);
-    e.h_over_l = Number(Field(ratios, "h_over_l", json_path, where), json_path, where + " ratios");
-    e.w_over_l = Number(Field(ratios, "w_over_l", json_path, where), json_path, where + " ratios");
-    if (!(e.h_over_l > 0.0 && e.w_over_l > 0.0)) Fail(json_path, where, "ratios must be > 0");
+    e.h_over_l = Number(Field(ratios, "h_over_l", json_path, where), json_path,
+                        where + " ratios");
+    e.w_over_l = Number(Field(ratios, "w_over_l", json_path, where), json_path,
+                        where + " ratios");
+    if (!(e.h_over_l > 0.0 && e.w_over_l > 0.0))
+      Fail(json_path, where, "ratios must be > 0");
     const Eigen::Vector3d hwl =
-        Vector3(Field(item, "mean_dims_hwl", json_path, where), json_path, where + " mean_dims_hwl");
+        Vector3(Field(item, "mean_dims_hwl", json_path, where), json_path,
+                where + " mean_dims_hwl");
     e.cad.mean_dims = Dimensions::FromHwl(hwl);
-    if (!e.cad.mean_dims.IsValid()) Fail(json_path, where, "mean_dims_hwl must be > 0");
+    if (!e.cad.mean_dims.IsValid())
+      Fail(json_path, where, "mean_dims_hwl must be > 0");
     if (item.contains("num_train_cars")) {
       const json& n = item.at("num_train_cars");
       if (!n.is_number_integer() || n.get<int64_t>() < 0) {
@@ -97,36 +113,44 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     }
     const json& keypoints = Field(item, "keypoints", json_path, where);
     if (!keypoints.is_array() || keypoints.size() != kNumKeypoints) {
-      Fail(json_path, where, "expected " + std::to_string(kNumKeypoints) + " keypoints, got " +
-                                 std::to_string(keypoints.is_array() ? keypoints.size() : 0));
+      Fail(json_path, where,
+           "expected " + std::to_string(kNumKeypoints) + " keypoints, got " +
+               std::to_string(keypoints.is_array() ? keypoints.size() : 0));
     }
     std::set<int> seen;
     for (const json& k : keypoints) {
       const json& kname = Field(k, "name", json_path, where + " keypoint");
-      const std::string n = kname.is_string() ? kname.get<std::string>() : kname.dump();
+      const std::string n =
+          kname.is_string() ? kname.get<std::string>() : kname.dump();
       const int index = KeypointIndexFromName(n);
-      if (index < 0) Fail(json_path, where, "unknown keypoint name '" + n + "'");
-      if (!seen.insert(index).second) Fail(json_path, where, "keypoint '" + n + "' given twice");
+      if (index < 0)
+        Fail(json_path, where, "unknown keypoint name '" + n + "'");
+      if (!seen.insert(index).second)
+        Fail(json_path, where, "keypoint '" + n + "' given twice");
       e.cad.keypoints[index] =
-          Vector3(Field(k, "xyz", json_path, where + " keypoint " + n), json_path,
-                  where + " keypoint " + n);
+          Vector3(Field(k, "xyz", json_path, where + " keypoint " + n),
+                  json_path, where + " keypoint " + n);
     }
     const json& pairs = Field(item, "vertical_pairs", json_path, where);
     if (!pairs.is_array() || pairs.size() != kNumVerticalPairs) {
-      Fail(json_path, where, "expected " + std::to_string(kNumVerticalPairs) + " vertical pairs");
+      Fail(json_path, where,
+           "expected " + std::to_string(kNumVerticalPairs) + " vertical pairs");
     }
     for (int p = 0; p < kNumVerticalPairs; ++p) {
       const json& pair = pairs[p];
-      if (!pair.is_array() || pair.size() != 2 || !pair[0].is_string() || !pair[1].is_string()) {
-        Fail(json_path, where, "vertical pair " + std::to_string(p) + " must be [top, bottom]");
+      if (!pair.is_array() || pair.size() != 2 || !pair[0].is_string() ||
+          !pair[1].is_string()) {
+        Fail(json_path, where,
+             "vertical pair " + std::to_string(p) + " must be [top, bottom]");
       }
       const int top = KeypointIndexFromName(pair[0].get<std::string>());
       const int bottom = KeypointIndexFromName(pair[1].get<std::string>());
       if (top != kVerticalPairs[p].top || bottom != kVerticalPairs[p].bottom) {
-        Fail(json_path, where, "vertical pair " + std::to_string(p) + " must be [" +
-                                   kKeypointNames[kVerticalPairs[p].top] + ", " +
-                                   kKeypointNames[kVerticalPairs[p].bottom] + "], got " +
-                                   pair.dump());
+        Fail(json_path, where,
+             "vertical pair " + std::to_string(p) + " must be [" +
+                 kKeypointNames[kVerticalPairs[p].top] + ", " +
+                 kKeypointNames[kVerticalPairs[p].bottom] + "], got " +
+                 pair.dump());
       }
     }
     try {
@@ -138,7 +162,9 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     if (!mesh.is_string()) Fail(json_path, where, "mesh must be a file name");
     e.mesh_file = mesh.get<std::string>();
     const std::string mesh_path =
-        e.mesh_file.rfind('/', 0) == 0 ? e.mesh_file : Directory(json_path) + "/" + e.mesh_file;
+        e.mesh_file.rfind('/', 0) == 0
+            ? e.mesh_file
+            : Directory(json_path) + "/" + e.mesh_file;
     try {
       std::vector<std::string> face_groups;
       e.mesh = LoadMesh(mesh_path, &face_groups);
@@ -152,45 +178,55 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
   return entries;
 }
 
-void SplitWindowGroups(const std::vector<std::string>& face_groups, TemplateEntry* entry) {
+void SplitWindowGroups(const std::vector<std::string>& face_groups,
+                       TemplateEntry* entry) {
   entry->mesh_without_windshield.vertices = entry->mesh.vertices;
   entry->mesh_without_windshield.faces.clear();
   entry->mesh_without_rear_window.vertices = entry->mesh.vertices;
   entry->mesh_without_rear_window.faces.clear();
   for (size_t f = 0; f < entry->mesh.faces.size(); ++f) {
-    const std::string group = f < face_groups.size() ? face_groups[f] : std::string();
-    if (group != "windshield") entry->mesh_without_windshield.faces.push_back(entry->mesh.faces[f]);
-    if (group != "rear_window") entry->mesh_without_rear_window.faces.push_back(entry->mesh.faces[f]);
+    const std::string group =
+        f < face_groups.size() ? face_groups[f] : std::string();
+    if (group != "windshield")
+      entry->mesh_without_windshield.faces.push_back(entry->mesh.faces[f]);
+    if (group != "rear_window")
+      entry->mesh_without_rear_window.faces.push_back(entry->mesh.faces[f]);
   }
 }
 
-void WriteTemplates(const std::string& json_path, const std::vector<TemplateEntry>& entries) {
+void WriteTemplates(const std::string& json_path,
+                    const std::vector<TemplateEntry>& entries) {
   json list = json::array();
   for (size_t t = 0; t < entries.size(); ++t) {
     const TemplateEntry& e = entries[t];
     json keypoints = json::array();
     for (int k = 0; k < kNumKeypoints; ++k) {
       const Eigen::Vector3d& p = e.cad.keypoints[k];
-      keypoints.push_back({{"name", kKeypointNames[k]}, {"xyz", {p.x(), p.y(), p.z()}}});
+      keypoints.push_back(
+          {{"name", kKeypointNames[k]}, {"xyz", {p.x(), p.y(), p.z()}}});
     }
     json pairs = json::array();
     for (const VerticalPair& p : e.cad.vertical_pairs) {
       pairs.push_back({kKeypointNames[p.top], kKeypointNames[p.bottom]});
     }
-    list.push_back({{"id", t},
-                    {"name", e.cad.name},
-                    {"mesh", e.mesh_file},
-                    {"ratios", {{"h_over_l", e.h_over_l}, {"w_over_l", e.w_over_l}}},
-                    {"mean_dims_hwl", {e.cad.mean_dims.h, e.cad.mean_dims.w, e.cad.mean_dims.l}},
-                    {"num_train_cars", e.num_train_cars},
-                    {"keypoints", keypoints},
-                    {"vertical_pairs", pairs}});
+    list.push_back(
+        {{"id", t},
+         {"name", e.cad.name},
+         {"mesh", e.mesh_file},
+         {"ratios", {{"h_over_l", e.h_over_l}, {"w_over_l", e.w_over_l}}},
+         {"mean_dims_hwl",
+          {e.cad.mean_dims.h, e.cad.mean_dims.w, e.cad.mean_dims.l}},
+         {"num_train_cars", e.num_train_cars},
+         {"keypoints", keypoints},
+         {"vertical_pairs", pairs}});
   }
   const json root = {
       {"format", "keylift-templates-1"},
       {"assignment", "nearest template in (log h/l, log w/l), Euclidean"},
-      {"mean_dims", "mean (h, w, l) in metres of the KITTI train-split Car boxes assigned to "
-                    "the template (num_train_cars of them); design dimensions when 0"},
+      {"mean_dims",
+       "mean (h, w, l) in metres of the KITTI train-split Car boxes assigned "
+       "to "
+       "the template (num_train_cars of them); design dimensions when 0"},
       {"templates", list}};
   const std::string tmp = json_path + ".tmp";
   {
@@ -205,20 +241,23 @@ void WriteTemplates(const std::string& json_path, const std::vector<TemplateEntr
   }
 }
 
-int AssignTemplate(const Dimensions& dims, const std::vector<TemplateEntry>& templates) {
+int AssignTemplate(const Dimensions& dims,
+                   const std::vector<TemplateEntry>& templates) {
   if (!dims.IsValid()) {
     std::ostringstream msg;
-    msg << "AssignTemplate: invalid dimensions (h, w, l) = (" << dims.h << ", " << dims.w
-        << ", " << dims.l << ")";
+    msg << "AssignTemplate: invalid dimensions (h, w, l) = (" << dims.h << ", "
+        << dims.w << ", " << dims.l << ")";
     throw std::invalid_argument(msg.str());
   }
-  if (templates.empty()) throw std::invalid_argument("AssignTemplate: no templates");
+  if (templates.empty())
+    throw std::invalid_argument("AssignTemplate: no templates");
   const Eigen::Vector2d car = LogRatios(dims.h / dims.l, dims.w / dims.l);
   int best = 0;
   double best_distance = std::numeric_limits<double>::infinity();
   for (size_t t = 0; t < templates.size(); ++t) {
     const double d =
-        (car - LogRatios(templates[t].h_over_l, templates[t].w_over_l)).squaredNorm();
+        (car - LogRatios(templates[t].h_over_l, templates[t].w_over_l))
+            .squaredNorm();
     if (d < best_distance) {
       best_distance = d;
       best = static_cast<int>(t);

@@ -6,7 +6,8 @@
 //     "ratios": {"h_over_l": 0.32, "w_over_l": 0.39},
 //     "mean_dims_hwl": [1.44, 1.76, 4.50], "num_train_cars": 1234,
 //     "keypoints": [{"name": "wheel_fl", "xyz": [0.3, -0.07, 0.485]}, ...14],
-//     "vertical_pairs": [["windshield_top_l", "windshield_bottom_l"], ...4]}, ...]}
+//     "vertical_pairs": [["windshield_top_l", "windshield_bottom_l"], ...4]},
+//     ...]}
 // Mesh paths are relative to the JSON file. Keypoints are normalised (DESIGN
 // §2); meshes are normalised to the unit box on load (NormaliseToUnitBox).
 //
@@ -20,10 +21,9 @@
 //   const keylift::CadTemplate& cad = library[id].cad;
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cad_models/rasteriser.h"
 #include "solver/cad_template.h"
@@ -32,16 +32,17 @@ namespace keylift::cad {
 
 struct TemplateEntry {
   CadTemplate cad;
-  TriangleMesh mesh;           // normalised
+  TriangleMesh mesh;  // normalised
   // The mesh without its "windshield" / "rear_window" face groups (equal to
   // `mesh` when it has no such group): the keypoints of a window are seen
   // through that window's glass, not through the other one.
   TriangleMesh mesh_without_windshield;
   TriangleMesh mesh_without_rear_window;
-  std::string mesh_file;       // as written in the JSON (relative to it)
-  double h_over_l = 0.0;       // shape ratios used for the assignment
+  std::string mesh_file;  // as written in the JSON (relative to it)
+  double h_over_l = 0.0;  // shape ratios used for the assignment
   double w_over_l = 0.0;
-  int num_train_cars = 0;      // cars of the split that set mean_dims (0: design dims)
+  int num_train_cars =
+      0;  // cars of the split that set mean_dims (0: design dims)
 };
 
 // Reads the JSON and every mesh. Throws std::runtime_error naming the file
@@ -52,14 +53,17 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path);
 
 // Fills mesh_without_windshield / mesh_without_rear_window from `mesh` and
 // one group name per face (see LoadMesh).
-void SplitWindowGroups(const std::vector<std::string>& face_groups, TemplateEntry* entry);
+void SplitWindowGroups(const std::vector<std::string>& face_groups,
+                       TemplateEntry* entry);
 
 // Writes templates.json atomically; meshes are not written (see WriteObj).
-void WriteTemplates(const std::string& json_path, const std::vector<TemplateEntry>& entries);
+void WriteTemplates(const std::string& json_path,
+                    const std::vector<TemplateEntry>& entries);
 
 // Index of the template for dims (see the file comment). Throws
 // std::invalid_argument for invalid dims or an empty library.
-int AssignTemplate(const Dimensions& dims, const std::vector<TemplateEntry>& templates);
+int AssignTemplate(const Dimensions& dims,
+                   const std::vector<TemplateEntry>& templates);
 
 // The default location of templates.json in the source tree, from the
 // KEYLIFT_SOURCE_DIR compile definition (apps and tests use it as a default).

@@ -14,17 +14,20 @@ namespace {
 
 constexpr int kColumns = 2 + 3 * kNumKeypoints;
 
-bool IsLabelledType(const std::string& type, const KeypointLabelOptions& options) {
+bool IsLabelledType(const std::string& type,
+                    const KeypointLabelOptions& options) {
   return type == "Car" || (options.with_van && type == "Van");
 }
 
 void CheckObject(const Object& o, size_t index) {
-  if (!o.box.dims.IsValid() || !o.box.location_in_cam.allFinite() || !std::isfinite(o.box.yaw)) {
+  if (!o.box.dims.IsValid() || !o.box.location_in_cam.allFinite() ||
+      !std::isfinite(o.box.yaw)) {
     std::ostringstream msg;
     msg << "ComputeKeypointLabels: object " << index << " (" << o.type
-        << ") has invalid dimensions or a non-finite pose: dims (h, w, l) = (" << o.box.dims.h
-        << ", " << o.box.dims.w << ", " << o.box.dims.l << "), location ("
-        << o.box.location_in_cam.transpose() << "), yaw " << o.box.yaw;
+        << ") has invalid dimensions or a non-finite pose: dims (h, w, l) = ("
+        << o.box.dims.h << ", " << o.box.dims.w << ", " << o.box.dims.l
+        << "), location (" << o.box.location_in_cam.transpose() << "), yaw "
+        << o.box.yaw;
     throw std::invalid_argument(msg.str());
   }
 }
@@ -39,24 +42,29 @@ void KeypointLabelOptions::Check() const {
   if (!std::isfinite(depth_tolerance_m) || depth_tolerance_m < 0.0 ||
       !std::isfinite(depth_tolerance_rel) || depth_tolerance_rel < 0.0) {
     std::ostringstream msg;
-    msg << "KeypointLabelOptions: depth tolerances must be finite and >= 0, got "
+    msg << "KeypointLabelOptions: depth tolerances must be finite and >= 0, "
+           "got "
         << depth_tolerance_m << " m + " << depth_tolerance_rel << " * z";
     throw std::invalid_argument(msg.str());
   }
   rasteriser.Check();
 }
 
-bool IsOccluderType(const std::string& type) { return type == "Car" || type == "Van"; }
+bool IsOccluderType(const std::string& type) {
+  return type == "Car" || type == "Van";
+}
 
-std::vector<KeypointLabel> ComputeKeypointLabels(const std::vector<Object>& objects,
-                                                 const Camera& camera,
-                                                 int width,
-                                                 int height,
-                                                 const std::vector<cad::TemplateEntry>& templates,
-                                                 const KeypointLabelOptions& options,
-                                                 cad::RenderBuffers* buffers) {
+std::vector<KeypointLabel> ComputeKeypointLabels(
+    const std::vector<Object>& objects,
+    const Camera& camera,
+    int width,
+    int height,
+    const std::vector<cad::TemplateEntry>& templates,
+    const KeypointLabelOptions& options,
+    cad::RenderBuffers* buffers) {
   options.Check();
-  if (templates.empty()) throw std::invalid_argument("ComputeKeypointLabels: no templates");
+  if (templates.empty())
+    throw std::invalid_argument("ComputeKeypointLabels: no templates");
   std::vector<KeypointLabel> labels(objects.size());
   // Three renders of the same cars: whole meshes (wheels, headlights), and
   // without the windshield / rear-window glass for the keypoints of that
@@ -73,28 +81,34 @@ std::vector<KeypointLabel> ComputeKeypointLabels(const std::vector<Object>& obje
     const int t = cad::AssignTemplate(o.box.dims, templates);
     if (labelled) labels[i].template_id = t;
     const cad::TemplateEntry& entry = templates[t];
-    const cad::TriangleMesh* meshes[3] = {&entry.mesh, &entry.mesh_without_windshield,
+    const cad::TriangleMesh* meshes[3] = {&entry.mesh,
+                                          &entry.mesh_without_windshield,
                                           &entry.mesh_without_rear_window};
     for (int pass = 0; pass < 3; ++pass) {
-      if (meshes[pass]->vertices.empty()) meshes[pass] = &entry.mesh;  // not split
-      if (meshes[pass]->faces.size() != entry.mesh.faces.size()) has_windows = true;
+      if (meshes[pass]->vertices.empty())
+        meshes[pass] = &entry.mesh;  // not split
+      if (meshes[pass]->faces.size() != entry.mesh.faces.size())
+        has_windows = true;
       cad::MeshInstance instance;
       instance.mesh = meshes[pass];
       instance.rotation = RotationY(o.box.yaw);
       instance.translation = o.box.location_in_cam;
-      instance.scale = Eigen::Vector3d(o.box.dims.l, o.box.dims.h, o.box.dims.w);
+      instance.scale =
+          Eigen::Vector3d(o.box.dims.l, o.box.dims.h, o.box.dims.w);
       instance.instance_id = static_cast<int32_t>(i);
       instances[pass].push_back(instance);
     }
   }
   cad::RenderBuffers local[3];
-  cad::RenderBuffers* renders[3] = {buffers != nullptr ? buffers : &local[0], &local[1], &local[2]};
-  cad::Rasterise(instances[kAll], camera, width, height, renders[kAll], options.rasteriser);
+  cad::RenderBuffers* renders[3] = {buffers != nullptr ? buffers : &local[0],
+                                    &local[1], &local[2]};
+  cad::Rasterise(instances[kAll], camera, width, height, renders[kAll],
+                 options.rasteriser);
   if (has_windows) {
-    cad::Rasterise(instances[kNoWindshield], camera, width, height, renders[kNoWindshield],
-                   options.rasteriser);
-    cad::Rasterise(instances[kNoRearWindow], camera, width, height, renders[kNoRearWindow],
-                   options.rasteriser);
+    cad::Rasterise(instances[kNoWindshield], camera, width, height,
+                   renders[kNoWindshield], options.rasteriser);
+    cad::Rasterise(instances[kNoRearWindow], camera, width, height,
+                   renders[kNoRearWindow], options.rasteriser);
   } else {
     renders[kNoWindshield] = renders[kNoRearWindow] = renders[kAll];
   }
@@ -105,21 +119,30 @@ std::vector<KeypointLabel> ComputeKeypointLabels(const std::vector<Object>& obje
     const CadTemplate& cad = templates[label.template_id].cad;
     const Box3d& box = objects[i].box;
     for (int k = 0; k < kNumKeypoints; ++k) {
-      const Eigen::Vector3d keypoint_in_cam = box.PointInCamera(cad.keypoints[k]);
-      if (!(camera.ProjectiveDepth(keypoint_in_cam) > options.rasteriser.near_plane)) continue;
+      const Eigen::Vector3d keypoint_in_cam =
+          box.PointInCamera(cad.keypoints[k]);
+      if (!(camera.ProjectiveDepth(keypoint_in_cam) >
+            options.rasteriser.near_plane))
+        continue;
       const Eigen::Vector2d uv = camera.Project(keypoint_in_cam);
       label.uv_in_image[k] = uv;
-      if (!(uv.x() >= -0.5 && uv.x() < width - 0.5 && uv.y() >= -0.5 && uv.y() < height - 0.5)) {
+      if (!(uv.x() >= -0.5 && uv.x() < width - 0.5 && uv.y() >= -0.5 &&
+            uv.y() < height - 0.5)) {
         continue;
       }
       const cad::RenderBuffers& render =
-          *renders[k >= kWindshieldTopL && k <= kWindshieldBottomR   ? kNoWindshield
-                   : k >= kRearwindowTopL && k <= kRearwindowBottomR ? kNoRearWindow
-                                                                     : kAll];
+          *renders[k >= kWindshieldTopL && k <= kWindshieldBottomR
+                       ? kNoWindshield
+                   : k >= kRearwindowTopL && k <= kRearwindowBottomR
+                       ? kNoRearWindow
+                       : kAll];
       const double z = keypoint_in_cam.z();
-      const double threshold = z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
-      const int x0 = std::clamp(static_cast<int>(std::floor(uv.x())), 0, width - 1);
-      const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, height - 1);
+      const double threshold =
+          z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
+      const int x0 =
+          std::clamp(static_cast<int>(std::floor(uv.x())), 0, width - 1);
+      const int y0 =
+          std::clamp(static_cast<int>(std::floor(uv.y())), 0, height - 1);
       const int x1 = std::min(x0 + 1, width - 1);
       const int y1 = std::min(y0 + 1, height - 1);
       bool visible = false;
@@ -139,7 +162,8 @@ std::string FormatKeypointLine(const KeypointLabel& label) {
   char buffer[64];
   for (int k = 0; k < kNumKeypoints; ++k) {
     const Eigen::Vector2d& uv = label.uv_in_image[k];
-    if (label.labelled() && uv.allFinite() && !(uv.x() == -1.0 && uv.y() == -1.0)) {
+    if (label.labelled() && uv.allFinite() &&
+        !(uv.x() == -1.0 && uv.y() == -1.0)) {
       std::snprintf(buffer, sizeof(buffer), " %.2f %.2f %d", uv.x(), uv.y(),
                     label.visible[k] ? 1 : 0);
     } else {
@@ -150,13 +174,16 @@ std::string FormatKeypointLine(const KeypointLabel& label) {
   return line;
 }
 
-void WriteKeypointFile(const std::string& path, const std::vector<KeypointLabel>& labels) {
+void WriteKeypointFile(const std::string& path,
+                       const std::vector<KeypointLabel>& labels) {
   std::string text;
-  for (const KeypointLabel& label : labels) text += FormatKeypointLine(label) + "\n";
+  for (const KeypointLabel& label : labels)
+    text += FormatKeypointLine(label) + "\n";
   internal::WriteFileAtomically(path, text);
 }
 
-std::vector<KeypointLabel> ParseKeypointText(std::string_view text, const std::string& path) {
+std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
+                                             const std::string& path) {
   std::vector<KeypointLabel> labels;
   std::vector<std::string_view> tokens;
   int line_number = 0;
@@ -173,27 +200,35 @@ std::vector<KeypointLabel> ParseKeypointText(std::string_view text, const std::s
     }
     if (tokens.size() != kColumns) {
       internal::ThrowAt(path, line_number,
-                        "expected " + std::to_string(kColumns) + " columns, got " +
-                            std::to_string(tokens.size()));
+                        "expected " + std::to_string(kColumns) +
+                            " columns, got " + std::to_string(tokens.size()));
     }
     KeypointLabel label;
     label.type = std::string(tokens[0]);
-    label.template_id = internal::ParseInteger(tokens[1], path, line_number, "template_id");
+    label.template_id =
+        internal::ParseInteger(tokens[1], path, line_number, "template_id");
     if (label.template_id < -1) {
-      internal::ThrowAt(path, line_number,
-                        "template_id must be >= -1, got " + std::string(tokens[1]));
+      internal::ThrowAt(
+          path, line_number,
+          "template_id must be >= -1, got " + std::string(tokens[1]));
     }
     for (int k = 0; k < kNumKeypoints; ++k) {
-      const double u = internal::ParseFinite(tokens[2 + 3 * k], path, line_number, "u");
-      const double v = internal::ParseFinite(tokens[3 + 3 * k], path, line_number, "v");
-      const int vis = internal::ParseInteger(tokens[4 + 3 * k], path, line_number, "vis");
+      const double u =
+          internal::ParseFinite(tokens[2 + 3 * k], path, line_number, "u");
+      const double v =
+          internal::ParseFinite(tokens[3 + 3 * k], path, line_number, "v");
+      const int vis =
+          internal::ParseInteger(tokens[4 + 3 * k], path, line_number, "vis");
       if (vis != 0 && vis != 1) {
         internal::ThrowAt(path, line_number,
-                          std::string("vis of ") + kKeypointNames[k] + " must be 0 or 1, got " +
+                          std::string("vis of ") + kKeypointNames[k] +
+                              " must be 0 or 1, got " +
                               std::string(tokens[4 + 3 * k]));
       }
       if (!label.labelled() && vis == 1) {
-        internal::ThrowAt(path, line_number, "an unlabelled object (template_id -1) has a visible keypoint");
+        internal::ThrowAt(
+            path, line_number,
+            "an unlabelled object (template_id -1) has a visible keypoint");
       }
       label.uv_in_image[k] = Eigen::Vector2d(u, v);
       label.visible[k] = vis == 1;

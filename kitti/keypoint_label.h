@@ -10,7 +10,8 @@
 // Visibility rule. A keypoint at camera depth z (camera-0 z) projecting to
 // (u, v) is visible when
 //   - its projective depth is > the rasteriser's near plane,
-//   - (u, v) lies in the image: -0.5 <= u < width - 0.5, -0.5 <= v < height - 0.5,
+//   - (u, v) lies in the image: -0.5 <= u < width - 0.5, -0.5 <= v < height -
+//   0.5,
 //   - one of the (up to 4) pixel centres around (u, v) (floor/ceil of u and
 //     v, clamped to the image) holds depth >= z - tolerance, or no surface,
 //     with tolerance = depth_tolerance_m + depth_tolerance_rel * z
@@ -32,19 +33,19 @@
 // every keypoint. A labelled keypoint behind the camera is also "-1 -1 0".
 //
 // Example:
-//   auto templates = keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
-//   auto objects = keylift::kitti::ReadLabelFile(dataset.LabelPath(id));
-//   auto labels = keylift::kitti::ComputeKeypointLabels(objects, calib.camera2(),
+//   auto templates =
+//   keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath()); auto
+//   objects = keylift::kitti::ReadLabelFile(dataset.LabelPath(id)); auto labels
+//   = keylift::kitti::ComputeKeypointLabels(objects, calib.camera2(),
 //                                                       1242, 375, templates);
 //   keylift::kitti::WriteKeypointFile(dataset.KeypointsPath(id), labels);
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "cad_models/rasteriser.h"
 #include "cad_models/template_library.h"
@@ -54,9 +55,10 @@
 namespace keylift::kitti {
 
 struct KeypointLabel {
-  std::string type;       // the label_2 type
-  int template_id = -1;   // index into the template library, -1 = not labelled
-  std::array<Eigen::Vector2d, kNumKeypoints> uv_in_image;  // (-1, -1) when absent
+  std::string type;      // the label_2 type
+  int template_id = -1;  // index into the template library, -1 = not labelled
+  std::array<Eigen::Vector2d, kNumKeypoints>
+      uv_in_image;  // (-1, -1) when absent
   std::array<bool, kNumKeypoints> visible{};
 
   KeypointLabel() { uv_in_image.fill(Eigen::Vector2d(-1.0, -1.0)); }
@@ -65,10 +67,11 @@ struct KeypointLabel {
 };
 
 struct KeypointLabelOptions {
-  bool with_van = false;             // label Van boxes too (they always occlude)
-  double depth_tolerance_m = 0.10;   // see the visibility rule above
+  bool with_van = false;            // label Van boxes too (they always occlude)
+  double depth_tolerance_m = 0.10;  // see the visibility rule above
   double depth_tolerance_rel = 0.01;
-  cad::RasteriserOptions rasteriser;  // threads of one frame's render, near plane
+  cad::RasteriserOptions
+      rasteriser;  // threads of one frame's render, near plane
   // Throws std::invalid_argument for negative or non-finite tolerances.
   void Check() const;
 };
@@ -95,8 +98,10 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
 // template id >= -1, finite u v, vis in {0, 1}; errors are
 // std::runtime_error("path:line: problem"). Writing is atomic.
 std::vector<KeypointLabel> ReadKeypointFile(const std::string& path);
-std::vector<KeypointLabel> ParseKeypointText(std::string_view text, const std::string& path);
-void WriteKeypointFile(const std::string& path, const std::vector<KeypointLabel>& labels);
+std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
+                                             const std::string& path);
+void WriteKeypointFile(const std::string& path,
+                       const std::vector<KeypointLabel>& labels);
 std::string FormatKeypointLine(const KeypointLabel& label);
 
 }  // namespace keylift::kitti

@@ -1,4 +1,5 @@
 // keylift templates / label / show on a small temporary KITTI root.
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -7,8 +8,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "apps/commands.h"
 #include "cad_models/template_library.h"
@@ -36,23 +35,31 @@ std::string ReadAll(const fs::path& path) {
 class CadCommandsTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() / ("keylift_cad_commands_" + std::to_string(::getpid()));
+    root_ = fs::temp_directory_path() /
+            ("keylift_cad_commands_" + std::to_string(::getpid()));
     fs::remove_all(root_);
     fs::create_directories(root_ / "training/label_2");
     fs::create_directories(root_ / "training/calib");
     Write("training/label_2/000000.txt",
-          "Car 0.00 0 -1.58 587.01 173.33 614.12 200.12 1.65 1.67 3.64 -0.65 1.71 46.70 -1.59\n"
-          "DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10\n"
-          "Van 0.00 0 1.85 387.63 181.54 423.81 203.12 2.2 1.9 5.0 -16.53 2.39 58.49 1.57\n");
+          "Car 0.00 0 -1.58 587.01 173.33 614.12 200.12 1.65 1.67 3.64 -0.65 "
+          "1.71 46.70 -1.59\n"
+          "DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 "
+          "-1000 -10\n"
+          "Van 0.00 0 1.85 387.63 181.54 423.81 203.12 2.2 1.9 5.0 -16.53 2.39 "
+          "58.49 1.57\n");
     Write("training/label_2/000001.txt",
-          "Car 0.00 0 1.55 614.24 181.78 727.31 284.77 1.57 1.73 4.15 1.00 1.75 13.22 1.62\n");
+          "Car 0.00 0 1.55 614.24 181.78 727.31 284.77 1.57 1.73 4.15 1.00 "
+          "1.75 13.22 1.62\n");
     Write("training/label_2/000002.txt", "Car 0.00 0 1.55 not a number\n");
     kitti::Calib calib;
     calib.P2 = Camera::KittiDefault().projection();
-    kitti::WriteCalibFile((root_ / "training/calib/000000.txt").string(), calib);
+    kitti::WriteCalibFile((root_ / "training/calib/000000.txt").string(),
+                          calib);
   }
   void TearDown() override { fs::remove_all(root_); }
-  void Write(const std::string& name, const std::string& text) { std::ofstream(root_ / name) << text; }
+  void Write(const std::string& name, const std::string& text) {
+    std::ofstream(root_ / name) << text;
+  }
   fs::path root_;
 };
 
@@ -60,7 +67,9 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
   const fs::path out = root_ / "kp";
   // 000001 has no calib and there is no fallback, 000002 is malformed: both
   // fail, 000000 is still written, the exit code says something failed.
-  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out", out.string()}), 1);
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                   "--out", out.string()}),
+            1);
   ASSERT_TRUE(fs::exists(out / "000000.txt"));
   EXPECT_FALSE(fs::exists(out / "000001.txt"));
   EXPECT_FALSE(fs::exists(out / "000002.txt"));
@@ -72,49 +81,56 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
 
   // With the calib fallback and Vans, 000001 works too.
   const std::string fallback = (root_ / "training/calib/000000.txt").string();
-  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out", out.string(),
-                            "--calib", fallback, "--with-van", "--threads", "1"}),
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                   "--out", out.string(), "--calib", fallback,
+                                   "--with-van", "--threads", "1"}),
             1);  // 000002 still fails
   ASSERT_TRUE(fs::exists(out / "000001.txt"));
-  EXPECT_TRUE(kitti::ReadKeypointFile((out / "000000.txt").string())[2].labelled());
+  EXPECT_TRUE(
+      kitti::ReadKeypointFile((out / "000000.txt").string())[2].labelled());
   const auto near_car = kitti::ReadKeypointFile((out / "000001.txt").string());
   ASSERT_EQ(near_car.size(), 1u);
   EXPECT_GE(near_car[0].num_visible(), 5);
   // Only the good frames of a split.
   Write("split.txt", "000000\n000001\n");
-  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out", out.string(),
-                            "--calib", fallback, "--split", (root_ / "split.txt").string()}),
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                   "--out", out.string(), "--calib", fallback,
+                                   "--split", (root_ / "split.txt").string()}),
             0);
-  EXPECT_THROW(
-      RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--image-size", "12by4"}),
-      std::invalid_argument);
+  EXPECT_THROW(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                      "--image-size", "12by4"}),
+               std::invalid_argument);
 }
 
 TEST_F(CadCommandsTest, ShowWritesAPng) {
   const fs::path png = root_ / "show.png";
-  EXPECT_EQ(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(), "--id", "000000", "--out",
-                           png.string()}),
+  EXPECT_EQ(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(),
+                                  "--id", "000000", "--out", png.string()}),
             0);
   const std::string bytes = ReadAll(png);
   ASSERT_GT(bytes.size(), 1000u);
   EXPECT_EQ(bytes.substr(1, 3), "PNG");
-  EXPECT_THROW(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(), "--id", "000001", "--out",
-                              png.string()}),
+  EXPECT_THROW(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(),
+                                     "--id", "000001", "--out", png.string()}),
                std::runtime_error);  // no calib
 }
 
 TEST_F(CadCommandsTest, CommittedTemplatesAreWhatTheGeneratorWrites) {
   const fs::path dir = root_ / "generated";
-  ASSERT_EQ(RunCommand(&RunTemplates, {"templates", "--generate", dir.string()}), 0);
-  const fs::path committed = fs::path(cad::DefaultTemplatesPath()).parent_path();
+  ASSERT_EQ(
+      RunCommand(&RunTemplates, {"templates", "--generate", dir.string()}), 0);
+  const fs::path committed =
+      fs::path(cad::DefaultTemplatesPath()).parent_path();
   const auto generated = cad::LoadTemplates((dir / "templates.json").string());
   const auto repo = cad::LoadTemplates((committed / "templates.json").string());
   ASSERT_EQ(generated.size(), repo.size());
   for (size_t t = 0; t < repo.size(); ++t) {
-    EXPECT_EQ(ReadAll(dir / generated[t].mesh_file), ReadAll(committed / repo[t].mesh_file))
+    EXPECT_EQ(ReadAll(dir / generated[t].mesh_file),
+              ReadAll(committed / repo[t].mesh_file))
         << repo[t].mesh_file << " differs from the generator's output";
     for (int k = 0; k < kNumKeypoints; ++k) {
-      EXPECT_TRUE(generated[t].cad.keypoints[k].isApprox(repo[t].cad.keypoints[k], 1e-12));
+      EXPECT_TRUE(generated[t].cad.keypoints[k].isApprox(
+          repo[t].cad.keypoints[k], 1e-12));
     }
     EXPECT_DOUBLE_EQ(generated[t].h_over_l, repo[t].h_over_l);
   }

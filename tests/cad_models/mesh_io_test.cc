@@ -1,5 +1,7 @@
 #include "cad_models/mesh_io.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -8,8 +10,6 @@
 #include <stdexcept>
 #include <string>
 
-#include <gtest/gtest.h>
-
 #include "cad_models/car_generator.h"
 #include "solver/geometry.h"
 
@@ -17,7 +17,8 @@ namespace keylift::cad {
 namespace {
 
 std::string TempPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / "keylift_mesh_io_test";
+  const auto dir =
+      std::filesystem::temp_directory_path() / "keylift_mesh_io_test";
   std::filesystem::create_directories(dir);
   return (dir / name).string();
 }
@@ -31,10 +32,13 @@ void WritePly(const std::string& path, const TriangleMesh& mesh) {
   std::ofstream out(path);
   out << "ply\nformat ascii 1.0\nelement vertex " << mesh.vertices.size()
       << "\nproperty float x\nproperty float y\nproperty float z\nelement face "
-      << mesh.faces.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
+      << mesh.faces.size()
+      << "\nproperty list uchar int vertex_indices\nend_header\n";
   out.precision(9);
-  for (const auto& v : mesh.vertices) out << v.x() << " " << v.y() << " " << v.z() << "\n";
-  for (const auto& f : mesh.faces) out << "3 " << f(0) << " " << f(1) << " " << f(2) << "\n";
+  for (const auto& v : mesh.vertices)
+    out << v.x() << " " << v.y() << " " << v.z() << "\n";
+  for (const auto& f : mesh.faces)
+    out << "3 " << f(0) << " " << f(1) << " " << f(2) << "\n";
 }
 
 RenderBuffers Render(const TriangleMesh& mesh) {
@@ -53,14 +57,18 @@ TEST(MeshIoTest, ObjAndPlyOfTheSameCarLoadToTheSameGeometry) {
   const std::string obj = TempPath("car.obj");
   const std::string ply = TempPath("car.ply");
   std::vector<int> groups(car.face_parts.size());
-  for (size_t f = 0; f < groups.size(); ++f) groups[f] = static_cast<int>(car.face_parts[f]);
-  WriteObj(obj, car.mesh, {"body", "side_glass", "windshield", "rear_window", "wheel"}, groups);
+  for (size_t f = 0; f < groups.size(); ++f)
+    groups[f] = static_cast<int>(car.face_parts[f]);
+  WriteObj(obj, car.mesh,
+           {"body", "side_glass", "windshield", "rear_window", "wheel"},
+           groups);
   WritePly(ply, car.mesh);
   std::vector<std::string> face_groups;
   TriangleMesh from_obj = LoadMesh(obj, &face_groups);
   ASSERT_EQ(face_groups.size(), from_obj.faces.size());
   EXPECT_EQ(std::count(face_groups.begin(), face_groups.end(), "windshield"),
-            std::count(car.face_parts.begin(), car.face_parts.end(), CarPart::kWindshield));
+            std::count(car.face_parts.begin(), car.face_parts.end(),
+                       CarPart::kWindshield));
   TriangleMesh from_ply = LoadMesh(ply);
   EXPECT_EQ(from_obj.faces.size(), car.mesh.faces.size());
   EXPECT_EQ(from_ply.faces.size(), car.mesh.faces.size());
@@ -89,7 +97,8 @@ TEST(MeshIoTest, ObjAndPlyOfTheSameCarLoadToTheSameGeometry) {
 
 TEST(MeshIoTest, NormaliseMapsTheBoundingBoxToTheUnitBox) {
   TriangleMesh mesh;
-  mesh.vertices = {Eigen::Vector3f(2, 5, -1), Eigen::Vector3f(6, 7, 1), Eigen::Vector3f(4, 6, 0)};
+  mesh.vertices = {Eigen::Vector3f(2, 5, -1), Eigen::Vector3f(6, 7, 1),
+                   Eigen::Vector3f(4, 6, 0)};
   mesh.faces = {Eigen::Vector3i(0, 1, 2)};
   NormaliseToUnitBox(&mesh);
   EXPECT_TRUE(mesh.vertices[0].isApprox(Eigen::Vector3f(-0.5f, -1.0f, -0.5f)));
@@ -108,20 +117,26 @@ TEST(MeshIoTest, BadFilesGiveErrorsNamingTheFile) {
     LoadMesh(missing);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find(missing), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(missing), std::string::npos)
+        << e.what();
   }
   const std::string garbage = TempPath("garbage.ply");
-  WriteText(garbage, "ply\nformat ascii 1.0\nelement vertex 3\nthis is not a ply file\n");
+  WriteText(
+      garbage,
+      "ply\nformat ascii 1.0\nelement vertex 3\nthis is not a ply file\n");
   try {
     LoadMesh(garbage);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find(garbage), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(garbage), std::string::npos)
+        << e.what();
   }
   const std::string truncated = TempPath("truncated.ply");
   WriteText(truncated,
-            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-            "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float "
+            "x\nproperty float y\n"
+            "property float z\nelement face 1\nproperty list uchar int "
+            "vertex_indices\n"
             "end_header\n0 0 0\n1 0\n");
   EXPECT_THROW(LoadMesh(truncated), std::runtime_error);
   const std::string bad_index = TempPath("bad_index.obj");
@@ -132,14 +147,17 @@ TEST(MeshIoTest, BadFilesGiveErrorsNamingTheFile) {
   EXPECT_THROW(LoadMesh(no_faces), std::runtime_error);
   const std::string nan = TempPath("nan.ply");
   WriteText(nan,
-            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-            "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float "
+            "x\nproperty float y\n"
+            "property float z\nelement face 1\nproperty list uchar int "
+            "vertex_indices\n"
             "end_header\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n");
   try {
     LoadMesh(nan);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find(nan + ":11: non-finite number 'nan'"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find(nan + ":11: non-finite number 'nan'"),
+              std::string::npos)
         << e.what();
   }
   const std::string inf = TempPath("inf.obj");

@@ -1,13 +1,13 @@
 #include "cad_models/rasteriser.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <random>
 #include <stdexcept>
-
-#include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 namespace keylift::cad {
 namespace {
@@ -21,7 +21,8 @@ Camera TestCamera(double tx = 0.0, double tz = 0.0) {
   return Camera(p);
 }
 
-// Axis-aligned quad facing the camera at depth z, [x0, x1] x [y0, y1] in camera 0.
+// Axis-aligned quad facing the camera at depth z, [x0, x1] x [y0, y1] in camera
+// 0.
 TriangleMesh Quad(double x0, double x1, double y0, double y1, double z) {
   TriangleMesh mesh;
   mesh.vertices = {Eigen::Vector3f(x0, y0, z), Eigen::Vector3f(x1, y0, z),
@@ -82,10 +83,12 @@ TEST(RasteriserTest, SquareOffCentresCoversTheCentresInside) {
 }
 
 TEST(RasteriserTest, TranslationColumnShiftsThePicture) {
-  // P = K [I | t] with t_x = 0.1 m: 100 * 0.1 / 10 = 1 px to the right at z = 10.
+  // P = K [I | t] with t_x = 0.1 m: 100 * 0.1 / 10 = 1 px to the right at z
+  // = 10.
   const TriangleMesh quad = Quad(-1.0, 1.0, -0.5, 0.5, 10.0);
   RenderBuffers buffers;
-  Rasterise({Instance(quad, 0)}, TestCamera(/*tx=*/100.0 * 0.1), 64, 48, &buffers);
+  Rasterise({Instance(quad, 0)}, TestCamera(/*tx=*/100.0 * 0.1), 64, 48,
+            &buffers);
   EXPECT_EQ(CountCovered(buffers, 0), 200);
   EXPECT_EQ(buffers.instance_id[buffers.index(10, 10)], -1);
   EXPECT_EQ(buffers.instance_id[buffers.index(11, 10)], 0);
@@ -103,10 +106,11 @@ TEST(RasteriserTest, DepthIsCameraZWithProjectiveOffset) {
 }
 
 TEST(RasteriserTest, NearerSurfaceWinsInEitherOrder) {
-  const TriangleMesh far_quad = Quad(-1.0, 1.0, -0.5, 0.5, 10.0);  // u 10..30
+  const TriangleMesh far_quad = Quad(-1.0, 1.0, -0.5, 0.5, 10.0);   // u 10..30
   const TriangleMesh near_quad = Quad(0.0, 1.0, -0.25, 0.25, 5.0);  // u 20..40
   for (int order = 0; order < 2; ++order) {
-    std::vector<MeshInstance> instances = {Instance(far_quad, 1), Instance(near_quad, 2)};
+    std::vector<MeshInstance> instances = {Instance(far_quad, 1),
+                                           Instance(near_quad, 2)};
     if (order == 1) std::swap(instances[0], instances[1]);
     RenderBuffers buffers;
     Rasterise(instances, TestCamera(), 64, 48, &buffers);
@@ -170,7 +174,8 @@ TEST(RasteriserTest, TriangleBehindTheCameraDrawsNothing) {
   // Its vertices would project into the image (division by negative depth
   // flips them) if it were not clipped.
   TriangleMesh behind;
-  behind.vertices = {Eigen::Vector3f(1, 0.5, -10), Eigen::Vector3f(-1, 0.5, -10),
+  behind.vertices = {Eigen::Vector3f(1, 0.5, -10),
+                     Eigen::Vector3f(-1, 0.5, -10),
                      Eigen::Vector3f(0, -0.5, -10)};
   behind.faces = {Eigen::Vector3i(0, 1, 2)};
   RenderBuffers buffers;
@@ -240,13 +245,15 @@ TEST(RasteriserTest, ThreadCountDoesNotChangeTheBytes) {
   for (int k = 0; k < 3000; ++k) {
     const Eigen::Vector3f c(xy(rng), xy(rng) * 0.4f, z(rng));
     for (int j = 0; j < 3; ++j) {
-      soup.vertices.push_back(c + Eigen::Vector3f(xy(rng), xy(rng), xy(rng)) * 0.3f);
+      soup.vertices.push_back(c + Eigen::Vector3f(xy(rng), xy(rng), xy(rng)) *
+                                      0.3f);
     }
     soup.faces.push_back(Eigen::Vector3i(3 * k, 3 * k + 1, 3 * k + 2));
   }
   MeshInstance a = Instance(soup, 0);
   MeshInstance b = Instance(soup, 1);
-  b.rotation = Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  b.rotation =
+      Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()).toRotationMatrix();
   b.translation = Eigen::Vector3d(0.5, 0.0, 1.0);
   b.scale = Eigen::Vector3d(1.0, 1.5, 0.8);
   Eigen::Matrix<double, 3, 4> p2 = Camera::KittiDefault().projection();
@@ -270,8 +277,10 @@ TEST(RasteriserTest, ThreadCountDoesNotChangeTheBytes) {
 }
 
 TEST(RasteriserTest, AnyImageSize) {
-  const TriangleMesh quad = Quad(-100, 100, -100, 100, 1.0);  // covers everything
-  for (auto [w, h] : {std::pair{1, 1}, std::pair{7, 3}, std::pair{1, 500}, std::pair{333, 17}}) {
+  const TriangleMesh quad =
+      Quad(-100, 100, -100, 100, 1.0);  // covers everything
+  for (auto [w, h] : {std::pair{1, 1}, std::pair{7, 3}, std::pair{1, 500},
+                      std::pair{333, 17}}) {
     RenderBuffers buffers;
     Rasterise({Instance(quad, 0)}, TestCamera(), w, h, &buffers);
     EXPECT_EQ(CountCovered(buffers, 0), w * h) << w << "x" << h;
@@ -298,27 +307,31 @@ TEST(RasteriserTest, BadInputThrows) {
                std::invalid_argument);
   TriangleMesh bad_face = quad;
   bad_face.faces.push_back(Eigen::Vector3i(0, 1, 4));
-  EXPECT_THROW(Rasterise({Instance(bad_face, 0)}, TestCamera(), 10, 10, &buffers),
-               std::invalid_argument);
+  EXPECT_THROW(
+      Rasterise({Instance(bad_face, 0)}, TestCamera(), 10, 10, &buffers),
+      std::invalid_argument);
   TriangleMesh nan_vertex = quad;
   nan_vertex.vertices[2].x() = std::numeric_limits<float>::quiet_NaN();
-  EXPECT_THROW(Rasterise({Instance(nan_vertex, 0)}, TestCamera(), 10, 10, &buffers),
-               std::invalid_argument);
+  EXPECT_THROW(
+      Rasterise({Instance(nan_vertex, 0)}, TestCamera(), 10, 10, &buffers),
+      std::invalid_argument);
   MeshInstance inf_pose = Instance(quad, 0);
   inf_pose.translation.x() = std::numeric_limits<double>::infinity();
   EXPECT_THROW(Rasterise({inf_pose}, TestCamera(), 10, 10, &buffers),
                std::invalid_argument);
   RasteriserOptions options;
   options.near_plane = 0.0;
-  EXPECT_THROW(Rasterise({Instance(quad, 0)}, TestCamera(), 10, 10, &buffers, options),
-               std::invalid_argument);
+  EXPECT_THROW(
+      Rasterise({Instance(quad, 0)}, TestCamera(), 10, 10, &buffers, options),
+      std::invalid_argument);
   options = RasteriserOptions();
   options.num_threads = -1;
   EXPECT_THROW(options.Check(), std::invalid_argument);
   try {
     Rasterise({Instance(bad_face, 5)}, TestCamera(), 10, 10, &buffers);
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("face 2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("face 2"), std::string::npos)
+        << e.what();
   }
 }
 

@@ -1,15 +1,15 @@
 #include "cad_models/template_library.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <stdexcept>
 #include <string>
-
-#include <Eigen/Geometry>
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "cad_models/car_generator.h"
 #include "solver/box3d.h"
@@ -19,11 +19,14 @@ namespace {
 
 std::string SourceTemplates() {
   const char* dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  return std::string(dir ? dir : KEYLIFT_TEST_SOURCE_DIR) + "/cad_models/templates.json";
+  return std::string(dir ? dir : KEYLIFT_TEST_SOURCE_DIR) +
+         "/cad_models/templates.json";
 }
 
-double PointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
-                             const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+double PointTriangleDistance(const Eigen::Vector3d& p,
+                             const Eigen::Vector3d& a,
+                             const Eigen::Vector3d& b,
+                             const Eigen::Vector3d& c) {
   // Closest point on a triangle (Ericson, Real-Time Collision Detection 5.1.5).
   const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
@@ -32,12 +35,14 @@ double PointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
   const double d3 = ab.dot(bp), d4 = ac.dot(bp);
   if (d3 >= 0 && d4 <= d3) return (p - b).norm();
   const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).norm();
+  if (vc <= 0 && d1 >= 0 && d3 <= 0)
+    return (p - (a + d1 / (d1 - d3) * ab)).norm();
   const Eigen::Vector3d cp = p - c;
   const double d5 = ab.dot(cp), d6 = ac.dot(cp);
   if (d6 >= 0 && d5 <= d6) return (p - c).norm();
   const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
+  if (vb <= 0 && d2 >= 0 && d6 <= 0)
+    return (p - (a + d2 / (d2 - d6) * ac)).norm();
   const double va = d3 * d6 - d5 * d4;
   if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
     return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
@@ -49,16 +54,19 @@ double PointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
 double DistanceToMesh(const Eigen::Vector3d& p, const TriangleMesh& mesh) {
   double best = 1e9;
   for (const auto& f : mesh.faces) {
-    best = std::min(best, PointTriangleDistance(p, mesh.vertices[f(0)].cast<double>(),
-                                                mesh.vertices[f(1)].cast<double>(),
-                                                mesh.vertices[f(2)].cast<double>()));
+    best = std::min(best,
+                    PointTriangleDistance(p, mesh.vertices[f(0)].cast<double>(),
+                                          mesh.vertices[f(1)].cast<double>(),
+                                          mesh.vertices[f(2)].cast<double>()));
   }
   return best;
 }
 
 class TemplatesTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() { library_ = new std::vector<TemplateEntry>(LoadTemplates(SourceTemplates())); }
+  static void SetUpTestSuite() {
+    library_ = new std::vector<TemplateEntry>(LoadTemplates(SourceTemplates()));
+  }
   static void TearDownTestSuite() { delete library_; }
   static std::vector<TemplateEntry>* library_;
 };
@@ -98,7 +106,8 @@ TEST_F(TemplatesTest, MeshesAreNormalisedClosedAndFaceOutwards) {
       lo = lo.cwiseMin(v);
       hi = hi.cwiseMax(v);
     }
-    EXPECT_TRUE(lo.isApprox(Eigen::Vector3f(-0.5f, -1.0f, -0.5f), 1e-5f)) << e.cad.name;
+    EXPECT_TRUE(lo.isApprox(Eigen::Vector3f(-0.5f, -1.0f, -0.5f), 1e-5f))
+        << e.cad.name;
     EXPECT_NEAR(hi.x(), 0.5f, 1e-5f);
     EXPECT_NEAR(hi.y(), 0.0f, 1e-5f);
     EXPECT_NEAR(hi.z(), 0.5f, 1e-5f);
@@ -107,7 +116,8 @@ TEST_F(TemplatesTest, MeshesAreNormalisedClosedAndFaceOutwards) {
     double volume = 0.0;
     for (const auto& f : e.mesh.faces) {
       volume += e.mesh.vertices[f(0)].cast<double>().dot(
-                    e.mesh.vertices[f(1)].cast<double>().cross(e.mesh.vertices[f(2)].cast<double>())) /
+                    e.mesh.vertices[f(1)].cast<double>().cross(
+                        e.mesh.vertices[f(2)].cast<double>())) /
                 6.0;
     }
     EXPECT_GT(volume, 0.45) << e.cad.name;
@@ -126,13 +136,16 @@ TEST_F(TemplatesTest, VerticalPairsAreVerticalInTheImageAtKittiPoses) {
           box.dims = e.cad.mean_dims;
           box.yaw = -kPi + k * kPi / 6.0;
           for (const VerticalPair& pair : e.cad.vertical_pairs) {
-            const Eigen::Vector2d top = camera.Project(box.PointInCamera(e.cad.keypoints[pair.top]));
+            const Eigen::Vector2d top =
+                camera.Project(box.PointInCamera(e.cad.keypoints[pair.top]));
             const Eigen::Vector2d bottom =
                 camera.Project(box.PointInCamera(e.cad.keypoints[pair.bottom]));
             const double dv = bottom.y() - top.y();
             ASSERT_GT(dv, 0.0) << e.cad.name;
-            const double degrees = std::atan2(std::abs(bottom.x() - top.x()), dv) * 180.0 / kPi;
-            EXPECT_LT(degrees, 2.0) << e.cad.name << " x " << x << " z " << z << " yaw " << box.yaw;
+            const double degrees =
+                std::atan2(std::abs(bottom.x() - top.x()), dv) * 180.0 / kPi;
+            EXPECT_LT(degrees, 2.0)
+                << e.cad.name << " x " << x << " z " << z << " yaw " << box.yaw;
           }
         }
       }
@@ -145,16 +158,20 @@ TEST_F(TemplatesTest, AssignmentFollowsTheRatios) {
   for (size_t t = 0; t < library.size(); ++t) {
     // A car with exactly the template's ratios, at any size, gets it.
     for (double l : {3.5, 4.5}) {
-      const Dimensions dims{library[t].h_over_l * l, library[t].w_over_l * l, l};
+      const Dimensions dims{library[t].h_over_l * l, library[t].w_over_l * l,
+                            l};
       EXPECT_EQ(AssignTemplate(dims, library), static_cast<int>(t));
     }
   }
   // A tall short car is not the long low estate.
   const int tall = AssignTemplate(Dimensions{2.0, 1.8, 4.6}, library);
   EXPECT_EQ(library[tall].cad.name, "van");
-  EXPECT_THROW(AssignTemplate(Dimensions{0.0, 1.0, 1.0}, library), std::invalid_argument);
-  EXPECT_THROW(AssignTemplate(Dimensions{NAN, 1.0, 1.0}, library), std::invalid_argument);
-  EXPECT_THROW(AssignTemplate(Dimensions{1.5, 1.6, 4.0}, {}), std::invalid_argument);
+  EXPECT_THROW(AssignTemplate(Dimensions{0.0, 1.0, 1.0}, library),
+               std::invalid_argument);
+  EXPECT_THROW(AssignTemplate(Dimensions{NAN, 1.0, 1.0}, library),
+               std::invalid_argument);
+  EXPECT_THROW(AssignTemplate(Dimensions{1.5, 1.6, 4.0}, {}),
+               std::invalid_argument);
 }
 
 TEST(GenerateCarTest, BadProfileThrows) {
@@ -168,15 +185,18 @@ TEST(GenerateCarTest, BadProfileThrows) {
 
 // Writes a modified copy of the repository's templates.json next to copies of
 // its meshes and expects LoadTemplates to fail with `needle` in the message.
-void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit, const std::string& needle) {
+void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit,
+                     const std::string& needle) {
   std::ifstream in(SourceTemplates());
   nlohmann::json root = nlohmann::json::parse(in);
   for (auto& t : root["templates"]) {
-    t["mesh"] = std::filesystem::path(SourceTemplates()).parent_path().string() + "/" +
-                t["mesh"].get<std::string>();
+    t["mesh"] =
+        std::filesystem::path(SourceTemplates()).parent_path().string() + "/" +
+        t["mesh"].get<std::string>();
   }
   edit(&root);
-  const auto path = std::filesystem::temp_directory_path() / "keylift_bad_templates.json";
+  const auto path =
+      std::filesystem::temp_directory_path() / "keylift_bad_templates.json";
   std::ofstream(path) << root.dump();
   try {
     LoadTemplates(path.string());
@@ -189,30 +209,46 @@ void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit, const std
 }
 
 TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
-  EXPECT_THROW(LoadTemplates("/nonexistent/templates.json"), std::runtime_error);
-  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][1]["keypoints"].erase(3); },
-                  "expected 14 keypoints");
+  EXPECT_THROW(LoadTemplates("/nonexistent/templates.json"),
+               std::runtime_error);
   ExpectLoadError(
-      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_middle"; },
+      [](nlohmann::json* j) { (*j)["templates"][1]["keypoints"].erase(3); },
+      "expected 14 keypoints");
+  ExpectLoadError(
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_middle";
+      },
       "unknown keypoint name 'wheel_middle'");
   ExpectLoadError(
-      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_fl"; },
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_fl";
+      },
       "given twice");
-  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][2]["mesh"] = "/nonexistent/car.obj"; },
-                  "/nonexistent/car.obj");
   ExpectLoadError(
-      [](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][0]["xyz"][1] = "nan"; },
+      [](nlohmann::json* j) {
+        (*j)["templates"][2]["mesh"] = "/nonexistent/car.obj";
+      },
+      "/nonexistent/car.obj");
+  ExpectLoadError(
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["keypoints"][0]["xyz"][1] = "nan";
+      },
       "expected a number");
-  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][0]["keypoints"][0]["xyz"][1] = 2.0; },
-                  "outside the normalised box");
-  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][3]["id"] = 7; }, "id must be 3");
+  ExpectLoadError(
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["keypoints"][0]["xyz"][1] = 2.0;
+      },
+      "outside the normalised box");
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][3]["id"] = 7; },
+                  "id must be 3");
   ExpectLoadError(
       [](nlohmann::json* j) {
         (*j)["templates"][0]["vertical_pairs"][0] = {"headlight_l", "wheel_fl"};
       },
       "vertical pair 0");
   // Broken JSON.
-  const auto path = std::filesystem::temp_directory_path() / "keylift_broken.json";
+  const auto path =
+      std::filesystem::temp_directory_path() / "keylift_broken.json";
   std::ofstream(path) << "{\"templates\": [";
   try {
     LoadTemplates(path.string());

@@ -1,13 +1,13 @@
 #include "kitti/keypoint_label.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <stdexcept>
-
-#include <gtest/gtest.h>
 
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
@@ -23,7 +23,9 @@ const std::vector<cad::TemplateEntry>& Templates() {
   return *library;
 }
 
-Object Car(const Eigen::Vector3d& location, double yaw, const Dimensions& dims) {
+Object Car(const Eigen::Vector3d& location,
+           double yaw,
+           const Dimensions& dims) {
   Object o;
   o.type = "Car";
   o.box.location_in_cam = location;
@@ -43,8 +45,10 @@ TEST(KeypointLabelTest, ProjectedKeypointsLieInsideTheProjected3dBox) {
   std::uniform_real_distribution<double> x(-10, 10), z(5, 50), yaw(-kPi, kPi);
   for (const cad::TemplateEntry& t : Templates()) {
     for (int trial = 0; trial < 40; ++trial) {
-      const Object car = Car(Eigen::Vector3d(x(rng), 1.65, z(rng)), yaw(rng), t.cad.mean_dims);
-      const auto labels = ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates());
+      const Object car =
+          Car(Eigen::Vector3d(x(rng), 1.65, z(rng)), yaw(rng), t.cad.mean_dims);
+      const auto labels =
+          ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates());
       ASSERT_EQ(labels.size(), 1u);
       ASSERT_TRUE(labels[0].labelled());
       Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
@@ -85,7 +89,8 @@ TEST(KeypointLabelTest, CarSeenFromTheFrontShowsHeadlightsNotTheRearWindow) {
       EXPECT_FALSE(label.visible[k]) << t.cad.name << " " << kKeypointNames[k];
     }
     // And from behind it is the other way round.
-    const Object back = Car(Eigen::Vector3d(0.5, ground_y, 12.0), -kPi / 2, dims);
+    const Object back =
+        Car(Eigen::Vector3d(0.5, ground_y, 12.0), -kPi / 2, dims);
     const KeypointLabel rear =
         ComputeKeypointLabels({back}, KittiCamera(), 1242, 375, Templates())[0];
     EXPECT_FALSE(rear.visible[kHeadlightL]) << t.cad.name;
@@ -102,8 +107,9 @@ TEST(KeypointLabelTest, CarSeenFromTheFrontShowsHeadlightsNotTheRearWindow) {
 TEST(KeypointLabelTest, SideViewHidesTheFarSide) {
   // yaw = 0: the car's left (+z) points away from the camera.
   const Dimensions dims = Templates()[0].cad.mean_dims;
-  const KeypointLabel label = ComputeKeypointLabels(
-      {Car(Eigen::Vector3d(0.0, 1.65, 10.0), 0.0, dims)}, KittiCamera(), 1242, 375, Templates())[0];
+  const KeypointLabel label =
+      ComputeKeypointLabels({Car(Eigen::Vector3d(0.0, 1.65, 10.0), 0.0, dims)},
+                            KittiCamera(), 1242, 375, Templates())[0];
   EXPECT_TRUE(label.visible[kWheelFr]);
   EXPECT_TRUE(label.visible[kWheelRr]);
   EXPECT_FALSE(label.visible[kWheelFl]);
@@ -116,17 +122,21 @@ TEST(KeypointLabelTest, CarBehindAnotherHasItsCoveredKeypointsHidden) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   const Object front = Car(Eigen::Vector3d(0.0, 1.2, 10.0), 0.0, dims);
   const Object behind = Car(Eigen::Vector3d(0.0, 1.2, 16.0), 0.0, dims);
-  const auto alone = ComputeKeypointLabels({behind}, KittiCamera(), 1242, 375, Templates());
+  const auto alone =
+      ComputeKeypointLabels({behind}, KittiCamera(), 1242, 375, Templates());
   EXPECT_GE(alone[0].num_visible(), 5);
   cad::RenderBuffers buffers;
-  const auto both = ComputeKeypointLabels({front, behind}, KittiCamera(), 1242, 375, Templates(),
-                                          KeypointLabelOptions(), &buffers);
+  const auto both =
+      ComputeKeypointLabels({front, behind}, KittiCamera(), 1242, 375,
+                            Templates(), KeypointLabelOptions(), &buffers);
   EXPECT_EQ(both[1].num_visible(), 0);
   // The front car is unaffected by the one behind it.
-  const auto front_alone = ComputeKeypointLabels({front}, KittiCamera(), 1242, 375, Templates());
+  const auto front_alone =
+      ComputeKeypointLabels({front}, KittiCamera(), 1242, 375, Templates());
   EXPECT_EQ(both[0].visible, front_alone[0].visible);
   // Instance ids in the render are object indices.
-  const Eigen::Vector2d centre = KittiCamera().Project(front.box.CentreInCamera());
+  const Eigen::Vector2d centre =
+      KittiCamera().Project(front.box.CentreInCamera());
   EXPECT_EQ(buffers.instance_id[buffers.index(static_cast<int>(centre.x()),
                                               static_cast<int>(centre.y()))],
             0);
@@ -136,14 +146,17 @@ TEST(KeypointLabelTest, NonCarsAreUnlabelledButVansOccludeAndCanBeLabelled) {
   const Dimensions dims = Templates()[4].cad.mean_dims;
   Object van = Car(Eigen::Vector3d(0.0, 1.2, 10.0), 0.0, dims);
   van.type = "Van";
-  Object pedestrian = Car(Eigen::Vector3d(3.0, 1.65, 8.0), 0.0, Dimensions{1.7, 0.6, 0.8});
+  Object pedestrian =
+      Car(Eigen::Vector3d(3.0, 1.65, 8.0), 0.0, Dimensions{1.7, 0.6, 0.8});
   pedestrian.type = "Pedestrian";
   Object dont_care;
   dont_care.type = "DontCare";
   dont_care.box.dims = Dimensions{-1, -1, -1};  // KITTI writes -1 for DontCare
-  const Object behind = Car(Eigen::Vector3d(0.0, 1.2, 16.0), 0.0, Templates()[0].cad.mean_dims);
+  const Object behind =
+      Car(Eigen::Vector3d(0.0, 1.2, 16.0), 0.0, Templates()[0].cad.mean_dims);
   const auto labels =
-      ComputeKeypointLabels({van, pedestrian, dont_care, behind}, KittiCamera(), 1242, 375, Templates());
+      ComputeKeypointLabels({van, pedestrian, dont_care, behind}, KittiCamera(),
+                            1242, 375, Templates());
   EXPECT_FALSE(labels[0].labelled());
   EXPECT_FALSE(labels[1].labelled());
   EXPECT_FALSE(labels[2].labelled());
@@ -152,8 +165,8 @@ TEST(KeypointLabelTest, NonCarsAreUnlabelledButVansOccludeAndCanBeLabelled) {
   EXPECT_EQ(labels[3].num_visible(), 0);  // behind the van
   KeypointLabelOptions with_van;
   with_van.with_van = true;
-  const auto labels_van =
-      ComputeKeypointLabels({van}, KittiCamera(), 1242, 375, Templates(), with_van);
+  const auto labels_van = ComputeKeypointLabels({van}, KittiCamera(), 1242, 375,
+                                                Templates(), with_van);
   EXPECT_TRUE(labels_van[0].labelled());
   EXPECT_GT(labels_van[0].num_visible(), 4);
 }
@@ -161,8 +174,9 @@ TEST(KeypointLabelTest, NonCarsAreUnlabelledButVansOccludeAndCanBeLabelled) {
 TEST(KeypointLabelTest, KeypointsOutsideTheImageAreNotVisible) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   // Half out of the left border at 6 m.
-  const KeypointLabel label = ComputeKeypointLabels(
-      {Car(Eigen::Vector3d(-6.0, 1.65, 6.0), 0.3, dims)}, KittiCamera(), 1242, 375, Templates())[0];
+  const KeypointLabel label =
+      ComputeKeypointLabels({Car(Eigen::Vector3d(-6.0, 1.65, 6.0), 0.3, dims)},
+                            KittiCamera(), 1242, 375, Templates())[0];
   int outside = 0;
   for (int k = 0; k < kNumKeypoints; ++k) {
     if (label.uv_in_image[k].x() < -0.5) {
@@ -177,15 +191,18 @@ TEST(KeypointLabelTest, InvalidInputThrows) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   Object bad = Car(Eigen::Vector3d(0, 1.65, 10), 0.0, dims);
   bad.box.location_in_cam.x() = std::nan("");
-  EXPECT_THROW(ComputeKeypointLabels({bad}, KittiCamera(), 1242, 375, Templates()),
+  EXPECT_THROW(
+      ComputeKeypointLabels({bad}, KittiCamera(), 1242, 375, Templates()),
+      std::invalid_argument);
+  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 1242, 375, {}),
                std::invalid_argument);
-  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 1242, 375, {}), std::invalid_argument);
   EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 0, 375, Templates()),
                std::invalid_argument);
   KeypointLabelOptions options;
   options.depth_tolerance_m = -1;
-  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 10, 10, Templates(), options),
-               std::invalid_argument);
+  EXPECT_THROW(
+      ComputeKeypointLabels({}, KittiCamera(), 10, 10, Templates(), options),
+      std::invalid_argument);
 }
 
 TEST(KeypointFileTest, RoundTripAndStrictParsing) {
@@ -195,9 +212,10 @@ TEST(KeypointFileTest, RoundTripAndStrictParsing) {
   pedestrian.box.dims = Dimensions{1.7, 0.6, 0.8};
   pedestrian.box.location_in_cam = Eigen::Vector3d(2, 1.65, 9);
   const auto labels = ComputeKeypointLabels(
-      {Car(Eigen::Vector3d(1.0, 1.65, 12.0), 0.4, dims), pedestrian}, KittiCamera(), 1242, 375,
-      Templates());
-  const auto path = std::filesystem::temp_directory_path() / "keylift_keypoints_000001.txt";
+      {Car(Eigen::Vector3d(1.0, 1.65, 12.0), 0.4, dims), pedestrian},
+      KittiCamera(), 1242, 375, Templates());
+  const auto path =
+      std::filesystem::temp_directory_path() / "keylift_keypoints_000001.txt";
   WriteKeypointFile(path.string(), labels);
   const auto read = ReadKeypointFile(path.string());
   ASSERT_EQ(read.size(), 2u);
@@ -205,10 +223,13 @@ TEST(KeypointFileTest, RoundTripAndStrictParsing) {
   EXPECT_EQ(read[0].template_id, labels[0].template_id);
   EXPECT_EQ(read[0].visible, labels[0].visible);
   for (int k = 0; k < kNumKeypoints; ++k) {
-    EXPECT_NEAR(read[0].uv_in_image[k].x(), labels[0].uv_in_image[k].x(), 0.005 + 1e-9);
-    EXPECT_NEAR(read[0].uv_in_image[k].y(), labels[0].uv_in_image[k].y(), 0.005 + 1e-9);
+    EXPECT_NEAR(read[0].uv_in_image[k].x(), labels[0].uv_in_image[k].x(),
+                0.005 + 1e-9);
+    EXPECT_NEAR(read[0].uv_in_image[k].y(), labels[0].uv_in_image[k].y(),
+                0.005 + 1e-9);
   }
-  EXPECT_EQ(FormatKeypointLine(read[1]).substr(0, 22), "Pedestrian -1 -1 -1 0 ");
+  EXPECT_EQ(FormatKeypointLine(read[1]).substr(0, 22),
+            "Pedestrian -1 -1 -1 0 ");
   EXPECT_EQ(read[1].template_id, -1);
 
   const std::string good = FormatKeypointLine(labels[0]);
@@ -217,23 +238,28 @@ TEST(KeypointFileTest, RoundTripAndStrictParsing) {
       ParseKeypointText(text, "kp.txt");
       ADD_FAILURE() << "no error for: " << needle;
     } catch (const std::runtime_error& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
+          << e.what();
     }
   };
-  expect_error(good + "\n" + good.substr(0, good.size() - 2) + "\n", "kp.txt:2: expected 44 columns");
+  expect_error(good + "\n" + good.substr(0, good.size() - 2) + "\n",
+               "kp.txt:2: expected 44 columns");
   std::string bad_vis = good;
   bad_vis.back() = '2';
   expect_error(bad_vis, "kp.txt:1: vis of headlight_r must be 0 or 1");
   std::string nan_u = good;
   nan_u.replace(nan_u.find(' ', nan_u.find(' ') + 1) + 1, 1, "nan");
   expect_error(nan_u, "kp.txt:1:");
-  expect_error("Car -3" + good.substr(good.find(' ', 4)), "template_id must be >= -1");
+  expect_error("Car -3" + good.substr(good.find(' ', 4)),
+               "template_id must be >= -1");
   EXPECT_TRUE(ParseKeypointText("\n\n", "empty.txt").empty());
 }
 
 TEST(KeypointLabelTest, RealFramesGiveVisibleKeypointsOnEveryCar) {
   const char* data = std::getenv("KEYLIFT_DATA");
-  if (data == nullptr) GTEST_SKIP() << "KEYLIFT_DATA is not set (e.g. KEYLIFT_DATA=/work/shared/data)";
+  if (data == nullptr)
+    GTEST_SKIP()
+        << "KEYLIFT_DATA is not set (e.g. KEYLIFT_DATA=/work/shared/data)";
   const Dataset kitti(std::string(data) + "/kitti");
   for (const std::string id : {"000001", "000003"}) {
     const auto objects = ReadLabelFile(kitti.LabelPath(id));
