@@ -43,8 +43,9 @@ cad::TriangleMesh Cuboid() {
     box.vertices.emplace_back((i & 1) ? 0.5f : -0.5f, (i & 2) ? 0.0f : -1.0f,
                               (i & 4) ? 0.5f : -0.5f);
   }
-  const int quads[6][4] = {{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 4, 5, 1},
-                           {2, 3, 7, 6}, {0, 2, 6, 4}, {1, 5, 7, 3}};
+  // CCW from outside.
+  const int quads[6][4] = {{2, 3, 1, 0}, {5, 7, 6, 4}, {1, 5, 4, 0},
+                           {6, 7, 3, 2}, {4, 6, 2, 0}, {3, 7, 5, 1}};
   for (const auto& q : quads) {
     box.faces.emplace_back(q[0], q[1], q[2]);
     box.faces.emplace_back(q[0], q[2], q[3]);
@@ -199,6 +200,32 @@ int main(int argc, char** argv) {
                        .count());
     }
     row("cad::Rasterise, " + std::to_string(threads) + " thread(s)", ms);
+  }
+  {
+    // Back-face culling: only for closed meshes, which every mesh here is
+    // (the ground is one-sided, seen from above); the bench counts the
+    // pixels whose depth differs from the unculled render.
+    cad::RasteriserOptions options;
+    options.cull_back_faces = true;
+    std::vector<double> ms;
+    cad::RenderBuffers buffers, reference;
+    size_t differing = 0;
+    for (const Scene& scene : scenes) {
+      const auto t0 = std::chrono::steady_clock::now();
+      cad::Rasterise(scene.instances, camera, kWidth, kHeight, &buffers,
+                     options);
+      ms.push_back(std::chrono::duration<double, std::milli>(
+                       std::chrono::steady_clock::now() - t0)
+                       .count());
+      cad::Rasterise(scene.instances, camera, kWidth, kHeight, &reference);
+      for (size_t i = 0; i < buffers.depth.size(); ++i) {
+        differing += buffers.depth[i] != reference.depth[i];
+      }
+    }
+    row("cad::Rasterise, 1 thread, cull_back_faces", ms);
+    std::printf("  (culled renders: %zu pixels of %zu differ from unculled)\n",
+                differing, static_cast<size_t>(kWidth) * kHeight * frames);
+    results.back()["pixels_differing_from_unculled"] = differing;
   }
   {
     std::vector<double> ms;

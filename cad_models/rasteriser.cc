@@ -1,5 +1,6 @@
 #include "cad_models/rasteriser.h"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -94,6 +95,8 @@ class TriangleSetup {
                 {0.0, -1.0, (height - 1) + kGuardBand}},
         triangles_(triangles) {}
 
+  void set_cull_sign(int sign) { cull_sign_ = sign; }
+
   void AddFace(const Homogeneous& a,
                const Homogeneous& b,
                const Homogeneous& c,
@@ -152,6 +155,10 @@ class TriangleSetup {
     const int64_t area = (t.x[1] - t.x[0]) * (t.y[2] - t.y[0]) -
                          (t.y[1] - t.y[0]) * (t.x[2] - t.x[0]);
     if (area == 0) return;
+    // A face CCW from outside that faces the camera has area < 0 here
+    // (image y points down); cull_sign_ is +1 to drop area > 0, -1 for a
+    // mirroring instance, 0 to keep both sides.
+    if (cull_sign_ != 0 && (area > 0) == (cull_sign_ > 0)) return;
     if (area < 0) {  // one orientation for the edge functions
       std::swap(t.x[1], t.x[2]);
       std::swap(t.y[1], t.y[2]);
@@ -179,6 +186,7 @@ class TriangleSetup {
   int width_;
   int height_;
   double near_plane_;
+  int cull_sign_ = 0;
   ClipPlane planes_[4];
   std::vector<ScreenTriangle>* triangles_;
   std::vector<Homogeneous> poly_a_;
@@ -339,6 +347,10 @@ void Rasterise(const std::vector<MeshInstance>& instances,
         projection.leftCols<3>() * cam_from_mesh.leftCols<3>();
     const Eigen::Vector3d image_offset =
         projection.leftCols<3>() * cam_from_mesh.col(3) + projection.col(3);
+    if (options.cull_back_faces) {
+      setup.set_cull_sign(cam_from_mesh.leftCols<3>().determinant() < 0.0 ? -1
+                                                                          : 1);
+    }
     vertices_in_image.resize(mesh.vertices.size());
     for (size_t v = 0; v < mesh.vertices.size(); ++v) {
       const Eigen::Vector3f& vertex = mesh.vertices[v];

@@ -14,11 +14,10 @@
 //   float z = buffers.depth[y * buffers.width + x];  // +inf where empty
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <limits>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "solver/camera.h"
 
@@ -26,7 +25,8 @@ namespace keylift::cad {
 
 struct TriangleMesh {
   std::vector<Eigen::Vector3f> vertices;
-  std::vector<Eigen::Vector3i> faces;  // indices into vertices, CCW from outside
+  std::vector<Eigen::Vector3i>
+      faces;  // indices into vertices, CCW from outside
 };
 
 // vertex_in_cam = rotation * diag(scale) * vertex + translation.
@@ -42,9 +42,10 @@ struct RenderBuffers {
   int width = 0;
   int height = 0;
   // Row-major, width * height each.
-  std::vector<float> depth;          // camera-0 z of the nearest surface, +inf if none
+  std::vector<float> depth;  // camera-0 z of the nearest surface, +inf if none
   std::vector<int32_t> instance_id;  // MeshInstance::instance_id, -1 if none
-  std::vector<int32_t> face_id;      // face index within that instance's mesh, -1 if none
+  std::vector<int32_t>
+      face_id;  // face index within that instance's mesh, -1 if none
 
   static constexpr float kEmptyDepth = std::numeric_limits<float>::infinity();
   int index(int x, int y) const { return y * width + x; }
@@ -55,12 +56,17 @@ struct RasteriserOptions {
   int num_threads = 1;
   // Camera-space near plane (projective depth), metres.
   double near_plane = 0.05;
+  // Skip faces seen from behind (faces are CCW from outside, TriangleMesh),
+  // for closed meshes only: an open mesh (a plane, a mesh with its windows
+  // removed) would show holes. A mirroring instance (det(rotation * scale)
+  // < 0) is handled.
+  bool cull_back_faces = false;
   void Check() const;
 };
 
-// Renders all instances into freshly sized buffers. Throws std::invalid_argument
-// for width/height <= 0, a null mesh, out-of-range face indices or a
-// non-finite vertex/pose.
+// Renders all instances into freshly sized buffers. Throws
+// std::invalid_argument for width/height <= 0, a null mesh, out-of-range face
+// indices or a non-finite vertex/pose.
 void Rasterise(const std::vector<MeshInstance>& instances,
                const Camera& camera,
                int width,

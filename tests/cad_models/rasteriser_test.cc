@@ -276,6 +276,61 @@ TEST(RasteriserTest, ThreadCountDoesNotChangeTheBytes) {
   }
 }
 
+TEST(RasteriserTest, BackFaceCullingDropsFacesSeenFromBehind) {
+  // Quad() is wound clockwise as seen from the camera: its outside faces away.
+  const TriangleMesh away = Quad(-1.0, 1.0, -0.5, 0.5, 10.0);
+  TriangleMesh towards = away;
+  for (Eigen::Vector3i& f : towards.faces) std::swap(f(1), f(2));
+  RasteriserOptions cull;
+  cull.cull_back_faces = true;
+  RenderBuffers buffers;
+  Rasterise({Instance(away, 0)}, TestCamera(), 64, 48, &buffers, cull);
+  EXPECT_EQ(CountCovered(buffers, 0), 0);
+  Rasterise({Instance(towards, 0)}, TestCamera(), 64, 48, &buffers, cull);
+  EXPECT_EQ(CountCovered(buffers, 0), 200);
+  Rasterise({Instance(away, 0)}, TestCamera(), 64, 48,
+            &buffers);  // culling off
+  EXPECT_EQ(CountCovered(buffers, 0), 200);
+  // A mirroring scale flips the winding in the image but not which side is
+  // outside: the mirrored quad still faces away.
+  MeshInstance mirrored = Instance(away, 0);
+  mirrored.scale = Eigen::Vector3d(-1.0, 1.0, 1.0);
+  Rasterise({mirrored}, TestCamera(), 64, 48, &buffers, cull);
+  EXPECT_EQ(CountCovered(buffers, 0), 0);
+  mirrored.mesh = &towards;
+  Rasterise({mirrored}, TestCamera(), 64, 48, &buffers, cull);
+  EXPECT_EQ(CountCovered(buffers, 0), 200);
+}
+
+TEST(RasteriserTest, CullingAClosedCarChangesNoVisiblePixel) {
+  // A closed box from every side: culling only removes hidden faces.
+  TriangleMesh box;
+  for (int i = 0; i < 8; ++i) {
+    box.vertices.emplace_back((i & 1) ? 1.0f : -1.0f, (i & 2) ? 1.0f : -1.0f,
+                              (i & 4) ? 1.0f : -1.0f);
+  }
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& q : quads) {
+    box.faces.emplace_back(q[0], q[1], q[2]);
+    box.faces.emplace_back(q[0], q[2], q[3]);
+  }
+  for (double yaw : {0.0, 0.7, 2.0, -2.5}) {
+    MeshInstance instance = Instance(box, 0);
+    instance.rotation =
+        Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+        Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    instance.translation = Eigen::Vector3d(0.3, -0.2, 12.0);
+    RenderBuffers plain, culled;
+    RasteriserOptions cull;
+    cull.cull_back_faces = true;
+    Rasterise({instance}, TestCamera(), 64, 48, &plain);
+    Rasterise({instance}, TestCamera(), 64, 48, &culled, cull);
+    EXPECT_GT(CountCovered(plain, 0), 100);
+    EXPECT_EQ(plain.depth, culled.depth) << yaw;
+  }
+}
+
 TEST(RasteriserTest, AnyImageSize) {
   const TriangleMesh quad =
       Quad(-100, 100, -100, 100, 1.0);  // covers everything
