@@ -4,9 +4,10 @@
 // leaves empty are ground or sky, found by intersecting the pixel's ray with
 // the ground plane.
 //
-// Shading: Lambertian with ambient and one sun (face normals from the
-// rasteriser's face_id), per-face materials for cars (paint, glass, tyres,
-// lights; classified once per model from the template's keypoints), window
+// Shading: Lambertian with ambient and one sun (flat, face normals from the
+// rasteriser's face_id), car materials per pixel (paint with a highlight,
+// glass reflecting the sky, tyres, head and tail lights; CarMaterialMap, from
+// the template's keypoints, so any mesh given with keypoints works), window
 // patterns on buildings, procedural asphalt/lane markings/kerb/sidewalk/verge
 // textures filtered by the pixel's footprint on the ground, cast shadows of
 // cars and tall boxes on the ground, a sky gradient (or a background photo)
