@@ -238,20 +238,27 @@ void FillShadow(const GroundPlane& ground, const Eigen::Vector3d& sun, const Cam
 }
 
 // Adds zero-mean noise of standard deviation sigma (8-bit levels) to every
-// channel: a sum of four 16-bit uniforms from a per-pixel hash (Irwin-Hall,
-// close to Gaussian), independent of threads and platforms.
+// channel: the sum of four random bytes (Irwin-Hall, close to Gaussian, sd of
+// the sum 147.8), each row from its own stream, independent of threads.
 void AddSensorNoise(double sigma, uint64_t seed, cv::Mat* image) {
-  const float scale = static_cast<float>(sigma * std::sqrt(3.0) / 65536.0);
+  constexpr float kMean = 4 * 127.5f;
+  const float scale = static_cast<float>(sigma / std::sqrt(4.0 * (256.0 * 256.0 - 1.0) / 12.0));
   const uint64_t frame_key = SplitMix64(seed ^ 0x6E6F697365ULL);
+  auto byte_sum = [](uint32_t v) {
+    return static_cast<float>((v & 0xFF) + ((v >> 8) & 0xFF) + ((v >> 16) & 0xFF) + (v >> 24));
+  };
   for (int y = 0; y < image->rows; ++y) {
     uint8_t* row = image->ptr<uint8_t>(y);
     const int n = image->cols * image->channels();
-    for (int i = 0; i < n; ++i) {
-      const uint64_t h = SplitMix64(frame_key + static_cast<uint64_t>(y) * 65536u * 4u + i);
-      const float sum = static_cast<float>((h & 0xFFFF) + ((h >> 16) & 0xFFFF) +
-                                           ((h >> 32) & 0xFFFF) + (h >> 48)) -
-                        2.0f * 65536.0f;
-      row[i] = cv::saturate_cast<uint8_t>(row[i] + sum * scale);
+    Rng rng(frame_key + static_cast<uint64_t>(y));
+    for (int i = 0; i < n; i += 2) {
+      const uint64_t bits = rng.Next();
+      row[i] = cv::saturate_cast<uint8_t>(
+          row[i] + (byte_sum(static_cast<uint32_t>(bits)) - kMean) * scale);
+      if (i + 1 < n) {
+        row[i + 1] = cv::saturate_cast<uint8_t>(
+            row[i + 1] + (byte_sum(static_cast<uint32_t>(bits >> 32)) - kMean) * scale);
+      }
     }
   }
 }
@@ -443,6 +450,7 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
   const float sun_on_ground = static_cast<float>(std::max(0.0, up.dot(sun)));
   const Vec3f haze = light.sky_horizon;
   const RoadFrame road_frame(scene.road);
+  const double inverse_fog = 1.0 / light.fog_distance;
   out->image.create(scene.height, scene.width, CV_8UC3);
   for (int y = 0; y < scene.height; ++y) {
     cv::Vec3b* row = out->image.ptr<cv::Vec3b>(y);
@@ -524,8 +532,9 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
           }
         }
       }
-      const float keep = static_cast<float>(std::exp(-distance / light.fog_distance));
-      c = Mix(haze, c, keep);
+      if (distance > 0.0) {  // sky and photos carry their own haze
+        c = Mix(haze, c, std::exp(static_cast<float>(-distance * inverse_fog)));
+      }
       row[x] = cv::Vec3b(cv::saturate_cast<uint8_t>(255.0f * c.z()),
                          cv::saturate_cast<uint8_t>(255.0f * c.y()),
                          cv::saturate_cast<uint8_t>(255.0f * c.x()));
