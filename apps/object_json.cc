@@ -83,16 +83,15 @@ ObjectRecord ParseObject(const json& value,
   record.id = value.contains("id") ? (value["id"].is_string() ? value["id"].get<std::string>()
                                                                : value["id"].dump())
                                    : field;
-  if (value.contains("template")) {
-    record.template_id = TemplateId(value["template"], field + ".template", templates);
-  } else {
-    const std::vector<double> d = Numbers(value["dims_hwl"], field + ".dims_hwl", 3);
-    record.template_id = cad::AssignTemplate(Dimensions{d[0], d[1], d[2]}, templates);
-  }
   ObjectObservation& obs = record.observation;
+  // Dims are checked before AssignTemplate uses them: its own error knows
+  // neither the file nor the field.
   const std::vector<double> dims = Numbers(value["dims_hwl"], field + ".dims_hwl", 3);
   obs.dims = Dimensions{dims[0], dims[1], dims[2]};
   if (!obs.dims.IsValid()) Fail(field + ".dims_hwl", "dimensions must be > 0");
+  record.template_id = value.contains("template")
+                           ? TemplateId(value["template"], field + ".template", templates)
+                           : cad::AssignTemplate(obs.dims, templates);
 
   const json& keypoints = value["keypoints"];
   if (keypoints.is_array()) {

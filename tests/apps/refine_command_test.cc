@@ -16,7 +16,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int Run(int (*command)(int, char**), std::vector<std::string> args) {
+int RunCommand(int (*command)(int, char**), std::vector<std::string> args) {
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   return command(static_cast<int>(argv.size()), argv.data());
@@ -31,7 +31,7 @@ class RefineCommandTest : public ::testing::Test {
     fs::create_directories(dir_);
     objects_ = (dir_ / "objects.json").string();
     calib_ = (dir_ / "calib.txt").string();
-    ASSERT_EQ(Run(&RunDemo, {"demo", "--cars", "6", "--seed", "3", "--sigma", "0.5",
+    ASSERT_EQ(RunCommand(&RunDemo, {"demo", "--cars", "6", "--seed", "3", "--sigma", "0.5",
                              "--objects-out", objects_, "--calib-out", calib_}),
               0);
   }
@@ -48,7 +48,7 @@ class RefineCommandTest : public ::testing::Test {
 TEST_F(RefineCommandTest, RefinesDemoCarsToJsonAndKittiLines) {
   const std::string out = (dir_ / "poses.json").string();
   const std::string kitti_out = (dir_ / "000000.txt").string();
-  ASSERT_EQ(Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out,
+  ASSERT_EQ(RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out,
                              "--kitti-out", kitti_out, "--covariance"}),
             0);
   std::ifstream in(out);
@@ -71,7 +71,7 @@ TEST_F(RefineCommandTest, BadFieldsNameTheField) {
   auto expect_error = [&](const std::string& text, const std::string& needle) {
     WriteObjects(text);
     try {
-      Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
+      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
       ADD_FAILURE() << "no error for " << text;
     } catch (const std::exception& e) {
       EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
@@ -99,7 +99,7 @@ TEST_F(RefineCommandTest, UnrefinableObjectGivesStatusAndNonZeroExit) {
   WriteObjects(
       "{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": {\"wheel_fl\": [600, 200]}}]}");
   const std::string out = (dir_ / "poses.json").string();
-  EXPECT_EQ(Run(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out}), 3);
+  EXPECT_EQ(RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out", out}), 3);
   std::ifstream in(out);
   const nlohmann::json poses = nlohmann::json::parse(in);
   EXPECT_EQ(poses["objects"][0]["status"], "lift_failed");
@@ -108,7 +108,7 @@ TEST_F(RefineCommandTest, UnrefinableObjectGivesStatusAndNonZeroExit) {
 
 TEST_F(RefineCommandTest, MissingCalibNamesTheFile) {
   try {
-    Run(&RunRefine, {"refine", "--objects", objects_, "--calib", "/nonexistent/calib.txt"});
+    RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", "/nonexistent/calib.txt"});
     ADD_FAILURE() << "no error";
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/calib.txt"), std::string::npos);
