@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -25,6 +26,17 @@ double Number(const json& value, const std::string& field) {
   const double x = value.get<double>();
   if (!std::isfinite(x)) Fail(field, "is not finite");
   return x;
+}
+
+// An integral number in [min, max]; JSON has no integer type, so 1242.0
+// counts, 1242.5 and 1e30 do not (a cast would truncate or overflow).
+int Integer(const json& value, const std::string& field, int min, int max) {
+  const double x = Number(value, field);
+  if (x != std::floor(x) || x < min || x > max) {
+    Fail(field, "expected an integer in " + std::to_string(min) + ".." + std::to_string(max) +
+                    ", got " + value.dump());
+  }
+  return static_cast<int>(x);
 }
 
 std::vector<double> Numbers(const json& value, const std::string& field, size_t count) {
@@ -56,12 +68,16 @@ int TemplateId(const json& value,
                const std::string& field,
                const std::vector<cad::TemplateEntry>& templates) {
   if (value.is_number_integer()) {
-    const int id = value.get<int>();
-    if (id < 0 || id >= static_cast<int>(templates.size())) {
-      Fail(field, "template id " + std::to_string(id) + " is not in 0.." +
-                      std::to_string(templates.size() - 1));
+    // Compared as 64-bit integers: get<int>() would wrap 4294967296 to 0.
+    const bool in_range = value.is_number_unsigned()
+                              ? value.get<uint64_t>() < templates.size()
+                              : value.get<int64_t>() >= 0 &&
+                                    static_cast<uint64_t>(value.get<int64_t>()) < templates.size();
+    if (!in_range) {
+      Fail(field, "template id " + value.dump() + " is not in 0.." +
+                      std::to_string(static_cast<int64_t>(templates.size()) - 1));
     }
-    return id;
+    return static_cast<int>(value.get<int64_t>());
   }
   if (value.is_string()) {
     for (size_t i = 0; i < templates.size(); ++i) {
@@ -116,6 +132,9 @@ ObjectRecord ParseObject(const json& value,
   if (value.contains("alpha") && value.contains("orientation_bins")) {
     Fail(field, "give either \"alpha\" or \"orientation_bins\", not both");
   }
+  if (value.contains("alpha_sigma") && !value.contains("alpha")) {
+    Fail(field + ".alpha_sigma", "given without \"alpha\"");
+  }
   if (value.contains("alpha")) {
     OrientationPrior prior;
     prior.alpha = Number(value["alpha"], field + ".alpha");
@@ -155,14 +174,12 @@ ObjectsFile ParseObjectsJson(const json& document,
       Fail("(top level)", "expected {\"objects\": [...]}");
     }
     ObjectsFile file;
+    constexpr int kMaxImageSide = 1 << 20;
     if (document.contains("image_width")) {
-      file.image_width = static_cast<int>(Number(document["image_width"], "image_width"));
+      file.image_width = Integer(document["image_width"], "image_width", 1, kMaxImageSide);
     }
     if (document.contains("image_height")) {
-      file.image_height = static_cast<int>(Number(document["image_height"], "image_height"));
-    }
-    if (file.image_width <= 0 || file.image_height <= 0) {
-      Fail("image_width/image_height", "must be > 0");
+      file.image_height = Integer(document["image_height"], "image_height", 1, kMaxImageSide);
     }
     const json& objects = document["objects"];
     for (size_t i = 0; i < objects.size(); ++i) {
@@ -185,6 +202,9 @@ ObjectsFile ReadObjectsJson(const std::string& path,
   } catch (const json::parse_error& e) {
     throw std::runtime_error(path + ": malformed JSON at byte " + std::to_string(e.byte) +
                              ": " + e.what());
+  } catch (const json::exception& e) {
+    // e.g. out_of_range 406 for a number beyond double (1e400).
+    throw std::runtime_error(path + ": malformed JSON: " + e.what());
   }
   return ParseObjectsJson(document, path, templates);
 }

@@ -57,8 +57,16 @@ int RunRefine(int argc, char** argv) {
     return app.exit(e);
   }
 
+  if (threads < 0) throw std::invalid_argument("--threads must be >= 0 (0 = all cores)");
   const kitti::Calib calib = kitti::ReadCalibFile(calib_path);
-  const Camera camera = calib.camera2();
+  // Camera's own message does not know the file.
+  const Camera camera = [&] {
+    try {
+      return calib.camera2();
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(calib_path + ": P2: " + e.what());
+    }
+  }();
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
   const ObjectsFile input = ReadObjectsJson(objects_path, library);
   options.image_width = input.image_width;

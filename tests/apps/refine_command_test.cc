@@ -93,6 +93,51 @@ TEST_F(RefineCommandTest, BadFieldsNameTheField) {
                "objects[0].template");
   expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, -4], \"keypoints\": {}}]}",
                "dimensions must be > 0");
+  const std::string car = "\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": {\"wheel_fl\": [1, 2]}";
+  // A number beyond double is a parser range error, not a parse_error.
+  expect_error("{\"objects\": [{\"dims_hwl\": [1e400, 1.6, 4], \"keypoints\": {}}]}",
+               "malformed JSON");
+  // 2^32 must not wrap to template 0.
+  expect_error("{\"objects\": [{" + car + ", \"template\": 4294967296}]}",
+               "objects[0].template");
+  expect_error("{\"objects\": [{" + car + ", \"template\": -1}]}", "objects[0].template");
+  expect_error("{\"image_width\": 1242.5, \"objects\": []}", "image_width");
+  expect_error("{\"image_height\": 1e30, \"objects\": []}", "image_height");
+  expect_error("{\"image_width\": 0, \"objects\": []}", "image_width");
+  expect_error("{\"objects\": [{" + car + ", \"alpha_sigma\": 0.2}]}",
+               "objects[0].alpha_sigma");
+  expect_error("{\"objects\": [{" + car + ", \"alpha\": 0.1, \"alpha_sigma\": 0}]}",
+               "objects[0].alpha_sigma");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], "
+               "\"keypoints\": {\"wheel_fl\": [1, 2, 1.5]}}]}",
+               "objects[0].keypoints.wheel_fl[2]");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], \"keypoints\": [[1, 2]]}]}",
+               "objects[0].keypoints");
+  expect_error("{\"objects\": [{" + car + ", \"box2d\": [700, 100, 500, 300]}]}",
+               "objects[0].box2d");
+  expect_error("{\"objects\": [{" + car + ", \"orientation_bins\": [1, 2]}]}",
+               "objects[0].orientation_bins");
+  expect_error("{\"objects\": [{" + car + ", \"score\": \"high\"}]}", "objects[0].score");
+  expect_error("{\"objects\": {}}", "expected {\"objects\": [...]}");
+  expect_error("[1, 2]", "expected {\"objects\": [...]}");
+}
+
+TEST_F(RefineCommandTest, BadCalibOrFlagsNameTheProblem) {
+  // A P2 that parses but is not a projection: the error names the calib file.
+  const std::string singular = (dir_ / "singular.txt").string();
+  kitti::Calib calib = kitti::ReadCalibFile(calib_);
+  calib.P2.leftCols<3>().setZero();
+  calib.P2(2, 2) = 1.0;
+  kitti::WriteCalibFile(singular, calib);
+  try {
+    RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", singular});
+    ADD_FAILURE() << "no error for a singular P2";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find(singular), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("P2"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--threads", "-2"}),
+               std::invalid_argument);
 }
 
 TEST_F(RefineCommandTest, UnrefinableObjectGivesStatusAndNonZeroExit) {
