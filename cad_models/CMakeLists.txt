@@ -9,7 +9,9 @@ keylift_add_library(NAME cad
   PRIVATE_LINK assimp::assimp $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> Threads::Threads)
 # Default templates.json location (KEYLIFT_TEMPLATES overrides it at run time).
 target_compile_definitions(keylift_cad PRIVATE KEYLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-# The headers include each other as "cad_models/x.h": install them under that
-# name too (keylift_add_library installs them as keylift/cad/).
-file(GLOB cad_headers ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
-install(FILES ${cad_headers} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/keylift/cad_models)
+# The templates travel with an installed keylift: DefaultTemplatesPath()
+# falls back to them when the source tree is gone.
+target_compile_definitions(keylift_cad PRIVATE
+  KEYLIFT_INSTALLED_TEMPLATES="${CMAKE_INSTALL_FULL_DATADIR}/keylift/cad_models/templates.json")
+install(FILES templates.json DESTINATION ${CMAKE_INSTALL_DATADIR}/keylift/cad_models)
+install(DIRECTORY templates DESTINATION ${CMAKE_INSTALL_DATADIR}/keylift/cad_models)

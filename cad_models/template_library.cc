@@ -1,6 +1,7 @@
 #include "cad_models/template_library.h"
 
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -268,7 +269,9 @@ int AssignTemplate(const Dimensions& dims,
 
 std::string DefaultTemplatesPath() {
   if (const char* env = std::getenv("KEYLIFT_TEMPLATES")) return env;
-  return std::string(KEYLIFT_SOURCE_DIR) + "/cad_models/templates.json";
+  const std::string in_source = std::string(KEYLIFT_SOURCE_DIR) + "/cad_models/templates.json";
+  if (std::filesystem::exists(in_source)) return in_source;
+  return KEYLIFT_INSTALLED_TEMPLATES;
 }
 
 }  // namespace keylift::cad

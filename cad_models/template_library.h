@@ -65,8 +65,9 @@ void WriteTemplates(const std::string& json_path,
 int AssignTemplate(const Dimensions& dims,
                    const std::vector<TemplateEntry>& templates);
 
-// The default location of templates.json in the source tree, from the
-// KEYLIFT_SOURCE_DIR compile definition (apps and tests use it as a default).
+// The default templates.json: $KEYLIFT_TEMPLATES if set, else the source
+// tree's cad_models/templates.json if it still exists, else the installed copy
+// (<prefix>/share/keylift/cad_models/templates.json).
 std::string DefaultTemplatesPath();
 
 }  // namespace keylift::cad

@@ -20,8 +20,11 @@ function(keylift_add_library)
     RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   install(EXPORT keylift-${ARG_NAME} NAMESPACE keylift::
     DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/keylift)
+  # Headers install under their folder name (keylift/cad_models/, not
+  # keylift/cad/) because they include each other as "cad_models/x.h".
+  get_filename_component(folder ${CMAKE_CURRENT_SOURCE_DIR} NAME)
   file(GLOB headers ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
-  install(FILES ${headers} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/keylift/${ARG_NAME})
+  install(FILES ${headers} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/keylift/${folder})
 endfunction()
 
 # keylift_add_test(<source.cc> LINK <targets...>)
