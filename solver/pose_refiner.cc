@@ -201,8 +201,10 @@ Solution SolveCeres(const Terms& terms,
   solution.final_cost = summary.final_cost;
   solution.iterations = static_cast<int>(summary.iterations.size());
   solution.converged = summary.termination_type == ceres::CONVERGENCE;
-  solution.ok = summary.IsSolutionUsable() && solution.pose.allFinite() &&
-                solution.dims_hwl.allFinite();
+  // IsSolutionUsable() holds for a converged run whose cost overflowed to inf
+  // (a keypoint at 1e160 px); that is no solution either.
+  solution.ok = summary.IsSolutionUsable() && std::isfinite(summary.final_cost) &&
+                solution.pose.allFinite() && solution.dims_hwl.allFinite();
   if (covariance != nullptr && solution.ok) {
     ceres::Covariance::Options covariance_options;
     covariance_options.algorithm_type = ceres::DENSE_SVD;

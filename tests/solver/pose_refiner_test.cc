@@ -235,6 +235,24 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   EXPECT_LT((r.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
   EXPECT_EQ(r.box.dims.h, good.dims.h);
 
+  // Finite but absurd pixels: a status or a finite result, never ok with an
+  // infinite cost (the Ceres back end returned that for 1e160).
+  for (double big : {1e12, 1e160, 1e300}) {
+    for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+      ObjectObservation far = good;
+      far.orientation = OrientationPrior{truth.Alpha(), 0.2};
+      far.uv_in_image[kWheelFl] = Eigen::Vector2d(big, -big);
+      RefineOptions far_options;
+      far_options.backend = backend;
+      if (LiftAndRefine(far, template_, camera_, far_options, &r)) {
+        EXPECT_TRUE(std::isfinite(r.summary.final_cost)) << big << " " << r.summary.BriefReport();
+        for (double px : r.summary.keypoint_residual_px) EXPECT_TRUE(std::isfinite(px)) << big;
+      } else {
+        EXPECT_EQ(r.status, RefineStatus::kSolverFailed) << big;
+      }
+    }
+  }
+
   RefineOptions bad_options;
   bad_options.keypoint_sigma_px = -1.0;
   EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
