@@ -77,6 +77,31 @@ TEST(SampleScene, CarsStandOnTheGroundInFrontOfTheCameraWithoutOverlapping) {
   EXPECT_GT(total_cars, 200 * 3);
 }
 
+TEST(SampleScene, KerbsRunAlongTheRoadEdgesAndTheCameraIsOnTheRoad) {
+  const CarDistribution distribution = CarDistribution::Default();
+  int kerbs = 0;
+  for (int frame = 0; frame < 20; ++frame) {
+    const Scene scene = SampleScene({}, distribution, Templates(), Camera::KittiDefault(),
+                                    FrameSeed(8, frame));
+    const Road& road = scene.road;
+    EXPECT_LT(road.left_edge, 0.0);
+    EXPECT_GT(road.right_edge, 0.0);
+    for (const SceneBox& box : scene.distractors) {
+      if (box.size.y() != 0.14) continue;  // the kerb stones
+      ++kerbs;
+      const Eigen::Vector3d& p = box.bottom_centre_in_cam;
+      const double lateral = road.Lateral(p.x(), p.z());
+      EXPECT_NEAR(std::min(std::abs(lateral - (road.left_edge - 0.15)),
+                           std::abs(lateral - (road.right_edge + 0.15))),
+                  0.0, 1e-9);
+      // Aligned with the road: its length axis is the road direction.
+      EXPECT_NEAR(WrapAngle(box.yaw - (road.heading - 0.5 * kPi)), 0.0, 1e-12);
+      EXPECT_NEAR(scene.ground.up.dot(p), -scene.ground.height, 1e-9);
+    }
+  }
+  EXPECT_GT(kerbs, 100);
+}
+
 TEST(SampleScene, SameSeedSameSceneOtherSeedOtherScene) {
   const CarDistribution distribution = CarDistribution::Default();
   const Camera camera = Camera::KittiDefault();
