@@ -147,7 +147,7 @@ LiftStatus Lift(const ObjectObservation& observation,
     const double change = std::abs(WrapAngle(next_yaw - yaw));
     yaw = next_yaw;
     location_in_cam = mid_in_cam - RotationY(yaw) * mid_in_obj;
-    if (change < 1e-12) break;
+    if (change < 1e-10) break;
   }
   if (!location_in_cam.allFinite() || !std::isfinite(yaw)) {
     return Fail(result, LiftStatus::kInvalidInput, "lifted pose is not finite");

@@ -10,7 +10,8 @@
 //      K [I | t] and a line parallel to camera y).
 //   3. The pair's image midpoint is back-projected at depth Z through P2.
 //   4. yaw = alpha_hat + atan2(X, Z), iterated with the ray of the box centre
-//      from step 5 until it moves less than 1e-12 rad (2-4 iterations).
+//      from step 5 until it moves less than 1e-10 rad (a contraction by
+//      ~offset / depth per iteration: 4-8 iterations).
 //   5. location = midpoint_in_cam - R_y(yaw) * diag(l, h, w) * k_mid.
 //
 // Example:

@@ -10,99 +10,19 @@
 
 #include <ceres/ceres.h>
 #include <ceres/tiny_solver.h>
-#include <ceres/tiny_solver_autodiff_function.h>
 #include <Eigen/Eigenvalues>
 
 #include "solver/geometry.h"
+#include "solver/pose_cost.h"
 #include "solver/residuals.h"
 
 namespace keylift {
 namespace {
 
-// 14 keypoints x 2 + box 4 + orientation 1 + ground 1.
-constexpr int kMaxResiduals = 2 * kNumKeypoints + 4 + 1 + 1;
-
-// Everything one object contributes to the cost, built once and shared by
-// both back ends so that they minimise the same function.
-struct Terms {
-  struct Keypoint {
-    int id;
-    KeypointReprojectionError error;
-  };
-  std::vector<Keypoint> keypoints;
-  std::optional<BoxFitError> box;
-  std::optional<OrientationPriorError> orientation;
-  std::optional<GroundPlaneError> ground;
-  double keypoint_huber = 0.0;
-  double box_huber = 0.0;
-};
-
-Terms BuildTerms(const ObjectObservation& observation,
-                 const CadTemplate& cad_template,
-                 const Camera& camera,
-                 const RefineOptions& options) {
-  Terms terms;
-  terms.keypoint_huber = options.keypoint_huber;
-  terms.box_huber = options.box_huber;
-  for (int i = 0; i < kNumKeypoints; ++i) {
-    if (!observation.IsVisible(i)) continue;
-    const double sigma =
-        options.keypoint_sigma_px / std::sqrt(std::min(1.0, observation.confidence[i]));
-    terms.keypoints.push_back(
-        {i, KeypointReprojectionError(camera.projection(), cad_template.keypoints[i],
-                                      observation.uv_in_image[i], sigma)});
-  }
-  if (options.use_box_fit && observation.box2d) {
-    const std::array<bool, 4> sides = BoxFitError::SidesInsideImage(
-        *observation.box2d, options.image_width, options.image_height,
-        options.border_margin_px);
-    if (std::any_of(sides.begin(), sides.end(), [](bool b) { return b; })) {
-      terms.box.emplace(camera.projection(), *observation.box2d, sides,
-                        options.box_sigma_px);
-    }
-  }
-  if (options.use_orientation_prior && observation.orientation) {
-    terms.orientation.emplace(observation.orientation->alpha,
-                              observation.orientation->sigma);
-  }
-  if (options.use_ground_prior) {
-    terms.ground.emplace(options.ground_normal, options.ground_offset_m,
-                         options.ground_sigma_m);
-  }
-  return terms;
-}
-
-// The whole object as one fixed-size residual vector for ceres::TinySolver.
-// Robust losses are folded into the residuals (ApplyHuberInPlace), so
-// 1/2 |f|^2 equals the ceres::Problem cost 1/2 sum rho(|r_i|^2).
-struct PoseCost {
-  const Terms* terms;
-  Eigen::Vector3d dims_hwl;
-
-  template <typename T>
-  bool operator()(const T* const pose, T* residuals) const {
-    const Eigen::Matrix<T, 3, 1> location_in_cam(pose[0], pose[1], pose[2]);
-    const Eigen::Matrix<T, 3, 3> cam_from_obj_rotation = RotationY(pose[3]);
-    int k = 0;
-    for (const Terms::Keypoint& keypoint : terms->keypoints) {
-      keypoint.error.Evaluate(location_in_cam, cam_from_obj_rotation, dims_hwl,
-                              residuals + k);
-      ApplyHuberInPlace(terms->keypoint_huber, 2, residuals + k);
-      k += 2;
-    }
-    if (terms->box) {
-      terms->box->Evaluate(location_in_cam, cam_from_obj_rotation, dims_hwl, residuals + k);
-      ApplyHuberInPlace(terms->box_huber, 4, residuals + k);
-      k += 4;
-    }
-    if (terms->orientation) (*terms->orientation)(pose, residuals + k++);
-    if (terms->ground) (*terms->ground)(pose, residuals + k++);
-    for (; k < kMaxResiduals; ++k) residuals[k] = T(0);
-    return true;
-  }
-};
-
-using PoseCostFunction = ceres::TinySolverAutoDiffFunction<PoseCost, kMaxResiduals, 4>;
+using internal::AnalyticPoseCost;
+using internal::BuildTerms;
+using internal::kMaxResiduals;
+using internal::Terms;
 
 struct Solution {
   Eigen::Vector4d pose;
@@ -118,13 +38,20 @@ Solution SolveTiny(const Terms& terms,
                    const Eigen::Vector4d& start,
                    const Eigen::Vector3d& dims_hwl,
                    const RefineOptions& options) {
-  const PoseCost cost{&terms, dims_hwl};
-  const PoseCostFunction function(cost);
-  ceres::TinySolver<PoseCostFunction> solver;
+  const AnalyticPoseCost function{&terms, dims_hwl};
+  ceres::TinySolver<AnalyticPoseCost> solver;
   solver.options.max_num_iterations = options.max_iterations;
   solver.options.gradient_tolerance = options.gradient_tolerance;
   solver.options.parameter_tolerance = options.parameter_tolerance;
-  solver.options.function_tolerance = options.function_tolerance;
+  // A small initial damping: the Lift start is close, and heavy damping
+  // slows the ill-conditioned depth direction to linear convergence.
+  solver.options.initial_trust_region_radius = 1e8;
+  // TinySolver's function tolerance is absolute. Scale it by the cost the
+  // residuals have at their noise level (1/2 chi-square mean) so that it acts
+  // like ceres::Solver's relative one for noisy data; noise-free data converge
+  // quadratically and still end on the exact pose (tests/solver).
+  solver.options.function_tolerance =
+      options.function_tolerance * std::max(1.0, 0.5 * (terms.NumResiduals() - 4));
   Eigen::Vector4d pose = start;
   const auto& summary = solver.Solve(function, &pose);
   Solution solution;
@@ -134,7 +61,7 @@ Solution SolveTiny(const Terms& terms,
   solution.final_cost = summary.final_cost;
   solution.iterations = summary.iterations;
   solution.converged =
-      summary.status != ceres::TinySolver<PoseCostFunction>::HIT_MAX_ITERATIONS;
+      summary.status != ceres::TinySolver<AnalyticPoseCost>::HIT_MAX_ITERATIONS;
   solution.ok = pose.allFinite() && std::isfinite(summary.final_cost);
   return solution;
 }
@@ -227,8 +154,7 @@ void TinyCovariance(const Terms& terms,
                     const Solution& solution,
                     std::optional<Eigen::Matrix4d>* covariance,
                     bool* covariance_failed) {
-  const PoseCost cost{&terms, solution.dims_hwl};
-  const PoseCostFunction function(cost);
+  const AnalyticPoseCost function{&terms, solution.dims_hwl};
   Eigen::Matrix<double, kMaxResiduals, 1> residuals;
   Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
   function(solution.pose.data(), residuals.data(), jacobian.data());

@@ -12,7 +12,9 @@
 //
 // Two back ends give the same minimum (tests/solver/pose_refiner_test.cc):
 //   kTinySolver    ceres::TinySolver over 4 parameters, the fast path; robust
-//                  losses enter as rescaled residuals sqrt(rho(s)) r / |r|.
+//                  losses enter as rescaled residuals sqrt(rho(s)) r / |r|, and
+//                  the Jacobian is hand-derived (solver/pose_cost.h, checked
+//                  against autodiff of the same functors).
 //   kCeresProblem  a ceres::Problem with per-keypoint HuberLoss blocks; needed
 //                  for refine_dimensions and used for ceres::Covariance.
 //
@@ -81,8 +83,12 @@ struct RefineOptions {
   double ground_offset_m = 1.65;
   double ground_sigma_m = 0.15;
 
+  // Stop when a step lowers the cost by less than function_tolerance times
+  // the cost the residuals have at their noise level ((m - 4) / 2 for m
+  // residuals): relative, as in ceres::Solver::Options, for noisy data, while
+  // noise-free data still converge to the exact pose.
   int max_iterations = 50;
-  double function_tolerance = 1e-10;
+  double function_tolerance = 1e-6;
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-8;
 

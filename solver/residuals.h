@@ -19,14 +19,27 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <type_traits>
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/jet.h>
 #include <Eigen/Core>
 
 #include "solver/box3d.h"
 #include "solver/geometry.h"
 
 namespace keylift {
+
+// The value of a double or of a ceres::Jet (its scalar part).
+inline double ScalarPart(double x) { return x; }
+template <typename T, int N>
+T ScalarPart(const ceres::Jet<T, N>& x) {
+  return x.a;
+}
+template <typename T, int R, int C>
+Eigen::Matrix<double, R, C> ScalarPart(const Eigen::Matrix<T, R, C>& m) {
+  return m.unaryExpr([](const T& x) { return ScalarPart(x); }).template cast<double>();
+}
 
 // Projective depth below which a point counts as behind the camera; the
 // residuals clamp to it so that a step through the camera gives a large, finite
@@ -129,19 +142,38 @@ struct BoxFitError {
                 const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
                 const Eigen::Matrix<D, 3, 1>& dims_hwl,
                 T* residuals) const {
-    // rect = (u_min, v_min, u_max, v_max) over the 8 corners.
-    T rect[4] = {T(0), T(0), T(0), T(0)};
+    // rect = (u_min, v_min, u_max, v_max) over the 8 corners. The extreme
+    // corners are found on the values first and only they are evaluated as T:
+    // the same value and (almost everywhere) derivative as a min/max over all
+    // 8, at half the cost for Jets.
+    std::array<Eigen::Vector2d, 8> uv_values;
+    const Eigen::Matrix3d rotation_value = ScalarPart(cam_from_obj_rotation);
+    const Eigen::Vector3d location_value = ScalarPart(location_in_cam);
+    const Eigen::Vector3d dims_value = ScalarPart(dims_hwl);
+    int extreme[4] = {0, 0, 0, 0};
     for (int i = 0; i < 8; ++i) {
-      const Eigen::Matrix<T, 3, 1> corner_in_cam = ObjectPointInCamera(
-          location_in_cam, cam_from_obj_rotation, dims_hwl, kNormalisedBoxCorners[i]);
-      const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(projection, corner_in_cam);
+      uv_values[i] = ProjectClamped(
+          projection, ObjectPointInCamera(location_value, rotation_value, dims_value,
+                                          kNormalisedBoxCorners[i]));
       for (int axis = 0; axis < 2; ++axis) {
-        if (i == 0 || uv(axis) < rect[axis]) rect[axis] = uv(axis);
-        if (i == 0 || uv(axis) > rect[axis + 2]) rect[axis + 2] = uv(axis);
+        if (uv_values[i](axis) < uv_values[extreme[axis]](axis)) extreme[axis] = i;
+        if (uv_values[i](axis) > uv_values[extreme[axis + 2]](axis)) extreme[axis + 2] = i;
       }
     }
+    T rect[4];
+    for (int side = 0; side < 4; ++side) {
+      if (!use_side[side]) continue;
+      if constexpr (std::is_same_v<T, double>) {
+        rect[side] = uv_values[extreme[side]](side % 2);
+        continue;
+      }
+      const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(
+          projection, ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
+                                          kNormalisedBoxCorners[extreme[side]]));
+      rect[side] = uv(side % 2);
+    }
     for (int s = 0; s < 4; ++s) {
-      residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma) : T(0);
+      residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma) : T(0.0);
     }
     return true;
   }
@@ -168,8 +200,11 @@ struct OrientationPriorError {
 
   template <typename T>
   bool operator()(const T* const pose, T* residuals) const {
-    const T alpha_of_pose = AlphaFromYaw(pose[3], pose[0], pose[2]);
-    residuals[0] = WrapAngle(T(alpha_of_pose - T(alpha))) * T(inverse_sigma);
+    // alpha(pose) - alpha_prior brought into [-pi, pi] by a whole number of
+    // turns chosen on the value: derivative 1, no sin/cos/atan2 of a Jet.
+    const T difference = pose[3] - RayAngle(pose[0], pose[2]) - alpha;
+    const double turns = std::round(ScalarPart(difference) / (2.0 * kPi));
+    residuals[0] = (difference - 2.0 * kPi * turns) * inverse_sigma;
     return true;
   }
 

@@ -66,6 +66,8 @@ TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
     RefineOptions tiny, ceres_problem;
     tiny.backend = RefineOptions::Backend::kTinySolver;
     tiny.keypoint_sigma_px = ceres_problem.keypoint_sigma_px = 2.0;
+    // Tight tolerances: the question is whether both minimise the same cost.
+    tiny.function_tolerance = ceres_problem.function_tolerance = 1e-14;
     ceres_problem.backend = RefineOptions::Backend::kCeresProblem;
     RefineResult a, b;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tiny, &a)) << a.summary.message;
@@ -73,6 +75,35 @@ TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
     EXPECT_NEAR(a.summary.final_cost, b.summary.final_cost, 1e-6 * (1 + b.summary.final_cost));
     EXPECT_LT((a.box.location_in_cam - b.box.location_in_cam).norm(), 1e-4);
     EXPECT_LT(YawError(a.box.yaw, b.box.yaw), 1e-5);
+  }
+}
+
+// The default tolerances stop early on noisy data (that is where the speed
+// comes from); the pose must then be within a small fraction of its own
+// standard deviation of the tightly converged optimum.
+TEST_F(PoseRefinerTest, DefaultTolerancesStopWithinNoiseOfTheOptimum) {
+  std::uniform_real_distribution<double> x(-8, 8), z(8, 45), yaw(-kPi, kPi);
+  for (int trial = 0; trial < 100; ++trial) {
+    const Box3d truth = MakeBox(x(rng_), z(rng_), yaw(rng_));
+    ObjectObservation obs =
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 0.5, &rng_);
+    obs.orientation = OrientationPrior{truth.Alpha() + 0.1, 0.17};
+    RefineOptions fast, tight;
+    fast.keypoint_sigma_px = tight.keypoint_sigma_px = 0.5;
+    fast.compute_covariance = true;
+    tight.function_tolerance = 1e-15;
+    tight.parameter_tolerance = 1e-14;
+    RefineResult a, b;
+    ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, fast, &a));
+    ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tight, &b));
+    ASSERT_TRUE(a.covariance.has_value());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LT(std::abs(a.box.location_in_cam(i) - b.box.location_in_cam(i)),
+                0.02 * std::sqrt((*a.covariance)(i, i)))
+          << "trial " << trial << " axis " << i;
+    }
+    EXPECT_LT(YawError(a.box.yaw, b.box.yaw), 0.02 * std::sqrt((*a.covariance)(3, 3)));
+    EXPECT_LE(a.summary.iterations, b.summary.iterations);
   }
 }
 
