@@ -136,21 +136,8 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
                    : k >= kRearwindowTopL && k <= kRearwindowBottomR
                        ? kNoRearWindow
                        : kAll];
-      const double z = keypoint_in_cam.z();
-      const double threshold =
-          z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
-      const int x0 =
-          std::clamp(static_cast<int>(std::floor(uv.x())), 0, width - 1);
-      const int y0 =
-          std::clamp(static_cast<int>(std::floor(uv.y())), 0, height - 1);
-      const int x1 = std::min(x0 + 1, width - 1);
-      const int y1 = std::min(y0 + 1, height - 1);
-      bool visible = false;
-      for (int y : {y0, y1}) {
-        for (int x : {x0, x1}) {
-          if (render.depth[render.index(x, y)] >= threshold) visible = true;
-        }
-      }
+      const bool visible = PassesDepthTest(render, uv, keypoint_in_cam.z(), options,
+                                           [](int) { return true; });
       label.visible[k] = visible;
     }
   }

@@ -42,7 +42,9 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -75,6 +77,33 @@ struct KeypointLabelOptions {
   // Throws std::invalid_argument for negative or non-finite tolerances.
   void Check() const;
 };
+
+// The depth test of the visibility rule above, on any render: true when one
+// of the (up to 4) pixel centres around uv_in_image is not an occluder or
+// holds depth >= z - (depth_tolerance_m + depth_tolerance_rel * z).
+// is_occluder(pixel index) says which surfaces may hide the keypoint (all of
+// them for ComputeKeypointLabels; synth/ passes its distractors). The caller
+// has checked that uv_in_image lies in the image.
+template <typename IsOccluder>
+bool PassesDepthTest(const cad::RenderBuffers& render,
+                     const Eigen::Vector2d& uv_in_image,
+                     double depth_in_cam,
+                     const KeypointLabelOptions& options,
+                     IsOccluder is_occluder) {
+  const double threshold =
+      depth_in_cam - (options.depth_tolerance_m + options.depth_tolerance_rel * depth_in_cam);
+  const int x0 = std::clamp(static_cast<int>(std::floor(uv_in_image.x())), 0, render.width - 1);
+  const int y0 = std::clamp(static_cast<int>(std::floor(uv_in_image.y())), 0, render.height - 1);
+  const int x1 = std::min(x0 + 1, render.width - 1);
+  const int y1 = std::min(y0 + 1, render.height - 1);
+  for (int y : {y0, y1}) {
+    for (int x : {x0, x1}) {
+      const int index = render.index(x, y);
+      if (!is_occluder(index) || render.depth[index] >= threshold) return true;
+    }
+  }
+  return false;
+}
 
 // True for the types whose boxes are rendered as occluders: Car and Van.
 bool IsOccluderType(const std::string& type);

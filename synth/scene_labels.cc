@@ -172,25 +172,13 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     for (int k = 0; k < kNumKeypoints; ++k) {
       if (!label.visible[k]) continue;
       // Visible among the cars (their glass rules included); hidden in the
-      // scene when all four pixel centres around it (kitti/keypoint_label.h,
-      // "Visibility rule") show a distractor nearer than the keypoint minus
-      // the same tolerance. A pixel showing a car was judged by the car pass.
+      // scene when all four pixel centres around it show a distractor nearer
+      // than the keypoint minus the same tolerance (kitti/keypoint_label.h,
+      // "Visibility rule"). A pixel showing a car was judged by the car pass.
       const double z = scene.cars[car.car_index].box.PointInCamera(cad.keypoints[k]).z();
-      const double threshold = z - (options.depth_tolerance_m + options.depth_tolerance_rel * z);
-      const Eigen::Vector2d& uv = label.uv_in_image[k];
-      const int x0 = std::clamp(static_cast<int>(std::floor(uv.x())), 0, scene.width - 1);
-      const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, scene.height - 1);
-      const int x1 = std::min(x0 + 1, scene.width - 1);
-      const int y1 = std::min(y0 + 1, scene.height - 1);
-      bool blocked = true;
-      for (int y : {y0, y1}) {
-        for (int x : {x0, x1}) {
-          const int index = buffers.index(x, y);
-          blocked &= buffers.instance_id[index] >= kFirstDistractorId &&
-                     buffers.depth[index] < threshold;
-        }
-      }
-      label.visible[k] = !blocked;
+      label.visible[k] = kitti::PassesDepthTest(
+          buffers, label.uv_in_image[k], z, options,
+          [&](int index) { return buffers.instance_id[index] >= kFirstDistractorId; });
     }
     labels.push_back(label);
   }
