@@ -65,16 +65,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
                         {"R0_rect", 9, true, 0},  {"Tr_velo_to_cam", 12, true, 0},
                         {"Tr_imu_to_velo", 12, false, 0}};
   std::vector<std::string_view> tokens;
-  int line_number = 0;
-  size_t pos = 0;
-  while (pos < text.size()) {
-    size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    const std::string_view line = text.substr(pos, end - pos);
-    pos = end + 1;
-    ++line_number;
-    internal::SplitBlanks(line, &tokens);
-    if (tokens.empty()) continue;
+  internal::ForEachTokenizedLine(text, &tokens, [&](int line_number) {
     std::string_view key = tokens[0];
     size_t first_value = 1;
     if (key.size() > 1 && key.back() == ':') {
@@ -89,7 +80,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
     for (const Key& k : kKeys) {
       if (key == k.name) slot = k.slot;
     }
-    if (slot < 0) continue;  // calib_time and other keys carry nothing we use
+    if (slot < 0) return;  // calib_time and other keys carry nothing we use
     SlotState& s = slots[slot];
     if (s.seen_line != 0) {
       ThrowAt(path, line_number, std::string(s.canonical) +
@@ -117,7 +108,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
       case 5: StoreRowMajor(values, &calib.Tr_velo_to_cam); break;
       case 6: StoreRowMajor(values, &calib.Tr_imu_to_velo); break;
     }
-  }
+  });
   for (const SlotState& s : slots) {
     if (s.required && s.seen_line == 0) {
       throw std::runtime_error(path + ": missing " + s.canonical);

@@ -10,23 +10,14 @@ std::vector<std::string> ParseImageSetText(std::string_view text,
                                            const std::string& path) {
   std::vector<std::string> ids;
   std::vector<std::string_view> tokens;
-  int line_number = 0;
-  size_t pos = 0;
-  while (pos < text.size()) {
-    size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    const std::string_view line = text.substr(pos, end - pos);
-    pos = end + 1;
-    ++line_number;
-    internal::SplitBlanks(line, &tokens);
-    if (tokens.empty()) continue;
+  internal::ForEachTokenizedLine(text, &tokens, [&](int line_number) {
     if (tokens.size() != 1) {
       internal::ThrowAt(path, line_number,
                         "expected one frame id, got " + std::to_string(tokens.size()) +
                             " tokens");
     }
     ids.emplace_back(tokens[0]);
-  }
+  });
   return ids;
 }
 

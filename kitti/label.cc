@@ -28,16 +28,7 @@ std::vector<Object> Parse(std::string_view text, const std::string& path, int re
   std::vector<Object> objects;
   std::vector<std::string_view> tokens;
   tokens.reserve(17);
-  int line_number = 0;
-  size_t pos = 0;
-  while (pos < text.size()) {
-    size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    const std::string_view line = text.substr(pos, end - pos);
-    pos = end + 1;
-    ++line_number;
-    internal::SplitBlanks(line, &tokens);
-    if (tokens.empty()) continue;
+  internal::ForEachTokenizedLine(text, &tokens, [&](int line_number) {
     if (tokens.size() != 15 && tokens.size() != 16) {
       ThrowAt(path, line_number,
               "expected 15 (label) or 16 (result) columns, got " +
@@ -63,7 +54,7 @@ std::vector<Object> Parse(std::string_view text, const std::string& path, int re
     o.box.yaw = v[14];
     if (tokens.size() == 16) o.score = v[15];
     objects.push_back(std::move(o));
-  }
+  });
   return objects;
 }
 

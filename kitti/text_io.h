@@ -18,6 +18,26 @@ void WriteFileAtomically(const std::string& path, const std::string& contents);
 // Splits a line on blanks (space, tab, CR) into tokens that view `line`.
 void SplitBlanks(std::string_view line, std::vector<std::string_view>* tokens);
 
+// Calls visit(line_number) for every line of text that has a token, after
+// splitting it into *tokens (SplitBlanks); line numbers count from 1 and
+// include blank lines, so errors name the line as an editor shows it.
+template <typename Visit>
+void ForEachTokenizedLine(std::string_view text,
+                          std::vector<std::string_view>* tokens,
+                          Visit visit) {
+  int line_number = 0;
+  size_t pos = 0;
+  while (pos < text.size()) {
+    size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view line = text.substr(pos, end - pos);
+    pos = end + 1;
+    ++line_number;
+    SplitBlanks(line, tokens);
+    if (!tokens->empty()) visit(line_number);
+  }
+}
+
 // Parses a finite double (optional leading '+'); throws
 // std::runtime_error("path:line: <what> '<token>' is not a number" / "not finite").
 double ParseFinite(std::string_view token,
