@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "apps/commands.h"
+#include "tests/apps/run_command.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/keypoint_label.h"
@@ -19,11 +20,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int RunCommand(int (*command)(int, char**), std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  return command(static_cast<int>(argv.size()), argv.data());
-}
+using keylift::testing::RunCommand;
 
 std::string ReadAll(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

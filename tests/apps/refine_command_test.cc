@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "tests/apps/run_command.h"
 #include "kitti/calib.h"
 #include "kitti/label.h"
 
@@ -16,11 +17,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int RunCommand(int (*command)(int, char**), std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  return command(static_cast<int>(argv.size()), argv.data());
-}
+using keylift::testing::RunCommand;
 
 class RefineCommandTest : public ::testing::Test {
  protected:

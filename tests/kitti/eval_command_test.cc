@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "tests/apps/run_command.h"
 #include "kitti/label.h"
 #include "tests/kitti/eval_test_util.h"
 #include "tests/kitti/test_files.h"
@@ -20,9 +21,7 @@ using kitti::testing::TempDir;
 
 int RunEvalWith(std::vector<std::string> args) {
   args.insert(args.begin(), "eval");
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  return RunEval(static_cast<int>(argv.size()), argv.data());
+  return keylift::testing::RunCommand(&RunEval, std::move(args));
 }
 
 void MakeFolder(const TempDir& dir) {

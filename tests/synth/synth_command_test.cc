@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "apps/commands.h"
+#include "tests/apps/run_command.h"
 #include "cad_models/mesh_io.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
@@ -20,9 +21,7 @@ using synth::testing::TempDir;
 
 int RunSynthWith(std::vector<std::string> args) {
   args.insert(args.begin(), "synth");
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  return RunSynth(static_cast<int>(argv.size()), argv.data());
+  return keylift::testing::RunCommand(&RunSynth, std::move(args));
 }
 
 TEST(SynthCommand, HelpAndMissingOutput) {
