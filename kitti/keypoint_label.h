@@ -94,8 +94,8 @@ bool PassesDepthTest(const cad::RenderBuffers& render,
       depth_in_cam - (options.depth_tolerance_m + options.depth_tolerance_rel * depth_in_cam);
   const int x0 = std::clamp(static_cast<int>(std::floor(uv_in_image.x())), 0, render.width - 1);
   const int y0 = std::clamp(static_cast<int>(std::floor(uv_in_image.y())), 0, render.height - 1);
-  const int x1 = std::min(x0 + 1, render.width - 1);
-  const int y1 = std::min(y0 + 1, render.height - 1);
+  const int x1 = std::clamp(static_cast<int>(std::ceil(uv_in_image.x())), 0, render.width - 1);
+  const int y1 = std::clamp(static_cast<int>(std::ceil(uv_in_image.y())), 0, render.height - 1);
   for (int y : {y0, y1}) {
     for (int x : {x0, x1}) {
       const int index = render.index(x, y);

@@ -187,6 +187,28 @@ TEST(KeypointLabelTest, KeypointsOutsideTheImageAreNotVisible) {
   EXPECT_GT(outside, 0);
 }
 
+// The documented neighbourhood is floor/ceil of u and v, clamped: a keypoint
+// on a pixel centre samples that pixel only, and one left of the first
+// column's centre samples column 0, never the column beyond.
+TEST(PassesDepthTestTest, SamplesTheFloorAndCeilPixelCentresOnly) {
+  cad::RenderBuffers render;
+  render.width = 4;
+  render.height = 3;
+  render.depth.assign(12, 1.0f);  // an occluder at 1 m everywhere...
+  render.depth[render.index(2, 1)] = cad::RenderBuffers::kEmptyDepth;  // ...
+  render.depth[render.index(1, 0)] = cad::RenderBuffers::kEmptyDepth;  // but here
+  const KeypointLabelOptions options;
+  auto all = [](int) { return true; };
+  // (1, 1) is a pixel centre: only pixel (1, 1) counts, (2, 1) is a pixel away.
+  EXPECT_FALSE(PassesDepthTest(render, Eigen::Vector2d(1.0, 1.0), 10.0, options, all));
+  // Between (1, 1) and (2, 1): the empty pixel (2, 1) is one of the centres.
+  EXPECT_TRUE(PassesDepthTest(render, Eigen::Vector2d(1.5, 1.0), 10.0, options, all));
+  // u in [-0.5, 0): floor -1 and ceil 0 clamp to column 0; column 1 is not
+  // a neighbour.
+  EXPECT_FALSE(PassesDepthTest(render, Eigen::Vector2d(-0.3, 0.0), 10.0, options, all));
+  EXPECT_TRUE(PassesDepthTest(render, Eigen::Vector2d(0.7, 0.0), 10.0, options, all));
+}
+
 TEST(KeypointLabelTest, InvalidInputThrows) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   Object bad = Car(Eigen::Vector3d(0, 1.65, 10), 0.0, dims);
