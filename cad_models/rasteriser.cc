@@ -363,6 +363,14 @@ void Rasterise(const std::vector<MeshInstance>& instances,
       }
       vertices_in_image[v] =
           image_from_mesh * vertex.cast<double>() + image_offset;
+      // A finite but huge pose or camera can still overflow here.
+      if (!vertices_in_image[v].allFinite()) {
+        std::ostringstream msg;
+        msg << "Rasterise: " << Describe(ik, instance.instance_id)
+            << ": vertex " << v << " (" << vertex.transpose()
+            << ") projects to a non-finite point";
+        throw std::invalid_argument(msg.str());
+      }
     }
     const int num_vertices = static_cast<int>(mesh.vertices.size());
     for (size_t f = 0; f < mesh.faces.size(); ++f) {

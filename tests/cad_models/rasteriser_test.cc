@@ -348,6 +348,17 @@ TEST(RasteriserTest, EmptySceneIsEmpty) {
   EXPECT_EQ(CountCovered(buffers, -1), 50);
 }
 
+// A finite but huge scale makes the transformed vertices overflow to inf;
+// that must be an error, not NaN screen coordinates cast to int64 (UB).
+TEST(RasteriserTest, PoseThatOverflowsToInfinityThrows) {
+  const TriangleMesh quad = Quad(-1, 1, -1, 1, 10);
+  MeshInstance huge = Instance(quad, 0);
+  huge.scale = Eigen::Vector3d::Constant(1e307);
+  RenderBuffers buffers;
+  EXPECT_THROW(Rasterise({huge}, TestCamera(), 10, 10, &buffers),
+               std::invalid_argument);
+}
+
 TEST(RasteriserTest, BadInputThrows) {
   const TriangleMesh quad = Quad(-1, 1, -1, 1, 10);
   RenderBuffers buffers;
