@@ -25,10 +25,15 @@ struct PixelStats {
 // integer origin so that pixel centres coincide with the full frame's.
 int UnoccludedPixels(const cad::MeshInstance& instance, const Camera& camera, int width,
                      int height, const Eigen::Vector4d& box_rect) {
-  const int x0 = std::clamp(static_cast<int>(std::floor(box_rect[0])) - 1, 0, width - 1);
-  const int y0 = std::clamp(static_cast<int>(std::floor(box_rect[1])) - 1, 0, height - 1);
-  const int x1 = std::clamp(static_cast<int>(std::ceil(box_rect[2])) + 1, 0, width - 1);
-  const int y1 = std::clamp(static_cast<int>(std::ceil(box_rect[3])) + 1, 0, height - 1);
+  // Clamped as doubles: a corner just in front of the camera projects far
+  // outside the int range.
+  auto pixel = [](double v, int max) {
+    return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(max)));
+  };
+  const int x0 = pixel(std::floor(box_rect[0]) - 1, width - 1);
+  const int y0 = pixel(std::floor(box_rect[1]) - 1, height - 1);
+  const int x1 = pixel(std::ceil(box_rect[2]) + 1, width - 1);
+  const int y1 = pixel(std::ceil(box_rect[3]) + 1, height - 1);
   if (x1 < x0 || y1 < y0) return 0;
   Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
   shift(0, 2) = -x0;

@@ -121,6 +121,35 @@ TEST(SceneLabels, CarAtTheBorderIsTruncatedAndItsBoxIsClipped) {
   EXPECT_NEAR(labels[0].visible_fraction, 1.0, 0.01);
 }
 
+// A car whose near corners sit just in front of the camera projects them
+// ~1e10 px away; the window of its unoccluded render must still cover the
+// image part it covers (not a cast of the huge coordinates to int).
+TEST(SceneLabels, CarStraddlingTheCameraPlaneCountsItsUnoccludedPixels) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  SceneCar car = CarAt(0.0, 0.0, 0.0);  // yaw 0: width along camera z
+  const double t = scene.projection(2, 3);  // projective depth = z + t
+  car.box.location_in_cam.z() = 0.5 * car.box.dims.w - t + 1e-7;
+  scene.cars.push_back(car);
+  SceneBox wall;  // hides the left part of what the image shows of the car
+  wall.bottom_centre_in_cam = Eigen::Vector3d(-0.5, 1.65, 1.0);
+  wall.yaw = 0.0;
+  wall.size = Eigen::Vector3d(1.0, 3.0, 0.1);
+  scene.distractors.push_back(wall);
+  const RenderedScene render = renderer.Render(scene);
+  const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+  ASSERT_EQ(labels.size(), 1u);
+  cad::RenderBuffers alone;
+  cad::Rasterise({renderer.Instances(scene)[0]}, Camera(scene.projection), scene.width,
+                 scene.height, &alone);
+  const int alone_pixels = MaskExtent(alone, 0).count;
+  EXPECT_GT(alone_pixels, labels[0].visible_pixels) << "the wall should hide part of the car";
+  EXPECT_NEAR(labels[0].unoccluded_pixels, alone_pixels, 0.01 * alone_pixels);
+  EXPECT_LT(labels[0].visible_fraction, 0.99)
+      << labels[0].visible_pixels << " visible, " << labels[0].unoccluded_pixels
+      << " unoccluded, " << alone_pixels << " alone";
+}
+
 TEST(SceneLabels, RejectsBadOptionsAndMismatchedBuffers) {
   const SceneRenderer renderer(Templates());
   Scene scene = EmptyScene();
