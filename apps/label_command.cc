@@ -93,6 +93,7 @@ int RunLabel(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--with-van", with_van, "label Van boxes too");
   app.add_option("--threads", threads, "frames labelled in parallel")
+      ->check(CLI::Range(1, 256))
       ->capture_default_str();
   app.add_option("--templates", templates_path, "templates.json")
       ->capture_default_str();
@@ -166,7 +167,13 @@ int RunLabel(int argc, char** argv) {
     }
   };
   std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  try {
+    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  } catch (...) {  // a thread did not start: stop and join the started ones
+    next = ids.size();
+    for (std::thread& t : pool) t.join();
+    throw;
+  }
   while (done < ids.size()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(250));
     std::cerr << "\rlabel: " << done << "/" << ids.size() << " frames"

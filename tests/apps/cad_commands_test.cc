@@ -94,6 +94,13 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
                                    "--out", out.string(), "--calib", fallback,
                                    "--split", (root_ / "split.txt").string()}),
             0);
+  // A thread count the machine cannot start is refused up front (a failed
+  // std::thread start left the started ones joinable: std::terminate).
+  EXPECT_NE(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                   "--out", out.string(), "--calib", fallback,
+                                   "--split", (root_ / "split.txt").string(),
+                                   "--threads", "100000"}),
+            0);
   EXPECT_THROW(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
                                       "--image-size", "12by4"}),
                std::invalid_argument);
