@@ -116,6 +116,14 @@ int RunShow(int argc, char** argv) {
                                " lines for " + std::to_string(objects.size()) +
                                " label_2 objects");
     }
+    for (size_t i = 0; i < read.size(); ++i) {
+      if (read[i].template_id >= static_cast<int>(templates.size())) {
+        throw std::runtime_error(
+            path + ":" + std::to_string(i + 1) + ": template_id " +
+            std::to_string(read[i].template_id) + " but " + templates_path +
+            " has " + std::to_string(templates.size()) + " templates");
+      }
+    }
     labels = std::move(read);
   }
 

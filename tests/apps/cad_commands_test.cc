@@ -117,6 +117,19 @@ TEST_F(CadCommandsTest, ShowWritesAPng) {
   EXPECT_THROW(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(),
                                      "--id", "000001", "--out", png.string()}),
                std::runtime_error);  // no calib
+  // A --keypoints file naming a template the library lacks is an error, not
+  // an out-of-bounds read of the template list.
+  std::string line = "Car 99";
+  for (int k = 0; k < kNumKeypoints; ++k) line += " 10.00 10.00 1";
+  fs::create_directories(root_ / "kp99");
+  Write("kp99/000000.txt", line + "\n" + line + "\n" + line + "\n");
+  try {
+    RunCommand(&RunShow, {"show", "--kitti-root", root_.string(), "--id", "000000", "--out",
+                          png.string(), "--keypoints", (root_ / "kp99").string()});
+    ADD_FAILURE() << "no error for template_id 99";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("template_id 99"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(CadCommandsTest, CommittedTemplatesAreWhatTheGeneratorWrites) {
