@@ -107,8 +107,11 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
       Fail(json_path, where, "mean_dims_hwl must be > 0");
     if (item.contains("num_train_cars")) {
       const json& n = item.at("num_train_cars");
-      if (!n.is_number_integer() || n.get<int64_t>() < 0) {
-        Fail(json_path, where, "num_train_cars must be an integer >= 0");
+      if (!n.is_number_integer() || n.get<int64_t>() < 0 ||
+          n.get<int64_t>() > std::numeric_limits<int>::max()) {
+        Fail(json_path, where,
+             "num_train_cars must be an integer in [0, 2^31), got " +
+                 n.dump());
       }
       e.num_train_cars = n.get<int>();
     }

@@ -246,6 +246,12 @@ TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
         (*j)["templates"][0]["vertical_pairs"][0] = {"headlight_l", "wheel_fl"};
       },
       "vertical pair 0");
+  // Beyond int: must not wrap to some other count.
+  ExpectLoadError(
+      [](nlohmann::json* j) {
+        (*j)["templates"][0]["num_train_cars"] = int64_t{5000000000};
+      },
+      "num_train_cars");
   // Broken JSON.
   const auto path =
       std::filesystem::temp_directory_path() / "keylift_broken.json";
