@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -306,7 +307,9 @@ void Rasterise(const std::vector<MeshInstance>& instances,
         << height;
     throw std::invalid_argument(msg.str());
   }
-  if (width > kMaxImageSide || height > kMaxImageSide) {
+  // Pixel indices are int (RenderBuffers::index, the row offsets here).
+  if (width > kMaxImageSide || height > kMaxImageSide ||
+      int64_t{width} * height > std::numeric_limits<int>::max()) {
     std::ostringstream msg;
     msg << "Rasterise: image size " << width << "x" << height
         << " is too large";

@@ -65,8 +65,9 @@ struct RasteriserOptions {
 };
 
 // Renders all instances into freshly sized buffers. Throws
-// std::invalid_argument for width/height <= 0, a null mesh, out-of-range face
-// indices or a non-finite vertex/pose.
+// std::invalid_argument for width/height <= 0, a side > 65536 or more than
+// INT_MAX pixels, a null mesh, out-of-range face indices or a non-finite
+// vertex/pose.
 void Rasterise(const std::vector<MeshInstance>& instances,
                const Camera& camera,
                int width,

@@ -359,6 +359,15 @@ TEST(RasteriserTest, PoseThatOverflowsToInfinityThrows) {
                std::invalid_argument);
 }
 
+// Each side is allowed, but 65536 x 32768 = 2^31 pixels overflows the int
+// pixel index (y * width + x): refused before anything is allocated.
+TEST(RasteriserTest, ImageWithMorePixelsThanAnIntIndexesThrows) {
+  RenderBuffers buffers;
+  EXPECT_THROW(Rasterise({}, TestCamera(), 65536, 32768, &buffers),
+               std::invalid_argument);
+  EXPECT_EQ(buffers.depth.size(), 0u);
+}
+
 TEST(RasteriserTest, BadInputThrows) {
   const TriangleMesh quad = Quad(-1, 1, -1, 1, 10);
   RenderBuffers buffers;
