@@ -146,7 +146,8 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
 
 std::string FormatKeypointLine(const KeypointLabel& label) {
   std::string line = label.type + " " + std::to_string(label.template_id);
-  char buffer[64];
+  // " %.2f %.2f %d" of any finite doubles: up to 2 * (1 + 309 + 3) + 3 chars.
+  char buffer[700];
   for (int k = 0; k < kNumKeypoints; ++k) {
     const Eigen::Vector2d& uv = label.uv_in_image[k];
     if (label.labelled() && uv.allFinite() &&

@@ -227,6 +227,22 @@ TEST(KeypointLabelTest, InvalidInputThrows) {
       std::invalid_argument);
 }
 
+// A far off-axis keypoint (a finite but huge label location) has a long %.2f
+// text; the line must keep all 44 columns.
+TEST(KeypointFileTest, HugeCoordinatesKeepTheLineWhole) {
+  KeypointLabel label;
+  label.type = "Car";
+  label.template_id = 0;
+  label.uv_in_image.fill(Eigen::Vector2d(-7.2e300, 1.5e200));
+  label.visible[3] = true;
+  const std::vector<KeypointLabel> read =
+      ParseKeypointText(FormatKeypointLine(label) + "\n", "kp.txt");
+  ASSERT_EQ(read.size(), 1u);
+  EXPECT_EQ(read[0].visible, label.visible);
+  EXPECT_DOUBLE_EQ(read[0].uv_in_image[13].x(), -7.2e300);
+  EXPECT_DOUBLE_EQ(read[0].uv_in_image[13].y(), 1.5e200);
+}
+
 TEST(KeypointFileTest, RoundTripAndStrictParsing) {
   const Dimensions dims = Templates()[1].cad.mean_dims;
   Object pedestrian;
