@@ -25,7 +25,8 @@ namespace keylift {
 namespace {
 
 // Replaces every template's mesh with <dir>/<stem of its mesh file>.<ext>,
-// any format assimp reads; the keypoints stay those of templates.json.
+// any format assimp reads, split by its own window groups; the keypoints stay
+// those of templates.json.
 void ReplaceMeshes(const std::string& dir, std::vector<cad::TemplateEntry>* templates) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw std::runtime_error(dir + ": --meshes folder does not exist");
@@ -41,8 +42,12 @@ void ReplaceMeshes(const std::string& dir, std::vector<cad::TemplateEntry>* temp
       throw std::runtime_error(dir + ": no mesh named " + stem + ".* for template '" +
                                entry.cad.name + "'");
     }
-    entry.mesh = cad::LoadMesh(found);
+    std::vector<std::string> face_groups;
+    entry.mesh = cad::LoadMesh(found, &face_groups);
     cad::NormaliseToUnitBox(&entry.mesh);
+    // The glass passes of the keypoint labels must see this mesh too, split
+    // by its own "windshield" / "rear_window" groups (whole when it has none).
+    cad::SplitWindowGroups(face_groups, &entry);
     entry.mesh_file = found;
   }
 }

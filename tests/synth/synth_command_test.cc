@@ -1,4 +1,5 @@
 // keylift synth end to end: flags, exit codes, the folder it writes.
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -9,8 +10,10 @@
 #include "apps/commands.h"
 #include "tests/apps/run_command.h"
 #include "cad_models/mesh_io.h"
+#include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
+#include "synth/dataset_generator.h"
 #include "synth/scene_renderer.h"
 #include "tests/synth/synth_test_util.h"
 
@@ -95,12 +98,43 @@ TEST(SynthCommand, MeshesFolderReplacesTheTemplateMeshes) {
   cad::WriteObj(meshes + "/" +
                     std::filesystem::path(templates.back().mesh_file).stem().string() + ".obj",
                 box);
-  ASSERT_EQ(RunSynthWith({"--out", out, "--frames", "2", "--meshes", meshes, "--width", "400",
-                          "--height", "150"}),
-            0);
+  ASSERT_EQ(RunSynthWith({"--out", out, "--frames", "6", "--meshes", meshes}), 0);
   EXPECT_TRUE(std::filesystem::exists(out + "/training/image_2/000001.png"));
   // Labels are still read back by the KITTI reader.
   kitti::ReadLabelFile(out + "/training/label_2/000000.txt");
+  // The keypoints are those of the box meshes, their glass passes included
+  // (a box has no window groups: all three passes are the whole box), not of
+  // the replaced car meshes' windowless copies.
+  std::vector<cad::TemplateEntry> boxes = templates;
+  for (cad::TemplateEntry& entry : boxes) {
+    entry.mesh = box;
+    cad::NormaliseToUnitBox(&entry.mesh);
+    cad::SplitWindowGroups({}, &entry);
+  }
+  const char* data = std::getenv("KEYLIFT_DATA");
+  const std::string kitti_root = data == nullptr ? "" : std::string(data) + "/kitti";
+  const synth::CarDistribution distribution =
+      !kitti_root.empty() && std::filesystem::is_directory(kitti_root + "/ImageSets")
+          ? synth::CarDistribution::FitFromKitti(kitti_root)
+          : synth::CarDistribution::Default();
+  const synth::GeneratorOptions options;
+  const synth::DatasetGenerator generator(boxes, distribution, synth::DefaultSynthCalib(), {},
+                                          options);
+  int windshield_keypoints = 0;
+  for (int frame_index = 0; frame_index < 6; ++frame_index) {
+    synth::SynthFrame frame;
+    generator.Generate(0, frame_index, &frame);
+    const std::vector<kitti::KeypointLabel> written = kitti::ReadKeypointFile(
+        out + "/training/keypoints_2/" + kitti::FrameId(frame_index) + ".txt");
+    ASSERT_EQ(written.size(), frame.keypoints.size());
+    for (size_t i = 0; i < written.size(); ++i) {
+      EXPECT_EQ(written[i].visible, frame.keypoints[i].visible)
+          << "frame " << frame_index << " car " << i;
+      windshield_keypoints += written[i].visible[kWindshieldTopL] +
+                              written[i].visible[kWindshieldBottomR];
+    }
+  }
+  EXPECT_GT(windshield_keypoints, 0) << "no glass keypoint visible: the check tested nothing";
 }
 
 }  // namespace
