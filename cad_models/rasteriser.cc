@@ -450,7 +450,12 @@ void Rasterise(const std::vector<MeshInstance>& instances,
   }
   std::vector<std::thread> threads;
   threads.reserve(num_threads - 1);
-  for (int i = 1; i < num_threads; ++i) threads.emplace_back(worker);
+  try {
+    for (int i = 1; i < num_threads; ++i) threads.emplace_back(worker);
+  } catch (const std::exception&) {  // std::system_error or std::bad_alloc
+    // No more threads (resource limits): the started ones and this one
+    // draw all tiles; the bytes are the same.
+  }
   worker();
   for (std::thread& thread : threads) thread.join();
 }

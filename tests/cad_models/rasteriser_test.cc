@@ -5,9 +5,13 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <random>
 #include <stdexcept>
+
+#include <sys/resource.h>
+#include <unistd.h>
 
 namespace keylift::cad {
 namespace {
@@ -274,6 +278,36 @@ TEST(RasteriserTest, ThreadCountDoesNotChangeTheBytes) {
     EXPECT_EQ(buffers.instance_id, reference.instance_id) << threads;
     EXPECT_EQ(buffers.face_id, reference.face_id) << threads;
   }
+}
+
+// Renders with 64 threads under an address space limit just above the
+// process's current size, so thread stacks fail to map; 0 when the render
+// completes with the bytes of `expected`.
+int RenderWithThreadsThatCannotStart(const TriangleMesh& quad,
+                                     const RenderBuffers& expected) {
+  long pages = 0;
+  std::ifstream("/proc/self/statm") >> pages;
+  const rlim_t bytes =
+      static_cast<rlim_t>(pages) * sysconf(_SC_PAGESIZE) + (48 << 20);
+  rlimit limit;
+  limit.rlim_cur = limit.rlim_max = bytes;
+  setrlimit(RLIMIT_AS, &limit);
+  RasteriserOptions options;
+  options.num_threads = 64;
+  RenderBuffers buffers;
+  Rasterise({Instance(quad, 0)}, TestCamera(), 40, 64 * 16, &buffers, options);
+  return buffers.depth == expected.depth && buffers.face_id == expected.face_id
+             ? 0
+             : 1;
+}
+
+// The render still completes with the same bytes instead of std::terminate.
+TEST(RasteriserDeathTest, ThreadsThatCannotStartDoNotAbort) {
+  const TriangleMesh quad = Quad(-1, 1, -1, 1, 2);
+  RenderBuffers expected;
+  Rasterise({Instance(quad, 0)}, TestCamera(), 40, 64 * 16, &expected);
+  EXPECT_EXIT(std::_Exit(RenderWithThreadsThatCannotStart(quad, expected)),
+              ::testing::ExitedWithCode(0), "");
 }
 
 TEST(RasteriserTest, BackFaceCullingDropsFacesSeenFromBehind) {
