@@ -222,7 +222,12 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
   };
   std::vector<std::thread> threads;
   const int workers = std::min(num_threads, std::max(1, num_frames));
-  for (int t = 1; t < workers; ++t) threads.emplace_back(worker);
+  try {
+    for (int t = 1; t < workers; ++t) threads.emplace_back(worker);
+  } catch (const std::exception&) {  // std::system_error or std::bad_alloc
+    // No more threads (resource limits): the started ones and this one
+    // write all frames; each frame's bytes depend only on its seed.
+  }
   worker();
   for (std::thread& t : threads) t.join();
   if (first_error) std::rethrow_exception(first_error);

@@ -10,6 +10,8 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <unistd.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "kitti/calib.h"
@@ -67,6 +69,37 @@ TEST(DatasetGenerator, SameSeedGivesTheSameBytesWhateverTheThreadCount) {
   generator.WriteDataset(other.path(), 1, 100, 1);
   EXPECT_NE(ReadBytes(other.path() + "/training/image_2/000000.png"),
             a.at("training/image_2/000000.png"));
+}
+
+// Writes 8 small frames with 64 threads under an address space limit just
+// above the process's current size, so most thread stacks fail to map; 0
+// when the dataset equals `expected` (Snapshot of the same run unlimited).
+int WriteWithThreadsThatCannotStart(const std::string& out,
+                                    const std::map<std::string, std::string>& expected) {
+  GeneratorOptions options;
+  options.scene.width = 64;
+  options.scene.height = 32;
+  const DatasetGenerator generator = MakeGenerator(options);
+  long pages = 0;
+  std::ifstream("/proc/self/statm") >> pages;
+  const rlim_t bytes = static_cast<rlim_t>(pages) * sysconf(_SC_PAGESIZE) + (48 << 20);
+  rlimit limit;
+  limit.rlim_cur = limit.rlim_max = bytes;
+  setrlimit(RLIMIT_AS, &limit);
+  generator.WriteDataset(out, 8, 3, 64);
+  return Snapshot(out) == expected ? 0 : 1;
+}
+
+TEST(DatasetGeneratorDeathTest, ThreadsThatCannotStartDoNotAbort) {
+  TempDir reference("limit_reference");
+  TempDir limited("limit_limited");
+  GeneratorOptions options;
+  options.scene.width = 64;
+  options.scene.height = 32;
+  MakeGenerator(options).WriteDataset(reference.path(), 8, 3, 1);
+  const auto expected = Snapshot(reference.path());
+  EXPECT_EXIT(std::_Exit(WriteWithThreadsThatCannotStart(limited.path(), expected)),
+              ::testing::ExitedWithCode(0), "");
 }
 
 TEST(DatasetGenerator, FolderLoadsWithTheKittiReaders) {
