@@ -1,6 +1,8 @@
 // keylift label: keypoint labels (keypoints_2/<id>.txt, DESIGN §6) for every
 // frame of a KITTI root, from its 3D ground truth (kitti/keypoint_label.h).
 #include <CLI/CLI.hpp>
+
+#include <cstdint>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -27,7 +29,12 @@
 namespace keylift {
 namespace {
 
+// Larger images are refused: a corrupt header would otherwise ask for three
+// renders of up to 2^31 pixels each.
+constexpr uint32_t kMaxImageSide = 16384;
+
 // Width and height from a PNG's IHDR chunk, without decoding the image.
+// Throws std::runtime_error for a header beyond kMaxImageSide.
 bool PngSize(const std::string& path, int* width, int* height) {
   std::ifstream in(path, std::ios::binary);
   unsigned char header[24];
@@ -39,12 +46,19 @@ bool PngSize(const std::string& path, int* width, int* height) {
     return false;
   }
   auto be32 = [&](int o) {
-    return (header[o] << 24) | (header[o + 1] << 16) | (header[o + 2] << 8) |
-           header[o + 3];
+    return (uint32_t{header[o]} << 24) | (uint32_t{header[o + 1]} << 16) |
+           (uint32_t{header[o + 2]} << 8) | uint32_t{header[o + 3]};
   };
-  *width = be32(16);
-  *height = be32(20);
-  return *width > 0 && *height > 0;
+  const uint32_t w = be32(16), h = be32(20);
+  if (w == 0 || h == 0) return false;
+  if (w > kMaxImageSide || h > kMaxImageSide) {
+    throw std::runtime_error(path + ": PNG header says " + std::to_string(w) + "x" +
+                             std::to_string(h) + ", beyond the " +
+                             std::to_string(kMaxImageSide) + " px limit (corrupt file?)");
+  }
+  *width = static_cast<int>(w);
+  *height = static_cast<int>(h);
+  return true;
 }
 
 void ParseImageSize(const std::string& text, int* width, int* height) {

@@ -141,10 +141,15 @@ int RunShow(int argc, char** argv) {
         templates[cad::AssignTemplate(o.box.dims, templates)].mesh;
     for (int32_t f : shown_faces[i]) {
       cv::Point2d p[3];
+      bool in_front = true;
       for (int v = 0; v < 3; ++v) {
-        p[v] = ToCv(camera.Project(o.box.PointInCamera(
-            mesh.vertices[mesh.faces[f](v)].cast<double>())));
+        const Eigen::Vector3d vertex_in_cam =
+            o.box.PointInCamera(mesh.vertices[mesh.faces[f](v)].cast<double>());
+        // A vertex behind the camera projects mirrored: skip its face.
+        in_front = in_front && camera.ProjectiveDepth(vertex_in_cam) > 0.1;
+        p[v] = ToCv(camera.Project(vertex_in_cam));
       }
+      if (!in_front) continue;
       for (int v = 0; v < 3; ++v) {
         cv::line(overlay, p[v], p[(v + 1) % 3], cv::Scalar(255, 255, 0), 1,
                  cv::LINE_AA);

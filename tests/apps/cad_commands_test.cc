@@ -94,6 +94,22 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
                                    "--out", out.string(), "--calib", fallback,
                                    "--split", (root_ / "split.txt").string()}),
             0);
+  // A PNG whose header claims 40000 x 40000 pixels (under INT_MAX, so the
+  // rasteriser would take it) is that frame's error, not three 1.6e9-pixel
+  // renders.
+  fs::create_directories(root_ / "training/image_2");
+  std::string png("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR", 16);
+  png += std::string("\x00\x00\x9c\x40\x00\x00\x9c\x40", 8);  // 40000 x 40000
+  png += std::string(17, '\0');
+  Write("training/image_2/000000.png", png);
+  fs::remove(out / "000000.txt");
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
+                                   "--out", out.string(), "--calib", fallback,
+                                   "--split", (root_ / "split.txt").string()}),
+            1);
+  EXPECT_FALSE(fs::exists(out / "000000.txt"));
+  EXPECT_TRUE(fs::exists(out / "000001.txt"));
+  fs::remove(root_ / "training/image_2/000000.png");
   // A thread count the machine cannot start is refused up front (a failed
   // std::thread start left the started ones joinable: std::terminate).
   EXPECT_NE(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
