@@ -78,9 +78,23 @@ LiftStatus Lift(const ObjectObservation& observation,
     if (!std::isfinite(alpha) || !std::isfinite(observation.orientation->sigma)) {
       return Fail(result, LiftStatus::kInvalidInput, "orientation prior is not finite");
     }
-  } else {
-    result->alpha_guessed = true;
   }
+  return internal::LiftValidated(observation, cad_template, camera, alpha,
+                                 !observation.orientation, result, options);
+}
+
+namespace internal {
+
+LiftStatus LiftValidated(const ObjectObservation& observation,
+                         const CadTemplate& cad_template,
+                         const Camera& camera,
+                         double alpha,
+                         bool alpha_guessed,
+                         LiftResult* result,
+                         const LiftOptions& options) {
+  *result = LiftResult();
+  result->alpha_guessed = alpha_guessed;
+  const Dimensions& dims = observation.dims;
 
   // Step 2: the visible vertical pair with the largest image height.
   int best = -1;
@@ -165,4 +179,5 @@ LiftStatus Lift(const ObjectObservation& observation,
   return LiftStatus::kOk;
 }
 
+}  // namespace internal
 }  // namespace keylift

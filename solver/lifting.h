@@ -69,4 +69,18 @@ LiftStatus Lift(const ObjectObservation& observation,
                 LiftResult* result,
                 const LiftOptions& options = LiftOptions());
 
+namespace internal {
+
+// Steps 2-5 of Lift() with alpha given, for callers that have validated the
+// observation and the template as Lift() does (LiftAndRefine, once for all
+// its yaw starts). Not public API.
+LiftStatus LiftValidated(const ObjectObservation& observation,
+                         const CadTemplate& cad_template,
+                         const Camera& camera,
+                         double alpha,
+                         bool alpha_guessed,
+                         LiftResult* result,
+                         const LiftOptions& options = LiftOptions());
+
+}  // namespace internal
 }  // namespace keylift

@@ -451,8 +451,13 @@ bool LiftAndRefine(const ObjectObservation& observation,
   options.Check();
   *result = RefineResult();
   if (!CheckInputs(observation, cad_template, result)) return false;
+  // CheckInputs has validated what Lift() would (and more strictly), so the
+  // lifts below skip Lift()'s own validation.
+  const double alpha = observation.orientation ? observation.orientation->alpha : 0.0;
+  const bool alpha_guessed = !observation.orientation;
   LiftResult lifted;
-  if (Lift(observation, cad_template, camera, &lifted) != LiftStatus::kOk) {
+  if (internal::LiftValidated(observation, cad_template, camera, alpha, alpha_guessed,
+                              &lifted) != LiftStatus::kOk) {
     result->status = RefineStatus::kLiftFailed;
     result->quality_flags |= kQualityLiftFailed;
     result->summary.message = "lift failed: " + lifted.message;
@@ -463,12 +468,11 @@ bool LiftAndRefine(const ObjectObservation& observation,
   // consistent with the vertical pair.
   std::vector<Box3d> starts = {lifted.box};
   const std::vector<double> offsets = YawOffsets(observation, options);
-  const double alpha = observation.orientation ? observation.orientation->alpha : 0.0;
   for (size_t k = 1; k < offsets.size(); ++k) {
-    ObjectObservation rotated = observation;
-    rotated.orientation = OrientationPrior{WrapAngle(alpha + offsets[k]), kPi};
     LiftResult other;
-    if (Lift(rotated, cad_template, camera, &other) == LiftStatus::kOk) {
+    if (internal::LiftValidated(observation, cad_template, camera,
+                                WrapAngle(alpha + offsets[k]), alpha_guessed,
+                                &other) == LiftStatus::kOk) {
       starts.push_back(other.box);
     }
   }
