@@ -282,12 +282,10 @@ kitti::Object ToKittiResult(const ObjectRecord& record,
   if (record.observation.box2d) {
     o.box2d = *record.observation.box2d;
   } else {
-    Eigen::Vector4d rect(1e30, 1e30, -1e30, -1e30);
-    for (const Eigen::Vector3d& corner : result.box.CornersInCamera()) {
-      const Eigen::Vector2d uv = camera.Project(corner);
-      rect = Eigen::Vector4d(std::min(rect(0), uv.x()), std::min(rect(1), uv.y()),
-                             std::max(rect(2), uv.x()), std::max(rect(3), uv.y()));
-    }
+    // A box reaching behind the camera covers the image from its side: the
+    // whole image is the honest rectangle.
+    Eigen::Vector4d rect = ProjectedRectangle(result.box, camera)
+                               .value_or(Eigen::Vector4d(0.0, 0.0, image_width, image_height));
     rect(0) = std::clamp(rect(0), 0.0, image_width - 1.0);
     rect(2) = std::clamp(rect(2), 0.0, image_width - 1.0);
     rect(1) = std::clamp(rect(1), 0.0, image_height - 1.0);

@@ -42,8 +42,9 @@ nlohmann::json ObjectToJson(const ObjectRecord& record);
 nlohmann::json PoseToJson(const ObjectRecord& record, const RefineResult& result);
 
 // A KITTI result line: type Car, truncation/occlusion -1, the 2D box given in
-// the input or else the projected box clipped to the image, the refined box
-// and the input score.
+// the input or else the projected box clipped to the image (the whole image
+// when the box reaches behind the camera), the refined box and the input
+// score.
 kitti::Object ToKittiResult(const ObjectRecord& record,
                             const RefineResult& result,
                             const Camera& camera,

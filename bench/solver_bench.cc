@@ -311,17 +311,8 @@ ObjectObservation Observe(const Car& car,
           Eigen::Vector2d(r * std::cos(phi), r * std::sin(phi));
     }
   }
-  Eigen::Vector4d box(std::numeric_limits<double>::infinity(),
-                      std::numeric_limits<double>::infinity(),
-                      -std::numeric_limits<double>::infinity(),
-                      -std::numeric_limits<double>::infinity());
-  for (const Eigen::Vector3d& corner : car.truth.CornersInCamera()) {
-    const Eigen::Vector2d uv = camera.Project(corner);
-    box(0) = std::min(box(0), uv.x());
-    box(1) = std::min(box(1), uv.y());
-    box(2) = std::max(box(2), uv.x());
-    box(3) = std::max(box(3), uv.y());
-  }
+  // Kept cars have every corner in front of the camera (MakeCarSet).
+  Eigen::Vector4d box = ProjectedRectangle(car.truth, camera).value();
   for (int k = 0; k < 4; ++k) box(k) += noise(*rng);
   // A detector's box stops at the image border; Refine drops such sides.
   box(0) = std::clamp(box(0), 0.0, kImageWidth - 1.0);

@@ -45,4 +45,23 @@ Eigen::Vector3d Box3d::PointInCamera(
                                      normalised_in_obj);
 }
 
+std::optional<Eigen::Vector4d> ProjectedRectangle(const Box3d& box,
+                                                  const Camera& camera,
+                                                  double min_projective_depth) {
+  Eigen::Vector4d rect;
+  bool first = true;
+  for (const Eigen::Vector3d& corner : box.CornersInCamera()) {
+    if (!(camera.ProjectiveDepth(corner) > min_projective_depth)) return std::nullopt;
+    const Eigen::Vector2d uv = camera.Project(corner);
+    if (first) {
+      rect << uv, uv;
+      first = false;
+    } else {
+      rect.head<2>() = rect.head<2>().cwiseMin(uv);
+      rect.tail<2>() = rect.tail<2>().cwiseMax(uv);
+    }
+  }
+  return rect;
+}
+
 }  // namespace keylift

@@ -14,10 +14,12 @@
 #pragma once
 
 #include <array>
+#include <optional>
 #include <string>
 
 #include <Eigen/Core>
 
+#include "solver/camera.h"
 #include "solver/geometry.h"
 
 namespace keylift {
@@ -58,5 +60,12 @@ struct Box3d {
   // A normalised object point (k_hat) in camera 0.
   Eigen::Vector3d PointInCamera(const Eigen::Vector3d& normalised_in_obj) const;
 };
+
+// The rectangle (u_min, v_min, u_max, v_max) around the 8 projected corners,
+// in pixels, not clipped to the image. nullopt when a corner's projective
+// depth is <= min_projective_depth: it would project mirrored.
+std::optional<Eigen::Vector4d> ProjectedRectangle(const Box3d& box,
+                                                  const Camera& camera,
+                                                  double min_projective_depth = 0.0);
 
 }  // namespace keylift

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -98,21 +99,12 @@ std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
     const SceneCar& car = scene.cars[i];
     // Rectangle around the projected 3D box (all corners are in front of the
     // camera: SampleScene guarantees it).
-    Eigen::Vector4d rect(std::numeric_limits<double>::infinity(),
-                         std::numeric_limits<double>::infinity(),
-                         -std::numeric_limits<double>::infinity(),
-                         -std::numeric_limits<double>::infinity());
-    for (const Eigen::Vector3d& corner : car.box.CornersInCamera()) {
-      if (camera.ProjectiveDepth(corner) <= 0.0) {
-        throw std::invalid_argument("ComputeCarLabels: car " + std::to_string(i) +
-                                    " has a corner behind the camera");
-      }
-      const Eigen::Vector2d uv = camera.Project(corner);
-      rect[0] = std::min(rect[0], uv.x());
-      rect[1] = std::min(rect[1], uv.y());
-      rect[2] = std::max(rect[2], uv.x());
-      rect[3] = std::max(rect[3], uv.y());
+    const std::optional<Eigen::Vector4d> projected = ProjectedRectangle(car.box, camera);
+    if (!projected) {
+      throw std::invalid_argument("ComputeCarLabels: car " + std::to_string(i) +
+                                  " has a corner behind the camera");
     }
+    const Eigen::Vector4d& rect = *projected;
     const double area = (rect[2] - rect[0]) * (rect[3] - rect[1]);
     const double inside_w =
         std::max(0.0, std::min(rect[2], scene.width - 0.5) - std::max(rect[0], -0.5));

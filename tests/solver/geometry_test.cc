@@ -93,5 +93,32 @@ TEST(Box3d, CornersFollowTheDocumentedOrder) {
   EXPECT_FALSE((Dimensions{1.0, 1.0, std::nan("")}).IsValid());
 }
 
+TEST(Box3d, ProjectedRectangleBoundsTheCornersAndRefusesMirroredOnes) {
+  const Camera camera = Camera::KittiDefault();
+  Box3d box;
+  box.location_in_cam = Eigen::Vector3d(1.0, 1.65, 10.0);
+  box.dims = {1.5, 1.6, 4.0};
+  box.yaw = 0.4;
+  const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(box, camera);
+  ASSERT_TRUE(rect.has_value());
+  bool touches[4] = {false, false, false, false};
+  for (const Eigen::Vector3d& c : box.CornersInCamera()) {
+    const Eigen::Vector2d uv = camera.Project(c);
+    EXPECT_GE(uv.x(), (*rect)(0));
+    EXPECT_GE(uv.y(), (*rect)(1));
+    EXPECT_LE(uv.x(), (*rect)(2));
+    EXPECT_LE(uv.y(), (*rect)(3));
+    touches[0] |= uv.x() == (*rect)(0);
+    touches[1] |= uv.y() == (*rect)(1);
+    touches[2] |= uv.x() == (*rect)(2);
+    touches[3] |= uv.y() == (*rect)(3);
+  }
+  for (bool t : touches) EXPECT_TRUE(t);
+  box.location_in_cam.z() = 1.0;  // the rear corners are behind the camera
+  EXPECT_FALSE(ProjectedRectangle(box, camera).has_value());
+  box.location_in_cam.z() = 10.0;
+  EXPECT_FALSE(ProjectedRectangle(box, camera, 20.0).has_value());
+}
+
 }  // namespace
 }  // namespace keylift

@@ -78,13 +78,7 @@ inline ObjectObservation Observe(const Box3d& box,
     obs.confidence[id] = 1.0;
   }
   obs.dims = box.dims;
-  Eigen::Vector4d rect(1e9, 1e9, -1e9, -1e9);
-  for (const Eigen::Vector3d& c : box.CornersInCamera()) {
-    const Eigen::Vector2d uv = camera.Project(c);
-    rect = Eigen::Vector4d(std::min(rect(0), uv.x()), std::min(rect(1), uv.y()),
-                           std::max(rect(2), uv.x()), std::max(rect(3), uv.y()));
-  }
-  obs.box2d = rect;
+  if (const auto rect = ProjectedRectangle(box, camera)) obs.box2d = *rect;
   return obs;
 }
 
