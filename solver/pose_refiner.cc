@@ -91,18 +91,25 @@ void AddCeresBlocks(const Terms& terms, double* pose, double* dims, ceres::Probl
   }
 }
 
+// One ceres::Problem and the parameter blocks it points into, kept after the
+// solve so that the winning start's covariance needs no second solve.
+struct CeresRun {
+  Eigen::Vector4d pose;
+  Eigen::Vector3d dims_hwl;
+  ceres::Problem problem;
+};
+
 Solution SolveCeres(const Terms& terms,
                     const Eigen::Vector4d& start,
                     const Eigen::Vector3d& dims_hwl,
                     const RefineOptions& options,
-                    std::optional<Eigen::Matrix4d>* covariance,
-                    bool* covariance_failed) {
-  Solution solution;
-  solution.pose = start;
-  solution.dims_hwl = dims_hwl;
-  ceres::Problem problem;
-  double* pose = solution.pose.data();
-  double* dims = solution.dims_hwl.data();
+                    std::unique_ptr<CeresRun>* kept_run) {
+  auto run = std::make_unique<CeresRun>();
+  run->pose = start;
+  run->dims_hwl = dims_hwl;
+  ceres::Problem& problem = run->problem;
+  double* pose = run->pose.data();
+  double* dims = run->dims_hwl.data();
   problem.AddParameterBlock(pose, 4);
   problem.AddParameterBlock(dims, 3);
   AddCeresBlocks(terms, pose, dims, &problem);
@@ -124,6 +131,9 @@ Solution SolveCeres(const Terms& terms,
   solver_options.minimizer_progress_to_stdout = false;
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, &problem, &summary);
+  Solution solution;
+  solution.pose = run->pose;
+  solution.dims_hwl = run->dims_hwl;
   solution.initial_cost = summary.initial_cost;
   solution.final_cost = summary.final_cost;
   solution.iterations = static_cast<int>(summary.iterations.size());
@@ -132,21 +142,27 @@ Solution SolveCeres(const Terms& terms,
   // (a keypoint at 1e160 px); that is no solution either.
   solution.ok = summary.IsSolutionUsable() && std::isfinite(summary.final_cost) &&
                 solution.pose.allFinite() && solution.dims_hwl.allFinite();
-  if (covariance != nullptr && solution.ok) {
-    ceres::Covariance::Options covariance_options;
-    covariance_options.algorithm_type = ceres::DENSE_SVD;
-    covariance_options.num_threads = 1;
-    ceres::Covariance estimator(covariance_options);
-    const std::vector<std::pair<const double*, const double*>> blocks = {{pose, pose}};
-    Eigen::Matrix<double, 4, 4, Eigen::RowMajor> matrix;
-    if (estimator.Compute(blocks, &problem) &&
-        estimator.GetCovarianceBlock(pose, pose, matrix.data()) && matrix.allFinite()) {
-      *covariance = Eigen::Matrix4d(matrix);
-    } else {
-      *covariance_failed = true;
-    }
-  }
+  if (kept_run != nullptr) *kept_run = std::move(run);
   return solution;
+}
+
+// ceres::Covariance of [x, y, z, yaw] at a solved run's optimum.
+void CeresCovariance(CeresRun* run,
+                     std::optional<Eigen::Matrix4d>* covariance,
+                     bool* covariance_failed) {
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;
+  covariance_options.num_threads = 1;
+  ceres::Covariance estimator(covariance_options);
+  const double* pose = run->pose.data();
+  const std::vector<std::pair<const double*, const double*>> blocks = {{pose, pose}};
+  Eigen::Matrix<double, 4, 4, Eigen::RowMajor> matrix;
+  if (estimator.Compute(blocks, &run->problem) &&
+      estimator.GetCovarianceBlock(pose, pose, matrix.data()) && matrix.allFinite()) {
+    *covariance = Eigen::Matrix4d(matrix);
+  } else {
+    *covariance_failed = true;
+  }
 }
 
 // (J^T J)^-1 of the TinySolver residuals at the solution.
@@ -237,14 +253,18 @@ bool RefineFromStarts(const ObjectObservation& observation,
                       RefineResult* result) {
   const Terms terms = BuildTerms(observation, cad_template, camera, options);
   const bool use_ceres = UseCeres(options);
+  const bool keep_runs = use_ceres && options.compute_covariance;
   std::vector<Solution> solutions;
+  std::vector<std::unique_ptr<CeresRun>> runs(keep_runs ? starts.size() : 0);
   solutions.reserve(starts.size());
-  for (const Box3d& start : starts) {
+  for (size_t i = 0; i < starts.size(); ++i) {
+    const Box3d& start = starts[i];
     const Eigen::Vector4d pose(start.location_in_cam.x(), start.location_in_cam.y(),
                                start.location_in_cam.z(), start.yaw);
     const Eigen::Vector3d dims = observation.dims.AsHwl();
-    solutions.push_back(use_ceres ? SolveCeres(terms, pose, dims, options, nullptr, nullptr)
-                                  : SolveTiny(terms, pose, dims, options));
+    solutions.push_back(
+        use_ceres ? SolveCeres(terms, pose, dims, options, keep_runs ? &runs[i] : nullptr)
+                  : SolveTiny(terms, pose, dims, options));
   }
   int best = -1;
   for (int i = 0; i < static_cast<int>(solutions.size()); ++i) {
@@ -303,10 +323,7 @@ bool RefineFromStarts(const ObjectObservation& observation,
   if (options.compute_covariance) {
     bool failed = false;
     if (use_ceres) {
-      // Re-run from the optimum: ceres::Covariance needs the problem.
-      const Eigen::Vector4d pose(box.location_in_cam.x(), box.location_in_cam.y(),
-                                 box.location_in_cam.z(), box.yaw);
-      SolveCeres(terms, pose, solution.dims_hwl, options, &result->covariance, &failed);
+      CeresCovariance(runs[best].get(), &result->covariance, &failed);
     } else {
       Solution at_optimum = solution;
       at_optimum.pose(3) = box.yaw;
