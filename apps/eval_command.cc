@@ -178,6 +178,22 @@ nlohmann::json CurveJson(const PrCurve& c) {
   return j;
 }
 
+// Calls visit(set, class, metric, result) for every evaluated
+// (IoU set, class, metric) of the results, in table order.
+template <typename Visit>
+void ForEachEvaluated(const std::vector<EvaluationResult>& results, Visit visit) {
+  for (size_t s = 0; s < results.size(); ++s) {
+    for (int c = 0; c < kitti::kNumEvalClasses; ++c) {
+      for (int m = 0; m < kitti::kNumEvalMetrics; ++m) {
+        const EvalClass cls = static_cast<EvalClass>(c);
+        const EvalMetric metric = static_cast<EvalMetric>(m);
+        const kitti::MetricResult& r = results[s].Get(cls, metric);
+        if (r.evaluated) visit(s, cls, metric, r);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 int RunEval(int argc, char** argv) {
@@ -272,13 +288,8 @@ int RunEval(int argc, char** argv) {
 
   if (!plots_dir.empty()) {
     std::filesystem::create_directories(plots_dir);
-    for (size_t s = 0; s < sets.size(); ++s) {
-      for (int c = 0; c < kitti::kNumEvalClasses; ++c) {
-        for (int m = 0; m < kitti::kNumEvalMetrics; ++m) {
-          const EvalClass cls = static_cast<EvalClass>(c);
-          const EvalMetric metric = static_cast<EvalMetric>(m);
-          const kitti::MetricResult& r = results[s].Get(cls, metric);
-          if (!r.evaluated) continue;
+    ForEachEvaluated(results, [&](size_t s, EvalClass cls, EvalMetric metric,
+                                  const kitti::MetricResult& r) {
           char title[96];
           std::snprintf(title, sizeof(title), "%s %s IoU %.2g", kitti::EvalClassName(cls),
                         kitti::EvalMetricName(metric), results[s].thresholds.Get(metric, cls));
@@ -289,9 +300,7 @@ int RunEval(int argc, char** argv) {
             WritePlot(stem + "_aos_iou" + sets[s].name + ".png",
                       std::string(title) + " AOS", r.curves, true);
           }
-        }
-      }
-    }
+        });
   }
   const auto t3 = std::chrono::steady_clock::now();
 
@@ -305,22 +314,16 @@ int RunEval(int argc, char** argv) {
     j["result_files"] = input.num_result_files;
     j["skipped_outside_split"] = input.skipped_outside_split.size();
     j["aos_computed"] = results[0].aos_computed;
-    for (size_t s = 0; s < sets.size(); ++s) {
-      nlohmann::json& js = j["iou_" + sets[s].name];
-      for (int c = 0; c < kitti::kNumEvalClasses; ++c) {
-        for (int m = 0; m < kitti::kNumEvalMetrics; ++m) {
-          const EvalClass cls = static_cast<EvalClass>(c);
-          const EvalMetric metric = static_cast<EvalMetric>(m);
-          const kitti::MetricResult& r = results[s].Get(cls, metric);
-          if (!r.evaluated) continue;
-          nlohmann::json& jm = js[kitti::EvalClassName(cls)][kitti::EvalMetricName(metric)];
+    for (const auto& set : sets) j["iou_" + set.name];  // present even when empty
+    ForEachEvaluated(results, [&](size_t s, EvalClass cls, EvalMetric metric,
+                                  const kitti::MetricResult& r) {
+          nlohmann::json& jm = j["iou_" + sets[s].name][kitti::EvalClassName(cls)]
+                                [kitti::EvalMetricName(metric)];
           jm["min_overlap"] = results[s].thresholds.Get(metric, cls);
           for (int d = 0; d < kitti::kNumDifficulties; ++d) {
             jm[kitti::DifficultyName(static_cast<Difficulty>(d))] = CurveJson(r.curves[d]);
           }
-        }
-      }
-    }
+        });
     j["pose_errors"] = {{"class", "Car"},
                         {"match", "greedy by score, 2D IoU >= min_iou"},
                         {"min_iou", pose_iou},
