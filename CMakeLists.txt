@@ -11,7 +11,7 @@ endif()
 option(BUILD_TESTING "Build the GoogleTest suite" ${KEYLIFT_IS_TOP})
 option(KEYLIFT_BUILD_APPS "Build the keylift command-line tool" ${KEYLIFT_IS_TOP})
 option(KEYLIFT_BUILD_BENCH "Build the benchmarks in bench/" ${KEYLIFT_IS_TOP})
-option(KEYLIFT_WITH_NETWORK "Build the libtorch network module (needs libtorch-dev)" OFF)
+option(KEYLIFT_WITH_NETWORK "Build the libtorch network module (needs libtorch-dev)" ON)
 # Only keylift::solver (Eigen, Ceres, glog): for pose pipelines that need
 # neither OpenCV nor assimp.
 option(KEYLIFT_SOLVER_ONLY "Build only the solver library and its tests" OFF)
@@ -35,6 +35,9 @@ if(NOT KEYLIFT_SOLVER_ONLY)
   add_subdirectory(kitti)
   add_subdirectory(synth)
   if(KEYLIFT_WITH_NETWORK)
+    # At top level so that torch's imported targets are visible to apps/,
+    # tests/ and bench/, which link keylift::network.
+    find_package(Torch REQUIRED)
     add_subdirectory(network)
   endif()
   if(KEYLIFT_BUILD_APPS)

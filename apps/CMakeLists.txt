@@ -20,6 +20,11 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 target_link_libraries(keylift_apps PRIVATE ${OpenCV_LIBS})
 # keylift synth: the synthetic dataset generator.
 target_link_libraries(keylift_apps PUBLIC keylift::synth)
+if(TARGET keylift_network)
+  target_sources(keylift_apps PRIVATE train_command.cc detect_command.cc)
+  target_link_libraries(keylift_apps PUBLIC keylift::network)
+  target_compile_definitions(keylift_apps PUBLIC KEYLIFT_HAVE_NETWORK)
+endif()
 target_compile_options(keylift_apps PRIVATE -Wall -Wextra)
 
 add_executable(keylift keylift_main.cc)

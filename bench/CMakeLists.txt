@@ -33,3 +33,10 @@ if(TARGET keylift::cad AND TARGET keylift::kitti)
     keylift::cad keylift::kitti opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(rasteriser_bench PRIVATE -Wall -Wextra)
 endif()
+
+# network_bench: network latency per stage at training and full resolution, training images/s.
+if(TARGET keylift::network)
+  add_executable(network_bench network_bench.cc)
+  target_link_libraries(network_bench PRIVATE keylift::network CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(network_bench PRIVATE -Wall -Wextra)
+endif()

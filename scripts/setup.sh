@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package keylift needs. Idempotent: packages already
 # installed are skipped, so a second run does nothing and needs no network.
-#   bash scripts/setup.sh             # build + test dependencies
-#   bash scripts/setup.sh --network   # also libtorch-dev for network/
+#   bash scripts/setup.sh               # everything: build + test dependencies, libtorch
+#   bash scripts/setup.sh --no-network  # without libtorch (configure with -DKEYLIFT_WITH_NETWORK=OFF)
+# python3-torchvision is only used by one test (torchvision weights load into
+# the C++ backbone); it skips without it.
 set -euo pipefail
 
 packages=(
@@ -12,8 +14,8 @@ packages=(
   libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
-if [[ "${1:-}" == "--network" ]]; then
-  packages+=(libtorch-dev)
+if [[ "${1:-}" != "--no-network" ]]; then
+  packages+=(libtorch-dev python3-torchvision)
 fi
 
 missing=()

@@ -1,0 +1,178 @@
+// keylift detect: 3D cars in images with a trained model (network/detector.h).
+//
+//   keylift detect --model runs/small/model.pt --kitti-root /data/synth_val --out /tmp/det
+//   keylift detect --model m.pt --images frames/ --calib calib.txt --out /tmp/det --refine
+//   keylift eval --gt-root /data/synth_val --results /tmp/det/data
+//
+// Writes OUT/data/<id>.txt (KITTI result lines) and OUT/json/<id>.json (every
+// output per object). A frame that cannot be read (missing or corrupt image,
+// missing calib) gets one message naming the file; the others complete and the
+// exit code is 3 when some frames failed.
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/commands.h"
+#include "kitti/calib.h"
+#include "kitti/dataset.h"
+#include "kitti/image_sets.h"
+#include "kitti/label.h"
+#include "kitti/text_io.h"
+#include "network/detector.h"
+
+namespace keylift {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Frame {
+  std::string id;
+  std::string image_path;
+  std::string calib_path;
+};
+
+nlohmann::json BoxJson(const Box3d& box) {
+  return {{"location_in_cam", {box.location_in_cam.x(), box.location_in_cam.y(), box.location_in_cam.z()}},
+          {"dims_hwl", {box.dims.h, box.dims.w, box.dims.l}},
+          {"yaw", box.yaw}};
+}
+
+nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadTemplate>& templates) {
+  nlohmann::json keypoints = nlohmann::json::array();
+  for (int j = 0; j < kNumKeypoints; ++j) {
+    keypoints.push_back({{"name", kKeypointNames[j]},
+                         {"uv", {d.keypoints[j].x(), d.keypoints[j].y()}},
+                         {"visibility", d.visibility[j]},
+                         {"sigma_px", d.keypoint_sigma_px[j]}});
+  }
+  nlohmann::json j = {{"box2d", {d.box2d(0), d.box2d(1), d.box2d(2), d.box2d(3)}},
+                      {"score", d.score},
+                      {"keypoints", keypoints},
+                      {"orientation", {{"alpha", d.orientation.alpha}, {"sigma", d.orientation.sigma}}},
+                      {"dims_hwl", {d.dims.h, d.dims.w, d.dims.l}},
+                      {"template_id", d.template_id},
+                      {"template", templates[d.template_id].name},
+                      {"template_probs", d.template_probs},
+                      {"lift_status", LiftStatusName(d.lift.status)}};
+  if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
+  if (d.refined) {
+    j["refined"] = BoxJson(d.refinement.box);
+    j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
+    if (d.refinement.covariance) {
+      nlohmann::json cov = nlohmann::json::array();
+      for (int r = 0; r < 4; ++r) {
+        for (int c = 0; c < 4; ++c) cov.push_back((*d.refinement.covariance)(r, c));
+      }
+      j["covariance_xyz_yaw"] = cov;
+    }
+  }
+  return j;
+}
+
+std::vector<Frame> ListFrames(const std::string& images, const std::string& calib,
+                              const std::string& kitti_root, const std::string& split) {
+  std::vector<Frame> frames;
+  if (!kitti_root.empty()) {
+    const kitti::Dataset dataset(kitti_root);
+    const std::vector<std::string> ids =
+        split.empty() ? dataset.IdsIn("image_2") : kitti::ReadImageSet(split);
+    for (const std::string& id : ids) frames.push_back({id, dataset.ImagePath(id), dataset.CalibPath(id)});
+    return frames;
+  }
+  if (images.empty() || calib.empty()) {
+    throw std::runtime_error("give --kitti-root DIR, or --images FILE|DIR with --calib FILE|DIR");
+  }
+  std::vector<std::string> paths;
+  if (fs::is_directory(images)) {
+    for (const auto& entry : fs::directory_iterator(images)) {
+      const std::string ext = entry.path().extension().string();
+      if (entry.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".PNG" ||
+                                      ext == ".JPG")) {
+        paths.push_back(entry.path().string());
+      }
+    }
+    std::sort(paths.begin(), paths.end());
+  } else {
+    paths.push_back(images);
+  }
+  for (const std::string& p : paths) {
+    const std::string id = fs::path(p).stem().string();
+    const std::string c = fs::is_directory(calib) ? (fs::path(calib) / (id + ".txt")).string() : calib;
+    frames.push_back({id, p, c});
+  }
+  return frames;
+}
+
+}  // namespace
+
+int RunDetect(int argc, char** argv) {
+  CLI::App app{"Finds cars in 3D with a trained keylift model; writes KITTI result lines\n"
+               "(OUT/data/<id>.txt, for keylift eval) and every output as JSON (OUT/json/<id>.json).",
+               "keylift detect"};
+  std::string model_path, images, calib, kitti_root, split, out_dir;
+  network::DetectorOptions options;
+  app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->required();
+  app.add_option("--images", images, "an image file or a folder of PNG/JPEG images");
+  app.add_option("--calib", calib, "a KITTI calib file for every image, or a folder of <id>.txt");
+  app.add_option("--kitti-root", kitti_root, "a KITTI-layout root (training/image_2, training/calib)");
+  app.add_option("--split", split, "a file of frame ids (with --kitti-root)");
+  app.add_option("--out", out_dir, "output folder")->required();
+  app.add_flag("--refine", options.refine, "Ceres refinement of every lifted box");
+  app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
+  app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
+      ->check(CLI::Range(0.0, 0.999999));
+  app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 1;
+  }
+  options.refine_options.compute_covariance = options.refine;
+  const network::Detector detector(model_path, options);
+  const std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
+  if (frames.empty()) throw std::runtime_error("no images to detect on");
+  fs::create_directories(fs::path(out_dir) / "data");
+  fs::create_directories(fs::path(out_dir) / "json");
+  int failed = 0, cars = 0;
+  const auto begin = std::chrono::steady_clock::now();
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const Frame& frame = frames[f];
+    try {
+      if (!fs::is_regular_file(frame.image_path)) throw std::runtime_error(frame.image_path + ": no such image");
+      const cv::Mat image = cv::imread(frame.image_path, cv::IMREAD_UNCHANGED);
+      if (image.empty()) throw std::runtime_error(frame.image_path + ": cannot decode the image");
+      const kitti::Calib c = kitti::ReadCalibFile(frame.calib_path);
+      const std::vector<network::Detection> detections = detector.Detect(image, c.camera2());
+      std::vector<kitti::Object> objects;
+      nlohmann::json list = nlohmann::json::array();
+      for (const network::Detection& d : detections) {
+        objects.push_back(d.ToKittiObject());
+        list.push_back(DetectionJson(d, detector.templates()));
+      }
+      cars += static_cast<int>(detections.size());
+      kitti::WriteLabelFile((fs::path(out_dir) / "data" / (frame.id + ".txt")).string(), objects);
+      kitti::internal::WriteFileAtomically(
+          (fs::path(out_dir) / "json" / (frame.id + ".json")).string(),
+          nlohmann::json({{"id", frame.id}, {"image", frame.image_path}, {"objects", list}}).dump(1) + "\n");
+    } catch (const std::exception& e) {
+      std::cerr << "keylift detect: " << frame.id << ": " << e.what() << "\n";
+      ++failed;
+    }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+    std::fprintf(stderr, "\rdetect %zu/%zu frames, %.2f frames/s", f + 1, frames.size(), (f + 1) / seconds);
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+  std::fprintf(stderr, "\nkeylift detect: %zu frames (%d failed), %d cars, %.1f s, results in %s\n",
+               frames.size(), failed, cars, seconds, (fs::path(out_dir) / "data").c_str());
+  return failed > 0 ? 3 : 0;
+}
+
+}  // namespace keylift

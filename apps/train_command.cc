@@ -1,0 +1,68 @@
+// keylift train: trains the network (network/trainer.h).
+//
+//   keylift train --out runs/small --synth 1000000 --threads 2
+//   keylift train --config my.json --out runs/kitti --data /data/kitti --split train
+//                 --val /data/kitti --val-split val --resume
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "apps/commands.h"
+#include "network/config.h"
+#include "network/trainer.h"
+
+namespace keylift {
+
+int RunTrain(int argc, char** argv) {
+  CLI::App app{
+      "Trains the keylift network (paper §3-4): staged losses, Adam, checkpoints every\n"
+      "train.checkpoint_every iterations in RUN_DIR/checkpoints/last.pt, RUN_DIR/log.csv,\n"
+      "RUN_DIR/loss.png and finally RUN_DIR/model.pt. Data: KITTI-layout folders with\n"
+      "keypoints_2 (keylift synth, or keylift label on real KITTI) and/or scenes drawn on\n"
+      "the fly (--synth N). The config (JSON) holds every size; --print-config shows the\n"
+      "defaults.",
+      "keylift train"};
+  std::string config_path;
+  network::TrainOptions options;
+  bool print_config = false;
+  app.add_option("--config", config_path, "network config JSON (missing keys keep their defaults)");
+  app.add_option("--out", options.out_dir, "run folder");
+  app.add_option("--data", options.data_dirs, "KITTI-layout root (repeatable)");
+  app.add_option("--split", options.data_split, "ImageSets/<name>.txt of each --data root (default: all)");
+  app.add_option("--synth", options.synth_frames, "scenes generated on the fly (seed train.synth_seed)")
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 40));
+  app.add_option("--val", options.val_dir, "KITTI-layout root for validation AP every train.val_every");
+  app.add_option("--val-split", options.val_split, "ImageSets/<name>.txt of --val (default: all)");
+  app.add_flag("--resume", options.resume, "continue from RUN_DIR/checkpoints/last.pt if it exists");
+  app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
+  app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+  app.add_option("--init-backbone", options.init_backbone,
+                 "torchvision ResNet weights, torch.save(dict(model.state_dict()), path)");
+  app.add_option("--templates", options.templates_path, "templates.json (default: the built-in one)");
+  app.add_option("--max-iterations", options.max_iterations, "stop after this many iterations in all");
+  app.add_flag("--quiet", options.quiet, "no progress lines");
+  app.add_flag("--print-config", print_config, "print the config (defaults or --config) and exit");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 1;
+  }
+  network::NetworkConfig config;
+  if (!config_path.empty()) config = network::ReadConfigFile(config_path);
+  if (print_config) {
+    std::cout << network::ConfigToJson(config);
+    return 0;
+  }
+  if (options.out_dir.empty()) {
+    std::cerr << "keylift train: --out RUN_DIR is required\n";
+    return 1;
+  }
+  const network::TrainSummary summary = network::Train(config, options);
+  std::cerr << "keylift train: " << summary.iterations << " iterations, " << summary.images_per_second
+            << " images/s, model " << summary.model_path << "\n";
+  return 0;
+}
+
+}  // namespace keylift

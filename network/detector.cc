@@ -1,0 +1,281 @@
+#include "network/detector.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <torch/torch.h>
+
+#include "kitti/calib.h"
+#include "kitti/dataset.h"
+#include "kitti/evaluation.h"
+#include "kitti/image_sets.h"
+#include "kitti/keypoint_label.h"
+#include "network/data.h"
+#include "network/keylift_net.h"
+#include "network/model_file.h"
+#include "solver/geometry.h"
+
+namespace keylift::network {
+
+void DetectorOptions::Check() const {
+  if (threads < 1 || threads > 256) {
+    throw std::invalid_argument("detector: threads = " + std::to_string(threads) + " (1..256)");
+  }
+  if (!(score_threshold >= 0 && score_threshold < 1)) {
+    throw std::invalid_argument("detector: score_threshold = " + std::to_string(score_threshold) +
+                                " (must be in [0, 1))");
+  }
+  if (!(visibility_threshold > 0 && visibility_threshold < 1)) {
+    throw std::invalid_argument("detector: visibility_threshold = " +
+                                std::to_string(visibility_threshold) + " (must be in (0, 1))");
+  }
+  refine_options.Check();
+  const bool custom = input_width != 0 || input_height != 0;
+  if (custom && (input_width < 32 || input_height < 32 || input_width % 32 != 0 || input_height % 32 != 0)) {
+    throw std::invalid_argument("detector: input size " + std::to_string(input_width) + "x" +
+                                std::to_string(input_height) + " (multiples of 32, or 0 for the model's)");
+  }
+}
+
+kitti::Object Detection::ToKittiObject() const {
+  kitti::Object o;
+  o.type = "Car";
+  o.truncation = -1;
+  o.occlusion = -1;
+  o.box2d = box2d;
+  o.score = score;
+  if (has_box3d) {
+    o.box = box;
+    o.alpha = AlphaFromYaw(box.yaw, box.location_in_cam.x(), box.location_in_cam.z());
+  } else {
+    o.alpha = orientation.alpha;
+    o.box.dims = Dimensions{-1, -1, -1};
+    o.box.location_in_cam = Eigen::Vector3d(-1000, -1000, -1000);
+    o.box.yaw = -10;
+  }
+  return o;
+}
+
+cv::Mat ToBgr8(const cv::Mat& image) {
+  if (image.empty()) throw std::invalid_argument("empty image");
+  cv::Mat eight;
+  if (image.depth() == CV_8U) {
+    eight = image;
+  } else if (image.depth() == CV_16U) {
+    image.convertTo(eight, CV_8U, 1.0 / 257.0);
+  } else {
+    throw std::invalid_argument("unsupported pixel depth (8- or 16-bit images only)");
+  }
+  cv::Mat bgr;
+  switch (eight.channels()) {
+    case 1: cv::cvtColor(eight, bgr, cv::COLOR_GRAY2BGR); break;
+    case 3: bgr = eight; break;
+    case 4: cv::cvtColor(eight, bgr, cv::COLOR_BGRA2BGR); break;
+    default: throw std::invalid_argument("unsupported channel count " + std::to_string(eight.channels()));
+  }
+  return bgr;
+}
+
+struct Detector::Impl {
+  DetectorOptions options;
+  LoadedModel model;
+  torch::Device device{torch::kCPU};
+};
+
+Detector::Detector(const std::string& model_path, DetectorOptions options) : impl_(new Impl) {
+  options.Check();
+  impl_->options = options;
+  impl_->model = LoadModelFile(model_path);
+  impl_->device = torch::Device(options.device);
+  at::globalContext().setFlushDenormal(true);  // see trainer.cc
+  impl_->model.net->to(impl_->device);
+  impl_->model.net->eval();
+}
+
+Detector::~Detector() = default;
+
+const NetworkConfig& Detector::config() const { return impl_->model.config; }
+const std::vector<CadTemplate>& Detector::templates() const { return impl_->model.templates; }
+const DetectorOptions& Detector::options() const { return impl_->options; }
+
+std::vector<Detection> Detector::Detect(const cv::Mat& image,
+                                        const Camera& camera,
+                                        DetectTimings* timings) const {
+  using Clock = std::chrono::steady_clock;
+  auto ms = [](Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+  };
+  const auto start = Clock::now();
+  const cv::Mat bgr = ToBgr8(image);
+  const NetworkConfig& config = impl_->model.config;
+  const int w = impl_->options.input_width > 0 ? impl_->options.input_width : config.input_width;
+  const int h = impl_->options.input_height > 0 ? impl_->options.input_height : config.input_height;
+  cv::Mat resized;
+  cv::resize(bgr, resized, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+  if (!resized.isContinuous()) resized = resized.clone();
+  torch::set_num_threads(impl_->options.threads);
+  const torch::Tensor input =
+      NormaliseImages(torch::from_blob(resized.data, {1, h, w, 3}, torch::kUInt8).clone().to(impl_->device));
+  const auto network_start = Clock::now();
+  double stage_ms[3] = {0, 0, 0};
+  const NetworkDetections raw = impl_->model.net->Detect(input, stage_ms)[0];
+  if (timings != nullptr) {
+    timings->preprocess_ms = ms(start, network_start);
+    timings->backbone_ms = stage_ms[0];
+    timings->rpn_ms = stage_ms[1];
+    timings->heads_ms = stage_ms[2];
+    timings->lift_ms = 0;
+    timings->refine_ms = 0;
+  }
+  const double sx = static_cast<double>(w) / bgr.cols, sy = static_cast<double>(h) / bgr.rows;
+  // Network pixels -> original pixels (inverse of ScalePixel).
+  auto back = [&](double u, double v) {
+    return Eigen::Vector2d((u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5);
+  };
+  const torch::Tensor boxes = raw.boxes.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor scores = raw.scores.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor keypoints = raw.keypoints.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor visibility = raw.visibility.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor sigma = raw.keypoint_sigma.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor orientation = raw.orientation.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor class_probs = raw.class_probs.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor dims = raw.dims.to(torch::kCPU, torch::kDouble).contiguous();
+  const int64_t n = boxes.size(0);
+  const int64_t classes = class_probs.size(1);
+  const double scale = 0.5 * (1.0 / sx + 1.0 / sy);
+  RefineOptions refine_options = impl_->options.refine_options;
+  refine_options.image_width = bgr.cols;
+  refine_options.image_height = bgr.rows;
+  std::vector<Detection> detections;
+  for (int64_t i = 0; i < n; ++i) {
+    Detection d;
+    d.score = scores.data_ptr<double>()[i];
+    if (d.score < impl_->options.score_threshold) continue;
+    const double* b = boxes.data_ptr<double>() + 4 * i;
+    const Eigen::Vector2d a = back(b[0], b[1]), c = back(b[2], b[3]);
+    d.box2d << a.x(), a.y(), c.x(), c.y();
+    ObjectObservation observation;
+    double min_sigma = 1e30;
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      const double* k = keypoints.data_ptr<double>() + (i * kNumKeypoints + j) * 2;
+      d.keypoints[j] = back(k[0], k[1]);
+      d.visibility[j] = visibility.data_ptr<double>()[i * kNumKeypoints + j];
+      d.keypoint_sigma_px[j] = std::max(0.05, sigma.data_ptr<double>()[i * kNumKeypoints + j] * scale);
+      observation.uv_in_image[j] = d.keypoints[j];
+      if (d.visibility[j] >= impl_->options.visibility_threshold) {
+        min_sigma = std::min(min_sigma, d.keypoint_sigma_px[j]);
+      }
+    }
+    // Confidence c_j = (min sigma / sigma_j)^2 with keypoint_sigma_px = min
+    // sigma, so that the refiner's sigma_j = keypoint_sigma_px / sqrt(c_j) is
+    // the network's own sigma_j.
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      if (d.visibility[j] >= impl_->options.visibility_threshold) {
+        observation.confidence[j] =
+            std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
+      }
+    }
+    d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
+                              orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
+    d.orientation = OrientationPrior::FromBins(d.orientation_bins);
+    d.template_probs.assign(class_probs.data_ptr<double>() + i * classes,
+                            class_probs.data_ptr<double>() + (i + 1) * classes);
+    d.template_id = static_cast<int>(std::max_element(d.template_probs.begin(), d.template_probs.end()) -
+                                     d.template_probs.begin());
+    const double* dm = dims.data_ptr<double>() + 3 * i;
+    d.dims = Dimensions{dm[0], dm[1], dm[2]};
+    observation.dims = d.dims;
+    observation.orientation = d.orientation;
+    observation.box2d = d.box2d;
+    const CadTemplate& cad = impl_->model.templates[d.template_id];
+    const auto lift_start = Clock::now();
+    if (Lift(observation, cad, camera, &d.lift) == LiftStatus::kOk) {
+      d.has_box3d = true;
+      d.box = d.lift.box;
+    }
+    const auto refine_start = Clock::now();
+    if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
+    if (impl_->options.refine && d.has_box3d) {
+      RefineOptions o = refine_options;
+      o.keypoint_sigma_px = std::min(min_sigma, 1e3);
+      if (LiftAndRefine(observation, cad, camera, o, &d.refinement) &&
+          !(d.refinement.quality_flags & kQualityBehindCamera)) {
+        d.refined = true;
+        d.box = d.refinement.box;
+      }
+      if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
+    }
+    detections.push_back(std::move(d));
+  }
+  return detections;
+}
+
+ValidationResult Validate(const std::string& model_path,
+                          const std::string& root,
+                          const std::string& split,
+                          int max_frames,
+                          const DetectorOptions& options) {
+  const Detector detector(model_path, options);
+  const kitti::Dataset dataset(root);
+  std::vector<std::string> ids =
+      split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(dataset.ImageSetPath(split));
+  if (max_frames > 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
+  std::vector<kitti::EvalFrame> frames;
+  double error_sum = 0.0;
+  int64_t error_count = 0;
+  for (const std::string& id : ids) {
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_UNCHANGED);
+    if (image.empty()) throw std::runtime_error(dataset.ImagePath(id) + ": cannot read the image");
+    const kitti::Calib calib = kitti::ReadCalibFile(dataset.CalibPath(id));
+    kitti::EvalFrame frame;
+    frame.id = id;
+    frame.ground_truth = kitti::ReadLabelFile(dataset.LabelPath(id));
+    const std::vector<Detection> detections = detector.Detect(image, calib.camera2());
+    for (const Detection& d : detections) frame.detections.push_back(d.ToKittiObject());
+    if (dataset.HasKeypoints(id)) {
+      const std::vector<kitti::KeypointLabel> labels = kitti::ReadKeypointFile(dataset.KeypointsPath(id));
+      for (size_t g = 0; g < labels.size() && g < frame.ground_truth.size(); ++g) {
+        if (!labels[g].labelled()) continue;
+        // The best-overlapping detection, if IoU >= 0.5.
+        const Eigen::Vector4d& gt = frame.ground_truth[g].box2d;
+        double best = 0.5;
+        const Detection* match = nullptr;
+        for (const Detection& d : detections) {
+          const double iw = std::min(gt(2), d.box2d(2)) - std::max(gt(0), d.box2d(0));
+          const double ih = std::min(gt(3), d.box2d(3)) - std::max(gt(1), d.box2d(1));
+          if (iw <= 0 || ih <= 0) continue;
+          const double inter = iw * ih;
+          const double iou = inter / ((gt(2) - gt(0)) * (gt(3) - gt(1)) +
+                                      (d.box2d(2) - d.box2d(0)) * (d.box2d(3) - d.box2d(1)) - inter);
+          if (iou >= best) {
+            best = iou;
+            match = &d;
+          }
+        }
+        if (match == nullptr) continue;
+        for (int j = 0; j < kNumKeypoints; ++j) {
+          if (!labels[g].visible[j]) continue;
+          error_sum += (match->keypoints[j] - labels[g].uv_in_image[j]).norm();
+          ++error_count;
+        }
+      }
+    }
+    frames.push_back(std::move(frame));
+  }
+  const std::vector<kitti::EvaluationResult> results = kitti::EvaluateSets(
+      frames, {kitti::OverlapThresholds::Strict(), kitti::OverlapThresholds::Loose()}, options.threads);
+  ValidationResult v;
+  v.frames = static_cast<int>(frames.size());
+  const int moderate = static_cast<int>(kitti::Difficulty::kModerate);
+  v.ap2d_moderate_r40 = results[0].Get(kitti::EvalClass::kCar, kitti::EvalMetric::kImage).curves[moderate].ApR40();
+  v.ap3d_moderate_r40_iou07 = results[0].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
+  v.ap3d_moderate_r40_iou05 = results[1].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
+  v.mean_keypoint_error_px = error_count > 0 ? error_sum / error_count : 0.0;
+  return v;
+}
+
+}  // namespace keylift::network

@@ -1,0 +1,123 @@
+// keylift::network::Detector: the trained network plus the solver, from an
+// image and its camera to 3D boxes (paper §3).
+//
+//   keylift::network::Detector detector("models/keylift_small.pt");
+//   cv::Mat image = cv::imread("000042.png");
+//   std::vector<keylift::network::Detection> cars =
+//       detector.Detect(image, calib.camera2());
+//   for (const auto& car : cars) if (car.has_box3d) use(car.box, car.score);
+//
+// Images of any size, colour or greyscale, 8 or 16 bit: the image is converted
+// to 8-bit BGR, resized to the network input and P2 scaled to match
+// (network/data.h); every output is in the original image's pixels and in
+// camera 0 metres. With options.refine, each lifted box goes through the
+// solver's LiftAndRefine with the network's per-keypoint sigmas.
+// No torch in this header.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "kitti/label.h"
+#include "network/config.h"
+#include "solver/box3d.h"
+#include "solver/camera.h"
+#include "solver/lifting.h"
+#include "solver/object_observation.h"
+#include "solver/pose_refiner.h"
+
+namespace keylift::network {
+
+struct DetectorOptions {
+  int threads = 2;               // torch intra-op threads
+  std::string device = "cpu";    // "cpu" or "cuda"
+  double score_threshold = 0.05; // detections with a lower box score are dropped
+  double visibility_threshold = 0.5;  // a keypoint counts as visible above this probability
+  bool refine = false;           // Ceres refinement after the closed-form lift
+  RefineOptions refine_options;  // image size is set per image
+  // Network input size; 0 = the model's (config.input_width/height). The
+  // network is fully convolutional up to RoIAlign, so a model trained at one
+  // size runs at another (multiples of 32).
+  int input_width = 0;
+  int input_height = 0;
+  void Check() const;            // throws std::invalid_argument
+};
+
+struct Detection {
+  Eigen::Vector4d box2d = Eigen::Vector4d::Zero();  // x1, y1, x2, y2, image pixels
+  double score = 0.0;                                // the box head's car probability
+  std::array<Eigen::Vector2d, kNumKeypoints> keypoints;  // image pixels
+  std::array<double, kNumKeypoints> visibility{};        // probability
+  std::array<double, kNumKeypoints> keypoint_sigma_px{}; // predicted uncertainty
+  std::vector<double> orientation_bins;  // 72 probabilities (OrientationPrior::FromBins convention)
+  OrientationPrior orientation;          // their circular mean and std
+  std::vector<double> template_probs;    // per geometric class
+  int template_id = 0;
+  Dimensions dims;                       // (h, w, l), metres
+  LiftResult lift;                       // the closed-form lift
+  bool refined = false;                  // refinement ran and succeeded
+  RefineResult refinement;               // with options.refine
+  bool has_box3d = false;                // lift (or refinement) succeeded
+  Box3d box;                             // refined when refined, else lifted
+  // A KITTI result line (type Car, alpha, 2D box, 3D box, score); without a 3D
+  // box the 3D fields are the devkit's -1000 / -1 placeholders.
+  kitti::Object ToKittiObject() const;
+};
+
+// Wall time of each stage of one Detect() call, milliseconds.
+struct DetectTimings {
+  double preprocess_ms = 0;  // colour conversion, resize, normalisation
+  double backbone_ms = 0;    // ResNet + FPN
+  double rpn_ms = 0;         // RPN + proposal NMS
+  double heads_ms = 0;       // RoIAlign + box head + NMS + keypoint and dims heads
+  double lift_ms = 0;        // closed-form lift of every detection
+  double refine_ms = 0;      // Ceres refinement (options.refine)
+};
+
+class Detector {
+ public:
+  // Throws std::runtime_error naming the file for a missing, truncated or
+  // incompatible model file.
+  explicit Detector(const std::string& model_path, DetectorOptions options = DetectorOptions());
+  ~Detector();
+  Detector(const Detector&) = delete;
+  Detector& operator=(const Detector&) = delete;
+
+  // Throws std::invalid_argument for an empty image or an unsupported pixel type.
+  std::vector<Detection> Detect(const cv::Mat& image,
+                                const Camera& camera,
+                                DetectTimings* timings = nullptr) const;
+
+  const NetworkConfig& config() const;
+  const std::vector<CadTemplate>& templates() const;
+  const DetectorOptions& options() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Quick validation on a KITTI-layout root with keypoints_2 (training/).
+struct ValidationResult {
+  int frames = 0;
+  double ap2d_moderate_r40 = 0.0;         // Car, IoU 0.7
+  double ap3d_moderate_r40_iou05 = 0.0;   // Car, lifted boxes
+  double ap3d_moderate_r40_iou07 = 0.0;
+  double mean_keypoint_error_px = 0.0;    // visible keypoints of matched cars (IoU >= 0.5)
+};
+ValidationResult Validate(const std::string& model_path,
+                          const std::string& root,
+                          const std::string& split,
+                          int max_frames,
+                          const DetectorOptions& options);
+
+// 8-bit BGR of any image OpenCV reads (grey, BGRA, 16 bit); throws
+// std::invalid_argument for an empty or unsupported image.
+cv::Mat ToBgr8(const cv::Mat& image);
+
+}  // namespace keylift::network

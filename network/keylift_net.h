@@ -1,0 +1,93 @@
+// KeyliftNet: the meta-architecture that wires the parts of the paper's
+// multi-head network (Fig. 2) — backbone + FPN (backbone.h), RPN (rpn.h),
+// RoIAlign (ops.h), box / keypoint-orientation / dims-class heads
+// (roi_heads.h) — and computes its training losses, including the
+// reprojection consistency loss on the pose lifted from its own predictions
+// (lift.h, consistency_loss.h).
+//
+// Pixels are those of the network input (config.input_width x input_height);
+// callers resize images and scale P2 (network/data.h).
+#pragma once
+
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <torch/torch.h>
+
+#include "network/backbone.h"
+#include "network/config.h"
+#include "network/roi_heads.h"
+#include "network/rpn.h"
+#include "solver/cad_template.h"
+
+namespace keylift::network {
+
+// Ground truth of one image (cars only), network-input pixels.
+struct ImageTargets {
+  torch::Tensor boxes;      // [G, 4] float (x1, y1, x2, y2)
+  torch::Tensor keypoints;  // [G, 14, 2] float (u, v)
+  torch::Tensor visible;    // [G, 14] bool
+  torch::Tensor dims;       // [G, 3] float (h, w, l), metres
+  torch::Tensor alpha;      // [G] float, rad
+  torch::Tensor geo_class;  // [G] int64, template id
+  Eigen::Matrix<double, 3, 4> projection = Eigen::Matrix<double, 3, 4>::Zero();  // P2
+};
+
+// What the network says about one image's detections (network-input pixels).
+struct NetworkDetections {
+  torch::Tensor boxes;           // [D, 4]
+  torch::Tensor scores;          // [D] car probability of the box head
+  torch::Tensor keypoints;       // [D, 14, 2] pixels
+  torch::Tensor visibility;      // [D, 14] probability
+  torch::Tensor keypoint_sigma;  // [D, 14] pixels
+  torch::Tensor orientation;     // [D, 72] probabilities
+  torch::Tensor class_probs;     // [D, C]
+  torch::Tensor dims;            // [D, 3] (h, w, l) of the most likely class
+};
+
+class KeyliftNetImpl : public torch::nn::Module {
+ public:
+  // templates: the CAD template table (mean dims, keypoints), one per class.
+  KeyliftNetImpl(const NetworkConfig& config, const std::vector<CadTemplate>& templates);
+
+  // images [B, 3, H, W] normalised (NormaliseImages); one target per image.
+  // enabled: the loss groups of the current stage (rpn, box, keypoint,
+  // orientation, dims, consistency). Returns weighted loss terms by name
+  // (rpn_class, rpn_box, box_class, box_regression, keypoint, visibility,
+  // keypoint_nll, orientation, dims, geo_class, consistency).
+  std::map<std::string, torch::Tensor> Losses(const torch::Tensor& images,
+                                              const std::vector<ImageTargets>& targets,
+                                              const std::set<std::string>& enabled);
+
+  // Inference (call eval() first). One entry per image. With `stage_ms`, the
+  // wall time of {backbone + FPN, RPN + NMS, RoIAlign + heads} is written to
+  // stage_ms[0..2] (milliseconds).
+  std::vector<NetworkDetections> Detect(const torch::Tensor& images, double* stage_ms = nullptr);
+
+  const NetworkConfig& config() const { return config_; }
+  const std::vector<CadTemplate>& templates() const { return templates_; }
+  Backbone backbone() const { return backbone_; }
+
+ private:
+  torch::Tensor DimsFromOffsets(const torch::Tensor& offsets, const torch::Tensor& classes) const;
+
+  NetworkConfig config_;
+  std::vector<CadTemplate> templates_;
+  Backbone backbone_{nullptr};
+  Rpn rpn_{nullptr};
+  BoxHead box_head_{nullptr};
+  KeypointHead keypoint_head_{nullptr};
+  DimsHead dims_head_{nullptr};
+  torch::Tensor mean_dims_;           // [C, 3] buffer
+  torch::Tensor template_keypoints_;  // [C, 14, 3] buffer
+};
+TORCH_MODULE(KeyliftNet);
+
+// BGR 8-bit pixels [B, H, W, 3] uint8 -> RGB float normalised by ImageNet
+// mean/std [B, 3, H, W] (torchvision's convention, so its weights apply).
+torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8);
+
+}  // namespace keylift::network

@@ -1,0 +1,177 @@
+#include "network/model_file.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+namespace keylift::network {
+namespace {
+
+std::string ArchiveString(torch::serialize::InputArchive& archive, const std::string& key,
+                          const std::string& path) {
+  c10::IValue value;
+  if (!archive.try_read(key, value) || !value.isString()) {
+    throw std::runtime_error(path + ": not a keylift model file (no '" + key + "' entry)");
+  }
+  return value.toStringRef();
+}
+
+}  // namespace
+
+std::string TemplatesToJson(const std::vector<CadTemplate>& templates) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const CadTemplate& t : templates) {
+    nlohmann::json keypoints = nlohmann::json::array();
+    for (const Eigen::Vector3d& k : t.keypoints) keypoints.push_back({k.x(), k.y(), k.z()});
+    list.push_back({{"name", t.name},
+                    {"mean_dims_hwl", {t.mean_dims.h, t.mean_dims.w, t.mean_dims.l}},
+                    {"keypoints", keypoints}});
+  }
+  return list.dump();
+}
+
+std::vector<CadTemplate> TemplatesFromJson(const std::string& text, const std::string& path) {
+  std::vector<CadTemplate> templates;
+  try {
+    const nlohmann::json list = nlohmann::json::parse(text);
+    for (const nlohmann::json& entry : list) {
+      CadTemplate t;
+      t.name = entry.at("name").get<std::string>();
+      const auto& dims = entry.at("mean_dims_hwl");
+      t.mean_dims = Dimensions{dims.at(0).get<double>(), dims.at(1).get<double>(), dims.at(2).get<double>()};
+      const auto& keypoints = entry.at("keypoints");
+      if (keypoints.size() != kNumKeypoints) throw std::runtime_error("template needs 14 keypoints");
+      for (int i = 0; i < kNumKeypoints; ++i) {
+        t.keypoints[i] = Eigen::Vector3d(keypoints[i].at(0).get<double>(), keypoints[i].at(1).get<double>(),
+                                         keypoints[i].at(2).get<double>());
+      }
+      t.Check();
+      templates.push_back(t);
+    }
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path + ": bad template table: " + e.what());
+  }
+  return templates;
+}
+
+void SaveModelFile(const std::string& path,
+                   KeyliftNet& net,
+                   int64_t iteration,
+                   torch::optim::Optimizer* optimizer) {
+  torch::serialize::OutputArchive archive;
+  archive.write("format", c10::IValue(std::string(kModelFormat)));
+  archive.write("config", c10::IValue(ConfigToJson(net->config())));
+  archive.write("templates", c10::IValue(TemplatesToJson(net->templates())));
+  archive.write("iteration", c10::IValue(iteration));
+  torch::serialize::OutputArchive weights;
+  net->save(weights);
+  archive.write("model", weights);
+  if (optimizer != nullptr) {
+    torch::serialize::OutputArchive state;
+    optimizer->save(state);
+    archive.write("optimizer", state);
+  }
+  const std::string temporary = path + ".tmp." + std::to_string(::getpid());
+  try {
+    archive.save_to(temporary);
+  } catch (const c10::Error& e) {
+    std::remove(temporary.c_str());
+    throw std::runtime_error(path + ": cannot write the model file: " + e.what_without_backtrace());
+  }
+  std::error_code error;
+  std::filesystem::rename(temporary, path, error);
+  if (error) {
+    std::remove(temporary.c_str());
+    throw std::runtime_error(path + ": cannot rename the temporary model file: " + error.message());
+  }
+}
+
+LoadedModel LoadModelFile(const std::string& path) {
+  if (!std::filesystem::is_regular_file(path)) {
+    throw std::runtime_error(path + ": model file does not exist");
+  }
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path);
+  } catch (const c10::Error& e) {
+    throw std::runtime_error(path + ": not a readable model file (truncated or not a keylift model)");
+  }
+  const std::string format = ArchiveString(archive, "format", path);
+  if (format != kModelFormat) {
+    throw std::runtime_error(path + ": model format '" + format + "', this keylift reads '" +
+                             kModelFormat + "'");
+  }
+  LoadedModel model;
+  model.config = ParseConfigJson(ArchiveString(archive, "config", path), path + " (config)");
+  model.templates = TemplatesFromJson(ArchiveString(archive, "templates", path), path);
+  c10::IValue iteration;
+  if (archive.try_read("iteration", iteration) && iteration.isInt()) model.iteration = iteration.toInt();
+  model.net = KeyliftNet(model.config, model.templates);
+  torch::serialize::InputArchive weights;
+  if (!archive.try_read("model", weights)) throw std::runtime_error(path + ": no weights");
+  try {
+    model.net->load(weights);
+  } catch (const c10::Error& e) {
+    throw std::runtime_error(path + ": weights do not match the config: " + e.what_without_backtrace());
+  }
+  return model;
+}
+
+bool LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer) {
+  torch::serialize::InputArchive archive;
+  archive.load_from(path);
+  torch::serialize::InputArchive state;
+  if (!archive.try_read("optimizer", state)) return false;
+  optimizer->load(state);
+  return true;
+}
+
+int LoadTorchvisionWeights(const std::string& path, Resnet resnet, std::vector<std::string>* missing) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open the torchvision weights");
+  const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  c10::IValue value;
+  try {
+    value = torch::pickle_load(bytes);
+  } catch (const c10::Error& e) {
+    throw std::runtime_error(path + ": not a torch.save file: " + e.what_without_backtrace());
+  }
+  if (!value.isGenericDict()) {
+    throw std::runtime_error(path + ": expected torch.save(dict(model.state_dict())), got " +
+                             value.tagKind() + " (an OrderedDict loads as None: wrap it in dict())");
+  }
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& item : value.toGenericDict()) {
+    if (item.key().isString() && item.value().isTensor()) {
+      tensors[item.key().toStringRef()] = item.value().toTensor();
+    }
+  }
+  int copied = 0;
+  torch::NoGradGuard no_grad;
+  auto copy = [&](const std::string& name, torch::Tensor& target) {
+    if (name.find("num_batches_tracked") != std::string::npos) return;
+    auto it = tensors.find(name);
+    if (it == tensors.end()) {
+      if (missing) missing->push_back(name);
+      return;
+    }
+    if (it->second.sizes() != target.sizes()) {
+      std::ostringstream msg;
+      msg << path << ": " << name << " has shape " << it->second.sizes() << ", the backbone needs "
+          << target.sizes() << " (width 1.0 and the same depth as the file)";
+      throw std::runtime_error(msg.str());
+    }
+    target.copy_(it->second.to(target.dtype()));
+    ++copied;
+  };
+  for (auto& item : resnet->named_parameters()) copy(item.key(), item.value());
+  for (auto& item : resnet->named_buffers()) copy(item.key(), item.value());
+  return copied;
+}
+
+}  // namespace keylift::network

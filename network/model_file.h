@@ -1,0 +1,64 @@
+// The keylift model file (DESIGN §5b): one file holding the format version,
+// the network config (JSON), the CAD template table (JSON: name, mean dims,
+// keypoints) and the weights, as a torch::serialize archive; a training
+// checkpoint is the same file plus the optimizer state and the iteration.
+// Written atomically (temporary file + rename). Loading a file of another
+// format version, a truncated file or something that is not a model file is
+// a std::runtime_error naming the file.
+//
+// Also: torchvision ResNet weights for the backbone. Export them once with
+//   python3 -c "import torch, torchvision; m = torchvision.models.resnet18();
+//               m.load_state_dict(torch.load('resnet18.pth'));
+//               torch.save(dict(m.state_dict()), 'resnet18_dict.pt')"
+// (a plain dict: an OrderedDict state_dict loads as None in libtorch 1.13).
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "network/config.h"
+#include "network/keylift_net.h"
+#include "solver/cad_template.h"
+
+namespace keylift::network {
+
+constexpr const char* kModelFormat = "keylift-model-1";
+
+struct LoadedModel {
+  NetworkConfig config;
+  std::vector<CadTemplate> templates;
+  KeyliftNet net{nullptr};
+  int64_t iteration = 0;
+};
+
+// Writes net (+ the optimizer state and iteration when optimizer is given).
+void SaveModelFile(const std::string& path,
+                   KeyliftNet& net,
+                   int64_t iteration,
+                   torch::optim::Optimizer* optimizer = nullptr);
+
+// Reads a model file and builds the network it describes (on the CPU).
+LoadedModel LoadModelFile(const std::string& path);
+
+// Restores the optimizer state of a checkpoint written with one; false when
+// the file has none.
+bool LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer);
+
+// The CAD table as stored in model files.
+std::string TemplatesToJson(const std::vector<CadTemplate>& templates);
+std::vector<CadTemplate> TemplatesFromJson(const std::string& text, const std::string& path);
+
+// Copies a torchvision ResNet state_dict (torch.save of a plain dict, see the
+// file comment) into the backbone's ResNet by name (conv1.weight,
+// layer1.0.bn1.running_mean, ...). Throws naming the file and the tensor on a
+// shape mismatch; returns the number of tensors copied and fills `missing`
+// with the backbone tensors the file lacks (e.g. GroupNorm has no running
+// statistics to miss, BatchNorm's num_batches_tracked is skipped).
+int LoadTorchvisionWeights(const std::string& path,
+                           Resnet resnet,
+                           std::vector<std::string>* missing = nullptr);
+
+}  // namespace keylift::network

@@ -1,0 +1,463 @@
+#include "network/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <torch/torch.h>
+
+#include "cad_models/template_library.h"
+#include "kitti/text_io.h"
+#include "network/data.h"
+#include "network/detector.h"
+#include "network/keylift_net.h"
+#include "network/model_file.h"
+#include "kitti/evaluation.h"
+
+namespace keylift::network {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::vector<std::string> kLossNames = {"rpn_class", "rpn_box",      "box_class",   "box_regression",
+                                             "keypoint",  "visibility",   "keypoint_nll", "orientation",
+                                             "dims",      "geo_class",    "consistency"};
+
+uint64_t Mix(uint64_t x) {  // splitmix64
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+struct Batch {
+  int64_t iteration = 0;
+  std::vector<TrainingSample> samples;
+};
+
+// Prepares the batches of iterations [first, last) ahead of the training loop.
+class Loader {
+ public:
+  Loader(const SampleSource& source, const TrainConfig& config, int64_t first, int64_t last)
+      : source_(source), config_(config), next_(first), last_(last) {
+    thread_ = std::thread([this] { Run(); });
+  }
+  ~Loader() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    changed_.notify_all();
+    thread_.join();
+  }
+  Batch Pop() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [this] { return !queue_.empty() || !error_.empty(); });
+    if (queue_.empty()) throw std::runtime_error(error_);
+    Batch batch = std::move(queue_.front());
+    queue_.pop_front();
+    changed_.notify_all();
+    return batch;
+  }
+
+ private:
+  void Run() {
+    for (int64_t iteration = next_; iteration < last_; ++iteration) {
+      Batch batch;
+      batch.iteration = iteration;
+      try {
+        for (int j = 0; j < config_.images_per_batch; ++j) {
+          const uint64_t key = Mix(config_.seed * 1000003ULL + iteration * 64ULL + j);
+          // A frame that cannot be read is reported and replaced by another,
+          // chosen deterministically, so one bad file does not end the run.
+          for (int attempt = 0;; ++attempt) {
+            const int64_t index = static_cast<int64_t>(Mix(key + attempt) % source_.size());
+            try {
+              TrainingSample sample = source_.Get(index);
+              if ((Mix(key ^ 0xf11bULL) % 1000000) < config_.flip_probability * 1000000) {
+                FlipSample(&sample);
+              }
+              batch.samples.push_back(std::move(sample));
+              break;
+            } catch (const std::exception& e) {
+              std::cerr << "keylift train: skipping frame " << index << ": " << e.what() << "\n";
+              if (attempt >= 20) throw;
+            }
+          }
+        }
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        error_ = std::string("data loader: ") + e.what();
+        changed_.notify_all();
+        return;
+      }
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [this] { return queue_.size() < 3 || stop_; });
+      if (stop_) return;
+      queue_.push_back(std::move(batch));
+      changed_.notify_all();
+    }
+  }
+
+  const SampleSource& source_;
+  TrainConfig config_;
+  int64_t next_, last_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<Batch> queue_;
+  std::string error_;
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+ImageTargets ToTargets(const TrainingSample& sample, const torch::Device& device) {
+  const int64_t g = static_cast<int64_t>(sample.cars.size());
+  std::vector<float> boxes, keypoints, dims, alpha;
+  std::vector<uint8_t> visible;
+  std::vector<int64_t> classes;
+  for (const TrainingObject& car : sample.cars) {
+    for (int s = 0; s < 4; ++s) boxes.push_back(static_cast<float>(car.box2d(s)));
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      keypoints.push_back(static_cast<float>(car.uv_in_image[j].x()));
+      keypoints.push_back(static_cast<float>(car.uv_in_image[j].y()));
+      visible.push_back(car.visible[j] ? 1 : 0);
+    }
+    dims.insert(dims.end(), {static_cast<float>(car.dims.h), static_cast<float>(car.dims.w),
+                             static_cast<float>(car.dims.l)});
+    alpha.push_back(static_cast<float>(car.alpha));
+    classes.push_back(car.template_id);
+  }
+  ImageTargets t;
+  t.boxes = torch::tensor(boxes, torch::kFloat).view({g, 4}).to(device);
+  t.keypoints = torch::tensor(keypoints, torch::kFloat).view({g, kNumKeypoints, 2}).to(device);
+  t.visible = torch::tensor(visible, torch::kUInt8).view({g, kNumKeypoints}).to(torch::kBool).to(device);
+  t.dims = torch::tensor(dims, torch::kFloat).view({g, 3}).to(device);
+  t.alpha = torch::tensor(alpha, torch::kFloat).view({g}).to(device);
+  t.geo_class = torch::tensor(classes, torch::kLong).view({g}).to(device);
+  t.projection = sample.projection;
+  return t;
+}
+
+torch::Tensor ToImages(const std::vector<TrainingSample>& samples, const torch::Device& device) {
+  std::vector<torch::Tensor> images;
+  for (const TrainingSample& s : samples) {
+    images.push_back(torch::from_blob(s.image.data, {s.image.rows, s.image.cols, 3}, torch::kUInt8).clone());
+  }
+  return NormaliseImages(torch::stack(images).to(device));
+}
+
+// Plots every loss column of log.csv (moving average, log scale) to PNG.
+void PlotLosses(const std::vector<std::vector<double>>& rows, const std::string& path) {
+  if (rows.size() < 2) return;
+  const int width = 1000, height = 560, left = 70, right = 200, top = 30, bottom = 50;
+  cv::Mat image(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  const int columns = static_cast<int>(kLossNames.size()) + 1;  // total first
+  double lo = 1e30, hi = -1e30;
+  for (const auto& row : rows) {
+    for (int c = 0; c < columns; ++c) {
+      const double v = row[1 + c];
+      if (v > 0 && std::isfinite(v)) {
+        lo = std::min(lo, std::log10(v));
+        hi = std::max(hi, std::log10(v));
+      }
+    }
+  }
+  if (!(hi > lo)) hi = lo + 1;
+  lo = std::floor(lo);
+  hi = std::ceil(hi);
+  const double first = rows.front()[0], last = std::max(rows.back()[0], first + 1);
+  auto to_x = [&](double it) { return left + (it - first) / (last - first) * (width - left - right); };
+  auto to_y = [&](double v) { return top + (hi - std::log10(v)) / (hi - lo) * (height - top - bottom); };
+  cv::rectangle(image, {left, top}, {width - right, height - bottom}, cv::Scalar(0, 0, 0));
+  for (double e = lo; e <= hi; e += 1) {
+    const int y = static_cast<int>(to_y(std::pow(10, e)));
+    cv::line(image, {left, y}, {width - right, y}, cv::Scalar(220, 220, 220));
+    cv::putText(image, "1e" + std::to_string(static_cast<int>(e)), {8, y + 4}, cv::FONT_HERSHEY_SIMPLEX,
+                0.45, cv::Scalar(0, 0, 0));
+  }
+  cv::putText(image, "iteration " + std::to_string(static_cast<int64_t>(first)) + " .. " +
+                         std::to_string(static_cast<int64_t>(last)),
+              {left, height - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0));
+  const int window = std::max<int>(1, static_cast<int>(rows.size()) / 50);
+  for (int c = 0; c < columns; ++c) {
+    const cv::Scalar colour = c == 0 ? cv::Scalar(0, 0, 0)
+                                     : cv::Scalar((c * 83) % 230, (c * 151) % 230, (c * 47 + 90) % 230);
+    std::vector<cv::Point> points;
+    double sum = 0;
+    int count = 0;
+    std::deque<double> recent;
+    for (const auto& row : rows) {
+      const double v = row[1 + c];
+      if (!(v > 0 && std::isfinite(v))) continue;
+      recent.push_back(v);
+      sum += v;
+      ++count;
+      if (static_cast<int>(recent.size()) > window) {
+        sum -= recent.front();
+        recent.pop_front();
+      }
+      points.emplace_back(static_cast<int>(to_x(row[0])), static_cast<int>(to_y(sum / recent.size())));
+    }
+    if (points.size() >= 2) cv::polylines(image, points, false, colour, c == 0 ? 2 : 1, cv::LINE_AA);
+    const std::string name = c == 0 ? "total" : kLossNames[c - 1];
+    if (count > 0) {
+      cv::putText(image, name, {width - right + 10, top + 18 * c + 10}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                  colour, 1, cv::LINE_AA);
+    }
+  }
+  std::vector<uchar> png;
+  cv::imencode(".png", image, png);
+  kitti::internal::WriteFileAtomically(path, std::string(png.begin(), png.end()));
+}
+
+std::vector<std::vector<double>> ReadLog(const std::string& path, int64_t up_to) {
+  std::vector<std::vector<double>> rows;
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string cell;
+    std::vector<double> row;
+    int column = 0;
+    while (std::getline(ss, cell, ',')) {
+      if (column != 1) row.push_back(cell.empty() ? NAN : std::atof(cell.c_str()));  // skip stage
+      ++column;
+    }
+    if (row.size() >= kLossNames.size() + 2 && row[0] <= up_to) rows.push_back(row);
+  }
+  return rows;
+}
+
+std::string LogHeader() {
+  std::string header = "iteration,stage,total";
+  for (const std::string& n : kLossNames) header += "," + n;
+  return header + ",images_per_second,elapsed_s\n";
+}
+
+std::string FormatDuration(double seconds) {
+  const int64_t s = static_cast<int64_t>(seconds);
+  char text[32];
+  std::snprintf(text, sizeof(text), "%ldh%02ldm%02lds", static_cast<long>(s / 3600),
+                static_cast<long>((s / 60) % 60), static_cast<long>(s % 60));
+  return text;
+}
+
+}  // namespace
+
+TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
+  config.Check();
+  if (options.out_dir.empty()) throw std::invalid_argument("train: --out is required");
+  if (options.data_dirs.empty() && options.synth_frames <= 0) {
+    throw std::invalid_argument("train: give --data DIR (KITTI layout) and/or --synth N");
+  }
+  if (options.threads < 1 || options.threads > 256) {
+    throw std::invalid_argument("train: --threads " + std::to_string(options.threads) + " (1..256)");
+  }
+  torch::set_num_threads(options.threads);
+  // Denormal floats (Adam's second moments of near-zero gradients, decayed
+  // weights of heads that a stage does not train) can slow CPU kernels down
+  // a lot; flushing them to zero changes nothing measurable here.
+  at::globalContext().setFlushDenormal(true);
+  const torch::Device device(options.device);
+  fs::create_directories(fs::path(options.out_dir) / "checkpoints");
+  const std::string checkpoint = (fs::path(options.out_dir) / "checkpoints" / "last.pt").string();
+  const std::string log_path = (fs::path(options.out_dir) / "log.csv").string();
+
+  const std::string templates_path =
+      options.templates_path.empty() ? cad::DefaultTemplatesPath() : options.templates_path;
+  const std::vector<cad::TemplateEntry> entries = cad::LoadTemplates(templates_path);
+  std::vector<CadTemplate> templates;
+  for (const cad::TemplateEntry& e : entries) templates.push_back(e.cad);
+
+  std::vector<std::unique_ptr<SampleSource>> sources;
+  for (const std::string& dir : options.data_dirs) {
+    sources.push_back(MakeKittiSource(dir, options.data_split, config.input_width, config.input_height));
+  }
+  if (options.synth_frames > 0) {
+    sources.push_back(MakeSynthSource(entries, config.train.synth_seed, options.synth_frames,
+                                      config.input_width, config.input_height));
+  }
+  const std::unique_ptr<SampleSource> source = ConcatSources(std::move(sources));
+
+  NetworkConfig run_config = config;
+  KeyliftNet net{nullptr};
+  int64_t start = 0;
+  if (options.resume && fs::exists(checkpoint)) {
+    LoadedModel loaded = LoadModelFile(checkpoint);
+    // The network must be the checkpoint's; the training settings (stage
+    // lengths, learning rate, ...) may change between runs.
+    NetworkConfig architecture = config, stored = loaded.config;
+    architecture.train = stored.train = TrainConfig();
+    if (ConfigToJson(architecture) != ConfigToJson(stored)) {
+      throw std::runtime_error("train: --resume: " + checkpoint +
+                               " holds a network with another config than --config (compare " +
+                               options.out_dir + "/config.json)");
+    }
+    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !options.quiet) {
+      std::cerr << "keylift train: --resume: the training settings differ from the checkpoint's; "
+                   "using --config's\n";
+    }
+    net = loaded.net;
+    start = loaded.iteration;
+  } else {
+    torch::manual_seed(config.train.seed);
+    net = KeyliftNet(config, templates);
+    if (!options.init_backbone.empty()) {
+      std::vector<std::string> missing;
+      const int copied = LoadTorchvisionWeights(options.init_backbone, net->backbone()->resnet(), &missing);
+      std::cerr << "keylift train: " << copied << " backbone tensors from " << options.init_backbone
+                << " (" << missing.size() << " not in the file)\n";
+    }
+  }
+  net->to(device);
+  net->train();
+  torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(run_config.train.learning_rate)
+                                                      .weight_decay(run_config.train.weight_decay));
+  if (start > 0) LoadOptimizerState(checkpoint, &optimizer);
+  WriteConfigFile((fs::path(options.out_dir) / "config.json").string(), run_config);
+
+  const TrainConfig& train = run_config.train;
+  int64_t total = train.TotalIterations();
+  if (options.max_iterations >= 0) total = std::min<int64_t>(total, options.max_iterations);
+  // The log keeps the rows up to the checkpoint we resume from.
+  std::vector<std::vector<double>> log_rows = start > 0 ? ReadLog(log_path, start) : std::vector<std::vector<double>>();
+  {
+    std::string text = LogHeader();
+    if (start > 0) {
+      std::ifstream in(log_path);
+      std::string line;
+      std::getline(in, line);
+      while (std::getline(in, line)) {
+        if (std::atoll(line.c_str()) <= start) text += line + "\n";
+      }
+    }
+    kitti::internal::WriteFileAtomically(log_path, text);
+  }
+  std::ofstream log(log_path, std::ios::app);
+  if (!options.quiet) {
+    std::cerr << "keylift train: " << source->Describe() << "; iterations " << start << " -> " << total
+              << " on " << device << " with " << options.threads << " threads\n";
+  }
+
+  TrainSummary summary;
+  const auto begin = std::chrono::steady_clock::now();
+  auto last_log = begin;
+  int64_t images_since_log = 0;
+  const std::vector<torch::Tensor> parameters = net->parameters();
+  if (start < total) {
+    Loader loader(*source, train, start, total);
+    for (int64_t iteration = start; iteration < total; ++iteration) {
+      // Stage of this iteration.
+      int64_t boundary = 0;
+      const StageConfig* stage = &train.stages.back();
+      for (const StageConfig& s : train.stages) {
+        boundary += s.iterations;
+        if (iteration < boundary) {
+          stage = &s;
+          break;
+        }
+      }
+      const std::set<std::string> enabled(stage->losses.begin(), stage->losses.end());
+      Batch batch = loader.Pop();
+      torch::manual_seed(Mix(train.seed ^ (static_cast<uint64_t>(iteration) << 20)));
+      std::vector<ImageTargets> targets;
+      for (const TrainingSample& s : batch.samples) targets.push_back(ToTargets(s, device));
+      const torch::Tensor images = ToImages(batch.samples, device);
+      const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled);
+      torch::Tensor loss = torch::zeros({}, images.options());
+      for (const auto& [name, value] : losses) loss = loss + value;
+      optimizer.zero_grad();
+      if (loss.requires_grad()) {
+        loss.backward();
+        if (train.grad_clip_norm > 0) torch::nn::utils::clip_grad_norm_(parameters, train.grad_clip_norm);
+        optimizer.step();
+      }
+      const double total_value = loss.item<double>();
+      if (!std::isfinite(total_value)) {
+        throw std::runtime_error("train: the loss became " + std::to_string(total_value) + " at iteration " +
+                                 std::to_string(iteration + 1) + " (lower train.learning_rate?)");
+      }
+      summary.total_losses.push_back(total_value);
+      summary.last_losses.clear();
+      for (const auto& [name, value] : losses) summary.last_losses[name] = value.item<double>();
+      images_since_log += static_cast<int64_t>(batch.samples.size());
+      const int64_t done = iteration + 1;
+      summary.iterations = done;
+      if (done % train.log_every == 0 || done == total) {
+        const auto now = std::chrono::steady_clock::now();
+        const double window = std::chrono::duration<double>(now - last_log).count();
+        const double rate = images_since_log / std::max(1e-9, window);
+        const double elapsed = std::chrono::duration<double>(now - begin).count();
+        last_log = now;
+        images_since_log = 0;
+        std::ostringstream row;
+        row << done << "," << stage->name << "," << total_value;
+        std::vector<double> numeric = {static_cast<double>(done), total_value};
+        for (const std::string& name : kLossNames) {
+          auto it = summary.last_losses.find(name);
+          row << ",";
+          if (it != summary.last_losses.end()) row << it->second;
+          numeric.push_back(it != summary.last_losses.end() ? it->second : NAN);
+        }
+        row << "," << rate << "," << elapsed << "\n";
+        log << row.str() << std::flush;
+        log_rows.push_back(numeric);
+        if (!options.quiet) {
+          const double eta = (total - done) * train.images_per_batch / std::max(1e-9, rate);
+          std::fprintf(stderr, "it %ld/%ld [%s] loss %.4f", static_cast<long>(done), static_cast<long>(total),
+                       stage->name.c_str(), total_value);
+          for (const auto& [name, value] : summary.last_losses) {
+            std::fprintf(stderr, " %s %.3f", name.c_str(), value);
+          }
+          std::fprintf(stderr, " | %.2f img/s, left %s\n", rate, FormatDuration(eta).c_str());
+        }
+      }
+      const bool last = done == total;
+      if (done % train.checkpoint_every == 0 || last) {
+        net->to(torch::kCPU);
+        SaveModelFile(checkpoint, net, done, &optimizer);
+        net->to(device);
+        PlotLosses(log_rows, (fs::path(options.out_dir) / "loss.png").string());
+      }
+      if (!options.val_dir.empty() && (done % train.val_every == 0 || last)) {
+        DetectorOptions detector_options;
+        detector_options.threads = options.threads;
+        const ValidationResult v = Validate(checkpoint, options.val_dir, options.val_split,
+                                            train.val_frames, detector_options);
+        std::ofstream val((fs::path(options.out_dir) / "val.csv").string(), std::ios::app);
+        val << done << "," << v.ap2d_moderate_r40 << "," << v.ap3d_moderate_r40_iou05 << ","
+            << v.ap3d_moderate_r40_iou07 << "," << v.mean_keypoint_error_px << "\n";
+        if (!options.quiet) {
+          std::fprintf(stderr, "val @%ld on %d frames: AP2D(mod, R40, 0.7) %.2f  AP3D(mod, R40) 0.5: %.2f 0.7: %.2f  "
+                       "keypoint error %.2f px\n", static_cast<long>(done), v.frames, v.ap2d_moderate_r40,
+                       v.ap3d_moderate_r40_iou05, v.ap3d_moderate_r40_iou07, v.mean_keypoint_error_px);
+        }
+      }
+    }
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+  summary.images_per_second = std::max<int64_t>(0, summary.iterations - start) * train.images_per_batch /
+                              std::max(1e-9, summary.seconds);
+  summary.model_path = (fs::path(options.out_dir) / "model.pt").string();
+  if (summary.iterations == total && total > start) {
+    // The model file: weights, config and templates, without the optimizer.
+    net->to(torch::kCPU);
+    SaveModelFile(summary.model_path, net, summary.iterations);
+  }
+  return summary;
+}
+
+}  // namespace keylift::network

@@ -1,0 +1,54 @@
+// keylift train: the staged training of the paper (§4) as a library call.
+//
+//   RUN_DIR/config.json            the config of the run
+//   RUN_DIR/log.csv                every loss of every logged iteration
+//   RUN_DIR/loss.png               the loss curves (log scale)
+//   RUN_DIR/val.csv                validation AP (with val_dir)
+//   RUN_DIR/checkpoints/last.pt    model + optimizer + iteration (atomic)
+//   RUN_DIR/model.pt               the final model file
+//
+// Determinism: iteration i's samples, flips and RoI sampling depend only on
+// (train.seed, i), so a resumed run continues the same sequence, and the same
+// seed on one thread gives the same loss curve.
+// No torch in this header.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "network/config.h"
+
+namespace keylift::network {
+
+struct TrainOptions {
+  std::string out_dir;
+  std::vector<std::string> data_dirs;  // KITTI-layout roots
+  std::string data_split;              // ImageSets/<split>.txt of each, "" = all frames
+  int64_t synth_frames = 0;            // > 0: scenes drawn on the fly (train.synth_seed)
+  std::string val_dir;                 // KITTI-layout root evaluated every val_every
+  std::string val_split;
+  bool resume = false;
+  int threads = 2;
+  std::string device = "cpu";          // "cpu" or "cuda"
+  std::string init_backbone;           // torchvision ResNet weights (model_file.h)
+  std::string templates_path;          // templates.json (default: cad::DefaultTemplatesPath)
+  int max_iterations = -1;             // stop early (tests); -1: the config's stages
+  bool quiet = false;                  // no progress lines
+};
+
+struct TrainSummary {
+  int64_t iterations = 0;              // the last iteration done
+  double seconds = 0.0;                // of this call
+  double images_per_second = 0.0;
+  std::map<std::string, double> last_losses;  // of the last iteration
+  std::vector<double> total_losses;    // every iteration of this call
+  std::string model_path;
+};
+
+// Throws std::runtime_error / std::invalid_argument with a clear message for
+// a bad config, missing data, or a checkpoint that does not match.
+TrainSummary Train(const NetworkConfig& config, const TrainOptions& options);
+
+}  // namespace keylift::network

@@ -1,0 +1,232 @@
+// The network can fit a handful of frames (issue: "4 synthetic frames fitted
+// until the mean keypoint error is below 2 px and the 2D AP above 90"): the
+// whole training path (data loading, RPN, RoI heads, losses, optimiser,
+// checkpoint, Detector, evaluation) must work for that to pass. Also the
+// determinism and resume contract of keylift train.
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "kitti/calib.h"
+#include "kitti/dataset.h"
+#include "kitti/label.h"
+
+#include "cad_models/template_library.h"
+#include "network/config.h"
+#include "network/data.h"
+#include "network/detector.h"
+#include "network/trainer.h"
+#include "synth/dataset_generator.h"
+
+namespace keylift::network {
+namespace {
+
+class TempDir {
+ public:
+  explicit TempDir(const std::string& name)
+      : path_((std::filesystem::temp_directory_path() /
+               ("keylift_network_" + name + "_" + std::to_string(::getpid())))
+                  .string()) {
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    std::filesystem::remove_all(path_, ignored);
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+const std::vector<cad::TemplateEntry>& Templates() {
+  static const std::vector<cad::TemplateEntry> templates =
+      cad::LoadTemplates(cad::DefaultTemplatesPath());
+  return templates;
+}
+
+// `frames` synthetic frames rendered directly at width x height (the KITTI
+// camera scaled to that size), so the network sees them without resizing.
+void WriteFrames(const std::string& dir, int frames, int width, int height, uint64_t seed) {
+  const Camera kitti = Camera::KittiDefault();
+  const Eigen::Matrix<double, 3, 4> p2 =
+      ScaleProjection(kitti.projection(), width / 1242.0, height / 375.0);
+  synth::GeneratorOptions options;
+  options.scene.width = width;
+  options.scene.height = height;
+  options.scene.max_cars = 4;
+  options.scene.blur_probability = 0.0;
+  options.val_fraction = 0.0;
+  const synth::DatasetGenerator generator(Templates(), synth::CarDistribution::Default(),
+                                          synth::SynthCalibFromP2(p2), {}, options);
+  generator.WriteDataset(dir, frames, seed, 1);
+}
+
+// 2D AP at `iou` over every labelled car of the frames (all-point
+// interpolated area under the precision-recall curve, detections matched
+// greedily by score). The official KITTI AP is not usable on 4 frames: its
+// 40 recall steps need >= 40 valid ground-truth boxes of a difficulty (with
+// N of them it cannot exceed (N - 1) / 40), and only a few synthetic cars
+// pass its 25 px minimum height at this resolution.
+double AllCarsAp2d(const std::string& model, const std::string& root, double iou) {
+  const Detector detector(model);
+  std::vector<std::pair<double, bool>> scored;  // (score, true positive)
+  int num_gt = 0;
+  for (const std::string& id : kitti::Dataset(root).IdsIn("label_2")) {
+    const kitti::Dataset dataset(root);
+    const std::vector<kitti::Object> gt = kitti::ReadLabelFile(dataset.LabelPath(id));
+    num_gt += static_cast<int>(gt.size());
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
+    const std::vector<Detection> detections =
+        detector.Detect(image, kitti::ReadCalibFile(dataset.CalibPath(id)).camera2());
+    std::vector<bool> taken(gt.size(), false);
+    for (const Detection& d : detections) {  // by decreasing score
+      int best = -1;
+      double best_iou = iou;
+      for (size_t g = 0; g < gt.size(); ++g) {
+        const Eigen::Vector4d& b = gt[g].box2d;
+        const double w = std::min(b(2), d.box2d(2)) - std::max(b(0), d.box2d(0));
+        const double h = std::min(b(3), d.box2d(3)) - std::max(b(1), d.box2d(1));
+        if (w <= 0 || h <= 0 || taken[g]) continue;
+        const double o = w * h / ((b(2) - b(0)) * (b(3) - b(1)) +
+                                  (d.box2d(2) - d.box2d(0)) * (d.box2d(3) - d.box2d(1)) - w * h);
+        if (o >= best_iou) {
+          best_iou = o;
+          best = static_cast<int>(g);
+        }
+      }
+      if (best >= 0) taken[best] = true;
+      scored.emplace_back(d.score, best >= 0);
+    }
+    for (size_t g = 0; g < gt.size(); ++g) {
+      if (!taken[g]) std::cout << "missed car " << id << " " << gt[g].box2d.transpose() << "\n";
+    }
+  }
+  std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<double> precision, recall;
+  int tp = 0;
+  for (size_t i = 0; i < scored.size(); ++i) {
+    tp += scored[i].second;
+    precision.push_back(static_cast<double>(tp) / (i + 1));
+    recall.push_back(static_cast<double>(tp) / std::max(1, num_gt));
+  }
+  double ap = 0.0, previous_recall = 0.0;
+  for (size_t i = 0; i < scored.size(); ++i) {
+    const double best_precision = *std::max_element(precision.begin() + i, precision.end());
+    ap += (recall[i] - previous_recall) * best_precision;
+    previous_recall = recall[i];
+  }
+  return 100.0 * ap;
+}
+
+NetworkConfig TinyConfig(int width, int height) {
+  NetworkConfig config;
+  config.input_width = width;
+  config.input_height = height;
+  config.backbone.width = 0.25;
+  config.backbone.fpn_channels = 32;
+  config.rpn.pre_nms_topk_train = 300;
+  config.rpn.post_nms_topk_train = 100;
+  config.rpn.batch_size_per_image = 128;
+  config.roi.batch_size_per_image = 64;
+  config.roi.keypoint_channels = 32;
+  config.roi.keypoint_convs = 2;
+  config.roi.keypoint_fc = 256;
+  config.roi.dims_channels = 32;
+  config.roi.dims_fc = 128;
+  config.roi.box_fc = 128;
+  config.train.images_per_batch = 2;
+  config.train.learning_rate = 1e-3;
+  config.train.weight_decay = 0.0;
+  config.train.flip_probability = 0.0;
+  config.train.log_every = 50;
+  config.train.checkpoint_every = 100000;
+  return config;
+}
+
+TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
+  const TempDir dir("overfit");
+  const int width = 512, height = 160;
+  const std::string data = dir.path() + "/data";
+  WriteFrames(data, 4, width, height, 3);
+  NetworkConfig config = TinyConfig(width, height);
+  config.train.stages = {{"all", 700, {"rpn", "box", "keypoint", "orientation", "dims"}}};
+  TrainOptions options;
+  options.out_dir = dir.path() + "/run";
+  options.data_dirs = {data};
+  options.threads = 2;
+  options.quiet = true;
+  const TrainSummary summary = Train(config, options);
+  ASSERT_EQ(summary.iterations, 700);
+  ASSERT_TRUE(std::filesystem::exists(summary.model_path));
+  DetectorOptions detector_options;
+  const ValidationResult v = Validate(summary.model_path, data, "", 0, detector_options);
+  const double ap = AllCarsAp2d(summary.model_path, data, 0.7);
+  std::cout << "overfit: " << summary.seconds << " s, " << summary.images_per_second
+            << " img/s, AP2D (IoU 0.7, every car) " << ap << ", keypoint error "
+            << v.mean_keypoint_error_px << " px\n";
+  EXPECT_EQ(v.frames, 4);
+  EXPECT_GT(ap, 90.0);
+  EXPECT_LT(v.mean_keypoint_error_px, 2.0);
+  EXPECT_GT(v.mean_keypoint_error_px, 0.0);  // a matched car was measured
+}
+
+TEST(TrainerTest, SameSeedSameLossCurveAndResumeContinuesIt) {
+  const TempDir dir("determinism");
+  const int width = 256, height = 96;
+  const std::string data = dir.path() + "/data";
+  WriteFrames(data, 3, width, height, 5);
+  NetworkConfig config = TinyConfig(width, height);
+  config.train.flip_probability = 0.5;
+  config.train.checkpoint_every = 2;
+  config.train.stages = {{"a", 2, {"rpn", "box"}},
+                         {"b", 2, {"rpn", "box", "keypoint", "orientation", "dims", "consistency"}}};
+  TrainOptions options;
+  options.data_dirs = {data};
+  options.threads = 1;
+  options.quiet = true;
+  options.out_dir = dir.path() + "/first";
+  const TrainSummary first = Train(config, options);
+  options.out_dir = dir.path() + "/second";
+  const TrainSummary second = Train(config, options);
+  ASSERT_EQ(first.total_losses.size(), 4u);
+  EXPECT_EQ(first.total_losses, second.total_losses);  // bit for bit
+
+  // Stop after 2 iterations, resume to the end: the same curve.
+  options.out_dir = dir.path() + "/resumed";
+  options.max_iterations = 2;
+  const TrainSummary head = Train(config, options);
+  options.max_iterations = -1;
+  options.resume = true;
+  const TrainSummary tail = Train(config, options);
+  ASSERT_EQ(head.total_losses.size(), 2u);
+  ASSERT_EQ(tail.total_losses.size(), 2u);
+  EXPECT_EQ(head.total_losses[0], first.total_losses[0]);
+  EXPECT_EQ(head.total_losses[1], first.total_losses[1]);
+  EXPECT_NEAR(tail.total_losses[0], first.total_losses[2], 1e-4 * std::abs(first.total_losses[2]));
+  EXPECT_NEAR(tail.total_losses[1], first.total_losses[3], 1e-4 * std::abs(first.total_losses[3]));
+  EXPECT_EQ(tail.iterations, 4);
+}
+
+TEST(TrainerTest, BadOptionsAreClearErrors) {
+  NetworkConfig config = TinyConfig(256, 96);
+  TrainOptions options;
+  options.out_dir = "/tmp/keylift_never_written";
+  EXPECT_THROW(Train(config, options), std::invalid_argument);  // no data
+  options.data_dirs = {"/nonexistent/kitti"};
+  try {
+    Train(config, options);
+    FAIL() << "expected an error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/kitti"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace keylift::network
