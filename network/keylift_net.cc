@@ -139,10 +139,14 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
   const torch::Tensor boxes = torch::cat(head_rois);
   const int64_t k = boxes.size(0);
   if (k == 0) {
+    // No positive RoI in the batch: the enabled head losses are 0.
     const torch::Tensor zero = Zero(images) + Zero(boxes);
-    for (const char* name : {"keypoint", "visibility", "keypoint_nll", "orientation", "dims",
-                             "geo_class", "consistency"}) {
-      losses[name] = zero;
+    const std::vector<std::pair<const char*, const char*>> names = {
+        {"keypoint", "keypoint"}, {"keypoint", "visibility"}, {"keypoint", "keypoint_nll"},
+        {"orientation", "orientation"}, {"dims", "dims"}, {"dims", "geo_class"},
+        {"consistency", "consistency"}};
+    for (const auto& [group, name] : names) {
+      if (enabled.count(group)) losses[name] = zero;
     }
     return losses;
   }

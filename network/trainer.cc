@@ -198,9 +198,18 @@ void PlotLosses(const std::vector<std::vector<double>>& rows, const std::string&
     double sum = 0;
     int count = 0;
     std::deque<double> recent;
+    auto flush = [&] {
+      if (points.size() >= 2) cv::polylines(image, points, false, colour, c == 0 ? 2 : 1, cv::LINE_AA);
+      points.clear();
+    };
     for (const auto& row : rows) {
       const double v = row[1 + c];
-      if (!(v > 0 && std::isfinite(v))) continue;
+      if (!(v > 0 && std::isfinite(v))) {  // absent, or <= 0 (the NLL): a gap in the line
+        flush();
+        recent.clear();
+        sum = 0;
+        continue;
+      }
       recent.push_back(v);
       sum += v;
       ++count;
@@ -210,7 +219,7 @@ void PlotLosses(const std::vector<std::vector<double>>& rows, const std::string&
       }
       points.emplace_back(static_cast<int>(to_x(row[0])), static_cast<int>(to_y(sum / recent.size())));
     }
-    if (points.size() >= 2) cv::polylines(image, points, false, colour, c == 0 ? 2 : 1, cv::LINE_AA);
+    flush();
     const std::string name = c == 0 ? "total" : kLossNames[c - 1];
     if (count > 0) {
       cv::putText(image, name, {width - right + 10, top + 18 * c + 10}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
@@ -326,7 +335,15 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   net->train();
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(run_config.train.learning_rate)
                                                       .weight_decay(run_config.train.weight_decay));
-  if (start > 0) LoadOptimizerState(checkpoint, &optimizer);
+  if (start > 0) {
+    LoadOptimizerState(checkpoint, &optimizer);
+    // The checkpoint's state carries its learning rate; the config's wins.
+    for (auto& group : optimizer.param_groups()) {
+      auto& adam = static_cast<torch::optim::AdamOptions&>(group.options());
+      adam.lr(run_config.train.learning_rate);
+      adam.weight_decay(run_config.train.weight_decay);
+    }
+  }
   WriteConfigFile((fs::path(options.out_dir) / "config.json").string(), run_config);
 
   const TrainConfig& train = run_config.train;
@@ -353,6 +370,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   }
 
   TrainSummary summary;
+  summary.iterations = start;
   const auto begin = std::chrono::steady_clock::now();
   auto last_log = begin;
   int64_t images_since_log = 0;
@@ -452,7 +470,9 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   summary.images_per_second = std::max<int64_t>(0, summary.iterations - start) * train.images_per_batch /
                               std::max(1e-9, summary.seconds);
   summary.model_path = (fs::path(options.out_dir) / "model.pt").string();
-  if (summary.iterations == total && total > start) {
+  // Also when --max-iterations stops at the checkpoint itself: the model
+  // file of that checkpoint.
+  if (summary.iterations == total) {
     // The model file: weights, config and templates, without the optimizer.
     net->to(torch::kCPU);
     SaveModelFile(summary.model_path, net, summary.iterations);

@@ -13,6 +13,12 @@ target_compile_definitions(network_config_test PRIVATE
   KEYLIFT_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 keylift_add_test(model_file_test.cc LINK keylift::network)
 keylift_add_test(torchvision_test.cc LINK keylift::network)
-# Trains a tiny network on 4 synthetic frames (about a minute on 2 cores),
-# plus the determinism / resume contract of keylift train.
-keylift_add_test(overfit_test.cc LINK keylift::network keylift::synth)
+# Trains a tiny network on 4 synthetic frames (about two minutes on 2 cores),
+# plus the determinism / resume contract of keylift train. Run alone: two
+# 2-thread torch processes on 2 cores spend most of their time in OpenMP's
+# spin-waits (measured: 2.5x the CPU time for the same work).
+add_executable(network_overfit_test overfit_test.cc)
+target_link_libraries(network_overfit_test PRIVATE keylift::network keylift::synth GTest::gtest GTest::gtest_main)
+target_compile_options(network_overfit_test PRIVATE -Wall -Wextra)
+gtest_discover_tests(network_overfit_test DISCOVERY_TIMEOUT 60
+  PROPERTIES RUN_SERIAL TRUE ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")

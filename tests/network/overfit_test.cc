@@ -73,7 +73,10 @@ void WriteFrames(const std::string& dir, int frames, int width, int height, uint
 // greedily by score). The official KITTI AP is not usable on 4 frames: its
 // 40 recall steps need >= 40 valid ground-truth boxes of a difficulty (with
 // N of them it cannot exceed (N - 1) / 40), and only a few synthetic cars
-// pass its 25 px minimum height at this resolution.
+// pass its 25 px minimum height at this resolution. Slivers (boxes narrower
+// than 4 px: a car of which two pixel columns show) are ignored as KITTI
+// ignores boxes below its minimum size: a detection on one is neither a true
+// nor a false positive.
 double AllCarsAp2d(const std::string& model, const std::string& root, double iou) {
   const Detector detector(model);
   std::vector<std::pair<double, bool>> scored;  // (score, true positive)
@@ -81,7 +84,8 @@ double AllCarsAp2d(const std::string& model, const std::string& root, double iou
   for (const std::string& id : kitti::Dataset(root).IdsIn("label_2")) {
     const kitti::Dataset dataset(root);
     const std::vector<kitti::Object> gt = kitti::ReadLabelFile(dataset.LabelPath(id));
-    num_gt += static_cast<int>(gt.size());
+    auto sliver = [](const kitti::Object& o) { return o.box2d(2) - o.box2d(0) < 4.0; };
+    num_gt += static_cast<int>(std::count_if(gt.begin(), gt.end(), [&](const auto& o) { return !sliver(o); }));
     const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
     const std::vector<Detection> detections =
         detector.Detect(image, kitti::ReadCalibFile(dataset.CalibPath(id)).camera2());
@@ -102,10 +106,11 @@ double AllCarsAp2d(const std::string& model, const std::string& root, double iou
         }
       }
       if (best >= 0) taken[best] = true;
+      if (best >= 0 && sliver(gt[best])) continue;  // ignored
       scored.emplace_back(d.score, best >= 0);
     }
     for (size_t g = 0; g < gt.size(); ++g) {
-      if (!taken[g]) std::cout << "missed car " << id << " " << gt[g].box2d.transpose() << "\n";
+      if (!taken[g] && !sliver(gt[g])) std::cout << "missed car " << id << " " << gt[g].box2d.transpose() << "\n";
     }
   }
   std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
