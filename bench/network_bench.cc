@@ -157,38 +157,15 @@ int main(int argc, char** argv) {
   const std::set<std::string> all = {"rpn", "box", "keypoint", "orientation", "dims", "consistency"};
   std::vector<double> per_image;
   for (int it = 0; it < train_iterations + 1; ++it) {
-    std::vector<keylift::network::ImageTargets> targets;
-    std::vector<torch::Tensor> images;
+    std::vector<keylift::network::TrainingSample> batch;
     for (int j = 0; j < config.train.images_per_batch; ++j) {
-      const auto& s = samples[(it * config.train.images_per_batch + j) % samples.size()];
-      images.push_back(torch::from_blob(s.image.data, {s.image.rows, s.image.cols, 3}, torch::kUInt8).clone());
-      keylift::network::ImageTargets t;
-      const int64_t g = static_cast<int64_t>(s.cars.size());
-      std::vector<float> boxes, kp, dims, alpha;
-      std::vector<uint8_t> vis;
-      std::vector<int64_t> cls;
-      for (const auto& c : s.cars) {
-        for (int k = 0; k < 4; ++k) boxes.push_back(c.box2d(k));
-        for (int k = 0; k < keylift::kNumKeypoints; ++k) {
-          kp.push_back(c.uv_in_image[k].x());
-          kp.push_back(c.uv_in_image[k].y());
-          vis.push_back(c.visible[k]);
-        }
-        dims.insert(dims.end(), {float(c.dims.h), float(c.dims.w), float(c.dims.l)});
-        alpha.push_back(c.alpha);
-        cls.push_back(c.template_id);
-      }
-      t.boxes = torch::tensor(boxes).view({g, 4});
-      t.keypoints = torch::tensor(kp).view({g, keylift::kNumKeypoints, 2});
-      t.visible = torch::tensor(vis, torch::kUInt8).view({g, keylift::kNumKeypoints}).to(torch::kBool);
-      t.dims = torch::tensor(dims).view({g, 3});
-      t.alpha = torch::tensor(alpha).view({g});
-      t.geo_class = torch::tensor(cls, torch::kLong).view({g});
-      t.projection = s.projection;
-      targets.push_back(t);
+      batch.push_back(samples[(it * config.train.images_per_batch + j) % samples.size()]);
     }
+    std::vector<keylift::network::ImageTargets> targets;
+    for (const auto& s : batch) targets.push_back(keylift::network::MakeImageTargets(s, torch::kCPU));
+    const torch::Tensor images = keylift::network::MakeImageBatch(batch, torch::kCPU);
     const auto a = Clock::now();
-    const auto losses = net->Losses(keylift::network::NormaliseImages(torch::stack(images)), targets, all);
+    const auto losses = net->Losses(images, targets, all);
     torch::Tensor loss = torch::zeros({});
     for (const auto& [n, v] : losses) loss = loss + v;
     optimizer.zero_grad();

@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 #include <torch/torch.h>
 
+#include "kitti/box_overlap.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/evaluation.h"
@@ -245,12 +246,7 @@ ValidationResult Validate(const std::string& model_path,
         double best = 0.5;
         const Detection* match = nullptr;
         for (const Detection& d : detections) {
-          const double iw = std::min(gt(2), d.box2d(2)) - std::max(gt(0), d.box2d(0));
-          const double ih = std::min(gt(3), d.box2d(3)) - std::max(gt(1), d.box2d(1));
-          if (iw <= 0 || ih <= 0) continue;
-          const double inter = iw * ih;
-          const double iou = inter / ((gt(2) - gt(0)) * (gt(3) - gt(1)) +
-                                      (d.box2d(2) - d.box2d(0)) * (d.box2d(3) - d.box2d(1)) - inter);
+          const double iou = kitti::ImageBoxOverlap(gt, d.box2d);
           if (iou >= best) {
             best = iou;
             match = &d;

@@ -27,6 +27,42 @@ torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8) {
   return ((rgb - mean.to(rgb.device())) / std.to(rgb.device())).contiguous();
 }
 
+ImageTargets MakeImageTargets(const TrainingSample& sample, const torch::Device& device) {
+  const int64_t g = static_cast<int64_t>(sample.cars.size());
+  std::vector<float> boxes, keypoints, dims, alpha;
+  std::vector<uint8_t> visible;
+  std::vector<int64_t> classes;
+  for (const TrainingObject& car : sample.cars) {
+    for (int s = 0; s < 4; ++s) boxes.push_back(static_cast<float>(car.box2d(s)));
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      keypoints.push_back(static_cast<float>(car.uv_in_image[j].x()));
+      keypoints.push_back(static_cast<float>(car.uv_in_image[j].y()));
+      visible.push_back(car.visible[j] ? 1 : 0);
+    }
+    dims.insert(dims.end(), {static_cast<float>(car.dims.h), static_cast<float>(car.dims.w),
+                             static_cast<float>(car.dims.l)});
+    alpha.push_back(static_cast<float>(car.alpha));
+    classes.push_back(car.template_id);
+  }
+  ImageTargets t;
+  t.boxes = torch::tensor(boxes, torch::kFloat).view({g, 4}).to(device);
+  t.keypoints = torch::tensor(keypoints, torch::kFloat).view({g, kNumKeypoints, 2}).to(device);
+  t.visible = torch::tensor(visible, torch::kUInt8).view({g, kNumKeypoints}).to(torch::kBool).to(device);
+  t.dims = torch::tensor(dims, torch::kFloat).view({g, 3}).to(device);
+  t.alpha = torch::tensor(alpha, torch::kFloat).view({g}).to(device);
+  t.geo_class = torch::tensor(classes, torch::kLong).view({g}).to(device);
+  t.projection = sample.projection;
+  return t;
+}
+
+torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples, const torch::Device& device) {
+  std::vector<torch::Tensor> images;
+  for (const TrainingSample& s : samples) {
+    images.push_back(torch::from_blob(s.image.data, {s.image.rows, s.image.cols, 3}, torch::kUInt8).clone());
+  }
+  return NormaliseImages(torch::stack(images).to(device));
+}
+
 KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<CadTemplate>& templates)
     : config_(config), templates_(templates) {
   config_.Check();

@@ -19,6 +19,7 @@
 
 #include "network/backbone.h"
 #include "network/config.h"
+#include "network/data.h"
 #include "network/roi_heads.h"
 #include "network/rpn.h"
 #include "solver/cad_template.h"
@@ -85,6 +86,12 @@ class KeyliftNetImpl : public torch::nn::Module {
   torch::Tensor template_keypoints_;  // [C, 14, 3] buffer
 };
 TORCH_MODULE(KeyliftNet);
+
+// The ground truth of a sample (network/data.h) as tensors on `device`.
+ImageTargets MakeImageTargets(const TrainingSample& sample, const torch::Device& device);
+
+// The samples' images as one normalised batch [B, 3, H, W] on `device`.
+torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples, const torch::Device& device);
 
 // BGR 8-bit pixels [B, H, W, 3] uint8 -> RGB float normalised by ImageNet
 // mean/std [B, 3, H, W] (torchvision's convention, so its weights apply).

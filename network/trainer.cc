@@ -122,42 +122,6 @@ class Loader {
   std::thread thread_;
 };
 
-ImageTargets ToTargets(const TrainingSample& sample, const torch::Device& device) {
-  const int64_t g = static_cast<int64_t>(sample.cars.size());
-  std::vector<float> boxes, keypoints, dims, alpha;
-  std::vector<uint8_t> visible;
-  std::vector<int64_t> classes;
-  for (const TrainingObject& car : sample.cars) {
-    for (int s = 0; s < 4; ++s) boxes.push_back(static_cast<float>(car.box2d(s)));
-    for (int j = 0; j < kNumKeypoints; ++j) {
-      keypoints.push_back(static_cast<float>(car.uv_in_image[j].x()));
-      keypoints.push_back(static_cast<float>(car.uv_in_image[j].y()));
-      visible.push_back(car.visible[j] ? 1 : 0);
-    }
-    dims.insert(dims.end(), {static_cast<float>(car.dims.h), static_cast<float>(car.dims.w),
-                             static_cast<float>(car.dims.l)});
-    alpha.push_back(static_cast<float>(car.alpha));
-    classes.push_back(car.template_id);
-  }
-  ImageTargets t;
-  t.boxes = torch::tensor(boxes, torch::kFloat).view({g, 4}).to(device);
-  t.keypoints = torch::tensor(keypoints, torch::kFloat).view({g, kNumKeypoints, 2}).to(device);
-  t.visible = torch::tensor(visible, torch::kUInt8).view({g, kNumKeypoints}).to(torch::kBool).to(device);
-  t.dims = torch::tensor(dims, torch::kFloat).view({g, 3}).to(device);
-  t.alpha = torch::tensor(alpha, torch::kFloat).view({g}).to(device);
-  t.geo_class = torch::tensor(classes, torch::kLong).view({g}).to(device);
-  t.projection = sample.projection;
-  return t;
-}
-
-torch::Tensor ToImages(const std::vector<TrainingSample>& samples, const torch::Device& device) {
-  std::vector<torch::Tensor> images;
-  for (const TrainingSample& s : samples) {
-    images.push_back(torch::from_blob(s.image.data, {s.image.rows, s.image.cols, 3}, torch::kUInt8).clone());
-  }
-  return NormaliseImages(torch::stack(images).to(device));
-}
-
 // Plots every loss column of log.csv (moving average, log scale) to PNG.
 void PlotLosses(const std::vector<std::vector<double>>& rows, const std::string& path) {
   if (rows.size() < 2) return;
@@ -392,8 +356,8 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       Batch batch = loader.Pop();
       torch::manual_seed(Mix(train.seed ^ (static_cast<uint64_t>(iteration) << 20)));
       std::vector<ImageTargets> targets;
-      for (const TrainingSample& s : batch.samples) targets.push_back(ToTargets(s, device));
-      const torch::Tensor images = ToImages(batch.samples, device);
+      for (const TrainingSample& s : batch.samples) targets.push_back(MakeImageTargets(s, device));
+      const torch::Tensor images = MakeImageBatch(batch.samples, device);
       const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled);
       torch::Tensor loss = torch::zeros({}, images.options());
       for (const auto& [name, value] : losses) loss = loss + value;

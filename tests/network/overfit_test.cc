@@ -3,8 +3,6 @@
 // whole training path (data loading, RPN, RoI heads, losses, optimiser,
 // checkpoint, Detector, evaluation) must work for that to pass. Also the
 // determinism and resume contract of keylift train.
-#include <unistd.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <string>
@@ -12,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "kitti/box_overlap.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/label.h"
@@ -22,34 +21,13 @@
 #include "network/detector.h"
 #include "network/trainer.h"
 #include "synth/dataset_generator.h"
+#include "tests/synth/synth_test_util.h"
 
 namespace keylift::network {
 namespace {
 
-class TempDir {
- public:
-  explicit TempDir(const std::string& name)
-      : path_((std::filesystem::temp_directory_path() /
-               ("keylift_network_" + name + "_" + std::to_string(::getpid())))
-                  .string()) {
-    std::filesystem::remove_all(path_);
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    std::filesystem::remove_all(path_, ignored);
-  }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
-
-const std::vector<cad::TemplateEntry>& Templates() {
-  static const std::vector<cad::TemplateEntry> templates =
-      cad::LoadTemplates(cad::DefaultTemplatesPath());
-  return templates;
-}
+using synth::testing::TempDir;
+using synth::testing::Templates;
 
 // `frames` synthetic frames rendered directly at width x height (the KITTI
 // camera scaled to that size), so the network sees them without resizing.
@@ -94,12 +72,8 @@ double AllCarsAp2d(const std::string& model, const std::string& root, double iou
       int best = -1;
       double best_iou = iou;
       for (size_t g = 0; g < gt.size(); ++g) {
-        const Eigen::Vector4d& b = gt[g].box2d;
-        const double w = std::min(b(2), d.box2d(2)) - std::max(b(0), d.box2d(0));
-        const double h = std::min(b(3), d.box2d(3)) - std::max(b(1), d.box2d(1));
-        if (w <= 0 || h <= 0 || taken[g]) continue;
-        const double o = w * h / ((b(2) - b(0)) * (b(3) - b(1)) +
-                                  (d.box2d(2) - d.box2d(0)) * (d.box2d(3) - d.box2d(1)) - w * h);
+        if (taken[g]) continue;
+        const double o = kitti::ImageBoxOverlap(gt[g].box2d, d.box2d);
         if (o >= best_iou) {
           best_iou = o;
           best = static_cast<int>(g);
