@@ -4,6 +4,7 @@ find_package(nlohmann_json 3 REQUIRED)
 # The sub-commands, as a library so tests/apps can call RunXxx directly.
 add_library(keylift_apps STATIC
   demo_command.cc
+  drawing.cc
   object_json.cc
   eval_command.cc
   refine_command.cc

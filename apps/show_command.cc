@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "apps/commands.h"
+#include "apps/drawing.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
@@ -27,34 +28,6 @@ namespace keylift {
 namespace {
 
 cv::Point2d ToCv(const Eigen::Vector2d& p) { return cv::Point2d(p.x(), p.y()); }
-
-// Colour per keypoint family (BGR): wheels, windshield, rear window, lights.
-cv::Scalar KeypointColour(int k) {
-  if (k <= kWheelRr) return cv::Scalar(255, 80, 0);
-  if (k <= kWindshieldBottomR) return cv::Scalar(0, 220, 0);
-  if (k <= kRearwindowBottomR) return cv::Scalar(255, 0, 255);
-  return cv::Scalar(0, 255, 255);
-}
-
-void DrawBox3d(cv::Mat* image,
-               const Camera& camera,
-               const Box3d& box,
-               const cv::Scalar& colour) {
-  const auto corners = box.CornersInCamera();
-  for (const Eigen::Vector3d& c : corners) {
-    if (!(camera.ProjectiveDepth(c) > 0.1))
-      return;  // behind the camera: skip the box
-  }
-  std::array<cv::Point2d, 8> p;
-  for (int i = 0; i < 8; ++i) p[i] = ToCv(camera.Project(corners[i]));
-  const int edges[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
-                            {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
-  for (const auto& e : edges)
-    cv::line(*image, p[e[0]], p[e[1]], colour, 1, cv::LINE_AA);
-  // Front face (corners 0, 1, 4, 5 are at +l/2) crossed.
-  cv::line(*image, p[0], p[5], colour, 1, cv::LINE_AA);
-  cv::line(*image, p[1], p[4], colour, 1, cv::LINE_AA);
-}
 
 }  // namespace
 
@@ -192,19 +165,7 @@ int RunShow(int argc, char** argv) {
         DrawBox3d(&image, camera, r.box, cv::Scalar(0, 0, 255));
     }
   }
-  // Atomic write: encode, write a temp file, rename.
-  std::vector<unsigned char> png;
-  if (!cv::imencode(".png", image, png))
-    throw std::runtime_error(out + ": PNG encoding failed");
-  const std::string tmp = out + ".tmp";
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (f == nullptr) throw std::runtime_error(out + ": cannot write " + tmp);
-    const bool ok = std::fwrite(png.data(), 1, png.size(), f) == png.size();
-    if (std::fclose(f) != 0 || !ok)
-      throw std::runtime_error(out + ": write failed");
-  }
-  std::filesystem::rename(tmp, out);
+  WritePngAtomically(out, image);
   std::cerr << "show: wrote " << out << "\n";
   return 0;
 }
