@@ -6,7 +6,10 @@
 
 namespace keylift {
 
+// keylift demo: the detector demo with the network, `--solver` (or a build
+// without the network) the solver-only demo.
 int RunDemo(int argc, char** argv);
+int RunSolverDemo(int argc, char** argv);
 int RunEval(int argc, char** argv);
 int RunRefine(int argc, char** argv);
 int RunSynth(int argc, char** argv);
@@ -16,5 +19,6 @@ int RunShow(int argc, char** argv);
 // Only with KEYLIFT_WITH_NETWORK (KEYLIFT_HAVE_NETWORK defined).
 int RunTrain(int argc, char** argv);
 int RunDetect(int argc, char** argv);
+int RunDetectorDemo(int argc, char** argv);
 
 }  // namespace keylift

@@ -1,4 +1,4 @@
-// keylift demo: the solver on seeded, generated KITTI-like cars. Each car gets
+// keylift demo --solver: the solver on seeded, generated KITTI-like cars. Each car gets
 // a CAD template, its keypoints are projected through KITTI's P2 with pixel
 // noise, and Lift + Refine recover the 3D box; a table compares with the
 // truth. --objects-out/--calib-out write the same cars as input for
@@ -33,8 +33,26 @@ double Median(std::vector<double> values) {
 }  // namespace
 
 int RunDemo(int argc, char** argv) {
+  std::vector<char*> rest;
+  bool solver = false;
+  for (int i = 0; i < argc; ++i) {
+    if (i > 0 && std::string(argv[i]) == "--solver") {
+      solver = true;
+    } else {
+      rest.push_back(argv[i]);
+    }
+  }
+#ifdef KEYLIFT_HAVE_NETWORK
+  if (!solver) return RunDetectorDemo(argc, argv);
+#else
+  if (!solver) std::fprintf(stderr, "keylift demo: built without the network; the solver demo\n");
+#endif
+  return RunSolverDemo(static_cast<int>(rest.size()), rest.data());
+}
+
+int RunSolverDemo(int argc, char** argv) {
   CLI::App app{"Lift + Refine on seeded, generated KITTI-like cars (no data needed).",
-               "keylift demo"};
+               "keylift demo --solver"};
   int num_cars = 12;
   unsigned seed = 1;
   double sigma_px = 1.0;

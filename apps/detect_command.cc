@@ -1,11 +1,11 @@
 // keylift detect: 3D cars in images with a trained model (network/detector.h).
 //
-//   keylift detect --model runs/small/model.pt --kitti-root /data/synth_val --out /tmp/det
-//   keylift detect --model m.pt --images frames/ --calib calib.txt --out /tmp/det --refine
-//   keylift eval --gt-root /data/synth_val --results /tmp/det/data
+//   keylift detect --kitti-root /data/synth_val --out /tmp/det        (the shipped model)
+//   keylift detect --model m.pt --images frames/ --calib calib.txt --out /tmp/det --refine --draw
+//   keylift eval --gt /data/synth_val --results /tmp/det/data
 //
-// Writes OUT/data/<id>.txt (KITTI result lines) and OUT/json/<id>.json (every
-// output per object). A frame that cannot be read (missing or corrupt image,
+// Writes OUT/data/<id>.txt (KITTI result lines), OUT/json/<id>.json (every
+// output per object) and with --draw OUT/vis/<id>.png (apps/detection_drawing.h). A frame that cannot be read (missing or corrupt image,
 // missing calib) gets one message naming the file; the others complete and the
 // exit code is 3 when some frames failed.
 #include <CLI/CLI.hpp>
@@ -21,6 +21,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "apps/commands.h"
+#include "apps/detection_drawing.h"
+#include "apps/drawing.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
@@ -55,6 +57,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   }
   nlohmann::json j = {{"box2d", {d.box2d(0), d.box2d(1), d.box2d(2), d.box2d(3)}},
                       {"score", d.score},
+                      {"class_score", d.class_score},
                       {"keypoints", keypoints},
                       {"orientation", {{"alpha", d.orientation.alpha}, {"sigma", d.orientation.sigma}}},
                       {"dims_hwl", {d.dims.h, d.dims.w, d.dims.l}},
@@ -72,6 +75,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
         for (int c = 0; c < 4; ++c) cov.push_back((*d.refinement.covariance)(r, c));
       }
       j["covariance_xyz_yaw"] = cov;
+      j["geometric_confidence"] = d.geometric_confidence;
     }
   }
   return j;
@@ -117,15 +121,22 @@ int RunDetect(int argc, char** argv) {
   CLI::App app{"Finds cars in 3D with a trained keylift model; writes KITTI result lines\n"
                "(OUT/data/<id>.txt, for keylift eval) and every output as JSON (OUT/json/<id>.json).",
                "keylift detect"};
-  std::string model_path, images, calib, kitti_root, split, out_dir;
+  std::string model_path = network::DefaultModelPath(), images, calib, kitti_root, split, out_dir;
   network::DetectorOptions options;
-  app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->required();
+  bool draw = false;
+  app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->capture_default_str();
   app.add_option("--images", images, "an image file or a folder of PNG/JPEG images");
   app.add_option("--calib", calib, "a KITTI calib file for every image, or a folder of <id>.txt");
   app.add_option("--kitti-root", kitti_root, "a KITTI-layout root (training/image_2, training/calib)");
   app.add_option("--split", split, "a file of frame ids (with --kitti-root)");
   app.add_option("--out", out_dir, "output folder")->required();
   app.add_flag("--refine", options.refine, "Ceres refinement of every lifted box");
+  app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
+  app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
+      ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
+  app.add_option("--score", options.score_mode,
+                 "detection score: class, geometric (1/(1+sigma_z)) or class_geometric (both need --refine)")
+      ->capture_default_str()->check(CLI::IsMember({"class", "geometric", "class_geometric"}));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
@@ -136,11 +147,16 @@ int RunDetect(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 1;
   }
   options.refine_options.compute_covariance = options.refine;
+  if (options.score_mode != "class" && !options.refine) {
+    std::cerr << "keylift detect: --score " << options.score_mode << " needs --refine\n";
+    return 2;
+  }
   const network::Detector detector(model_path, options);
   const std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
   if (frames.empty()) throw std::runtime_error("no images to detect on");
   fs::create_directories(fs::path(out_dir) / "data");
   fs::create_directories(fs::path(out_dir) / "json");
+  if (draw) fs::create_directories(fs::path(out_dir) / "vis");
   int failed = 0, cars = 0;
   const auto begin = std::chrono::steady_clock::now();
   for (size_t f = 0; f < frames.size(); ++f) {
@@ -149,8 +165,21 @@ int RunDetect(int argc, char** argv) {
       if (!fs::is_regular_file(frame.image_path)) throw std::runtime_error(frame.image_path + ": no such image");
       const cv::Mat image = cv::imread(frame.image_path, cv::IMREAD_UNCHANGED);
       if (image.empty()) throw std::runtime_error(frame.image_path + ": cannot decode the image");
+      if (!fs::is_regular_file(frame.calib_path)) throw std::runtime_error(frame.calib_path + ": no such calib file");
       const kitti::Calib c = kitti::ReadCalibFile(frame.calib_path);
-      const std::vector<network::Detection> detections = detector.Detect(image, c.camera2());
+      const Camera camera = c.camera2();
+      if (camera.cx() < 0.2 * image.cols || camera.cx() > 0.8 * image.cols || camera.cy() < 0.1 * image.rows ||
+          camera.cy() > 0.9 * image.rows) {
+        std::fprintf(stderr, "\rkeylift detect: frame %s: warning: principal point (%.1f, %.1f) of %s is far from "
+                     "the centre of the %dx%d image %s: is the calib for this image size?\n",
+                     frame.id.c_str(), camera.cx(), camera.cy(), frame.calib_path.c_str(), image.cols, image.rows,
+                     frame.image_path.c_str());
+      }
+      const std::vector<network::Detection> detections = detector.Detect(image, camera);
+      if (draw) {
+        WritePngAtomically((fs::path(out_dir) / "vis" / (frame.id + ".png")).string(),
+                           DrawDetections(image, camera, detections));
+      }
       std::vector<kitti::Object> objects;
       nlohmann::json list = nlohmann::json::array();
       for (const network::Detection& d : detections) {
@@ -163,11 +192,13 @@ int RunDetect(int argc, char** argv) {
           (fs::path(out_dir) / "json" / (frame.id + ".json")).string(),
           nlohmann::json({{"id", frame.id}, {"image", frame.image_path}, {"objects", list}}).dump(1) + "\n");
     } catch (const std::exception& e) {
-      std::cerr << "keylift detect: " << frame.id << ": " << e.what() << "\n";
+      std::fprintf(stderr, "\rkeylift detect: frame %s: %s\n", frame.id.c_str(), e.what());
       ++failed;
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-    std::fprintf(stderr, "\rdetect %zu/%zu frames, %.2f frames/s", f + 1, frames.size(), (f + 1) / seconds);
+    const int filled = static_cast<int>(30.0 * (f + 1) / frames.size());
+    std::fprintf(stderr, "\rdetect [%-30s] %zu/%zu frames, %.2f frames/s", std::string(filled, '#').c_str(), f + 1,
+                 frames.size(), (f + 1) / seconds);
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
   std::fprintf(stderr, "\nkeylift detect: %zu frames (%d failed), %d cars, %.1f s, results in %s\n",

@@ -17,7 +17,7 @@ const std::vector<std::pair<std::string, std::pair<Command, const char*>>>&
 Commands() {
   static const std::vector<std::pair<std::string, std::pair<Command, const char*>>>
       commands = {
-          {"demo", {&keylift::RunDemo, "solver demo: lift + refine seeded KITTI-like cars"}},
+          {"demo", {&keylift::RunDemo, "the detector on a generated scene against its truth (--solver: the solver alone)"}},
           {"eval", {&keylift::RunEval, "official KITTI AP (2D/AOS/BEV/3D, R11+R40) and pose errors"}},
           {"refine", {&keylift::RunRefine, "refine 3D poses of objects given as JSON"}},
           {"synth", {&keylift::RunSynth, "render a synthetic KITTI-format dataset of road scenes"}},

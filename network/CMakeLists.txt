@@ -23,3 +23,8 @@ keylift_add_library(NAME network
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(keylift_network PUBLIC ${TORCH_LIBRARIES})
+# The shipped model: DefaultModelPath() finds it in the source tree, else installed.
+target_compile_definitions(keylift_network PRIVATE KEYLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  KEYLIFT_INSTALLED_MODEL="${CMAKE_INSTALL_FULL_DATADIR}/keylift/models/keylift_small.pt")
+install(FILES ${PROJECT_SOURCE_DIR}/models/keylift_small.pt ${PROJECT_SOURCE_DIR}/models/keylift_small.json
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/keylift/models)

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <stdexcept>
 
 #include <opencv2/imgcodecs.hpp>
@@ -33,6 +35,16 @@ void DetectorOptions::Check() const {
   if (!(visibility_threshold > 0 && visibility_threshold < 1)) {
     throw std::invalid_argument("detector: visibility_threshold = " +
                                 std::to_string(visibility_threshold) + " (must be in (0, 1))");
+  }
+  if (dims_mode != "mixture" && dims_mode != "argmax") {
+    throw std::invalid_argument("detector: dims_mode = '" + dims_mode + "' (mixture or argmax)");
+  }
+  if (score_mode != "class" && score_mode != "geometric" && score_mode != "class_geometric") {
+    throw std::invalid_argument("detector: score_mode = '" + score_mode +
+                                "' (class, geometric or class_geometric)");
+  }
+  if (score_mode != "class" && !refine) {
+    throw std::invalid_argument("detector: score_mode = '" + score_mode + "' needs refine");
   }
   refine_options.Check();
   const bool custom = input_width != 0 || input_height != 0;
@@ -145,6 +157,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   const torch::Tensor orientation = raw.orientation.to(torch::kCPU, torch::kDouble).contiguous();
   const torch::Tensor class_probs = raw.class_probs.to(torch::kCPU, torch::kDouble).contiguous();
   const torch::Tensor dims = raw.dims.to(torch::kCPU, torch::kDouble).contiguous();
+  const torch::Tensor dims_per_class = raw.dims_per_class.to(torch::kCPU, torch::kDouble).contiguous();
   const int64_t n = boxes.size(0);
   const int64_t classes = class_probs.size(1);
   const double scale = 0.5 * (1.0 / sx + 1.0 / sy);
@@ -154,7 +167,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   std::vector<Detection> detections;
   for (int64_t i = 0; i < n; ++i) {
     Detection d;
-    d.score = scores.data_ptr<double>()[i];
+    d.class_score = d.score = scores.data_ptr<double>()[i];
     if (d.score < impl_->options.score_threshold) continue;
     const double* b = boxes.data_ptr<double>() + 4 * i;
     const Eigen::Vector2d a = back(b[0], b[1]), c = back(b[2], b[3]);
@@ -187,8 +200,17 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
                             class_probs.data_ptr<double>() + (i + 1) * classes);
     d.template_id = static_cast<int>(std::max_element(d.template_probs.begin(), d.template_probs.end()) -
                                      d.template_probs.begin());
-    const double* dm = dims.data_ptr<double>() + 3 * i;
-    d.dims = Dimensions{dm[0], dm[1], dm[2]};
+    if (impl_->options.dims_mode == "argmax") {
+      const double* dm = dims.data_ptr<double>() + 3 * i;
+      d.dims = Dimensions{dm[0], dm[1], dm[2]};
+    } else {
+      Eigen::Vector3d log_hwl = Eigen::Vector3d::Zero();
+      for (int64_t c = 0; c < classes; ++c) {
+        const double* dm = dims_per_class.data_ptr<double>() + 3 * (i * classes + c);
+        log_hwl += d.template_probs[c] * Eigen::Vector3d(std::log(dm[0]), std::log(dm[1]), std::log(dm[2]));
+      }
+      d.dims = Dimensions::FromHwl(log_hwl.array().exp().matrix());
+    }
     observation.dims = d.dims;
     observation.orientation = d.orientation;
     observation.box2d = d.box2d;
@@ -203,16 +225,38 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
       o.keypoint_sigma_px = std::min(min_sigma, 1e3);
+      o.compute_covariance = o.compute_covariance || impl_->options.score_mode != "class";
       if (LiftAndRefine(observation, cad, camera, o, &d.refinement) &&
           !(d.refinement.quality_flags & kQualityBehindCamera)) {
         d.refined = true;
         d.box = d.refinement.box;
+        if (d.refinement.covariance && (*d.refinement.covariance)(2, 2) >= 0.0) {
+          d.geometric_confidence = 1.0 / (1.0 + std::sqrt((*d.refinement.covariance)(2, 2)));
+        }
       }
       if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
     }
     detections.push_back(std::move(d));
   }
+  if (impl_->options.score_mode != "class") {
+    double lowest = 1.0;
+    for (const Detection& d : detections) {
+      if (d.geometric_confidence > 0) lowest = std::min(lowest, d.geometric_confidence);
+    }
+    for (Detection& d : detections) {
+      const double g = d.geometric_confidence > 0 ? d.geometric_confidence : lowest;
+      d.score = impl_->options.score_mode == "geometric" ? g * (d.geometric_confidence > 0 ? 1.0 : d.class_score)
+                                                         : g * d.class_score;
+    }
+  }
   return detections;
+}
+
+std::string DefaultModelPath() {
+  if (const char* env = std::getenv("KEYLIFT_MODEL")) return env;
+  const std::string in_source = std::string(KEYLIFT_SOURCE_DIR) + "/models/keylift_small.pt";
+  if (std::filesystem::exists(in_source)) return in_source;
+  return KEYLIFT_INSTALLED_MODEL;
 }
 
 ValidationResult Validate(const std::string& model_path,

@@ -39,6 +39,17 @@ struct DetectorOptions {
   double score_threshold = 0.05; // detections with a lower box score are dropped
   double visibility_threshold = 0.5;  // a keypoint counts as visible above this probability
   bool refine = false;           // Ceres refinement after the closed-form lift
+  // Dimensions: "mixture" = the geometric mean of every class's (h, w, l)
+  // weighted by the class probabilities; "argmax" = those of the most likely
+  // class (the template is always the most likely class's).
+  std::string dims_mode = "mixture";
+  // Detection::score: "class" = the box head's car probability; "geometric"
+  // = 1 / (1 + sigma_z) with sigma_z (m) the refined depth's standard
+  // deviation from the solver's covariance; "class_geometric" = their
+  // product. The geometric modes need refine (covariance is then computed);
+  // a detection without a refined covariance keeps its class score times
+  // the smallest geometric confidence of the frame's refined ones.
+  std::string score_mode = "class";
   RefineOptions refine_options;  // image size is set per image
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one
@@ -50,7 +61,9 @@ struct DetectorOptions {
 
 struct Detection {
   Eigen::Vector4d box2d = Eigen::Vector4d::Zero();  // x1, y1, x2, y2, image pixels
-  double score = 0.0;                                // the box head's car probability
+  double score = 0.0;             // ranking score, DetectorOptions::score_mode
+  double class_score = 0.0;       // the box head's car probability
+  double geometric_confidence = 0.0;  // 1 / (1 + sigma_z) when refined with covariance, else 0
   std::array<Eigen::Vector2d, kNumKeypoints> keypoints;  // image pixels
   std::array<double, kNumKeypoints> visibility{};        // probability
   std::array<double, kNumKeypoints> keypoint_sigma_px{}; // predicted uncertainty
@@ -101,6 +114,10 @@ class Detector {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The shipped model: $KEYLIFT_MODEL if set, else models/keylift_small.pt of
+// the source tree, else the installed copy (share/keylift/models).
+std::string DefaultModelPath();
 
 // Quick validation on a KITTI-layout root with keypoints_2 (training/).
 struct ValidationResult {

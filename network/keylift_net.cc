@@ -348,6 +348,7 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
   const torch::Tensor class_probs = torch::softmax(class_logits, 1);
   const torch::Tensor classes = k > 0 ? class_probs.argmax(1) : torch::zeros({0}, torch::kLong);
   const torch::Tensor dims = DimsFromOffsets(offsets, classes);
+  const torch::Tensor dims_per_class = mean_dims_.unsqueeze(0) * torch::exp(offsets.clamp(-2.0, 2.0));
   offset = 0;
   for (int64_t b = 0; b < batch; ++b) {
     const int64_t n = out[b].boxes.size(0);
@@ -357,6 +358,7 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
     out[b].orientation = torch::softmax(kp.orientation_logits.narrow(0, offset, n), 1);
     out[b].class_probs = class_probs.narrow(0, offset, n);
     out[b].dims = dims.narrow(0, offset, n);
+    out[b].dims_per_class = dims_per_class.narrow(0, offset, n);
     offset += n;
   }
   lap(2);

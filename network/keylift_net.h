@@ -47,6 +47,7 @@ struct NetworkDetections {
   torch::Tensor orientation;     // [D, 72] probabilities
   torch::Tensor class_probs;     // [D, C]
   torch::Tensor dims;            // [D, 3] (h, w, l) of the most likely class
+  torch::Tensor dims_per_class;  // [D, C, 3] (h, w, l) of every class
 };
 
 class KeyliftNetImpl : public torch::nn::Module {

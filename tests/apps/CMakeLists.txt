@@ -1,3 +1,12 @@
 keylift_add_test(refine_command_test.cc LINK keylift_apps)
 add_test(NAME cli_help COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_help_test.sh $<TARGET_FILE:keylift>)
 keylift_add_test(cad_commands_test.cc LINK keylift_apps)
+# synth -> detect -> eval with the shipped model, bad frames, the demo. Run
+# alone (2 torch threads; see tests/network/CMakeLists.txt).
+if(TARGET keylift_network)
+  add_executable(apps_detect_command_test detect_command_test.cc)
+  target_link_libraries(apps_detect_command_test PRIVATE keylift_apps GTest::gtest GTest::gtest_main)
+  target_compile_options(apps_detect_command_test PRIVATE -Wall -Wextra)
+  gtest_discover_tests(apps_detect_command_test DISCOVERY_TIMEOUT 60
+    PROPERTIES RUN_SERIAL TRUE ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_WAIT_POLICY=PASSIVE")
+endif()

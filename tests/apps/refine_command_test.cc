@@ -28,7 +28,7 @@ class RefineCommandTest : public ::testing::Test {
     fs::create_directories(dir_);
     objects_ = (dir_ / "objects.json").string();
     calib_ = (dir_ / "calib.txt").string();
-    ASSERT_EQ(RunCommand(&RunDemo, {"demo", "--cars", "6", "--seed", "3", "--sigma", "0.5",
+    ASSERT_EQ(RunCommand(&RunDemo, {"demo", "--solver", "--cars", "6", "--seed", "3", "--sigma", "0.5",
                              "--objects-out", objects_, "--calib-out", calib_}),
               0);
   }

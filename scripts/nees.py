@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Mean NEES of refined [x, y, z, yaw] against ground truth (python3, stdlib only).
+
+    python3 scripts/nees.py --gt ROOT/training/label_2 --json OUT/json [--max-depth 60]
+
+Reads `keylift detect --refine` JSON (objects with "refined" and
+"covariance_xyz_yaw") and KITTI label_2 files; matches each frame's detections
+to the ground-truth Cars greedily by score with 2D IoU >= 0.5 (as keylift
+eval's pose errors), and prints the NEES e^T C^-1 e of e = refined - truth
+(yaw wrapped to (-pi, pi]): mean, median, the share beyond the 95 % chi-square
+bound of 4 degrees of freedom (9.488), and the same for the cars whose yaw
+error is under 90 degrees (no front/back flip). 4 is perfect.
+"""
+import argparse, json, math, os, statistics, sys
+
+CHI2_4_95 = 9.487729
+
+
+def read_labels(path):
+    cars = []
+    with open(path) as f:
+        for line in f:
+            v = line.split()
+            if v and v[0] == "Car":
+                n = list(map(float, v[1:15]))
+                cars.append({"box2d": n[3:7], "loc": n[10:13], "yaw": n[13]})
+    return cars
+
+
+def iou(a, b):
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    i = w * h
+    return i / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - i)
+
+
+def solve(c, e):
+    """c^-1 e by Gaussian elimination with partial pivoting (4x4); None if singular."""
+    m = [row[:] + [e[i]] for i, row in enumerate(c)]
+    for col in range(4):
+        p = max(range(col, 4), key=lambda r: abs(m[r][col]))
+        if abs(m[p][col]) < 1e-300:
+            return None
+        m[col], m[p] = m[p], m[col]
+        for r in range(4):
+            if r != col:
+                f = m[r][col] / m[col][col]
+                m[r] = [a - f * b for a, b in zip(m[r], m[col])]
+    return [m[i][4] / m[i][i] for i in range(4)]
+
+
+def summary(values):
+    if not values:
+        return "none"
+    beyond = sum(v > CHI2_4_95 for v in values) / len(values)
+    return (f"n {len(values)}, mean {statistics.mean(values):.2f}, median {statistics.median(values):.2f}, "
+            f"{100 * beyond:.1f} % beyond the 95 % bound")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--gt", required=True, help="label_2 folder")
+    ap.add_argument("--json", required=True, help="keylift detect's OUT/json folder")
+    ap.add_argument("--max-depth", type=float, default=1e9, help="only ground truth nearer than this (m)")
+    args = ap.parse_args()
+    all_nees, no_flip = [], []
+    singular = 0
+    for name in sorted(os.listdir(args.json)):
+        if not name.endswith(".json"):
+            continue
+        frame_id = name[:-5]
+        with open(os.path.join(args.json, name)) as f:
+            objects = json.load(f)["objects"]
+        truth = read_labels(os.path.join(args.gt, frame_id + ".txt"))
+        used = set()
+        for o in sorted(objects, key=lambda o: -o["score"]):
+            best, best_iou = -1, 0.5
+            for t, car in enumerate(truth):
+                if t not in used and iou(o["box2d"], car["box2d"]) >= best_iou:
+                    best, best_iou = t, iou(o["box2d"], car["box2d"])
+            if best < 0:
+                continue
+            used.add(best)
+            car = truth[best]
+            if "refined" not in o or "covariance_xyz_yaw" not in o or car["loc"][2] > args.max_depth:
+                continue
+            r = o["refined"]
+            dyaw = math.atan2(math.sin(r["yaw"] - car["yaw"]), math.cos(r["yaw"] - car["yaw"]))
+            e = [r["location_in_cam"][i] - car["loc"][i] for i in range(3)] + [dyaw]
+            c = [o["covariance_xyz_yaw"][4 * i:4 * i + 4] for i in range(4)]
+            x = solve(c, e)
+            if x is None:
+                singular += 1
+                continue
+            nees = sum(a * b for a, b in zip(e, x))
+            all_nees.append(nees)
+            if abs(dyaw) < math.pi / 2:
+                no_flip.append(nees)
+    print("NEES of refined [x, y, z, yaw] (4 is perfect)")
+    print("  all matched cars:", summary(all_nees))
+    print("  yaw error < 90 deg:", summary(no_flip))
+    if singular:
+        print(f"  {singular} singular covariances skipped")
+    return 0 if all_nees else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+// keylift detect and keylift demo end to end with the shipped model
+// (models/keylift_small.pt, network::DefaultModelPath()): synth -> detect
+// --refine --draw -> evaluation against the scenes' truth, and a folder of
+// bad frames.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "apps/commands.h"
+#include "kitti/evaluation.h"
+#include "kitti/label.h"
+#include "network/detector.h"
+#include "tests/apps/run_command.h"
+#include "tests/synth/synth_test_util.h"
+
+namespace keylift {
+namespace {
+
+namespace fs = std::filesystem;
+using keylift::testing::RunCommand;
+
+std::vector<kitti::EvalFrame> ReadFrames(const std::string& gt_dir, const std::string& results_dir) {
+  std::vector<kitti::EvalFrame> frames;
+  for (const auto& entry : fs::directory_iterator(gt_dir)) {
+    kitti::EvalFrame f;
+    f.id = entry.path().stem().string();
+    f.ground_truth = kitti::ReadLabelFile(entry.path().string());
+    const fs::path result = fs::path(results_dir) / entry.path().filename();
+    if (fs::exists(result)) f.detections = kitti::ReadLabelFile(result.string());
+    frames.push_back(std::move(f));
+  }
+  return frames;
+}
+
+// 40 held-out scenes (seed 900001 is never trained on): the shipped model
+// finds the cars in 2D and places them in 3D. Measured at 9d0c... on these
+// 40 frames: see the floors' comments; a detector that lost the camera
+// scaling, the keypoint mapping or the refinement would fall far below them.
+TEST(DetectCommand, SynthToDetectToEval) {
+  synth::testing::TempDir dir("detect_e2e");
+  const std::string root = dir.path() + "/scenes", out = dir.path() + "/out";
+  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "40", "--seed", "900001", "--threads", "2",
+                                   "--val-fraction", "0"}),
+            0);
+  ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--kitti-root", root, "--out", out, "--refine", "--draw",
+                                    "--threads", "2"}),
+            0);
+  const std::vector<kitti::EvalFrame> frames = ReadFrames(root + "/training/label_2", out + "/data");
+  ASSERT_EQ(frames.size(), 40u);
+  kitti::EvaluationOptions strict;
+  strict.num_threads = 2;
+  const kitti::EvaluationResult at07 = kitti::Evaluate(frames, strict);
+  kitti::EvaluationOptions loose = strict;
+  loose.thresholds = kitti::OverlapThresholds::Loose();
+  const kitti::EvaluationResult at05 = kitti::Evaluate(frames, loose);
+  const auto ap = [](const kitti::EvaluationResult& r, kitti::EvalMetric m, kitti::Difficulty d) {
+    return r.Get(kitti::EvalClass::kCar, m).curves[static_cast<int>(d)].ApR40();
+  };
+  const double ap2d = ap(at07, kitti::EvalMetric::kImage, kitti::Difficulty::kModerate);
+  const double bev05 = ap(at05, kitti::EvalMetric::kBev, kitti::Difficulty::kModerate);
+  RecordProperty("ap2d_moderate_r40_iou07", std::to_string(ap2d));
+  RecordProperty("apbev_moderate_r40_iou05", std::to_string(bev05));
+  EXPECT_GT(ap2d, 60.0);   // 500 held-out frames: 80.0
+  EXPECT_GT(bev05, 2.0);   // 500 held-out frames: 11.3 (R11)
+  // Every frame has its JSON and picture; refined cars carry a covariance.
+  int refined = 0;
+  for (const kitti::EvalFrame& f : frames) {
+    const std::string json_path = out + "/json/" + f.id + ".json";
+    std::ifstream in(json_path);
+    ASSERT_TRUE(in.good()) << json_path;
+    const nlohmann::json doc = nlohmann::json::parse(in);
+    for (const auto& o : doc.at("objects")) {
+      if (!o.contains("refined")) continue;
+      ++refined;
+      EXPECT_EQ(o.at("covariance_xyz_yaw").size(), 16u);
+    }
+    const cv::Mat vis = cv::imread(out + "/vis/" + f.id + ".png");
+    ASSERT_FALSE(vis.empty()) << f.id;
+    EXPECT_EQ(vis.rows, 375);
+    EXPECT_GT(vis.cols, 1242);  // the bird's-eye view beside the image
+  }
+  EXPECT_GT(refined, 100);
+}
+
+// One folder: a good frame, a corrupt PNG, a frame without calib, a smaller
+// image (same camera, P2 scaled by nothing: any size is accepted) and a
+// greyscale one. The bad two get one message naming the file; the others
+// complete; the exit code is 3.
+TEST(DetectCommand, BadFramesFailAloneWithTheirFileNamed) {
+  synth::testing::TempDir dir("detect_bad");
+  const std::string root = dir.path() + "/scenes";
+  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "1", "--seed", "900001", "--threads", "1",
+                                   "--val-fraction", "0"}),
+            0);
+  const std::string images = dir.path() + "/images", calib = dir.path() + "/calib", out = dir.path() + "/out";
+  fs::create_directories(images);
+  fs::create_directories(calib);
+  const cv::Mat frame = cv::imread(root + "/training/image_2/000000.png");
+  ASSERT_FALSE(frame.empty());
+  cv::imwrite(images + "/good.png", frame);
+  cv::Mat grey, small;
+  cv::cvtColor(frame, grey, cv::COLOR_BGR2GRAY);
+  cv::imwrite(images + "/grey.png", grey);
+  cv::resize(frame, small, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+  cv::imwrite(images + "/small.png", small);
+  {
+    std::ifstream in(images + "/good.png", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream(images + "/corrupt.png", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
+  }
+  cv::imwrite(images + "/nocalib.png", frame);
+  for (const std::string id : {"good", "grey", "small", "corrupt"}) {
+    fs::copy_file(root + "/training/calib/000000.txt", calib + "/" + id + ".txt");
+  }
+  ::testing::internal::CaptureStderr();
+  const int code = RunCommand(&RunDetect, {"detect", "--images", images, "--calib", calib, "--out", out});
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(code, 3) << err;
+  EXPECT_NE(err.find(images + "/corrupt.png: cannot decode the image"), std::string::npos) << err;
+  EXPECT_NE(err.find(calib + "/nocalib.txt: no such calib file"), std::string::npos) << err;
+  EXPECT_NE(err.find("5 frames (2 failed)"), std::string::npos) << err;
+  for (const std::string id : {"good", "grey", "small"}) {
+    EXPECT_TRUE(fs::exists(out + "/data/" + id + ".txt")) << id;
+    EXPECT_TRUE(fs::exists(out + "/json/" + id + ".json")) << id;
+  }
+  EXPECT_FALSE(fs::exists(out + "/data/corrupt.txt"));
+  EXPECT_FALSE(fs::exists(out + "/data/nocalib.txt"));
+  // The greyscale frame still finds cars (the good one does).
+  EXPECT_FALSE(kitti::ReadLabelFile(out + "/data/good.txt").empty());
+  EXPECT_FALSE(kitti::ReadLabelFile(out + "/data/grey.txt").empty());
+}
+
+TEST(DetectCommand, DemoRunsTheShippedModelAndWritesThePicture) {
+  synth::testing::TempDir dir("detect_demo");
+  const std::string png = dir.path() + "/demo.png";
+  ::testing::internal::CaptureStdout();
+  const int code = RunCommand(&RunDemo, {"demo", "--out", png});
+  const std::string text = ::testing::internal::GetCapturedStdout();
+  EXPECT_EQ(code, 0) << text;
+  EXPECT_NE(text.find("found "), std::string::npos) << text;
+  const cv::Mat vis = cv::imread(png);
+  EXPECT_FALSE(vis.empty());
+}
+
+TEST(DetectCommand, UsageErrors) {
+  synth::testing::TempDir dir("detect_usage");
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out", dir.path(),
+                                    "--score", "geometric"}),
+            2);
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--model", dir.path() + "/missing.pt", "--images", dir.path(),
+                                       "--calib", dir.path(), "--out", dir.path()}),
+               std::runtime_error);
+}
+
+}  // namespace
+}  // namespace keylift
