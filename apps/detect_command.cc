@@ -12,8 +12,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <unistd.h>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -92,7 +94,7 @@ std::vector<Frame> ListFrames(const std::string& images, const std::string& cali
     return frames;
   }
   if (images.empty() || calib.empty()) {
-    throw std::runtime_error("give --kitti-root DIR, or --images FILE|DIR with --calib FILE|DIR");
+    throw std::runtime_error("give --kitti-root DIR, or --images FILE|DIR with --calib FILE|DIR or --intrinsics");
   }
   std::vector<std::string> paths;
   if (fs::is_directory(images)) {
@@ -127,6 +129,9 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->capture_default_str();
   app.add_option("--images", images, "an image file or a folder of PNG/JPEG images");
   app.add_option("--calib", calib, "a KITTI calib file for every image, or a folder of <id>.txt");
+  std::vector<double> intrinsics;
+  app.add_option("--intrinsics", intrinsics, "instead of --calib: fx,fy,cx,cy (pixels) of every image")
+      ->delimiter(',')->expected(4);
   app.add_option("--kitti-root", kitti_root, "a KITTI-layout root (training/image_2, training/calib)");
   app.add_option("--split", split, "a file of frame ids (with --kitti-root)");
   app.add_option("--out", out_dir, "output folder")->required();
@@ -137,6 +142,13 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--score", options.score_mode,
                  "detection score: class, geometric (1/(1+sigma_z)) or class_geometric (both need --refine)")
       ->capture_default_str()->check(CLI::IsMember({"class", "geometric", "class_geometric"}));
+  app.add_option("--box-sigma", options.refine_options.box_sigma_px,
+                 "refinement: pixel sigma of the 2D-box fit term (0: no box term)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  app.add_flag("--refine-dims", options.refine_options.refine_dimensions,
+               "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma");
+  app.add_option("--dims-sigma", options.refine_options.dims_sigma_m, "refinement: dimension prior sigma, m")
+      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
@@ -147,9 +159,24 @@ int RunDetect(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 1;
   }
   options.refine_options.compute_covariance = options.refine;
+  if (options.refine_options.box_sigma_px == 0.0) {
+    options.refine_options.use_box_fit = false;
+    options.refine_options.box_sigma_px = 1.0;  // unused
+  }
   if (options.score_mode != "class" && !options.refine) {
     std::cerr << "keylift detect: --score " << options.score_mode << " needs --refine\n";
     return 2;
+  }
+  std::optional<Camera> fixed_camera;
+  if (!intrinsics.empty()) {
+    if (!calib.empty() || !kitti_root.empty()) {
+      std::cerr << "keylift detect: --intrinsics replaces --calib and needs --images\n";
+      return 2;
+    }
+    Eigen::Matrix<double, 3, 4> p = Eigen::Matrix<double, 3, 4>::Zero();
+    p << intrinsics[0], 0, intrinsics[2], 0, 0, intrinsics[1], intrinsics[3], 0, 0, 0, 1, 0;
+    fixed_camera = Camera(p);  // throws std::invalid_argument for a bad K
+    calib = "--intrinsics";
   }
   const network::Detector detector(model_path, options);
   const std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
@@ -158,6 +185,8 @@ int RunDetect(int argc, char** argv) {
   fs::create_directories(fs::path(out_dir) / "json");
   if (draw) fs::create_directories(fs::path(out_dir) / "vis");
   int failed = 0, cars = 0;
+  const bool tty = isatty(fileno(stderr));
+  const char* line_start = tty ? "\r" : "";  // over the progress bar
   const auto begin = std::chrono::steady_clock::now();
   for (size_t f = 0; f < frames.size(); ++f) {
     const Frame& frame = frames[f];
@@ -165,14 +194,15 @@ int RunDetect(int argc, char** argv) {
       if (!fs::is_regular_file(frame.image_path)) throw std::runtime_error(frame.image_path + ": no such image");
       const cv::Mat image = cv::imread(frame.image_path, cv::IMREAD_UNCHANGED);
       if (image.empty()) throw std::runtime_error(frame.image_path + ": cannot decode the image");
-      if (!fs::is_regular_file(frame.calib_path)) throw std::runtime_error(frame.calib_path + ": no such calib file");
-      const kitti::Calib c = kitti::ReadCalibFile(frame.calib_path);
-      const Camera camera = c.camera2();
+      if (!fixed_camera && !fs::is_regular_file(frame.calib_path)) {
+        throw std::runtime_error(frame.calib_path + ": no such calib file");
+      }
+      const Camera camera = fixed_camera ? *fixed_camera : kitti::ReadCalibFile(frame.calib_path).camera2();
       if (camera.cx() < 0.2 * image.cols || camera.cx() > 0.8 * image.cols || camera.cy() < 0.1 * image.rows ||
           camera.cy() > 0.9 * image.rows) {
-        std::fprintf(stderr, "\rkeylift detect: frame %s: warning: principal point (%.1f, %.1f) of %s is far from "
+        std::fprintf(stderr, "%skeylift detect: frame %s: warning: principal point (%.1f, %.1f) of %s is far from "
                      "the centre of the %dx%d image %s: is the calib for this image size?\n",
-                     frame.id.c_str(), camera.cx(), camera.cy(), frame.calib_path.c_str(), image.cols, image.rows,
+                     line_start, frame.id.c_str(), camera.cx(), camera.cy(), frame.calib_path.c_str(), image.cols, image.rows,
                      frame.image_path.c_str());
       }
       const std::vector<network::Detection> detections = detector.Detect(image, camera);
@@ -192,17 +222,21 @@ int RunDetect(int argc, char** argv) {
           (fs::path(out_dir) / "json" / (frame.id + ".json")).string(),
           nlohmann::json({{"id", frame.id}, {"image", frame.image_path}, {"objects", list}}).dump(1) + "\n");
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "\rkeylift detect: frame %s: %s\n", frame.id.c_str(), e.what());
+      std::fprintf(stderr, "%skeylift detect: frame %s: %s\n", line_start, frame.id.c_str(), e.what());
       ++failed;
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+    // A bar on a terminal; every 10 % of the frames otherwise (logs).
+    if (!tty && (f + 1) % std::max<size_t>(1, frames.size() / 10) != 0 && f + 1 != frames.size()) continue;
     const int filled = static_cast<int>(30.0 * (f + 1) / frames.size());
-    std::fprintf(stderr, "\rdetect [%-30s] %zu/%zu frames, %.2f frames/s", std::string(filled, '#').c_str(), f + 1,
-                 frames.size(), (f + 1) / seconds);
+    std::fprintf(stderr, "%s", line_start);
+    std::fprintf(stderr, "detect [%-30s] %zu/%zu frames, %.2f frames/s%s", std::string(filled, '#').c_str(), f + 1,
+                 frames.size(), (f + 1) / seconds, tty ? "" : "\n");
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-  std::fprintf(stderr, "\nkeylift detect: %zu frames (%d failed), %d cars, %.1f s, results in %s\n",
-               frames.size(), failed, cars, seconds, (fs::path(out_dir) / "data").c_str());
+  std::fprintf(stderr, "%skeylift detect: %zu frames (%d failed), %d cars, %.1f s, results in %s\n",
+               tty ? "\n" : "", frames.size(), failed, cars, seconds,
+               (fs::path(out_dir) / "data").c_str());
   return failed > 0 ? 3 : 0;
 }
 

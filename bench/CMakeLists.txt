@@ -40,3 +40,12 @@ if(TARGET keylift::network)
   target_link_libraries(network_bench PRIVATE keylift::network CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(network_bench PRIVATE -Wall -Wextra)
 endif()
+
+# detect_bench: keylift detect per stage (decode, network, lifting, refinement, drawing) at full KITTI resolution.
+if(TARGET keylift::network AND TARGET keylift_apps)
+  find_package(OpenCV REQUIRED COMPONENTS core calib3d imgcodecs)
+  add_executable(detect_bench detect_bench.cc)
+  target_link_libraries(detect_bench PRIVATE keylift_apps keylift::network opencv_calib3d opencv_imgcodecs
+    CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(detect_bench PRIVATE -Wall -Wextra)
+endif()

@@ -40,9 +40,10 @@ std::vector<kitti::EvalFrame> ReadFrames(const std::string& gt_dir, const std::s
 }
 
 // 40 held-out scenes (seed 900001 is never trained on): the shipped model
-// finds the cars in 2D and places them in 3D. Measured at 9d0c... on these
-// 40 frames: see the floors' comments; a detector that lost the camera
-// scaling, the keypoint mapping or the refinement would fall far below them.
+// finds the cars in 2D and places them in 3D. Measured with the first
+// shipped model on these 40 frames: AP2D 80.7, AP_BEV 4.9 (R40, moderate); a
+// detector that lost the camera scaling, the keypoint mapping or the
+// refinement would fall far below the floors.
 TEST(DetectCommand, SynthToDetectToEval) {
   synth::testing::TempDir dir("detect_e2e");
   const std::string root = dir.path() + "/scenes", out = dir.path() + "/out";
@@ -67,8 +68,8 @@ TEST(DetectCommand, SynthToDetectToEval) {
   const double bev05 = ap(at05, kitti::EvalMetric::kBev, kitti::Difficulty::kModerate);
   RecordProperty("ap2d_moderate_r40_iou07", std::to_string(ap2d));
   RecordProperty("apbev_moderate_r40_iou05", std::to_string(bev05));
-  EXPECT_GT(ap2d, 60.0);   // 500 held-out frames: 80.0
-  EXPECT_GT(bev05, 2.0);   // 500 held-out frames: 11.3 (R11)
+  EXPECT_GT(ap2d, 60.0);
+  EXPECT_GT(bev05, 2.0);
   // Every frame has its JSON and picture; refined cars carry a covariance.
   int refined = 0;
   for (const kitti::EvalFrame& f : frames) {
@@ -135,6 +136,35 @@ TEST(DetectCommand, BadFramesFailAloneWithTheirFileNamed) {
   // The greyscale frame still finds cars (the good one does).
   EXPECT_FALSE(kitti::ReadLabelFile(out + "/data/good.txt").empty());
   EXPECT_FALSE(kitti::ReadLabelFile(out + "/data/grey.txt").empty());
+}
+
+// Any camera from its four intrinsics, without a KITTI calib file; the
+// results match those of the same camera given as a calib file with P2 = K [I | 0].
+TEST(DetectCommand, IntrinsicsInsteadOfACalibFile) {
+  synth::testing::TempDir dir("detect_intrinsics");
+  const std::string root = dir.path() + "/scenes";
+  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "1", "--seed", "900001", "--threads", "1",
+                                   "--val-fraction", "0"}),
+            0);
+  const std::string image = root + "/training/image_2/000000.png";
+  ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--images", image, "--intrinsics", "700,710,600,180", "--out",
+                                    dir.path() + "/a"}),
+            0);
+  std::ofstream(dir.path() + "/calib.txt")
+      << "P0: 700 0 600 0 0 710 180 0 0 0 1 0\nP1: 700 0 600 0 0 710 180 0 0 0 1 0\n"
+         "P2: 700 0 600 0 0 710 180 0 0 0 1 0\nP3: 700 0 600 0 0 710 180 0 0 0 1 0\n"
+         "R0_rect: 1 0 0 0 1 0 0 0 1\nTr_velo_to_cam: 0 -1 0 0 0 0 -1 0 1 0 0 0\n";
+  ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--images", image, "--calib", dir.path() + "/calib.txt", "--out",
+                                    dir.path() + "/b"}),
+            0);
+  const auto a = kitti::ReadLabelFile(dir.path() + "/a/data/000000.txt");
+  const auto b = kitti::ReadLabelFile(dir.path() + "/b/data/000000.txt");
+  ASSERT_FALSE(a.empty());
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i].box.location_in_cam.z(), b[i].box.location_in_cam.z(), 1e-9);
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--images", image, "--intrinsics", "700,710,600,180", "--calib",
+                                    dir.path() + "/calib.txt", "--out", dir.path() + "/c"}),
+            2);
 }
 
 TEST(DetectCommand, DemoRunsTheShippedModelAndWritesThePicture) {
