@@ -140,11 +140,15 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,
-                 "detection score: class, geometric (1/(1+sigma_z)) or class_geometric (both need --refine)")
-      ->capture_default_str()->check(CLI::IsMember({"class", "geometric", "class_geometric"}));
+                 "detection score: class, geometric (1/(1+sigma_z)), class_geometric (both need --refine), or\n"
+                 "auto: class_geometric with --refine, else class")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
   app.add_option("--box-sigma", options.refine_options.box_sigma_px,
                  "refinement: pixel sigma of the 2D-box fit term (0: no box term)")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--covariance-box-sigma", options.refine_options.covariance_box_sigma_px,
+                 "refinement: the box term's sigma in the covariance only (0: --box-sigma)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
   app.add_flag("--refine-dims", options.refine_options.refine_dimensions,
                "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma");
   app.add_option("--dims-sigma", options.refine_options.dims_sigma_m, "refinement: dimension prior sigma, m")
@@ -163,7 +167,7 @@ int RunDetect(int argc, char** argv) {
     options.refine_options.use_box_fit = false;
     options.refine_options.box_sigma_px = 1.0;  // unused
   }
-  if (options.score_mode != "class" && !options.refine) {
+  if (options.score_mode != "class" && options.score_mode != "auto" && !options.refine) {
     std::cerr << "keylift detect: --score " << options.score_mode << " needs --refine\n";
     return 2;
   }

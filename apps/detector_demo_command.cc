@@ -70,7 +70,7 @@ int RunDetectorDemo(int argc, char** argv) {
   std::string templates_path = cad::DefaultTemplatesPath();
   std::string out = "keylift_demo.png";
   uint64_t seed = 900001;
-  int frame_index = 3;
+  int frame_index = 21;  // 9 cars, near and far
   int threads = 2;
   app.add_option("--model", model_path, "model file")->capture_default_str();
   app.add_option("--templates", templates_path, "CAD templates.json of the scene")->capture_default_str();

@@ -39,11 +39,12 @@ void DetectorOptions::Check() const {
   if (dims_mode != "mixture" && dims_mode != "argmax") {
     throw std::invalid_argument("detector: dims_mode = '" + dims_mode + "' (mixture or argmax)");
   }
-  if (score_mode != "class" && score_mode != "geometric" && score_mode != "class_geometric") {
+  if (score_mode != "auto" && score_mode != "class" && score_mode != "geometric" &&
+      score_mode != "class_geometric") {
     throw std::invalid_argument("detector: score_mode = '" + score_mode +
-                                "' (class, geometric or class_geometric)");
+                                "' (auto, class, geometric or class_geometric)");
   }
-  if (score_mode != "class" && !refine) {
+  if (score_mode != "class" && score_mode != "auto" && !refine) {
     throw std::invalid_argument("detector: score_mode = '" + score_mode + "' needs refine");
   }
   refine_options.Check();
@@ -52,6 +53,11 @@ void DetectorOptions::Check() const {
     throw std::invalid_argument("detector: input size " + std::to_string(input_width) + "x" +
                                 std::to_string(input_height) + " (multiples of 32, or 0 for the model's)");
   }
+}
+
+std::string DetectorOptions::ResolvedScoreMode() const {
+  if (score_mode != "auto") return score_mode;
+  return refine ? "class_geometric" : "class";
 }
 
 kitti::Object Detection::ToKittiObject() const {
@@ -225,7 +231,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
       o.keypoint_sigma_px = std::min(min_sigma, 1e3);
-      o.compute_covariance = o.compute_covariance || impl_->options.score_mode != "class";
+      o.compute_covariance = o.compute_covariance || impl_->options.ResolvedScoreMode() != "class";
       if (LiftAndRefine(observation, cad, camera, o, &d.refinement) &&
           !(d.refinement.quality_flags & kQualityBehindCamera)) {
         d.refined = true;
@@ -238,14 +244,15 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     }
     detections.push_back(std::move(d));
   }
-  if (impl_->options.score_mode != "class") {
+  const std::string score_mode = impl_->options.ResolvedScoreMode();
+  if (score_mode != "class") {
     double lowest = 1.0;
     for (const Detection& d : detections) {
       if (d.geometric_confidence > 0) lowest = std::min(lowest, d.geometric_confidence);
     }
     for (Detection& d : detections) {
       const double g = d.geometric_confidence > 0 ? d.geometric_confidence : lowest;
-      d.score = impl_->options.score_mode == "geometric" ? g * (d.geometric_confidence > 0 ? 1.0 : d.class_score)
+      d.score = score_mode == "geometric" ? g * (d.geometric_confidence > 0 ? 1.0 : d.class_score)
                                                          : g * d.class_score;
     }
   }

@@ -46,10 +46,13 @@ struct DetectorOptions {
   // Detection::score: "class" = the box head's car probability; "geometric"
   // = 1 / (1 + sigma_z) with sigma_z (m) the refined depth's standard
   // deviation from the solver's covariance; "class_geometric" = their
-  // product. The geometric modes need refine (covariance is then computed);
-  // a detection without a refined covariance keeps its class score times
-  // the smallest geometric confidence of the frame's refined ones.
-  std::string score_mode = "class";
+  // product; "auto" = class_geometric with refine, else class. The
+  // geometric modes need refine (covariance is then computed); a detection
+  // without a refined covariance keeps its class score times the smallest
+  // geometric confidence of the frame's refined ones.
+  std::string score_mode = "auto";
+  // score_mode with "auto" resolved.
+  std::string ResolvedScoreMode() const;
   RefineOptions refine_options;  // image size is set per image
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one

@@ -327,7 +327,14 @@ bool RefineFromStarts(const ObjectObservation& observation,
     } else {
       Solution at_optimum = solution;
       at_optimum.pose(3) = box.yaw;
-      TinyCovariance(terms, at_optimum, &result->covariance, &failed);
+      if (options.covariance_box_sigma_px > 0.0 && terms.box) {
+        RefineOptions covariance_options = options;
+        covariance_options.box_sigma_px = options.covariance_box_sigma_px;
+        const Terms covariance_terms = BuildTerms(observation, cad_template, camera, covariance_options);
+        TinyCovariance(covariance_terms, at_optimum, &result->covariance, &failed);
+      } else {
+        TinyCovariance(terms, at_optimum, &result->covariance, &failed);
+      }
     }
     if (failed) result->quality_flags |= kQualityCovarianceFailed;
   }
@@ -365,6 +372,13 @@ void RefineOptions::Check() const {
   positive(keypoint_huber, "keypoint_huber");
   positive(box_sigma_px, "box_sigma_px");
   positive(box_huber, "box_huber");
+  require(std::isfinite(covariance_box_sigma_px) && covariance_box_sigma_px >= 0.0, "covariance_box_sigma_px",
+          covariance_box_sigma_px);
+  if (covariance_box_sigma_px > 0.0 && (refine_dimensions || backend == Backend::kCeresProblem)) {
+    throw std::invalid_argument(
+        "RefineOptions.covariance_box_sigma_px needs the TinySolver back end (refine_dimensions = false, "
+        "backend kAuto or kTinySolver)");
+  }
   positive(weak_orientation_sigma, "weak_orientation_sigma");
   positive(dims_sigma_m, "dims_sigma_m");
   positive(ground_sigma_m, "ground_sigma_m");

@@ -94,6 +94,13 @@ struct RefineOptions {
 
   // 4x4 covariance of [x, y, z, yaw] at the solution.
   bool compute_covariance = false;
+  // The box-fit term's sigma in the covariance only (0: box_sigma_px). The
+  // box term fits the min/max of the 8 projected corners, so a few pixels of
+  // error in the 2D box or in the box's shape move the pose more than its
+  // sigma says, and the covariance with it comes out overconfident; a larger
+  // value here lets the covariance lean on the keypoints while the pose still
+  // uses the box. Needs the TinySolver back end (refine_dimensions = false).
+  double covariance_box_sigma_px = 0.0;
 
   // Quality flag thresholds.
   double max_keypoint_residual_px = 8.0;

@@ -328,6 +328,51 @@ TEST_F(PoseRefinerTest, CovarianceIsCalibrated) {
   }
 }
 
+// covariance_box_sigma_px changes the covariance only: the pose is the
+// same, the covariance grows with it, and a huge value gives the covariance
+// of the same problem without its box term (evaluated at the same pose).
+TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
+  const Box3d truth = MakeBox(2.0, 18.0, 0.7);
+  const ObjectObservation obs =
+      Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_);
+  ASSERT_TRUE(obs.box2d.has_value());
+  RefineOptions options;
+  options.compute_covariance = true;
+  options.keypoint_huber = 1e3;
+  options.box_huber = 1e3;
+  RefineResult plain, loose, huge;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &plain));
+  options.covariance_box_sigma_px = 4.0 * options.box_sigma_px;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &loose));
+  options.covariance_box_sigma_px = 1e6;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &huge));
+  EXPECT_EQ(plain.box.location_in_cam, loose.box.location_in_cam);
+  EXPECT_EQ(plain.box.yaw, loose.box.yaw);
+  ASSERT_TRUE(plain.covariance && loose.covariance && huge.covariance);
+  EXPECT_GT((*loose.covariance)(2, 2), 1.05 * (*plain.covariance)(2, 2));
+  EXPECT_GT((*huge.covariance)(2, 2), (*loose.covariance)(2, 2));
+  // Without the box term: one iteration from the same pose (it moves by
+  // much less than its sigma), so the covariance is evaluated about there.
+  ObjectObservation no_box = obs;
+  no_box.box2d.reset();
+  RefineOptions keypoints_only;
+  keypoints_only.compute_covariance = true;
+  keypoints_only.keypoint_huber = 1e3;
+  keypoints_only.max_iterations = 1;
+  RefineResult reference;
+  ASSERT_TRUE(Refine(no_box, template_, camera_, plain.box, keypoints_only, &reference));
+  ASSERT_TRUE(reference.covariance.has_value());
+  EXPECT_TRUE(huge.covariance->isApprox(*reference.covariance, 2e-2))
+      << *huge.covariance << "\n vs\n" << *reference.covariance;
+  RefineOptions bad;
+  bad.covariance_box_sigma_px = 3.0;
+  bad.refine_dimensions = true;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad.refine_dimensions = false;
+  bad.covariance_box_sigma_px = -1.0;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
 TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
   std::vector<ObjectObservation> observations;
   std::vector<const CadTemplate*> templates;
