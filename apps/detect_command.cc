@@ -150,7 +150,8 @@ int RunDetect(int argc, char** argv) {
                  "refinement: the box term's sigma in the covariance only (0: --box-sigma)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
   app.add_flag("--refine-dims", options.refine_options.refine_dimensions,
-               "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma");
+               "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma (Ceres back end;\n"
+               "its covariance keeps the box term)");
   app.add_option("--dims-sigma", options.refine_options.dims_sigma_m, "refinement: dimension prior sigma, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
@@ -163,6 +164,7 @@ int RunDetect(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 1;
   }
   options.refine_options.compute_covariance = options.refine;
+  if (options.refine_options.refine_dimensions) options.refine_options.covariance_box_sigma_px = 0.0;
   if (options.refine_options.box_sigma_px == 0.0) {
     options.refine_options.use_box_fit = false;
     options.refine_options.box_sigma_px = 1.0;  // unused
