@@ -3,6 +3,8 @@ find_package(nlohmann_json 3 REQUIRED)
 
 # The sub-commands, as a library so tests/apps can call RunXxx directly.
 add_library(keylift_apps STATIC
+  cli.cc
+  image_header.cc
   demo_command.cc
   drawing.cc
   object_json.cc

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -19,6 +20,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "kitti/evaluation.h"
 #include "kitti/evaluation_io.h"
@@ -218,14 +220,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--threads", threads, "worker threads")->check(CLI::Range(1, 256));
   app.add_option("--pose-iou", pose_iou, "2D IoU for matching detections in the pose errors")
       ->check(CLI::Range(0.01, 1.0));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return 2;
-  }
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   const auto t0 = std::chrono::steady_clock::now();
   kitti::EvalInputOptions in;
@@ -340,14 +335,18 @@ int RunEval(int argc, char** argv) {
     j["threads"] = threads;
     const std::filesystem::path parent = std::filesystem::path(json_path).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
-    kitti::internal::WriteFileAtomically(json_path, j.dump(2) + "\n");
+    // Paths are bytes, JSON strings UTF-8: a path that is not valid UTF-8 is
+    // written with U+FFFD for its bad bytes instead of failing after the
+    // tables were printed.
+    kitti::internal::WriteFileAtomically(
+        json_path, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
   std::printf("\ntime: load %.3f s, evaluate %.3f s, total %.3f s (%d threads)\n",
               Seconds(t0, t1), Seconds(t1, t2), Seconds(t0, t3), threads);
   if (!any_class) {
-    std::cerr << "keylift eval: error: no Car/Pedestrian/Cyclist detections in "
-              << input.results_dir << "\n";
-    return 3;
+    std::cerr << "keylift eval: error: " << input.results_dir
+              << ": no Car/Pedestrian/Cyclist detections\n";
+    return kExitBadInput;
   }
   return 0;
 }

@@ -1,5 +1,6 @@
-// keylift: one executable, COLMAP-style sub-commands. Every command catches
-// its own errors and returns non-zero with one clear line on stderr.
+// keylift: one executable, COLMAP-style sub-commands. An error ends a command
+// with one clear line on stderr and the exit code of apps/cli.h (0 ok, 1 bad
+// input, 2 usage, 3 partial).
 #include <cstring>
 #include <exception>
 #include <iostream>
@@ -7,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 
 namespace {
@@ -48,19 +50,14 @@ int main(int argc, char** argv) {
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 ||
       std::strcmp(argv[1], "-h") == 0 || std::strcmp(argv[1], "help") == 0) {
     PrintUsage();
-    return argc < 2 ? 1 : 0;
+    return argc < 2 ? keylift::kExitUsage : keylift::kExitOk;
   }
   const std::string name = argv[1];
   for (const auto& [command_name, entry] : Commands()) {
     if (command_name == name) {
-      try {
-        return entry.first(argc - 1, argv + 1);
-      } catch (const std::exception& e) {
-        std::cerr << "keylift " << name << ": error: " << e.what() << "\n";
-        return 1;
-      }
+      return keylift::RunCommandCatchingErrors(name, entry.first, argc - 1, argv + 1, std::cerr);
     }
   }
   std::cerr << "keylift: unknown command '" << name << "' (see keylift --help)\n";
-  return 2;
+  return keylift::kExitUsage;
 }

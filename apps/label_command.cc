@@ -18,57 +18,31 @@
 #include <thread>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
+#include "apps/image_header.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
+#include "kitti/text_io.h"
+#include "solver/plausibility.h"
 
 namespace keylift {
 namespace {
-
-// Larger images are refused: a corrupt header would otherwise ask for three
-// renders of up to 2^31 pixels each.
-constexpr uint32_t kMaxImageSide = 16384;
-
-// Width and height from a PNG's IHDR chunk, without decoding the image.
-// Throws std::runtime_error for a header beyond kMaxImageSide.
-bool PngSize(const std::string& path, int* width, int* height) {
-  std::ifstream in(path, std::ios::binary);
-  unsigned char header[24];
-  if (!in.read(reinterpret_cast<char*>(header), sizeof(header))) return false;
-  static const unsigned char kSignature[8] = {0x89, 'P',  'N',  'G',
-                                              '\r', '\n', 0x1a, '\n'};
-  if (!std::equal(kSignature, kSignature + 8, header) ||
-      std::string(reinterpret_cast<char*>(header + 12), 4) != "IHDR") {
-    return false;
-  }
-  auto be32 = [&](int o) {
-    return (uint32_t{header[o]} << 24) | (uint32_t{header[o + 1]} << 16) |
-           (uint32_t{header[o + 2]} << 8) | uint32_t{header[o + 3]};
-  };
-  const uint32_t w = be32(16), h = be32(20);
-  if (w == 0 || h == 0) return false;
-  if (w > kMaxImageSide || h > kMaxImageSide) {
-    throw std::runtime_error(path + ": PNG header says " + std::to_string(w) + "x" +
-                             std::to_string(h) + ", beyond the " +
-                             std::to_string(kMaxImageSide) + " px limit (corrupt file?)");
-  }
-  *width = static_cast<int>(w);
-  *height = static_cast<int>(h);
-  return true;
-}
 
 void ParseImageSize(const std::string& text, int* width, int* height) {
   int w = 0, h = 0;
   char x = 0, extra = 0;
   std::istringstream in(text);
   if (!(in >> w >> x >> h) || x != 'x' || (in >> extra) || w <= 0 || h <= 0) {
-    throw std::invalid_argument(
+    throw UsageError(
         "--image-size must be WxH with positive integers, got '" + text + "'");
   }
+  const std::string problem = limits::ImageSizeProblem(w, h);
+  if (!problem.empty()) throw UsageError("--image-size: " + problem);
   *width = w;
   *height = h;
 }
@@ -111,12 +85,8 @@ int RunLabel(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--templates", templates_path, "templates.json")
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
-  if (threads < 1) throw std::invalid_argument("--threads must be >= 1");
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
+  if (threads < 1) throw UsageError("--threads must be >= 1");
   int default_width = 0, default_height = 0;
   ParseImageSize(image_size, &default_width, &default_height);
 
@@ -127,6 +97,9 @@ int RunLabel(int argc, char** argv) {
     throw std::runtime_error(kitti_root + ": no frames to label");
   if (out_dir.empty()) out_dir = dataset.split_dir() + "/keypoints_2";
   std::filesystem::create_directories(out_dir);
+  // Temporaries of a run that was killed before its renames.
+  const int stale = kitti::internal::RemoveStaleTemporaries(out_dir);
+  if (stale > 0) std::cerr << "label: removed " << stale << " stale temporary files in " << out_dir << "\n";
   const std::vector<cad::TemplateEntry> templates =
       cad::LoadTemplates(templates_path);
   std::optional<Camera> fallback_camera;
@@ -137,6 +110,10 @@ int RunLabel(int argc, char** argv) {
   options.rasteriser.num_threads = 1;  // parallel over frames instead
 
   const auto start = std::chrono::steady_clock::now();
+  // Frames with this many objects report their steps (10,000 cars: ~20 s).
+  constexpr size_t kObjectsWorthReporting = 1000;
+  std::mutex detail_mutex;
+  std::string detail = " frames";
   std::vector<FrameResult> results(ids.size());
   std::atomic<size_t> next{0};
   std::atomic<size_t> done{0};
@@ -158,14 +135,23 @@ int RunLabel(int argc, char** argv) {
                                    ": no calib file (pass --calib FILE)");
         }
         int width = default_width, height = default_height;
-        if (dataset.HasImage(id) &&
-            !PngSize(dataset.ImagePath(id), &width, &height)) {
-          throw std::runtime_error(dataset.ImagePath(id) +
-                                   ": not a PNG (cannot read its size)");
+        if (dataset.HasImage(id)) {
+          // The header only: a corrupt one is refused before any allocation.
+          const ImageSize size = ReadPngSize(dataset.ImagePath(id));
+          width = size.width;
+          height = size.height;
+        }
+        kitti::KeypointLabelOptions frame_options = options;
+        if (objects.size() >= kObjectsWorthReporting) {
+          frame_options.progress = [&, id, n = objects.size()](int step, int steps) {
+            std::lock_guard<std::mutex> lock(detail_mutex);
+            detail = " frames; " + id + " (" + std::to_string(n) + " objects): step " +
+                     std::to_string(step) + " of " + std::to_string(steps);
+          };
         }
         const std::vector<kitti::KeypointLabel> labels =
             kitti::ComputeKeypointLabels(objects, *camera, width, height,
-                                         templates, options);
+                                         templates, frame_options);
         kitti::WriteKeypointFile(out_dir + "/" + id + ".txt", labels);
         for (const kitti::KeypointLabel& label : labels) {
           if (!label.labelled()) continue;
@@ -188,16 +174,18 @@ int RunLabel(int argc, char** argv) {
     for (std::thread& t : pool) t.join();
     throw;
   }
-  while (done < ids.size()) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(250));
-    std::cerr << "\rlabel: " << done << "/" << ids.size() << " frames"
-              << std::flush;
+  {
+    Progress progress("label", static_cast<int64_t>(ids.size()));
+    while (done < ids.size()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      std::lock_guard<std::mutex> lock(detail_mutex);
+      progress.Update(static_cast<int64_t>(done), detail);
+    }
+    for (std::thread& t : pool) t.join();
   }
-  for (std::thread& t : pool) t.join();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
-  std::cerr << "\n";
 
   int failed = 0, labelled = 0, visible = 0;
   std::vector<int> per_template(templates.size(), 0);
@@ -225,7 +213,8 @@ int RunLabel(int argc, char** argv) {
                 per_template[t],
                 labelled > 0 ? 100.0 * per_template[t] / labelled : 0.0);
   }
-  return failed == 0 ? 0 : 1;
+  if (failed == 0) return kExitOk;
+  return static_cast<size_t>(failed) == ids.size() ? kExitBadInput : kExitPartial;
 }
 
 }  // namespace keylift

@@ -7,6 +7,9 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "cad_models/json_file.h"
+#include "solver/plausibility.h"
+
 namespace keylift {
 namespace {
 
@@ -22,7 +25,7 @@ class FieldError : public std::runtime_error {
 }
 
 double Number(const json& value, const std::string& field) {
-  if (!value.is_number()) Fail(field, "expected a number, got " + value.dump());
+  if (!value.is_number()) Fail(field, "expected a number, got " + cad::JsonExcerpt(value));
   const double x = value.get<double>();
   if (!std::isfinite(x)) Fail(field, "is not finite");
   return x;
@@ -34,7 +37,7 @@ int Integer(const json& value, const std::string& field, int min, int max) {
   const double x = Number(value, field);
   if (x != std::floor(x) || x < min || x > max) {
     Fail(field, "expected an integer in " + std::to_string(min) + ".." + std::to_string(max) +
-                    ", got " + value.dump());
+                    ", got " + cad::JsonExcerpt(value));
   }
   return static_cast<int>(x);
 }
@@ -42,7 +45,7 @@ int Integer(const json& value, const std::string& field, int min, int max) {
 std::vector<double> Numbers(const json& value, const std::string& field, size_t count) {
   if (!value.is_array() || (count > 0 && value.size() != count)) {
     Fail(field, "expected an array of " + std::to_string(count) + " numbers, got " +
-                    value.dump().substr(0, 80));
+                    cad::JsonExcerpt(value));
   }
   std::vector<double> numbers;
   for (size_t i = 0; i < value.size(); ++i) {
@@ -53,12 +56,17 @@ std::vector<double> Numbers(const json& value, const std::string& field, size_t 
 
 void ParseKeypoint(const json& value, const std::string& field, ObjectObservation* obs, int k) {
   if (!value.is_array() || (value.size() != 2 && value.size() != 3)) {
-    Fail(field, "expected [u, v] or [u, v, confidence], got " + value.dump().substr(0, 80));
+    Fail(field, "expected [u, v] or [u, v, confidence], got " + cad::JsonExcerpt(value));
   }
   const std::vector<double> numbers = Numbers(value, field, value.size());
   const double confidence = numbers.size() == 3 ? numbers[2] : 1.0;
   if (confidence < 0.0 || confidence > 1.0) {
     Fail(field + "[2]", "confidence must be in [0, 1], got " + std::to_string(confidence));
+  }
+  for (int i = 0; i < 2; ++i) {
+    const std::string problem = limits::MagnitudeProblem(
+        numbers[i], limits::kMaxPixelCoordinate, i == 0 ? "u" : "v", "px");
+    if (!problem.empty()) Fail(field + "[" + std::to_string(i) + "]", problem);
   }
   obs->uv_in_image[k] = Eigen::Vector2d(numbers[0], numbers[1]);
   obs->confidence[k] = confidence;
@@ -74,7 +82,7 @@ int TemplateId(const json& value,
                               : value.get<int64_t>() >= 0 &&
                                     static_cast<uint64_t>(value.get<int64_t>()) < templates.size();
     if (!in_range) {
-      Fail(field, "template id " + value.dump() + " is not in 0.." +
+      Fail(field, "template id " + cad::JsonExcerpt(value) + " is not in 0.." +
                       std::to_string(static_cast<int64_t>(templates.size()) - 1));
     }
     return static_cast<int>(value.get<int64_t>());
@@ -83,9 +91,9 @@ int TemplateId(const json& value,
     for (size_t i = 0; i < templates.size(); ++i) {
       if (templates[i].cad.name == value.get<std::string>()) return static_cast<int>(i);
     }
-    Fail(field, "unknown template name " + value.dump());
+    Fail(field, "unknown template name " + cad::JsonExcerpt(value));
   }
-  Fail(field, "expected a template id or name, got " + value.dump());
+  Fail(field, "expected a template id or name, got " + cad::JsonExcerpt(value));
 }
 
 ObjectRecord ParseObject(const json& value,
@@ -97,7 +105,7 @@ ObjectRecord ParseObject(const json& value,
   }
   ObjectRecord record;
   record.id = value.contains("id") ? (value["id"].is_string() ? value["id"].get<std::string>()
-                                                               : value["id"].dump())
+                                                               : cad::JsonExcerpt(value["id"]))
                                    : field;
   ObjectObservation& obs = record.observation;
   // Dims are checked before AssignTemplate uses them: its own error knows
@@ -105,6 +113,12 @@ ObjectRecord ParseObject(const json& value,
   const std::vector<double> dims = Numbers(value["dims_hwl"], field + ".dims_hwl", 3);
   obs.dims = Dimensions{dims[0], dims[1], dims[2]};
   if (!obs.dims.IsValid()) Fail(field + ".dims_hwl", "dimensions must be > 0");
+  for (int i = 0; i < 3; ++i) {
+    if (dims[i] > limits::kMaxDimensionM) {
+      Fail(field + ".dims_hwl[" + std::to_string(i) + "]",
+           limits::MagnitudeProblem(dims[i], limits::kMaxDimensionM, "dimension", "m"));
+    }
+  }
   record.template_id = value.contains("template")
                            ? TemplateId(value["template"], field + ".template", templates)
                            : cad::AssignTemplate(obs.dims, templates);
@@ -122,7 +136,7 @@ ObjectRecord ParseObject(const json& value,
   } else if (keypoints.is_object()) {
     for (const auto& [name, entry] : keypoints.items()) {
       const int k = KeypointIndexFromName(name);
-      if (k < 0) Fail(field + ".keypoints", "unknown keypoint name \"" + name + "\"");
+      if (k < 0) Fail(field + ".keypoints", "unknown keypoint name \"" + name.substr(0, 60) + "\"");
       ParseKeypoint(entry, field + ".keypoints." + name, &obs, k);
     }
   } else {
@@ -155,6 +169,11 @@ ObjectRecord ParseObject(const json& value,
   if (value.contains("box2d")) {
     const std::vector<double> b = Numbers(value["box2d"], field + ".box2d", 4);
     if (!(b[2] > b[0] && b[3] > b[1])) Fail(field + ".box2d", "needs x2 > x1 and y2 > y1");
+    for (int i = 0; i < 4; ++i) {
+      const std::string problem =
+          limits::MagnitudeProblem(b[i], limits::kMaxPixelCoordinate, "coordinate", "px");
+      if (!problem.empty()) Fail(field + ".box2d[" + std::to_string(i) + "]", problem);
+    }
     obs.box2d = Eigen::Vector4d(b[0], b[1], b[2], b[3]);
   }
   if (value.contains("score")) record.score = Number(value["score"], field + ".score");
@@ -174,13 +193,15 @@ ObjectsFile ParseObjectsJson(const json& document,
       Fail("(top level)", "expected {\"objects\": [...]}");
     }
     ObjectsFile file;
-    constexpr int kMaxImageSide = 1 << 20;
     if (document.contains("image_width")) {
-      file.image_width = Integer(document["image_width"], "image_width", 1, kMaxImageSide);
+      file.image_width = Integer(document["image_width"], "image_width", 1, limits::kMaxImageSide);
     }
     if (document.contains("image_height")) {
-      file.image_height = Integer(document["image_height"], "image_height", 1, kMaxImageSide);
+      file.image_height =
+          Integer(document["image_height"], "image_height", 1, limits::kMaxImageSide);
     }
+    const std::string size_problem = limits::ImageSizeProblem(file.image_width, file.image_height);
+    if (!size_problem.empty()) Fail("image_width, image_height", size_problem);
     const json& objects = document["objects"];
     for (size_t i = 0; i < objects.size(); ++i) {
       file.objects.push_back(
@@ -194,19 +215,7 @@ ObjectsFile ParseObjectsJson(const json& document,
 
 ObjectsFile ReadObjectsJson(const std::string& path,
                             const std::vector<cad::TemplateEntry>& templates) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open objects file");
-  json document;
-  try {
-    document = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw std::runtime_error(path + ": malformed JSON at byte " + std::to_string(e.byte) +
-                             ": " + e.what());
-  } catch (const json::exception& e) {
-    // e.g. out_of_range 406 for a number beyond double (1e400).
-    throw std::runtime_error(path + ": malformed JSON: " + e.what());
-  }
-  return ParseObjectsJson(document, path, templates);
+  return ParseObjectsJson(cad::ReadJsonFile(path, "objects file"), path, templates);
 }
 
 json ObjectToJson(const ObjectRecord& record) {

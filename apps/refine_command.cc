@@ -3,14 +3,17 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iostream>
 #include <sstream>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
@@ -51,22 +54,11 @@ int RunRefine(int argc, char** argv) {
   app.add_flag("--covariance", options.compute_covariance,
                "report the 4x4 covariance of [x, y, z, yaw]");
   app.add_option("--threads", threads, "threads for the batch")->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
-  if (threads < 0) throw std::invalid_argument("--threads must be >= 0 (0 = all cores)");
-  const kitti::Calib calib = kitti::ReadCalibFile(calib_path);
-  // Camera's own message does not know the file.
-  const Camera camera = [&] {
-    try {
-      return calib.camera2();
-    } catch (const std::invalid_argument& e) {
-      throw std::runtime_error(calib_path + ": P2: " + e.what());
-    }
-  }();
+  if (threads < 0) throw UsageError("--threads must be >= 0 (0 = all cores)");
+  // The reader refuses implausible P2s with file and line (solver/plausibility.h).
+  const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
   const ObjectsFile input = ReadObjectsJson(objects_path, library);
   options.image_width = input.image_width;
@@ -77,10 +69,25 @@ int RunRefine(int argc, char** argv) {
   for (const ObjectRecord& record : input.objects) {
     templates.push_back(&library[record.template_id].cad);
   }
-  std::vector<ObjectObservation> observations;
-  for (const ObjectRecord& record : input.objects) observations.push_back(record.observation);
-  const std::vector<RefineResult> results =
-      LiftAndRefineBatch(observations, templates, camera, options, threads);
+  // In chunks, for progress on large inputs (100,000 objects: ~9 s); each
+  // object's result depends on that object alone.
+  constexpr size_t kChunk = 2000;
+  std::vector<RefineResult> results;
+  results.reserve(input.objects.size());
+  {
+    Progress progress("refine: objects", static_cast<int64_t>(input.objects.size()));
+    for (size_t begin = 0; begin < input.objects.size(); begin += kChunk) {
+      const size_t end = std::min(input.objects.size(), begin + kChunk);
+      std::vector<ObjectObservation> observations;
+      for (size_t i = begin; i < end; ++i) observations.push_back(input.objects[i].observation);
+      const std::vector<const CadTemplate*> chunk_templates(templates.begin() + begin,
+                                                            templates.begin() + end);
+      std::vector<RefineResult> chunk =
+          LiftAndRefineBatch(observations, chunk_templates, camera, options, threads);
+      for (RefineResult& r : chunk) results.push_back(std::move(r));
+      progress.Update(static_cast<int64_t>(end));
+    }
+  }
 
   int failed = 0;
   nlohmann::json out = {{"format", "keylift-poses-1"}, {"objects", nlohmann::json::array()}};
@@ -98,7 +105,8 @@ int RunRefine(int argc, char** argv) {
     kitti_objects.push_back(ToKittiResult(input.objects[i], result, camera, input.image_width,
                                           input.image_height));
   }
-  const std::string text = out.dump(2) + "\n";
+  // Strings come from parsed JSON (valid UTF-8); replace guards the rest.
+  const std::string text = out.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   if (out_path.empty()) {
     std::cout << text;
   } else {

@@ -16,13 +16,16 @@
 #include <utility>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
+#include "apps/image_header.h"
 #include "apps/drawing.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
+#include "kitti/text_io.h"
 
 namespace keylift {
 namespace {
@@ -51,10 +54,10 @@ int RunShow(int argc, char** argv) {
   app.add_flag("--with-van", with_van, "label Van boxes too");
   app.add_option("--templates", templates_path, "templates.json")
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
+  std::error_code fs_error;
+  if (std::filesystem::is_directory(out, fs_error)) {
+    throw UsageError(out + ": --out is a directory; give the PNG file to write");
   }
   const kitti::Dataset dataset(kitti_root);
   const std::vector<kitti::Object> objects =
@@ -68,6 +71,7 @@ int RunShow(int argc, char** argv) {
   const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
   cv::Mat image;
   if (dataset.HasImage(id)) {
+    ReadPngSize(dataset.ImagePath(id));  // refuses absurd sizes before decoding
     image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
     if (image.empty())
       throw std::runtime_error(dataset.ImagePath(id) + ": cannot read image");
@@ -76,8 +80,12 @@ int RunShow(int argc, char** argv) {
   }
   const std::vector<cad::TemplateEntry> templates =
       cad::LoadTemplates(templates_path);
+  // Steps: the 4 of ComputeKeypointLabels, wireframes, boxes and keypoints.
+  Progress progress("show: " + id + " (" + std::to_string(objects.size()) + " objects): step",
+                    6);
   kitti::KeypointLabelOptions options;
   options.with_van = with_van;
+  options.progress = [&](int step, int) { progress.Update(step); };
   cad::RenderBuffers render;
   std::vector<kitti::KeypointLabel> labels = kitti::ComputeKeypointLabels(
       objects, camera, image.cols, image.rows, templates, options, &render);
@@ -130,6 +138,7 @@ int RunShow(int argc, char** argv) {
     }
   }
   cv::addWeighted(overlay, 0.35, image, 0.65, 0.0, image);
+  progress.Update(5);
 
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
@@ -165,7 +174,12 @@ int RunShow(int argc, char** argv) {
         DrawBox3d(&image, camera, r.box, cv::Scalar(0, 0, 255));
     }
   }
-  WritePngAtomically(out, image);
+  progress.Update(6);
+  // kitti's writer: a temporary name unique per writer, refused directories.
+  std::vector<unsigned char> png;
+  if (!cv::imencode(".png", image, png)) throw std::runtime_error(out + ": PNG encoding failed");
+  kitti::internal::WriteFileAtomically(
+      out, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
   std::cerr << "show: wrote " << out << "\n";
   return 0;
 }

@@ -4,22 +4,26 @@
 //   keylift synth --print-distribution --kitti-root /data/kitti
 #include <CLI/CLI.hpp>
 
+#include <charconv>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "cad_models/mesh_io.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "synth/car_distribution.h"
 #include "synth/dataset_generator.h"
+#include "solver/plausibility.h"
 
 namespace keylift {
 namespace {
@@ -44,7 +48,11 @@ void ReplaceMeshes(const std::string& dir, std::vector<cad::TemplateEntry>* temp
     }
     std::vector<std::string> face_groups;
     entry.mesh = cad::LoadMesh(found, &face_groups);
-    cad::NormaliseToUnitBox(&entry.mesh);
+    try {
+      cad::NormaliseToUnitBox(&entry.mesh);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(found + ": " + e.what());  // it does not know the file
+    }
     // The glass passes of the keypoint labels must see this mesh too, split
     // by its own "windshield" / "rear_window" groups (whole when it has none).
     cad::SplitWindowGroups(face_groups, &entry);
@@ -73,7 +81,19 @@ int RunSynth(int argc, char** argv) {
   synth::GeneratorOptions options;
   app.add_option("--out", out_dir, "output folder (a KITTI root)");
   app.add_option("--frames", frames, "number of frames")->check(CLI::Range(0, 10000000));
-  app.add_option("--seed", seed, "dataset seed (frame i uses FrameSeed(seed, i))");
+  // CLI11 reads "-1" into a uint64_t as 2^64 - 1 and saturates 20-digit
+  // values: check the text first.
+  app.add_option("--seed", seed, "dataset seed (frame i uses FrameSeed(seed, i)), 0..2^64-1")
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            uint64_t value = 0;
+            const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+            if (text.empty() || ec != std::errc() || end != text.data() + text.size()) {
+              return "must be an integer in 0..18446744073709551615, got '" + text + "'";
+            }
+            return std::string();
+          },
+          "UINT64"));
   app.add_option("--templates", templates_path, "templates.json of the CAD templates")
       ->capture_default_str();
   app.add_option("--meshes", meshes_dir,
@@ -108,11 +128,7 @@ int RunSynth(int argc, char** argv) {
   app.add_flag("--print-distribution", print_distribution,
                "print the car distribution (C++ initialisers of CarDistribution::Default) and "
                "exit");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   if (kitti_root.empty()) {
     const char* data = std::getenv("KEYLIFT_DATA");
@@ -127,9 +143,11 @@ int RunSynth(int argc, char** argv) {
     std::cout << distribution.ToCpp();
     return 0;
   }
+  const std::string size_problem =
+      limits::ImageSizeProblem(options.scene.width, options.scene.height);
+  if (!size_problem.empty()) throw UsageError("--width/--height: " + size_problem);
   if (out_dir.empty()) {
-    std::cerr << "keylift synth: --out is required (see --help)\n";
-    return 1;
+    throw UsageError("--out is required (see --help)");
   }
   std::cerr << "synth: car distribution "
             << (kitti_root.empty() ? "built-in (fitted from KITTI train)"

@@ -10,9 +10,11 @@
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "cad_models/car_generator.h"
 #include "cad_models/mesh_io.h"
@@ -115,14 +117,9 @@ int RunTemplates(int argc, char** argv) {
       "--write", write_path,
       "write the updated templates.json here (mesh paths are kept as written, "
       "relative to the JSON)");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   if (kitti_root.empty() != split.empty()) {
-    std::cerr << "keylift templates: --kitti-root and --split go together\n";
-    return 2;
+    throw UsageError("--kitti-root and --split go together");
   }
   std::vector<cad::TemplateEntry> entries;
   if (!generate_dir.empty()) {

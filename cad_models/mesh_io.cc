@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -88,27 +89,59 @@ void RejectNonFiniteTokens(const std::string& path, std::ifstream& in) {
   }
 }
 
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// assimp 5.2's PLY reader loops forever on a header without end_header. It
+// gets a file by its extension (.ply, any case), or, when no importer claims
+// the extension, when "ply" appears in the first 200 bytes in any case
+// (SearchFileHeaderForToken lower-cases them): "PLY\n" counts.
+bool GoesToPlyReader(const std::string& path,
+                     const std::string& head,
+                     const Assimp::Importer& importer) {
+  const std::string extension = Lower(std::filesystem::path(path).extension().string());
+  if (extension == ".ply") return true;
+  if (!extension.empty() && importer.IsExtensionSupported(extension)) return false;
+  return Lower(head.substr(0, 200)).find("ply") != std::string::npos;
+}
+
+// True when a line "end_header" (the PLY reader compares the first token)
+// appears anywhere in the file: headers with long comment blocks are fine.
+bool HasEndHeader(std::ifstream& in) {
+  in.clear();
+  in.seekg(0);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream tokens(line);
+    std::string first;
+    if (tokens >> first && first == "end_header") return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 TriangleMesh LoadMesh(const std::string& path,
                       std::vector<std::string>* face_groups) {
+  Assimp::Importer importer;
   {
+    std::error_code error;
+    if (std::filesystem::is_directory(path, error)) {
+      throw std::runtime_error(path + ": is a directory, not a mesh file");
+    }
     std::ifstream probe(path, std::ios::binary);
     if (!probe) throw std::runtime_error(path + ": cannot open mesh file");
-    // assimp 5.2's PLY reader loops forever on a header without end_header;
-    // refuse such files before handing them over.
     std::string head(4096, '\0');
     probe.read(head.data(), static_cast<std::streamsize>(head.size()));
     head.resize(static_cast<size_t>(probe.gcount()));
-    if (head.rfind("ply", 0) == 0 &&
-        head.find("end_header") == std::string::npos) {
-      throw std::runtime_error(
-          path + ": PLY header has no end_header in its first 4 KiB");
+    if (GoesToPlyReader(path, head, importer) && !HasEndHeader(probe)) {
+      throw std::runtime_error(path + ": PLY header has no end_header line");
     }
     if (head.find('\0') == std::string::npos)
       RejectNonFiniteTokens(path, probe);
   }
-  Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(
       path, aiProcess_ValidateDataStructure | aiProcess_Triangulate |
                 aiProcess_JoinIdenticalVertices | aiProcess_SortByPType);

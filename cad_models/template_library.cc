@@ -11,7 +11,9 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "cad_models/json_file.h"
 #include "cad_models/mesh_io.h"
+#include "solver/plausibility.h"
 
 namespace keylift::cad {
 namespace {
@@ -32,7 +34,7 @@ std::string Directory(const std::string& path) {
 double Number(const json& j,
               const std::string& file,
               const std::string& where) {
-  if (!j.is_number()) Fail(file, where, "expected a number, got " + j.dump());
+  if (!j.is_number()) Fail(file, where, "expected a number, got " + JsonExcerpt(j));
   const double v = j.get<double>();
   if (!std::isfinite(v)) Fail(file, where, "not finite");
   return v;
@@ -42,7 +44,7 @@ Eigen::Vector3d Vector3(const json& j,
                         const std::string& file,
                         const std::string& where) {
   if (!j.is_array() || j.size() != 3)
-    Fail(file, where, "expected [x, y, z], got " + j.dump());
+    Fail(file, where, "expected [x, y, z], got " + JsonExcerpt(j));
   return Eigen::Vector3d(Number(j[0], file, where), Number(j[1], file, where),
                          Number(j[2], file, where));
 }
@@ -64,14 +66,7 @@ Eigen::Vector2d LogRatios(double h_over_l, double w_over_l) {
 }  // namespace
 
 std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
-  std::ifstream in(json_path);
-  if (!in) throw std::runtime_error(json_path + ": cannot open templates file");
-  json root;
-  try {
-    root = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw std::runtime_error(json_path + ": invalid JSON: " + e.what());
-  }
+  const json root = ReadJsonFile(json_path, "templates file");
   const json& list = Field(root, "templates", json_path, "top level");
   if (!list.is_array() || list.empty())
     Fail(json_path, "templates", "expected a non-empty array");
@@ -84,7 +79,7 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     if (!id.is_number_integer() ||
         id.get<int64_t>() != static_cast<int64_t>(t)) {
       Fail(json_path, where,
-           "id must be " + std::to_string(t) + ", got " + id.dump());
+           "id must be " + std::to_string(t) + ", got " + JsonExcerpt(id));
     }
     const json& name = Field(item, "name", json_path, where);
     if (!name.is_string() || name.get<std::string>().empty()) {
@@ -103,15 +98,17 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
         Vector3(Field(item, "mean_dims_hwl", json_path, where), json_path,
                 where + " mean_dims_hwl");
     e.cad.mean_dims = Dimensions::FromHwl(hwl);
-    if (!e.cad.mean_dims.IsValid())
-      Fail(json_path, where, "mean_dims_hwl must be > 0");
+    if (!e.cad.mean_dims.IsValid() || hwl.maxCoeff() > limits::kMaxDimensionM)
+      Fail(json_path, where + " mean_dims_hwl",
+           "must be in (0, " + std::to_string(static_cast<int>(limits::kMaxDimensionM)) +
+               "] m, got " + JsonExcerpt(item.at("mean_dims_hwl")));
     if (item.contains("num_train_cars")) {
       const json& n = item.at("num_train_cars");
       if (!n.is_number_integer() || n.get<int64_t>() < 0 ||
           n.get<int64_t>() > std::numeric_limits<int>::max()) {
         Fail(json_path, where,
              "num_train_cars must be an integer in [0, 2^31), got " +
-                 n.dump());
+                 JsonExcerpt(n));
       }
       e.num_train_cars = n.get<int>();
     }
@@ -124,11 +121,15 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     std::set<int> seen;
     for (const json& k : keypoints) {
       const json& kname = Field(k, "name", json_path, where + " keypoint");
-      const std::string n =
-          kname.is_string() ? kname.get<std::string>() : kname.dump();
-      const int index = KeypointIndexFromName(n);
-      if (index < 0)
-        Fail(json_path, where, "unknown keypoint name '" + n + "'");
+      const int index =
+          kname.is_string() ? KeypointIndexFromName(kname.get<std::string>()) : -1;
+      if (index < 0) {
+        Fail(json_path, where,
+             "unknown keypoint name '" +
+                 (kname.is_string() ? kname.get<std::string>().substr(0, 60) : JsonExcerpt(kname)) +
+                 "'");
+      }
+      const std::string n = kKeypointNames[index];
       if (!seen.insert(index).second)
         Fail(json_path, where, "keypoint '" + n + "' given twice");
       e.cad.keypoints[index] =
@@ -154,7 +155,7 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
              "vertical pair " + std::to_string(p) + " must be [" +
                  kKeypointNames[kVerticalPairs[p].top] + ", " +
                  kKeypointNames[kVerticalPairs[p].bottom] + "], got " +
-                 pair.dump());
+                 JsonExcerpt(pair));
       }
     }
     try {
@@ -174,8 +175,11 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
       e.mesh = LoadMesh(mesh_path, &face_groups);
       NormaliseToUnitBox(&e.mesh);
       SplitWindowGroups(face_groups, &e);
+    } catch (const std::invalid_argument& err) {
+      // NormaliseToUnitBox does not know the file.
+      Fail(json_path, where, mesh_path + ": " + err.what());
     } catch (const std::exception& err) {
-      Fail(json_path, where, err.what());
+      Fail(json_path, where, err.what());  // LoadMesh's message names the mesh
     }
     entries.push_back(std::move(e));
   }

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "kitti/text_io.h"
+#include "solver/plausibility.h"
 
 namespace keylift::kitti {
 
@@ -114,6 +115,10 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
       throw std::runtime_error(path + ": missing " + s.canonical);
     }
   }
+  // P2 is the camera every command projects with: refuse implausible ones
+  // here, where the file and line are known (solver/plausibility.h).
+  const std::string problem = limits::ProjectionProblem(calib.P2);
+  if (!problem.empty()) ThrowAt(path, slots[2].seen_line, "P2: " + problem);
   return calib;
 }
 
@@ -121,7 +126,7 @@ Calib ReadCalibFile(const std::string& path) {
   return ParseCalibText(internal::ReadWholeFile(path), path);
 }
 
-void WriteCalibFile(const std::string& path, const Calib& calib) {
+std::string FormatCalibText(const Calib& calib, const std::string& path) {
   std::string out;
   AppendMatrix("P0", calib.P0, &out);
   AppendMatrix("P1", calib.P1, &out);
@@ -133,7 +138,11 @@ void WriteCalibFile(const std::string& path, const Calib& calib) {
   if (out.find("nan") != std::string::npos || out.find("inf") != std::string::npos) {
     throw std::runtime_error(path + ": calibration has a non-finite value");
   }
-  internal::WriteFileAtomically(path, out);
+  return out;
+}
+
+void WriteCalibFile(const std::string& path, const Calib& calib) {
+  internal::WriteFileAtomically(path, FormatCalibText(calib, path));
 }
 
 }  // namespace keylift::kitti

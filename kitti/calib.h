@@ -8,7 +8,9 @@
 // `Tr_imu_velo` (tracking benchmark spellings); a missing Tr_imu_to_velo is
 // [I | 0]; other keys (e.g. calib_time) are ignored. Strict: every present
 // matrix must have exactly its number of finite values, a key may appear once,
-// and P0..P3, R0_rect, Tr_velo_to_cam are required.
+// and P0..P3, R0_rect, Tr_velo_to_cam are required. P2 must also be a
+// plausible camera (solver/plausibility.h: focal length, principal point,
+// translation), refused as "path:line: P2: focal length fx = -707 px ...".
 //
 // Example:
 //   keylift::kitti::Calib calib = keylift::kitti::ReadCalibFile("calib/000001.txt");
@@ -44,5 +46,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path);
 
 // Writes all seven matrices with %.12e, KITTI's layout, atomically.
 void WriteCalibFile(const std::string& path, const Calib& calib);
+// The text WriteCalibFile writes; `path` names the file in errors.
+std::string FormatCalibText(const Calib& calib, const std::string& path);
 
 }  // namespace keylift::kitti

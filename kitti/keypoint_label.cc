@@ -8,6 +8,7 @@
 
 #include "kitti/text_io.h"
 #include "solver/geometry.h"
+#include "solver/plausibility.h"
 
 namespace keylift::kitti {
 namespace {
@@ -65,6 +66,12 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
   options.Check();
   if (templates.empty())
     throw std::invalid_argument("ComputeKeypointLabels: no templates");
+  const std::string size_problem = limits::ImageSizeProblem(width, height);
+  if (!size_problem.empty())
+    throw std::invalid_argument("ComputeKeypointLabels: " + size_problem);
+  auto report = [&](int step) {
+    if (options.progress) options.progress(step, 4);
+  };
   std::vector<KeypointLabel> labels(objects.size());
   // Three renders of the same cars: whole meshes (wheels, headlights), and
   // without the windshield / rear-window glass for the keypoints of that
@@ -104,11 +111,14 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
                                     &local[1], &local[2]};
   cad::Rasterise(instances[kAll], camera, width, height, renders[kAll],
                  options.rasteriser);
+  report(1);
   if (has_windows) {
     cad::Rasterise(instances[kNoWindshield], camera, width, height,
                    renders[kNoWindshield], options.rasteriser);
+    report(2);
     cad::Rasterise(instances[kNoRearWindow], camera, width, height,
                    renders[kNoRearWindow], options.rasteriser);
+    report(3);
   } else {
     renders[kNoWindshield] = renders[kNoRearWindow] = renders[kAll];
   }
@@ -141,6 +151,7 @@ std::vector<KeypointLabel> ComputeKeypointLabels(
       label.visible[k] = visible;
     }
   }
+  report(4);
   return labels;
 }
 
@@ -162,16 +173,21 @@ std::string FormatKeypointLine(const KeypointLabel& label) {
   return line;
 }
 
-void WriteKeypointFile(const std::string& path,
-                       const std::vector<KeypointLabel>& labels) {
+std::string FormatKeypointText(const std::vector<KeypointLabel>& labels) {
   std::string text;
   for (const KeypointLabel& label : labels)
     text += FormatKeypointLine(label) + "\n";
-  internal::WriteFileAtomically(path, text);
+  return text;
+}
+
+void WriteKeypointFile(const std::string& path,
+                       const std::vector<KeypointLabel>& labels) {
+  internal::WriteFileAtomically(path, FormatKeypointText(labels));
 }
 
 std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
                                              const std::string& path) {
+  text = internal::StripUtf8Bom(text);
   std::vector<KeypointLabel> labels;
   std::vector<std::string_view> tokens;
   int line_number = 0;

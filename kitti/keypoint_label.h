@@ -45,6 +45,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -74,6 +75,9 @@ struct KeypointLabelOptions {
   double depth_tolerance_rel = 0.01;
   cad::RasteriserOptions
       rasteriser;  // threads of one frame's render, near plane
+  // Called with (step, 4) after each of the three renders and the depth
+  // tests, for progress on frames with thousands of cars; may be empty.
+  std::function<void(int, int)> progress;
   // Throws std::invalid_argument for negative or non-finite tolerances.
   void Check() const;
 };
@@ -113,7 +117,8 @@ bool IsOccluderType(const std::string& type);
 // template. `buffers`, when not null, receives the frame's render (instance
 // id = object index). Throws std::invalid_argument for an image size <= 0, an
 // empty template library, or a labelled/occluding object with invalid
-// dimensions or a non-finite pose (the message names the object index).
+// dimensions or a non-finite pose (the message names the object index), and
+// for an image size beyond limits::ImageSizeProblem.
 std::vector<KeypointLabel> ComputeKeypointLabels(
     const std::vector<Object>& objects,
     const Camera& camera,
@@ -132,5 +137,7 @@ std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
 void WriteKeypointFile(const std::string& path,
                        const std::vector<KeypointLabel>& labels);
 std::string FormatKeypointLine(const KeypointLabel& label);
+// The text WriteKeypointFile writes: one FormatKeypointLine per label.
+std::string FormatKeypointText(const std::vector<KeypointLabel>& labels);
 
 }  // namespace keylift::kitti

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "kitti/text_io.h"
+#include "solver/plausibility.h"
 
 namespace keylift::kitti {
 
@@ -44,6 +45,13 @@ std::vector<Object> Parse(std::string_view text, const std::string& path, int re
     for (size_t i = 1; i < tokens.size(); ++i) {
       if (i == 2) continue;
       v[i] = ParseFinite(tokens[i], path, line_number, kColumnNames[i]);
+    }
+    // Plausibility (solver/plausibility.h): |dims| <= 100 m keeps KITTI's
+    // DontCare -1, |location| <= 1e4 m its -1000.
+    for (int i = 8; i <= 13; ++i) {
+      const std::string problem = limits::MagnitudeProblem(
+          v[i], i <= 10 ? limits::kMaxDimensionM : limits::kMaxDistanceM, kColumnNames[i], "m");
+      if (!problem.empty()) ThrowAt(path, line_number, problem);
     }
     o.truncation = v[1];
     o.occlusion = ParseInteger(tokens[2], path, line_number, kColumnNames[2]);
@@ -93,7 +101,7 @@ std::string FormatLabelLine(const Object& o) {
   return line;
 }
 
-void WriteLabelFile(const std::string& path, const std::vector<Object>& objects) {
+std::string FormatLabelText(const std::vector<Object>& objects, const std::string& path) {
   std::string contents;
   for (const Object& o : objects) {
     if (o.type.empty() ||
@@ -113,7 +121,11 @@ void WriteLabelFile(const std::string& path, const std::vector<Object>& objects)
     contents += FormatLabelLine(o);
     contents += '\n';
   }
-  internal::WriteFileAtomically(path, contents);
+  return contents;
+}
+
+void WriteLabelFile(const std::string& path, const std::vector<Object>& objects) {
+  internal::WriteFileAtomically(path, FormatLabelText(objects, path));
 }
 
 }  // namespace keylift::kitti

@@ -35,7 +35,9 @@ struct Object {              // one label_2 line
 };
 
 // Reads a label or result file. Lines have 15 or 16 columns separated by
-// blanks; blank lines are skipped; every number must be finite. An empty file
+// blanks; blank lines are skipped; every number must be finite, dims within
+// +-100 m and the location within +-1e4 m (solver/plausibility.h); a leading
+// UTF-8 byte-order mark is skipped. An empty file
 // is a frame without objects. Throws std::runtime_error("path:line: problem")
 // (or "path: cannot open ...").
 std::vector<Object> ReadLabelFile(const std::string& path);
@@ -52,6 +54,8 @@ std::vector<Object> ParseResultText(std::string_view text, const std::string& pa
 // Writes one line per object (FormatLabelLine), atomically: a temporary file
 // in the same folder, then rename. Throws std::runtime_error on I/O failure.
 void WriteLabelFile(const std::string& path, const std::vector<Object>& objects);
+// The text WriteLabelFile writes (same checks; `path` names the file in errors).
+std::string FormatLabelText(const std::vector<Object>& objects, const std::string& path);
 
 // One line, no newline, in the KITTI layout: every field %.2f like the devkit
 // files (occlusion %d); the score, when present, with %.6g so that rankings of

@@ -6,30 +6,15 @@
 
 #include <Eigen/LU>
 
+#include "solver/plausibility.h"
+
 namespace keylift {
 
 Camera::Camera(const Eigen::Matrix<double, 3, 4>& projection)
     : projection_(projection) {
-  if (!projection.allFinite()) {
-    std::ostringstream msg;
-    msg << "Camera: projection matrix has a non-finite entry:\n" << projection;
-    throw std::invalid_argument(msg.str());
-  }
+  const std::string problem = limits::ProjectionProblem(projection);
+  if (!problem.empty()) throw std::invalid_argument("Camera: projection matrix " + problem);
   intrinsics_ = projection.leftCols<3>();
-  if (projection(2, 0) != 0.0 || projection(2, 1) != 0.0 ||
-      !(projection(2, 2) > 0.0)) {
-    std::ostringstream msg;
-    msg << "Camera: last row of the projection must be [0 0 k t] with k > 0, got ["
-        << projection.row(2) << "]";
-    throw std::invalid_argument(msg.str());
-  }
-  const double det = intrinsics_.determinant();
-  if (!(std::abs(det) > 1e-12)) {
-    std::ostringstream msg;
-    msg << "Camera: left 3x3 block of the projection is singular (det " << det
-        << ")";
-    throw std::invalid_argument(msg.str());
-  }
   intrinsics_inverse_ = intrinsics_.inverse();
   translation_ = intrinsics_inverse_ * projection.col(3);
 }

@@ -17,8 +17,10 @@ namespace keylift {
 
 class Camera {
  public:
-  // Throws std::invalid_argument when the matrix has a non-finite entry, its
-  // left 3x3 block is singular or its last row is not [0 0 k >0 .].
+  // Throws std::invalid_argument (one line) when the matrix is not a
+  // plausible P = K [I | t]: a non-finite entry, a last row other than
+  // [0 0 k>0 .], or focal lengths, principal point or t beyond the limits of
+  // solver/plausibility.h (limits::ProjectionProblem).
   explicit Camera(const Eigen::Matrix<double, 3, 4>& projection);
 
   // KITTI's P2 of drive 0000 (training frame 000000), a sensible default.

@@ -17,38 +17,13 @@
 
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
+#include "kitti/text_io.h"
 #include "synth/random.h"
 
 namespace keylift::synth {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Binary twin of the KITTI writers' atomic text write: a temporary file in the
-// same folder (unique per process and thread), then rename.
-void WriteBytesAtomically(const std::string& path, const std::vector<uchar>& bytes) {
-  std::ostringstream tmp;
-  tmp << path << ".tmp." << ::getpid() << "." << std::this_thread::get_id();
-  {
-    std::ofstream out(tmp.str(), std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error(tmp.str() + ": cannot open for writing");
-    out.write(reinterpret_cast<const char*>(bytes.data()),
-              static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      fs::remove(tmp.str(), ignored);
-      throw std::runtime_error(tmp.str() + ": write failed");
-    }
-  }
-  std::error_code error;
-  fs::rename(tmp.str(), path, error);
-  if (error) {
-    std::error_code ignored;
-    fs::remove(tmp.str(), ignored);
-    throw std::runtime_error(path + ": cannot rename temporary file: " + error.message());
-  }
-}
 
 void CreateFolder(const std::string& dir) {
   std::error_code error;
@@ -186,6 +161,11 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
     CreateFolder(training + "/" + sub);
   }
   CreateFolder(out_dir + "/ImageSets");
+  // Temporaries of a run killed before its renames.
+  for (const char* sub : {"training/image_2", "training/label_2", "training/calib",
+                          "training/keypoints_2", "ImageSets"}) {
+    kitti::internal::RemoveStaleTemporaries(out_dir + "/" + sub);
+  }
   const kitti::Dataset dataset(out_dir);
 
   std::atomic<int> next{0};
@@ -206,10 +186,15 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
         if (!cv::imencode(".png", frame.render.image, png, png_params)) {
           throw std::runtime_error(dataset.ImagePath(id) + ": PNG encoding failed");
         }
-        WriteBytesAtomically(dataset.ImagePath(id), png);
-        kitti::WriteLabelFile(dataset.LabelPath(id), frame.labels);
-        kitti::WriteCalibFile(dataset.CalibPath(id), calib_);
-        kitti::WriteKeypointFile(dataset.KeypointsPath(id), frame.keypoints);
+        // One unit: all four written to temporaries first, then renamed with
+        // the label (what readers list frames by) last.
+        kitti::internal::AtomicFileGroup files;
+        files.Add(dataset.ImagePath(id),
+                  std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+        files.Add(dataset.CalibPath(id), kitti::FormatCalibText(calib_, dataset.CalibPath(id)));
+        files.Add(dataset.KeypointsPath(id), kitti::FormatKeypointText(frame.keypoints));
+        files.Add(dataset.LabelPath(id), kitti::FormatLabelText(frame.labels, dataset.LabelPath(id)));
+        files.Commit();
         std::lock_guard<std::mutex> lock(mutex);
         ++done;
         if (progress) progress(done, num_frames);

@@ -15,5 +15,10 @@ for c in $commands; do
   fi
 done
 "$keylift" no-such-command >/dev/null 2>&1; [ $? -eq 2 ] || { echo "FAIL: unknown command exit code"; fail=1; }
-"$keylift" >/dev/null 2>&1; [ $? -eq 1 ] || { echo "FAIL: bare keylift exit code"; fail=1; }
+"$keylift" >/dev/null 2>&1; [ $? -eq 2 ] || { echo "FAIL: bare keylift exit code (usage: 2)"; fail=1; }
+# CLI11 errors are usage errors (2), not CLI11's own 105/106/109.
+for c in $commands; do
+  "$keylift" "$c" --no-such-flag >/dev/null 2>&1; rc=$?
+  [ $rc -eq 2 ] || { echo "FAIL: keylift $c --no-such-flag exit $rc, expected 2"; fail=1; }
+done
 exit $fail

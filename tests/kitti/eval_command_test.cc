@@ -65,11 +65,11 @@ TEST(EvalCommandTest, ExitCodes) {
   // Bad data throws; keylift's main prints it as one line and exits 1.
   std::filesystem::create_directories(dir.Path("empty"));
   EXPECT_THROW(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("empty")}), std::runtime_error);
-  // Results with no Car/Pedestrian/Cyclist at all: nothing to evaluate, exit 3.
+  // Results with no Car/Pedestrian/Cyclist at all: nothing to evaluate, bad input (1).
   kitti::Object truck = MakeObject("Truck", 100, 100, 50, 0, 20, 0.9);
   std::filesystem::create_directories(dir.Path("trucks"));
   kitti::WriteLabelFile(dir.Path("trucks/000001.txt"), {truck});
-  EXPECT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("trucks")}), 3);
+  EXPECT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("trucks")}), 1);
 }
 
 }  // namespace

@@ -1,0 +1,70 @@
+#include "apps/cli.h"
+
+#include <exception>
+#include <iostream>
+
+namespace keylift {
+
+std::optional<int> ParseCommandLine(CLI::App* app, int argc, char** argv) {
+  try {
+    app->parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // Prints the help (CLI::Success, code 0) or the error and "Run with --help".
+    return app->exit(e) == 0 ? kExitOk : kExitUsage;
+  }
+  return std::nullopt;
+}
+
+int RunCommandCatchingErrors(const std::string& name,
+                             int (*command)(int, char**),
+                             int argc,
+                             char** argv,
+                             std::ostream& err) {
+  auto print = [&](const char* what) {
+    std::string line = what;
+    for (char& c : line) {
+      if (c == '\n' || c == '\r') c = ' ';
+    }
+    err << "keylift " << name << ": error: " << line << "\n";
+  };
+  try {
+    const int code = command(argc, argv);
+    return code >= kExitOk && code <= kExitPartial ? code : kExitUsage;
+  } catch (const UsageError& e) {
+    print(e.what());
+    return kExitUsage;
+  } catch (const CLI::ParseError& e) {
+    print(e.what());
+    return kExitUsage;
+  } catch (const std::bad_alloc&) {
+    print("out of memory (std::bad_alloc)");
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    print(e.what());
+    return kExitBadInput;
+  }
+}
+
+Progress::Progress(std::string what, int64_t total)
+    : what_(std::move(what)),
+      total_(total),
+      start_(std::chrono::steady_clock::now()),
+      last_(start_) {}
+
+Progress::~Progress() {
+  if (printed_) std::cerr << "\n";
+}
+
+void Progress::Update(int64_t done, const std::string& detail) {
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard<std::mutex> lock(mutex_);
+  using std::chrono::milliseconds;
+  if (now - start_ < milliseconds(1000) || (printed_ && now - last_ < milliseconds(500))) {
+    return;
+  }
+  last_ = now;
+  printed_ = true;
+  std::cerr << "\r" << what_ << ": " << done << "/" << total_ << detail << "   " << std::flush;
+}
+
+}  // namespace keylift
