@@ -165,5 +165,47 @@ TEST(MeshIoTest, BadFilesGiveErrorsNamingTheFile) {
   EXPECT_THROW(LoadMesh(inf), std::runtime_error);
 }
 
+std::string ErrorOf(const std::string& path) {
+  try {
+    LoadMesh(path);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+// assimp 5.2's PLY reader loops forever without end_header and takes "PLY"
+// in any case (and by content when the extension is not one it knows).
+TEST(MeshIoTest, PlyWithoutEndHeaderIsRefusedInAnyCase) {
+  for (const std::string& name : {"upper.ply", "upper_no_ext", "upper.PLY", "upper.dat"}) {
+    const std::string path = TempPath(name);
+    WriteText(path, "PLY\nformat ascii 1.0\nelement vertex 3\nproperty float x\n");
+    EXPECT_EQ(ErrorOf(path), path + ": PLY header has no end_header line");
+  }
+  const std::string lower = TempPath("lower.ply");
+  WriteText(lower, "ply\nformat ascii 1.0\nelement vertex 3\n");
+  EXPECT_EQ(ErrorOf(lower), lower + ": PLY header has no end_header line");
+}
+
+TEST(MeshIoTest, PlyWithAHeaderBeyond4KiBLoads) {
+  const GeneratedCar car = GenerateCar(DefaultCarProfiles()[1]);
+  const std::string plain = TempPath("plain.ply");
+  WritePly(plain, car.mesh);
+  std::ifstream in(plain);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string comments;
+  while (comments.size() < 10000) comments += "comment exported by a tool that writes a lot\n";
+  text.insert(text.find('\n', text.find("format")) + 1, comments);
+  const std::string commented = TempPath("commented.ply");
+  WriteText(commented, text);
+  EXPECT_EQ(LoadMesh(commented).faces.size(), car.mesh.faces.size());
+}
+
+TEST(MeshIoTest, DirectoryIsNotAMesh) {
+  const std::string dir = TempPath("a_folder.obj");
+  std::filesystem::create_directories(dir);
+  EXPECT_EQ(ErrorOf(dir), dir + ": is a directory, not a mesh file");
+}
+
 }  // namespace
 }  // namespace keylift::cad

@@ -260,8 +260,85 @@ TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
     LoadTemplates(path.string());
     ADD_FAILURE() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("invalid JSON"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find(path.string() + ": malformed JSON at byte"),
+              std::string::npos)
+        << e.what();
   }
+}
+
+// The repository's templates.json (meshes by absolute path) as text, edited
+// by `edit`, must fail to load with exactly `expected` (the path replaced).
+void ExpectLoadTextError(const std::function<std::string(std::string)>& edit,
+                         const std::string& expected) {
+  std::ifstream in(SourceTemplates());
+  nlohmann::json root = nlohmann::json::parse(in);
+  for (auto& t : root["templates"]) {
+    t["mesh"] = std::filesystem::path(SourceTemplates()).parent_path().string() + "/" +
+                t["mesh"].get<std::string>();
+  }
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("keylift_bad_templates_text_" + std::to_string(::getpid()) + ".json");
+  std::ofstream(path) << edit(root.dump());
+  try {
+    LoadTemplates(path.string());
+    ADD_FAILURE() << "no error for " << expected;
+  } catch (const std::runtime_error& e) {
+    std::string want = expected;
+    want.replace(want.find("{path}"), 6, path.string());
+    EXPECT_EQ(std::string(e.what()), want);
+  }
+  std::filesystem::remove(path);
+}
+
+std::string ReplaceFirst(std::string text, const std::string& from, const std::string& to) {
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) text.replace(at, from.size(), to);
+  return text;
+}
+
+// Found by a mutation fuzz: a value nested 70,000 deep crashed (SIGSEGV) in
+// nlohmann's recursive dump() while the error message was built.
+TEST(LoadTemplatesTest, DeepNestingIsAnErrorNotACrash) {
+  std::ifstream in(SourceTemplates());
+  const std::string dumped = nlohmann::json::parse(in).dump();
+  // mean_dims_hwl of template 0 sits in 3 containers ({, "templates": [, {):
+  // its 62nd '[' is the 65th container, the first beyond the limit of 64.
+  const size_t at = dumped.find("\"mean_dims_hwl\":") + 16;
+  ExpectLoadTextError(
+      [](std::string text) {
+        const size_t at = text.find("\"mean_dims_hwl\":") + 16;
+        return text.substr(0, at) + std::string(70000, '[') + std::string(70000, ']') +
+               text.substr(text.find(']', at) + 1);
+      },
+      "{path}: JSON nested deeper than 64 levels at byte " + std::to_string(at + 62));
+}
+
+TEST(LoadTemplatesTest, NumbersBeyondDoubleAndFlatMeshesNameTheFile) {
+  ExpectLoadTextError(
+      [](std::string text) { return ReplaceFirst(text, "\"h_over_l\":", "\"h_over_l\":1e400,\"x\":"); },
+      "{path}: malformed JSON: [json.exception.out_of_range.406] number overflow parsing "
+      "'1e400'");
+  const std::string flat =
+      (std::filesystem::temp_directory_path() / "keylift_flat_mesh.obj").string();
+  std::ofstream(flat) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  ExpectLoadError([&](nlohmann::json* j) { (*j)["templates"][0]["mesh"] = flat; },
+                  flat + ": NormaliseToUnitBox: mesh has a zero or non-finite extent (1 1 0)");
+  ExpectLoadError(
+      [](nlohmann::json* j) { (*j)["templates"][1]["mean_dims_hwl"][2] = 1e308; },
+      "template 1 'hatchback' mean_dims_hwl: must be in (0, 100] m, got [");
+  EXPECT_THROW(
+      {
+        try {
+          LoadTemplates(std::filesystem::temp_directory_path().string());
+        } catch (const std::runtime_error& e) {
+          EXPECT_EQ(std::string(e.what()),
+                    std::filesystem::temp_directory_path().string() +
+                        ": is a directory, not a file");
+          throw;
+        }
+      },
+      std::runtime_error);
 }
 
 }  // namespace

@@ -82,5 +82,43 @@ TEST(CalibTest, StrictOnCountNanAndMissingKeys) {
                         "c.txt:1: expected 'KEY: values'");
 }
 
+TEST(CalibTest, ImplausibleP2NamesFileLineAndField) {
+  auto with_p2 = [](const std::string& p2) {
+    std::string text = kCalib;
+    const size_t begin = text.find("P2:");
+    text.replace(begin, text.find('\n', begin) - begin, "P2: " + p2);
+    return text;
+  };
+  ExpectErrorContaining(
+      [&] {
+        ParseCalibText(with_p2("-7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 "
+                               "1.728540e+02 2.163791e-01 0 0 1 2.745884e-03"),
+                       "c.txt");
+      },
+      "c.txt:3: P2: focal length fx = -721.538 px is not in [1, 100000]");
+  ExpectErrorContaining(
+      [&] {
+        ParseCalibText(with_p2("7.215377e+02 0 6.095593e+02 1e300 0 7.215377e+02 "
+                               "1.728540e+02 2.163791e-01 0 0 1 2.745884e-03"),
+                       "c.txt");
+      },
+      "c.txt:3: P2: translation t_x = 1.38593e+297 m is beyond +-100 m");
+  ExpectErrorContaining(
+      [&] {
+        ParseCalibText(with_p2("7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 "
+                               "1.728540e+02 2.163791e-01 0 1 1 2.745884e-03"),
+                       "c.txt");
+      },
+      "c.txt:3: P2: last row must be [0 0 k t] with k > 0");
+  TempDir dir;
+  ExpectErrorContaining([&] { ReadCalibFile(dir.path().string()); },
+                        dir.path().string() + ": is a directory, not a file");
+}
+
+TEST(CalibTest, SkipsAUtf8ByteOrderMark) {
+  const Calib c = ParseCalibText("\xEF\xBB\xBF" + std::string(kCalib), "mem");
+  EXPECT_DOUBLE_EQ(c.P0(0, 0), 7.215377e+02);
+}
+
 }  // namespace
 }  // namespace keylift::kitti

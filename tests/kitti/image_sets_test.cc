@@ -28,5 +28,10 @@ TEST(ImageSetsTest, Errors) {
   EXPECT_THROW(WriteImageSet(dir.Path("x.txt"), {"a b"}), std::runtime_error);
 }
 
+TEST(ImageSetsTest, SkipsAUtf8ByteOrderMark) {
+  EXPECT_EQ(ParseImageSetText("\xEF\xBB\xBF" "000001\n000002\n", "s.txt"),
+            (std::vector<std::string>{"000001", "000002"}));
+}
+
 }  // namespace
 }  // namespace keylift::kitti

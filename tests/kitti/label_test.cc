@@ -140,5 +140,35 @@ TEST(LabelTest, WriterRejectsValuesTheReaderWouldReject) {
   EXPECT_THROW(WriteLabelFile(dir.Path("x.txt"), {o}), std::runtime_error);
 }
 
+TEST(LabelTest, ImplausibleDimsAndLocationsNameFileLineAndField) {
+  ExpectErrorContaining(
+      [] {
+        ParseLabelText(std::string(kGtLine) + "\nCar 0 0 1 1 2 3 4 1.5 1e308 4 1 1 10 0\n",
+                       "l.txt");
+      },
+      "l.txt:2: w = 1e+308 m is beyond +-100 m");
+  ExpectErrorContaining(
+      [] { ParseResultText("Car 0 0 1 1 2 3 4 1.5 1.6 4 1 1 2e4 0 0.9\n", "r.txt"); },
+      "r.txt:1: z = 20000 m is beyond +-10000 m");
+  // KITTI's own DontCare markers stay accepted.
+  EXPECT_EQ(ParseLabelText("DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 "
+                           "-1000 -1000 -10\n",
+                           "l.txt")
+                .size(),
+            1u);
+}
+
+TEST(LabelTest, SkipsAUtf8ByteOrderMark) {
+  const auto objects = ParseLabelText("\xEF\xBB\xBF" + std::string(kGtLine) + "\n", "l.txt");
+  ASSERT_EQ(objects.size(), 1u);
+  EXPECT_EQ(objects[0].type, "Car");  // not "\xEF\xBB\xBFCar"
+}
+
+TEST(LabelTest, DirectoryIsNotALabelFile) {
+  TempDir dir;
+  ExpectErrorContaining([&] { ReadLabelFile(dir.path().string()); },
+                        dir.path().string() + ": is a directory, not a file");
+}
+
 }  // namespace
 }  // namespace keylift::kitti

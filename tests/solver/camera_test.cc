@@ -25,5 +25,37 @@ TEST(Camera, RejectsSingularAndNonFinite) {
   EXPECT_THROW(Camera{p}, std::invalid_argument);
 }
 
+TEST(Camera, RefusesImplausibleProjectionsInOneLine) {
+  const Eigen::Matrix<double, 3, 4> kitti = Camera::KittiDefault().projection();
+  auto expect_refused = [](const Eigen::Matrix<double, 3, 4>& p, const std::string& needle) {
+    try {
+      Camera camera(p);
+      ADD_FAILURE() << "accepted " << p;
+    } catch (const std::invalid_argument& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(needle), std::string::npos) << what;
+      EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    }
+  };
+  Eigen::Matrix<double, 3, 4> p = kitti;
+  p(0, 0) = -p(0, 0);  // a negative focal length mirrors the image
+  expect_refused(p, "focal length fx = -707.049 px is not in [1, 100000]");
+  p = kitti;
+  p(0, 3) = 1e300;  // t_x = 1e300 / f
+  expect_refused(p, "translation t_x = 1.41433e+297 m is beyond +-100 m");
+  p = kitti;
+  p(1, 2) = 3e5;
+  expect_refused(p, "principal point cy = 300000 px is beyond +-100000 px");
+  p = kitti;
+  p(1, 1) = 2e5;
+  expect_refused(p, "focal length fy = 200000 px");
+  p = kitti;
+  p(0, 0) = std::numeric_limits<double>::quiet_NaN();
+  expect_refused(p, "non-finite");
+  // A projective scale is not a focal length: 2 * P is the same camera.
+  EXPECT_NO_THROW(Camera(2.0 * kitti));
+  EXPECT_DOUBLE_EQ(Camera(2.0 * kitti).translation().x(), Camera(kitti).translation().x());
+}
+
 }  // namespace
 }  // namespace keylift
