@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -9,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "tests/apps/run_command.h"
 #include "cad_models/template_library.h"
@@ -63,10 +65,10 @@ class CadCommandsTest : public ::testing::Test {
 TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
   const fs::path out = root_ / "kp";
   // 000001 has no calib and there is no fallback, 000002 is malformed: both
-  // fail, 000000 is still written, the exit code says something failed.
+  // fail, 000000 is still written, the exit code says partial (3).
   EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
                                    "--out", out.string()}),
-            1);
+            3);
   ASSERT_TRUE(fs::exists(out / "000000.txt"));
   EXPECT_FALSE(fs::exists(out / "000001.txt"));
   EXPECT_FALSE(fs::exists(out / "000002.txt"));
@@ -81,7 +83,7 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
   EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
                                    "--out", out.string(), "--calib", fallback,
                                    "--with-van", "--threads", "1"}),
-            1);  // 000002 still fails
+            3);  // 000002 still fails
   ASSERT_TRUE(fs::exists(out / "000001.txt"));
   EXPECT_TRUE(
       kitti::ReadKeypointFile((out / "000000.txt").string())[2].labelled());
@@ -106,7 +108,7 @@ TEST_F(CadCommandsTest, LabelWritesEveryGoodFrameAndReportsTheBadOnes) {
   EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(),
                                    "--out", out.string(), "--calib", fallback,
                                    "--split", (root_ / "split.txt").string()}),
-            1);
+            3);
   EXPECT_FALSE(fs::exists(out / "000000.txt"));
   EXPECT_TRUE(fs::exists(out / "000001.txt"));
   fs::remove(root_ / "training/image_2/000000.png");
@@ -145,6 +147,88 @@ TEST_F(CadCommandsTest, ShowWritesAPng) {
     ADD_FAILURE() << "no error for template_id 99";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("template_id 99"), std::string::npos) << e.what();
+  }
+}
+
+// A 33-byte PNG claiming 16384 x 16384 pixels: label took 30 s and ended in
+// std::bad_alloc (8192^2 alone took 2.45 GB); show decoded it first.
+TEST_F(CadCommandsTest, HugePngHeadersAreRefusedBeforeAnyAllocation) {
+  fs::create_directories(root_ / "training/image_2");
+  std::string png("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR", 16);
+  png += std::string("\x00\x00\x40\x00\x00\x00\x40\x00", 8);  // 16384 x 16384
+  png += std::string(9, '\0');                                // 33 bytes in all
+  Write("training/image_2/000000.png", png);
+  const std::string image = (root_ / "training/image_2/000000.png").string();
+  const fs::path out = root_ / "kp";
+  Write("one.txt", "000000\n");
+  ::testing::internal::CaptureStderr();
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out",
+                                   out.string(), "--split", (root_ / "one.txt").string()}),
+            1);  // every frame failed: bad input
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
+  EXPECT_NE(err.find("label: frame 000000: " + image +
+                     ": PNG header says 16384x16384: image size 16384x16384 is not within "
+                     "1..16384 px a side and 16777216 pixels\n"),
+            std::string::npos)
+      << err;
+  EXPECT_FALSE(fs::exists(out / "000000.txt"));
+  try {
+    RunCommand(&RunShow, {"show", "--kitti-root", root_.string(), "--id", "000000", "--out",
+                          (root_ / "show.png").string()});
+    ADD_FAILURE() << "show decoded a 16384^2 header";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).find(image + ": PNG header says 16384x16384"), 0u)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(root_ / "show.png"));
+}
+
+// Temporary names were unique per process, not per thread: two threads on
+// the same id collided ("cannot rename temporary file").
+TEST_F(CadCommandsTest, LabelWithOneIdManyTimesOnTwoThreads) {
+  std::string split;
+  for (int i = 0; i < 40; ++i) split += "000000\n";
+  Write("repeated.txt", split);
+  const fs::path out = root_ / "kp_repeated";
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out",
+                                   out.string(), "--split", (root_ / "repeated.txt").string(),
+                                   "--threads", "2"}),
+            0);
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(out)) names.push_back(entry.path().filename());
+  EXPECT_EQ(names, std::vector<std::string>{"000000.txt"});
+}
+
+TEST_F(CadCommandsTest, LabelRemovesStaleTemporariesOfAKilledRun) {
+  const fs::path out = root_ / "kp_stale";
+  fs::create_directories(out);
+  // 2^22 + 1 is above Linux's default pid_max (4194304): no such process.
+  Write("kp_stale/000000.txt.tmp.4194305.0", "half a fil");
+  Write("split0.txt", "000000\n");
+  EXPECT_EQ(RunCommand(&RunLabel, {"label", "--kitti-root", root_.string(), "--out",
+                                   out.string(), "--split", (root_ / "split0.txt").string()}),
+            0);
+  EXPECT_FALSE(fs::exists(out / "000000.txt.tmp.4194305.0"));
+  EXPECT_TRUE(fs::exists(out / "000000.txt"));
+}
+
+// show --out onto a directory left a stale .tmp behind.
+TEST_F(CadCommandsTest, ShowOntoADirectoryIsAUsageErrorAndWritesNothing) {
+  const fs::path dir = root_ / "a_folder";
+  fs::create_directories(dir);
+  try {
+    RunCommand(&RunShow, {"show", "--kitti-root", root_.string(), "--id", "000000", "--out",
+                          dir.string()});
+    ADD_FAILURE() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              dir.string() + ": --out is a directory; give the PNG file to write");
+  }
+  EXPECT_TRUE(fs::is_empty(dir));
+  for (const auto& entry : fs::directory_iterator(root_)) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
   }
 }
 

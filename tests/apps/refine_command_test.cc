@@ -157,5 +157,102 @@ TEST_F(RefineCommandTest, MissingCalibNamesTheFile) {
   }
 }
 
+// Found by a mutation fuzz: SIGSEGV (nlohmann's recursive dump() building
+// the error text) for values nested ~70,000 deep; "ok" and 300-digit poses for
+// a P2 translation of 1e300 or a negative focal length.
+TEST_F(RefineCommandTest, DeepNestingAndImplausibleNumbersAreErrorsNotCrashes) {
+  auto error_of = [&](const std::string& calib) -> std::string {
+    try {
+      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib});
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  const std::string good = [&] {
+    std::ifstream in(objects_);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }();
+  for (const char* field : {"\"image_width\": ", "\"id\": ", "\"template\": ", "\"dims_hwl\": "}) {
+    std::string text = good;
+    const size_t at = text.find(field) + std::string(field).size();
+    const size_t end = text.find_first_of(",}", at);  // the value's end (a scalar or [..])
+    text = text.substr(0, at) + std::string(70000, '[') + std::string(70000, ']') +
+           text.substr(text[at] == '[' ? text.find(']', at) + 1 : end);
+    WriteObjects(text);
+    const std::string what = error_of(calib_);
+    EXPECT_EQ(what.find(objects_ + ": JSON nested deeper than 64 levels at byte "), 0u) << field
+                                                                                        << what;
+    EXPECT_LT(what.size(), 200u);
+  }
+  WriteObjects(good);
+  std::ifstream in(calib_);
+  std::string calib_text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const kitti::Calib calib = kitti::ReadCalibFile(calib_);
+  auto write_p2 = [&](const Eigen::Matrix<double, 3, 4>& p2) {
+    kitti::Calib bad = calib;
+    bad.P2 = p2;
+    const std::string path = (dir_ / "bad_calib.txt").string();
+    std::ofstream(path) << kitti::FormatCalibText(bad, path);
+    return path;
+  };
+  Eigen::Matrix<double, 3, 4> p2 = calib.P2;
+  p2(0, 3) = 1e300;
+  std::string path = write_p2(p2);
+  EXPECT_EQ(error_of(path).find(path + ":3: P2: translation t_x = "), 0u) << error_of(path);
+  p2 = calib.P2;
+  p2(1, 1) = -p2(1, 1);
+  path = write_p2(p2);
+  EXPECT_EQ(error_of(path).find(path + ":3: P2: focal length fy = -"), 0u) << error_of(path);
+  EXPECT_FALSE(fs::exists(dir_ / "poses.json"));
+}
+
+TEST_F(RefineCommandTest, ImplausibleObjectNumbersNameTheField) {
+  auto expect_error = [&](const std::string& text, const std::string& message) {
+    WriteObjects(text);
+    try {
+      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
+      ADD_FAILURE() << "no error for " << text;
+    } catch (const std::exception& e) {
+      EXPECT_EQ(std::string(e.what()), objects_ + ": " + message);
+    }
+  };
+  const std::string kp = "\"keypoints\": {\"wheel_fl\": [1, 2]}";
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1e308, 4], " + kp + "}]}",
+               "objects[0].dims_hwl[1]: dimension = 1e+308 m is beyond +-100 m");
+  expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1.6, 4], "
+               "\"keypoints\": {\"wheel_fl\": [1e300, 2]}}]}",
+               "objects[0].keypoints.wheel_fl[0]: u = 1e+300 px is beyond +-1e+07 px");
+  expect_error("{\"image_width\": 16384, \"image_height\": 16384, \"objects\": []}",
+               "image_width, image_height: image size 16384x16384 is not within 1..16384 px a "
+               "side and 16777216 pixels");
+}
+
+// Objects are refined in chunks of 2000 (for progress output): results keep
+// their order across a chunk boundary.
+TEST_F(RefineCommandTest, ChunkedBatchKeepsTheOrder) {
+  std::ifstream in(objects_);
+  nlohmann::json document = nlohmann::json::parse(in);
+  nlohmann::json objects = nlohmann::json::array();
+  for (int i = 0; i < 2003; ++i) {
+    nlohmann::json object = document["objects"][i % 6];
+    object["id"] = "car_" + std::to_string(i);
+    objects.push_back(object);
+  }
+  document["objects"] = objects;
+  WriteObjects(document.dump());
+  const std::string out = (dir_ / "poses.json").string();
+  ASSERT_EQ(RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_, "--out",
+                                    out, "--threads", "2"}),
+            0);
+  std::ifstream poses_in(out);
+  const nlohmann::json poses = nlohmann::json::parse(poses_in);
+  ASSERT_EQ(poses["objects"].size(), 2003u);
+  for (int i : {0, 1999, 2000, 2002}) {
+    EXPECT_EQ(poses["objects"][i]["id"], "car_" + std::to_string(i));
+    EXPECT_EQ(poses["objects"][i]["location"], poses["objects"][i % 6]["location"]) << i;
+  }
+}
+
 }  // namespace
 }  // namespace keylift

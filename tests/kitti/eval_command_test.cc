@@ -56,6 +56,22 @@ TEST(EvalCommandTest, WritesJsonAndPlots) {
   }
 }
 
+// Paths are bytes; JSON strings must be UTF-8: eval printed its tables, then
+// failed with a json type_error and wrote no JSON.
+TEST(EvalCommandTest, NonUtf8PathsStillGiveTheJson) {
+  TempDir dir;
+  MakeFolder(dir);
+  const std::string results = dir.Path("res\xff\xfe");
+  std::filesystem::rename(dir.Path("res"), results);
+  ASSERT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", results, "--json",
+                         dir.Path("eval.json")}),
+            0);
+  std::ifstream in(dir.Path("eval.json"));
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["results"], dir.Path("res\xEF\xBF\xBD\xEF\xBF\xBD"));  // U+FFFD per bad byte
+  EXPECT_EQ(j["frames_evaluated"], 41);
+}
+
 TEST(EvalCommandTest, ExitCodes) {
   TempDir dir;
   MakeFolder(dir);

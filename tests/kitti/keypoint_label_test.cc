@@ -317,5 +317,21 @@ TEST(KeypointLabelTest, RealFramesGiveVisibleKeypointsOnEveryCar) {
   }
 }
 
+// Frames with thousands of cars take seconds: the caller hears after each
+// render and the depth tests.
+TEST(KeypointLabelTest, ReportsProgressAndRefusesAbsurdImageSizes) {
+  Object car;
+  car.type = "Car";
+  car.box.dims = Dimensions{1.5, 1.6, 4.0};
+  car.box.location_in_cam = Eigen::Vector3d(0.0, 1.65, 12.0);
+  KeypointLabelOptions options;
+  std::vector<std::pair<int, int>> steps;
+  options.progress = [&](int step, int total) { steps.emplace_back(step, total); };
+  ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates(), options);
+  EXPECT_EQ(steps, (std::vector<std::pair<int, int>>{{1, 4}, {2, 4}, {3, 4}, {4, 4}}));
+  EXPECT_THROW(ComputeKeypointLabels({car}, KittiCamera(), 16384, 16384, Templates()),
+               std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace keylift::kitti

@@ -1,12 +1,14 @@
 // keylift synth end to end: flags, exit codes, the folder it writes.
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "tests/apps/run_command.h"
 #include "cad_models/mesh_io.h"
@@ -29,9 +31,41 @@ int RunSynthWith(std::vector<std::string> args) {
 
 TEST(SynthCommand, HelpAndMissingOutput) {
   EXPECT_EQ(RunSynthWith({"--help"}), 0);
-  EXPECT_NE(RunSynthWith({"--frames", "1"}), 0);           // no --out
-  EXPECT_NE(RunSynthWith({"--out", "/tmp/x", "--frames", "-3"}), 0);
-  EXPECT_NE(RunSynthWith({"--out", "/tmp/x", "--bogus"}), 0);
+  EXPECT_THROW(RunSynthWith({"--frames", "1"}), UsageError);  // no --out: exit 2
+  EXPECT_EQ(RunSynthWith({"--out", "/tmp/x", "--frames", "-3"}), 2);
+  EXPECT_EQ(RunSynthWith({"--out", "/tmp/x", "--bogus"}), 2);
+}
+
+// CLI11 read "-1" into the uint64_t seed as 2^64 - 1 and saturated 20-digit
+// values, silently.
+TEST(SynthCommand, SeedMustBeAnUnsigned64BitInteger) {
+  TempDir dir("seed");
+  const std::string out = dir.path() + "/data";
+  EXPECT_EQ(RunSynthWith({"--out", out, "--frames", "0", "--seed", "-1"}), 2);
+  EXPECT_EQ(RunSynthWith({"--out", out, "--frames", "0", "--seed", "99999999999999999999"}), 2);
+  EXPECT_EQ(RunSynthWith({"--out", out, "--frames", "0", "--seed", "7x"}), 2);
+  EXPECT_FALSE(std::filesystem::exists(out));
+  EXPECT_EQ(RunSynthWith({"--out", out, "--frames", "0", "--seed", "18446744073709551615"}), 0);
+  EXPECT_THROW(RunSynthWith({"--out", out, "--frames", "0", "--width", "20000"}), UsageError);
+}
+
+// A frame's four files are one unit: when the label cannot be written, the
+// image, calib and keypoints of that frame are not left behind (they were
+// written first), nor any temporary; stale temporaries of a killed run go.
+TEST(SynthCommand, AFrameIsWrittenWholeOrNotAtAll) {
+  TempDir dir("unit");
+  const std::string out = dir.path() + "/data";
+  std::filesystem::create_directories(out + "/training/label_2/000000.txt");  // blocks the label
+  std::filesystem::create_directories(out + "/training/image_2");
+  const std::string stale = out + "/training/image_2/000007.png.tmp.4194305.3";
+  std::ofstream(stale) << "half an image";
+  EXPECT_THROW(RunSynthWith({"--out", out, "--frames", "1", "--seed", "4", "--threads", "1",
+                             "--width", "160", "--height", "60"}),
+               std::runtime_error);
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(out)) {
+    if (entry.is_regular_file()) ADD_FAILURE() << "left behind: " << entry.path();
+  }
+  EXPECT_FALSE(std::filesystem::exists(stale));
 }
 
 TEST(SynthCommand, WritesASmallDataset) {
