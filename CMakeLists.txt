@@ -12,6 +12,8 @@ option(BUILD_TESTING "Build the GoogleTest suite" ${KEYLIFT_IS_TOP})
 option(KEYLIFT_BUILD_APPS "Build the keylift command-line tool" ${KEYLIFT_IS_TOP})
 option(KEYLIFT_BUILD_BENCH "Build the benchmarks in bench/" ${KEYLIFT_IS_TOP})
 option(KEYLIFT_WITH_NETWORK "Build the libtorch network module (needs libtorch-dev)" ON)
+# libFuzzer harnesses in fuzz/ (clang; fuzz/run.sh configures and runs them).
+option(KEYLIFT_BUILD_FUZZERS "Build the libFuzzer harnesses in fuzz/" OFF)
 # Only keylift::solver (Eigen, Ceres, glog): for pose pipelines that need
 # neither OpenCV nor assimp.
 option(KEYLIFT_SOLVER_ONLY "Build only the solver library and its tests" OFF)
@@ -50,6 +52,9 @@ if(BUILD_TESTING)
 endif()
 if(KEYLIFT_BUILD_BENCH AND NOT KEYLIFT_SOLVER_ONLY)
   add_subdirectory(bench)
+endif()
+if(KEYLIFT_BUILD_FUZZERS AND NOT KEYLIFT_SOLVER_ONLY)
+  add_subdirectory(fuzz)
 endif()
 
 # Install + export so that out-of-tree projects can find_package(keylift).

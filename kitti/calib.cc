@@ -116,7 +116,8 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
     }
   }
   // P2 is the camera every command projects with: refuse implausible ones
-  // here, where the file and line are known (solver/plausibility.h).
+  // here, where the file and line are known (solver/plausibility.h). KITTI's
+  // image axes point right and down: focal lengths must be positive.
   const std::string problem = limits::ProjectionProblem(calib.P2);
   if (!problem.empty()) ThrowAt(path, slots[2].seen_line, "P2: " + problem);
   return calib;

@@ -12,7 +12,9 @@ namespace keylift {
 
 Camera::Camera(const Eigen::Matrix<double, 3, 4>& projection)
     : projection_(projection) {
-  const std::string problem = limits::ProjectionProblem(projection);
+  // Flipped image axes are fine for the maths (Lift is exact with them);
+  // file readers that know their convention refuse them (kitti/calib).
+  const std::string problem = limits::ProjectionProblem(projection, /*allow_flipped_axes=*/true);
   if (!problem.empty()) throw std::invalid_argument("Camera: projection matrix " + problem);
   intrinsics_ = projection.leftCols<3>();
   intrinsics_inverse_ = intrinsics_.inverse();

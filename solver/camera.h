@@ -19,7 +19,8 @@ class Camera {
  public:
   // Throws std::invalid_argument (one line) when the matrix is not a
   // plausible P = K [I | t]: a non-finite entry, a last row other than
-  // [0 0 k>0 .], or focal lengths, principal point or t beyond the limits of
+  // [0 0 k>0 .], or focal lengths (by magnitude: a negative one flips that
+  // image axis), principal point or t beyond the limits of
   // solver/plausibility.h (limits::ProjectionProblem).
   explicit Camera(const Eigen::Matrix<double, 3, 4>& projection);
 

@@ -23,7 +23,8 @@ std::string MagnitudeProblem(double value, double limit, const char* what, const
          Format(limit) + " " + unit;
 }
 
-std::string ProjectionProblem(const Eigen::Matrix<double, 3, 4>& projection) {
+std::string ProjectionProblem(const Eigen::Matrix<double, 3, 4>& projection,
+                              bool allow_flipped_axes) {
   if (!projection.allFinite()) return "has a non-finite entry";
   const double k = projection(2, 2);
   if (projection(2, 0) != 0.0 || projection(2, 1) != 0.0 || !(k > 0.0)) {
@@ -36,10 +37,11 @@ std::string ProjectionProblem(const Eigen::Matrix<double, 3, 4>& projection) {
   const char* focal_names[2] = {"fx", "fy"};
   for (int i = 0; i < 2; ++i) {
     const double f = intrinsics(i, i);
-    if (!(f >= kMinFocalLengthPx && f <= kMaxFocalLengthPx)) {
-      return std::string("focal length ") + focal_names[i] + " = " + Format(f) +
-             " px is not in [" + Format(kMinFocalLengthPx) + ", " + Format(kMaxFocalLengthPx) +
-             "]";
+    const double magnitude = allow_flipped_axes ? std::abs(f) : f;
+    if (!(magnitude >= kMinFocalLengthPx && magnitude <= kMaxFocalLengthPx)) {
+      return std::string("focal length ") + focal_names[i] + " = " + Format(f) + " px is not in " +
+             (allow_flipped_axes ? "+-" : "") + "[" + Format(kMinFocalLengthPx) + ", " +
+             Format(kMaxFocalLengthPx) + "]";
     }
   }
   if (intrinsics(1, 0) != 0.0) {

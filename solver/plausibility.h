@@ -9,6 +9,8 @@
 //
 //   quantity                              limit                      why
 //   focal length fx, fy (P2, over P2(2,2)) [1, 1e5] px               KITTI 707-721; phones at 8K ~ 6e3
+//                                          (Camera also takes [-1e5, -1] for image axes pointing
+//                                          left/up; KITTI calib files must have x right, y down)
 //   principal point |cx|, |cy|             <= 1e5 px                 crops may move it off the image
 //   P2 translation |t_x|, |t_y|, |t_z|     <= 100 m                  P = K [I | t]; KITTI 0.06 m
 //   P2 skew |s| (P2(0,1) over P2(2,2))     <= 1e5 px                 KITTI 0
@@ -45,8 +47,11 @@ inline constexpr int64_t kMaxImagePixels = int64_t{1} << 24;
 // "" when `projection` is a plausible P = K [I | t] (finite, last row
 // [0 0 k t_z] with k > 0, focal lengths, principal point, skew and t within
 // the limits above), otherwise one line saying what is wrong and its value,
-// e.g. "focal length fx = -707.05 px is not in [1, 1e+05]".
-std::string ProjectionProblem(const Eigen::Matrix<double, 3, 4>& projection);
+// e.g. "focal length fx = -707.05 px is not in [1, 1e+05]". With
+// allow_flipped_axes, negative focal lengths (an image axis pointing left or
+// up; the solver is exact with them) count by their magnitude.
+std::string ProjectionProblem(const Eigen::Matrix<double, 3, 4>& projection,
+                              bool allow_flipped_axes = false);
 
 // "" when width x height is a plausible image size, else e.g.
 // "image size 16384x16384 is beyond 16384 px a side and 16777216 pixels".

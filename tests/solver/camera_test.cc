@@ -38,8 +38,10 @@ TEST(Camera, RefusesImplausibleProjectionsInOneLine) {
     }
   };
   Eigen::Matrix<double, 3, 4> p = kitti;
-  p(0, 0) = -p(0, 0);  // a negative focal length mirrors the image
-  expect_refused(p, "focal length fx = -707.049 px is not in [1, 100000]");
+  p(0, 0) = -1e-3;  // a negative focal length flips the axis; its magnitude counts
+  expect_refused(p, "focal length fx = -0.001 px is not in +-[1, 100000]");
+  p(0, 0) = -kitti(0, 0);
+  EXPECT_NO_THROW(Camera{p});
   p = kitti;
   p(0, 3) = 1e300;  // t_x = 1e300 / f
   expect_refused(p, "translation t_x = 1.41433e+297 m is beyond +-100 m");
