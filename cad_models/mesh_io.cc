@@ -4,7 +4,11 @@
 #include <assimp/scene.h>
 
 #include <assimp/Importer.hpp>
+#include <unistd.h>
+
+#include <atomic>
 #include <cctype>
+#include <cstdint>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -181,6 +185,29 @@ void NormaliseToUnitBox(TriangleMesh* mesh) {
   }
 }
 
+void WriteTextAtomically(const std::string& path, const std::string& contents) {
+  static std::atomic<uint64_t> counter{0};
+  if (std::filesystem::is_directory(path)) {
+    throw std::runtime_error(path + ": is a directory, cannot write a file there");
+  }
+  const std::string tmp =
+      path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) throw std::runtime_error(path + ": cannot write " + tmp);
+    out << contents;
+    if (!out.flush()) {
+      out.close();
+      std::remove(tmp.c_str());
+      throw std::runtime_error(path + ": write failed");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw std::runtime_error(path + ": cannot rename " + tmp);
+  }
+}
+
 void WriteObj(const std::string& path,
               const TriangleMesh& mesh,
               const std::vector<std::string>& group_names,
@@ -188,32 +215,24 @@ void WriteObj(const std::string& path,
   if (!face_groups.empty() && face_groups.size() != mesh.faces.size()) {
     throw std::invalid_argument(path + ": WriteObj needs one group per face");
   }
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw std::runtime_error(path + ": cannot write " + tmp);
-    out << "# keylift CAD template mesh, normalised (DESIGN.md section 2)\n";
-    out.precision(7);
-    for (const Eigen::Vector3f& v : mesh.vertices) {
-      out << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
-    }
-    int current = -1;
-    for (size_t f = 0; f < mesh.faces.size(); ++f) {
-      const int group = face_groups.empty() ? 0 : face_groups[f];
-      if (group != current && !group_names.empty()) {
-        out << "g " << group_names.at(group) << "\n";
-        current = group;
-      }
-      const Eigen::Vector3i& face = mesh.faces[f];
-      out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
-          << "\n";
-    }
-    if (!out.flush()) throw std::runtime_error(path + ": write failed");
+  std::ostringstream out;
+  out << "# keylift CAD template mesh, normalised (DESIGN.md section 2)\n";
+  out.precision(7);
+  for (const Eigen::Vector3f& v : mesh.vertices) {
+    out << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error(path + ": cannot rename " + tmp);
+  int current = -1;
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const int group = face_groups.empty() ? 0 : face_groups[f];
+    if (group != current && !group_names.empty()) {
+      out << "g " << group_names.at(group) << "\n";
+      current = group;
+    }
+    const Eigen::Vector3i& face = mesh.faces[f];
+    out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
+        << "\n";
   }
+  WriteTextAtomically(path, out.str());
 }
 
 }  // namespace keylift::cad

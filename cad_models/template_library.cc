@@ -236,17 +236,7 @@ void WriteTemplates(const std::string& json_path,
        "to "
        "the template (num_train_cars of them); design dimensions when 0"},
       {"templates", list}};
-  const std::string tmp = json_path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw std::runtime_error(json_path + ": cannot write " + tmp);
-    out << root.dump(2) << "\n";
-    if (!out.flush()) throw std::runtime_error(json_path + ": write failed");
-  }
-  if (std::rename(tmp.c_str(), json_path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error(json_path + ": cannot rename " + tmp);
-  }
+  WriteTextAtomically(json_path, root.dump(2) + "\n");
 }
 
 int AssignTemplate(const Dimensions& dims,

@@ -1,8 +1,16 @@
 // keylift synth end to end: flags, exit codes, the folder it writes.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -66,6 +74,98 @@ TEST(SynthCommand, AFrameIsWrittenWholeOrNotAtAll) {
     if (entry.is_regular_file()) ADD_FAILURE() << "left behind: " << entry.path();
   }
   EXPECT_FALSE(std::filesystem::exists(stale));
+}
+
+// Every file a reader can see is complete, and a frame listed by its label
+// has its image, calib and keypoints; returns the number of such frames.
+int CheckNoPartialFrames(const std::string& out) {
+  namespace fs = std::filesystem;
+  int frames = 0;
+  const std::string training = out + "/training";
+  if (!fs::exists(training + "/label_2")) return 0;
+  for (const auto& entry : fs::directory_iterator(training + "/label_2")) {
+    const std::string name = entry.path().filename().string();
+    if (name.find(".tmp.") != std::string::npos) continue;
+    const std::string id = entry.path().stem().string();
+    EXPECT_NO_THROW(kitti::ReadLabelFile(entry.path().string())) << name;
+    EXPECT_NO_THROW(kitti::ReadCalibFile(training + "/calib/" + id + ".txt")) << id;
+    EXPECT_NO_THROW(kitti::ReadKeypointFile(training + "/keypoints_2/" + id + ".txt")) << id;
+    EXPECT_FALSE(cv::imread(training + "/image_2/" + id + ".png").empty()) << id;
+    ++frames;
+  }
+  for (const auto& entry : fs::directory_iterator(training + "/image_2")) {
+    if (entry.path().filename().string().find(".tmp.") != std::string::npos) continue;
+    EXPECT_FALSE(cv::imread(entry.path().string()).empty()) << entry.path();
+  }
+  return frames;
+}
+
+std::vector<std::string> Temporaries(const std::string& out) {
+  std::vector<std::string> found;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(out)) {
+    if (entry.path().filename().string().find(".tmp.") != std::string::npos) {
+      found.push_back(entry.path().string());
+    }
+  }
+  return found;
+}
+
+// SIGKILL at random moments: what is left is complete files (and stale
+// temporaries), never a half-written file or a label without its frame; the
+// next run removes the temporaries and gives the same bytes as an
+// uninterrupted run.
+TEST(SynthCommand, SurvivesSigkillAtRandomMoments) {
+  TempDir dir("kill");
+  const std::string out = dir.path() + "/data";
+  const std::vector<std::string> args = {KEYLIFT_BINARY, "synth", "--out", out, "--frames", "40",
+                                         "--seed", "9", "--threads", "2", "--width", "200",
+                                         "--height", "80"};
+  auto start = [&]() {
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      std::vector<char*> argv;
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      ::freopen("/dev/null", "w", stderr);
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    return pid;
+  };
+  std::mt19937 random(12);
+  int killed = 0;
+  for (int round = 0; round < 6; ++round) {
+    const pid_t pid = start();
+    ASSERT_GT(pid, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(
+        std::uniform_int_distribution<int>(30, 400)(random)));
+    int status = 0;
+    if (::waitpid(pid, &status, WNOHANG) == 0) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      ++killed;
+    }
+    CheckNoPartialFrames(out);
+  }
+  EXPECT_GT(killed, 0) << "no run was killed: the test proved nothing";
+  const pid_t pid = start();
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  EXPECT_EQ(CheckNoPartialFrames(out), 40);
+  EXPECT_EQ(Temporaries(out), std::vector<std::string>{});
+  // Same bytes as one uninterrupted run.
+  const std::string clean = dir.path() + "/clean";
+  ASSERT_EQ(RunSynthWith({"--out", clean, "--frames", "40", "--seed", "9", "--threads", "1",
+                          "--width", "200", "--height", "80"}),
+            0);
+  for (const char* file : {"training/image_2/000039.png", "training/label_2/000017.txt",
+                           "training/keypoints_2/000017.txt", "ImageSets/val.txt"}) {
+    std::ifstream a(out + "/" + file, std::ios::binary), b(clean + "/" + file, std::ios::binary);
+    const std::string bytes_a((std::istreambuf_iterator<char>(a)), std::istreambuf_iterator<char>());
+    const std::string bytes_b((std::istreambuf_iterator<char>(b)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(bytes_a, bytes_b) << file;
+  }
 }
 
 TEST(SynthCommand, WritesASmallDataset) {
