@@ -81,11 +81,11 @@ int RunShow(int argc, char** argv) {
   const std::vector<cad::TemplateEntry> templates =
       cad::LoadTemplates(templates_path);
   // Steps: the 4 of ComputeKeypointLabels, wireframes, boxes and keypoints.
-  Progress progress("show: " + id + " (" + std::to_string(objects.size()) + " objects): step",
-                    6);
+  std::optional<Progress> progress;
+  progress.emplace("show: " + id + " (" + std::to_string(objects.size()) + " objects), step", 6);
   kitti::KeypointLabelOptions options;
   options.with_van = with_van;
-  options.progress = [&](int step, int) { progress.Update(step); };
+  options.progress = [&](int step, int) { progress->Update(step); };
   cad::RenderBuffers render;
   std::vector<kitti::KeypointLabel> labels = kitti::ComputeKeypointLabels(
       objects, camera, image.cols, image.rows, templates, options, &render);
@@ -138,7 +138,7 @@ int RunShow(int argc, char** argv) {
     }
   }
   cv::addWeighted(overlay, 0.35, image, 0.65, 0.0, image);
-  progress.Update(5);
+  progress->Update(5);
 
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
@@ -174,12 +174,13 @@ int RunShow(int argc, char** argv) {
         DrawBox3d(&image, camera, r.box, cv::Scalar(0, 0, 255));
     }
   }
-  progress.Update(6);
+  progress->Update(6);
   // kitti's writer: a temporary name unique per writer, refused directories.
   std::vector<unsigned char> png;
   if (!cv::imencode(".png", image, png)) throw std::runtime_error(out + ": PNG encoding failed");
   kitti::internal::WriteFileAtomically(
       out, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  progress.reset();  // ends its line
   std::cerr << "show: wrote " << out << "\n";
   return 0;
 }

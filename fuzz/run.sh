@@ -20,6 +20,7 @@ all=(fuzz_label fuzz_calib fuzz_image_sets fuzz_keypoints fuzz_png_header fuzz_r
 harnesses=("${@:-${all[@]}}")
 [ $# -gt 0 ] || harnesses=("${all[@]}")
 
+command -v clang++ >/dev/null || { echo "fuzz/run.sh: needs clang++ (apt-get install clang)" >&2; exit 1; }
 flags="-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
 cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_CXX_FLAGS="$flags" \
