@@ -4,9 +4,14 @@
 #include <assimp/scene.h>
 
 #include <assimp/Importer.hpp>
+#include <unistd.h>
+
+#include <atomic>
 #include <cctype>
+#include <cstdint>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -88,27 +93,59 @@ void RejectNonFiniteTokens(const std::string& path, std::ifstream& in) {
   }
 }
 
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// assimp 5.2's PLY reader loops forever on a header without end_header. It
+// gets a file by its extension (.ply, any case), or, when no importer claims
+// the extension, when "ply" appears in the first 200 bytes in any case
+// (SearchFileHeaderForToken lower-cases them): "PLY\n" counts.
+bool GoesToPlyReader(const std::string& path,
+                     const std::string& head,
+                     const Assimp::Importer& importer) {
+  const std::string extension = Lower(std::filesystem::path(path).extension().string());
+  if (extension == ".ply") return true;
+  if (!extension.empty() && importer.IsExtensionSupported(extension)) return false;
+  return Lower(head.substr(0, 200)).find("ply") != std::string::npos;
+}
+
+// True when a line "end_header" (the PLY reader compares the first token)
+// appears anywhere in the file: headers with long comment blocks are fine.
+bool HasEndHeader(std::ifstream& in) {
+  in.clear();
+  in.seekg(0);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream tokens(line);
+    std::string first;
+    if (tokens >> first && first == "end_header") return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 TriangleMesh LoadMesh(const std::string& path,
                       std::vector<std::string>* face_groups) {
+  Assimp::Importer importer;
   {
+    std::error_code error;
+    if (std::filesystem::is_directory(path, error)) {
+      throw std::runtime_error(path + ": is a directory, not a mesh file");
+    }
     std::ifstream probe(path, std::ios::binary);
     if (!probe) throw std::runtime_error(path + ": cannot open mesh file");
-    // assimp 5.2's PLY reader loops forever on a header without end_header;
-    // refuse such files before handing them over.
     std::string head(4096, '\0');
     probe.read(head.data(), static_cast<std::streamsize>(head.size()));
     head.resize(static_cast<size_t>(probe.gcount()));
-    if (head.rfind("ply", 0) == 0 &&
-        head.find("end_header") == std::string::npos) {
-      throw std::runtime_error(
-          path + ": PLY header has no end_header in its first 4 KiB");
+    if (GoesToPlyReader(path, head, importer) && !HasEndHeader(probe)) {
+      throw std::runtime_error(path + ": PLY header has no end_header line");
     }
     if (head.find('\0') == std::string::npos)
       RejectNonFiniteTokens(path, probe);
   }
-  Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(
       path, aiProcess_ValidateDataStructure | aiProcess_Triangulate |
                 aiProcess_JoinIdenticalVertices | aiProcess_SortByPType);
@@ -148,6 +185,29 @@ void NormaliseToUnitBox(TriangleMesh* mesh) {
   }
 }
 
+void WriteTextAtomically(const std::string& path, const std::string& contents) {
+  static std::atomic<uint64_t> counter{0};
+  if (std::filesystem::is_directory(path)) {
+    throw std::runtime_error(path + ": is a directory, cannot write a file there");
+  }
+  const std::string tmp =
+      path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) throw std::runtime_error(path + ": cannot write " + tmp);
+    out << contents;
+    if (!out.flush()) {
+      out.close();
+      std::remove(tmp.c_str());
+      throw std::runtime_error(path + ": write failed");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw std::runtime_error(path + ": cannot rename " + tmp);
+  }
+}
+
 void WriteObj(const std::string& path,
               const TriangleMesh& mesh,
               const std::vector<std::string>& group_names,
@@ -155,32 +215,24 @@ void WriteObj(const std::string& path,
   if (!face_groups.empty() && face_groups.size() != mesh.faces.size()) {
     throw std::invalid_argument(path + ": WriteObj needs one group per face");
   }
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    if (!out) throw std::runtime_error(path + ": cannot write " + tmp);
-    out << "# keylift CAD template mesh, normalised (DESIGN.md section 2)\n";
-    out.precision(7);
-    for (const Eigen::Vector3f& v : mesh.vertices) {
-      out << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
-    }
-    int current = -1;
-    for (size_t f = 0; f < mesh.faces.size(); ++f) {
-      const int group = face_groups.empty() ? 0 : face_groups[f];
-      if (group != current && !group_names.empty()) {
-        out << "g " << group_names.at(group) << "\n";
-        current = group;
-      }
-      const Eigen::Vector3i& face = mesh.faces[f];
-      out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
-          << "\n";
-    }
-    if (!out.flush()) throw std::runtime_error(path + ": write failed");
+  std::ostringstream out;
+  out << "# keylift CAD template mesh, normalised (DESIGN.md section 2)\n";
+  out.precision(7);
+  for (const Eigen::Vector3f& v : mesh.vertices) {
+    out << "v " << v.x() << " " << v.y() << " " << v.z() << "\n";
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error(path + ": cannot rename " + tmp);
+  int current = -1;
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const int group = face_groups.empty() ? 0 : face_groups[f];
+    if (group != current && !group_names.empty()) {
+      out << "g " << group_names.at(group) << "\n";
+      current = group;
+    }
+    const Eigen::Vector3i& face = mesh.faces[f];
+    out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
+        << "\n";
   }
+  WriteTextAtomically(path, out.str());
 }
 
 }  // namespace keylift::cad

@@ -56,6 +56,22 @@ TEST(EvalCommandTest, WritesJsonAndPlots) {
   }
 }
 
+// Paths are bytes; JSON strings must be UTF-8: eval printed its tables, then
+// failed with a json type_error and wrote no JSON.
+TEST(EvalCommandTest, NonUtf8PathsStillGiveTheJson) {
+  TempDir dir;
+  MakeFolder(dir);
+  const std::string results = dir.Path("res\xff\xfe");
+  std::filesystem::rename(dir.Path("res"), results);
+  ASSERT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", results, "--json",
+                         dir.Path("eval.json")}),
+            0);
+  std::ifstream in(dir.Path("eval.json"));
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["results"], dir.Path("res\xEF\xBF\xBD\xEF\xBF\xBD"));  // U+FFFD per bad byte
+  EXPECT_EQ(j["frames_evaluated"], 41);
+}
+
 TEST(EvalCommandTest, ExitCodes) {
   TempDir dir;
   MakeFolder(dir);
@@ -65,11 +81,11 @@ TEST(EvalCommandTest, ExitCodes) {
   // Bad data throws; keylift's main prints it as one line and exits 1.
   std::filesystem::create_directories(dir.Path("empty"));
   EXPECT_THROW(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("empty")}), std::runtime_error);
-  // Results with no Car/Pedestrian/Cyclist at all: nothing to evaluate, exit 3.
+  // Results with no Car/Pedestrian/Cyclist at all: nothing to evaluate, bad input (1).
   kitti::Object truck = MakeObject("Truck", 100, 100, 50, 0, 20, 0.9);
   std::filesystem::create_directories(dir.Path("trucks"));
   kitti::WriteLabelFile(dir.Path("trucks/000001.txt"), {truck});
-  EXPECT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("trucks")}), 3);
+  EXPECT_EQ(RunEvalWith({"--gt", dir.Path("gt"), "--results", dir.Path("trucks")}), 1);
 }
 
 }  // namespace
