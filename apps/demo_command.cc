@@ -11,9 +11,11 @@
 #include <iostream>
 #include <numeric>
 #include <random>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
@@ -64,11 +66,7 @@ int RunSolverDemo(int argc, char** argv) {
   app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
   app.add_option("--objects-out", objects_out, "write the observations as `keylift refine` input");
   app.add_option("--calib-out", calib_out, "write the KITTI calib used");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
   const Camera camera = Camera::KittiDefault();

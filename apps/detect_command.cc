@@ -10,6 +10,7 @@
 // exit code is 3 when some frames failed.
 #include <CLI/CLI.hpp>
 
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <unistd.h>
@@ -22,7 +23,9 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
+#include "apps/image_header.h"
 #include "apps/detection_drawing.h"
 #include "apps/drawing.h"
 #include "kitti/calib.h"
@@ -158,11 +161,7 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 1;
-  }
+  if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   options.refine_options.compute_covariance = options.refine;
   if (options.refine_options.refine_dimensions) options.refine_options.covariance_box_sigma_px = 0.0;
   if (options.refine_options.box_sigma_px == 0.0) {
@@ -170,14 +169,12 @@ int RunDetect(int argc, char** argv) {
     options.refine_options.box_sigma_px = 1.0;  // unused
   }
   if (options.score_mode != "class" && options.score_mode != "auto" && !options.refine) {
-    std::cerr << "keylift detect: --score " << options.score_mode << " needs --refine\n";
-    return 2;
+    throw UsageError("--score " + options.score_mode + " needs --refine");
   }
   std::optional<Camera> fixed_camera;
   if (!intrinsics.empty()) {
     if (!calib.empty() || !kitti_root.empty()) {
-      std::cerr << "keylift detect: --intrinsics replaces --calib and needs --images\n";
-      return 2;
+      throw UsageError("--intrinsics replaces --calib and needs --images");
     }
     Eigen::Matrix<double, 3, 4> p = Eigen::Matrix<double, 3, 4>::Zero();
     p << intrinsics[0], 0, intrinsics[2], 0, 0, intrinsics[1], intrinsics[3], 0, 0, 0, 1, 0;
@@ -198,6 +195,10 @@ int RunDetect(int argc, char** argv) {
     const Frame& frame = frames[f];
     try {
       if (!fs::is_regular_file(frame.image_path)) throw std::runtime_error(frame.image_path + ": no such image");
+      // A PNG header claiming an absurd size is refused before any decoding.
+      std::string ext = fs::path(frame.image_path).extension().string();
+      for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      if (ext == ".png") ReadPngSize(frame.image_path);
       const cv::Mat image = cv::imread(frame.image_path, cv::IMREAD_UNCHANGED);
       if (image.empty()) throw std::runtime_error(frame.image_path + ": cannot decode the image");
       if (!fixed_camera && !fs::is_regular_file(frame.calib_path)) {

@@ -10,9 +10,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "apps/detection_drawing.h"
 #include "apps/drawing.h"
@@ -78,11 +80,7 @@ int RunDetectorDemo(int argc, char** argv) {
   app.add_option("--frame", frame_index, "frame of that seed")->capture_default_str()->check(CLI::Range(0, 1 << 30));
   app.add_option("--out", out, "the picture (PNG)")->capture_default_str();
   app.add_option("--threads", threads, "torch threads")->capture_default_str()->check(CLI::Range(1, 256));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
-  }
+  if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   const std::vector<cad::TemplateEntry> templates = cad::LoadTemplates(templates_path);
   const synth::DatasetGenerator generator(templates, synth::CarDistribution::Default(), synth::DefaultSynthCalib(),
                                           {}, synth::GeneratorOptions());

@@ -6,9 +6,11 @@
 #include <CLI/CLI.hpp>
 
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "network/config.h"
 #include "network/trainer.h"
@@ -44,11 +46,7 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--max-iterations", options.max_iterations, "stop after this many iterations in all");
   app.add_flag("--quiet", options.quiet, "no progress lines");
   app.add_flag("--print-config", print_config, "print the config (defaults or --config) and exit");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 1;
-  }
+  if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   network::NetworkConfig config;
   if (!config_path.empty()) config = network::ReadConfigFile(config_path);
   if (print_config) {

@@ -17,11 +17,7 @@ done
 "$keylift" no-such-command >/dev/null 2>&1; [ $? -eq 2 ] || { echo "FAIL: unknown command exit code"; fail=1; }
 "$keylift" >/dev/null 2>&1; [ $? -eq 2 ] || { echo "FAIL: bare keylift exit code (usage: 2)"; fail=1; }
 # CLI11 errors are usage errors (2), not CLI11's own 105/106/109.
-# train and detect still answer 1 (their RunXxx maps CLI11 errors themselves;
-# to do: apps/cli.h's ParseCommandLine there); checked once they use it.
-pending=" train detect "
 for c in $commands; do
-  case "$pending" in *" $c "*) continue ;; esac
   "$keylift" "$c" --no-such-flag >/dev/null 2>&1; rc=$?
   [ $rc -eq 2 ] || { echo "FAIL: keylift $c --no-such-flag exit $rc, expected 2"; fail=1; }
 done
