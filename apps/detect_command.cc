@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <unistd.h>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <optional>
 #include <string>
@@ -86,6 +87,13 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   return j;
 }
 
+// --images names a list (a .txt or .lst file) rather than one image.
+bool IsImageList(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext == ".txt" || ext == ".lst";
+}
+
 std::vector<Frame> ListFrames(const std::string& images, const std::string& calib,
                               const std::string& kitti_root, const std::string& split) {
   std::vector<Frame> frames;
@@ -109,6 +117,18 @@ std::vector<Frame> ListFrames(const std::string& images, const std::string& cali
       }
     }
     std::sort(paths.begin(), paths.end());
+  } else if (IsImageList(images)) {
+    // A list: one image path per line (relative to the list's folder), blank lines and # comments skipped.
+    std::ifstream in(images);
+    if (!in) throw std::runtime_error(images + ": cannot read the image list");
+    std::string line;
+    for (int number = 1; std::getline(in, line); ++number) {
+      const size_t begin = line.find_first_not_of(" \t\r");
+      if (begin == std::string::npos || line[begin] == '#') continue;
+      const std::string path = line.substr(begin, line.find_last_not_of(" \t\r") - begin + 1);
+      paths.push_back(fs::path(path).is_absolute() ? path : (fs::path(images).parent_path() / path).string());
+    }
+    if (paths.empty()) throw std::runtime_error(images + ": the image list names no image");
   } else {
     paths.push_back(images);
   }
@@ -130,7 +150,8 @@ int RunDetect(int argc, char** argv) {
   network::DetectorOptions options;
   bool draw = false;
   app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->capture_default_str();
-  app.add_option("--images", images, "an image file or a folder of PNG/JPEG images");
+  app.add_option("--images", images,
+                 "an image file, a folder of PNG/JPEG images, or a list (.txt/.lst, one path per line)");
   app.add_option("--calib", calib, "a KITTI calib file for every image, or a folder of <id>.txt");
   std::vector<double> intrinsics;
   app.add_option("--intrinsics", intrinsics, "instead of --calib: fx,fy,cx,cy (pixels) of every image")

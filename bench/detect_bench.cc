@@ -81,6 +81,7 @@ int main(int argc, char** argv) {
   const keylift::network::Detector detector(model_path, options);
 
   std::vector<double> decode, network, lift, refine, draw, total, pnp, cars;
+  int pnp_failures = 0;
   for (int i = 0; i < warmup + frames; ++i) {
     const auto t0 = Clock::now();
     const cv::Mat image = cv::imdecode(pngs[i], cv::IMREAD_UNCHANGED);
@@ -107,7 +108,11 @@ int main(int argc, char** argv) {
       cv::Mat rvec, tvec;
       const cv::Matx33d k(camera.fx(), 0, camera.cx(), 0, camera.fx(), camera.cy(), 0, 0, 1);
       const auto p0 = Clock::now();
-      cv::solvePnP(object_points, image_points, k, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_SQPNP);
+      try {
+        cv::solvePnP(object_points, image_points, k, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_SQPNP);
+      } catch (const cv::Exception&) {
+        ++pnp_failures;  // SQPNP asserts on (near-)degenerate point sets
+      }
       pnp_ms += Ms(p0, Clock::now());
     }
     if (i < warmup) continue;
@@ -137,9 +142,9 @@ int main(int argc, char** argv) {
   row("total", total);
   row("peer: solvePnP SQPNP", pnp);
   const double ratio = Mean(pnp) > 0 ? Mean(refine) / Mean(pnp) : 0.0;
-  std::printf("\n%.1f detections per frame; refinement (with covariance) / SQPNP on the same cars: %.2fx; "
-              "goal <= 300 ms per frame end to end: %s\n",
-              Mean(cars), ratio, Mean(total) <= 300.0 ? "met" : "NOT met");
+  std::printf("\n%.1f detections per frame; refinement (with covariance) / SQPNP on the same cars: %.2fx "
+              "(SQPNP threw on %d degenerate point sets); goal <= 300 ms per frame end to end: %s\n",
+              Mean(cars), ratio, pnp_failures, Mean(total) <= 300.0 ? "met" : "NOT met");
   if (!json_path.empty()) {
     const nlohmann::json doc = {{"frames", frames},
                                 {"threads", threads},
@@ -148,6 +153,7 @@ int main(int argc, char** argv) {
                                 {"detections_per_frame", Mean(cars)},
                                 {"stages", stages},
                                 {"refine_over_sqpnp", ratio},
+                                {"sqpnp_failures", pnp_failures},
                                 {"goal_300ms_met", Mean(total) <= 300.0}};
     keylift::kitti::internal::WriteFileAtomically(json_path, doc.dump(2) + "\n");
   }

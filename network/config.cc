@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cad_models/json_file.h"
 #include "kitti/text_io.h"
 
 namespace keylift::network {
@@ -320,12 +321,8 @@ void NetworkConfig::Check() const {
 }
 
 NetworkConfig ParseConfigJson(const std::string& text, const std::string& path) {
-  json document;
-  try {
-    document = json::parse(text);
-  } catch (const json::exception& e) {
-    throw std::runtime_error(path + ": not valid JSON: " + e.what());
-  }
+  // Depth-limited: a value nested thousands deep is an error, not a stack overflow.
+  const json document = cad::ParseJsonText(text, path);
   NetworkConfig config;
   FromJson(document, path, "", &config);
   try {

@@ -9,6 +9,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "cad_models/json_file.h"
+
 namespace keylift::network {
 namespace {
 
@@ -38,7 +40,7 @@ std::string TemplatesToJson(const std::vector<CadTemplate>& templates) {
 std::vector<CadTemplate> TemplatesFromJson(const std::string& text, const std::string& path) {
   std::vector<CadTemplate> templates;
   try {
-    const nlohmann::json list = nlohmann::json::parse(text);
+    const nlohmann::json list = cad::ParseJsonText(text, path);
     for (const nlohmann::json& entry : list) {
       CadTemplate t;
       t.name = entry.at("name").get<std::string>();

@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "apps/cli.h"
 #include "apps/commands.h"
 #include "kitti/evaluation.h"
 #include "kitti/label.h"
@@ -162,9 +163,16 @@ TEST(DetectCommand, IntrinsicsInsteadOfACalibFile) {
   ASSERT_FALSE(a.empty());
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i].box.location_in_cam.z(), b[i].box.location_in_cam.z(), 1e-9);
-  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--images", image, "--intrinsics", "700,710,600,180", "--calib",
-                                    dir.path() + "/calib.txt", "--out", dir.path() + "/c"}),
-            2);
+  // A list of images (relative to the list's folder) gives the same results.
+  std::ofstream(root + "/training/list.txt") << "# one frame\n\nimage_2/000000.png\n";
+  ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--images", root + "/training/list.txt", "--intrinsics",
+                                    "700,710,600,180", "--out", dir.path() + "/d"}),
+            0);
+  EXPECT_EQ(kitti::ReadLabelFile(dir.path() + "/d/data/000000.txt").size(), a.size());
+  // A usage error (keylift_main turns UsageError into exit 2).
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", image, "--intrinsics", "700,710,600,180", "--calib",
+                                       dir.path() + "/calib.txt", "--out", dir.path() + "/c"}),
+               UsageError);
 }
 
 TEST(DetectCommand, DemoRunsTheShippedModelAndWritesThePicture) {
@@ -181,9 +189,10 @@ TEST(DetectCommand, DemoRunsTheShippedModelAndWritesThePicture) {
 
 TEST(DetectCommand, UsageErrors) {
   synth::testing::TempDir dir("detect_usage");
-  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out", dir.path(),
-                                    "--score", "geometric"}),
-            2);
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                       dir.path(), "--score", "geometric"}),
+               UsageError);
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--no-such-flag"}), 2);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--model", dir.path() + "/missing.pt", "--images", dir.path(),
                                        "--calib", dir.path(), "--out", dir.path()}),
                std::runtime_error);

@@ -181,6 +181,13 @@ TEST(NetworkConfig, BadInputNamesTheKey) {
   ExpectError("[1, 2]", {"tiny.json"});
 }
 
+// 70,000 levels of nesting (issue 12's crash in the other JSON readers):
+// one clear error, no stack overflow.
+TEST(NetworkConfig, DeepNestingIsAnErrorNotACrash) {
+  const std::string deep = "{\"input_width\": " + std::string(70000, '[') + std::string(70000, ']') + "}";
+  ExpectError(deep, {"tiny.json", "nested deeper than 64"});
+}
+
 TEST(NetworkConfig, ShippedSmallConfigParses) {
   const std::string path = SourceDir() + "/models/keylift_small.json";
   if (!std::filesystem::exists(path))
