@@ -87,10 +87,16 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   return j;
 }
 
-// --images names a list (a .txt or .lst file) rather than one image.
-bool IsImageList(const std::string& path) {
+// The file name's extension in lower case (".png").
+std::string LowerExtension(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
   for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext;
+}
+
+// --images names a list (a .txt or .lst file) rather than one image.
+bool IsImageList(const std::string& path) {
+  const std::string ext = LowerExtension(path);
   return ext == ".txt" || ext == ".lst";
 }
 
@@ -110,9 +116,8 @@ std::vector<Frame> ListFrames(const std::string& images, const std::string& cali
   std::vector<std::string> paths;
   if (fs::is_directory(images)) {
     for (const auto& entry : fs::directory_iterator(images)) {
-      const std::string ext = entry.path().extension().string();
-      if (entry.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".PNG" ||
-                                      ext == ".JPG")) {
+      const std::string ext = LowerExtension(entry.path().string());
+      if (entry.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg")) {
         paths.push_back(entry.path().string());
       }
     }
@@ -217,9 +222,7 @@ int RunDetect(int argc, char** argv) {
     try {
       if (!fs::is_regular_file(frame.image_path)) throw std::runtime_error(frame.image_path + ": no such image");
       // A PNG header claiming an absurd size is refused before any decoding.
-      std::string ext = fs::path(frame.image_path).extension().string();
-      for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-      if (ext == ".png") ReadPngSize(frame.image_path);
+      if (LowerExtension(frame.image_path) == ".png") ReadPngSize(frame.image_path);
       const cv::Mat image = cv::imread(frame.image_path, cv::IMREAD_UNCHANGED);
       if (image.empty()) throw std::runtime_error(frame.image_path + ": cannot decode the image");
       if (!fixed_camera && !fs::is_regular_file(frame.calib_path)) {

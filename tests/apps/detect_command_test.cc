@@ -27,6 +27,12 @@ namespace {
 namespace fs = std::filesystem;
 using keylift::testing::RunCommand;
 
+// Held-out scenes (seed 900001, never trained on) in KITTI layout; synth's exit code.
+int WriteScenes(const std::string& root, int frames) {
+  return RunCommand(&RunSynth, {"synth", "--out", root, "--frames", std::to_string(frames), "--seed", "900001",
+                                "--threads", "2", "--val-fraction", "0"});
+}
+
 std::vector<kitti::EvalFrame> ReadFrames(const std::string& gt_dir, const std::string& results_dir) {
   std::vector<kitti::EvalFrame> frames;
   for (const auto& entry : fs::directory_iterator(gt_dir)) {
@@ -48,9 +54,7 @@ std::vector<kitti::EvalFrame> ReadFrames(const std::string& gt_dir, const std::s
 TEST(DetectCommand, SynthToDetectToEval) {
   synth::testing::TempDir dir("detect_e2e");
   const std::string root = dir.path() + "/scenes", out = dir.path() + "/out";
-  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "40", "--seed", "900001", "--threads", "2",
-                                   "--val-fraction", "0"}),
-            0);
+  ASSERT_EQ(WriteScenes(root, 40), 0);
   ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--kitti-root", root, "--out", out, "--refine", "--draw",
                                     "--threads", "2"}),
             0);
@@ -98,9 +102,7 @@ TEST(DetectCommand, SynthToDetectToEval) {
 TEST(DetectCommand, BadFramesFailAloneWithTheirFileNamed) {
   synth::testing::TempDir dir("detect_bad");
   const std::string root = dir.path() + "/scenes";
-  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "1", "--seed", "900001", "--threads", "1",
-                                   "--val-fraction", "0"}),
-            0);
+  ASSERT_EQ(WriteScenes(root, 1), 0);
   const std::string images = dir.path() + "/images", calib = dir.path() + "/calib", out = dir.path() + "/out";
   fs::create_directories(images);
   fs::create_directories(calib);
@@ -144,9 +146,7 @@ TEST(DetectCommand, BadFramesFailAloneWithTheirFileNamed) {
 TEST(DetectCommand, IntrinsicsInsteadOfACalibFile) {
   synth::testing::TempDir dir("detect_intrinsics");
   const std::string root = dir.path() + "/scenes";
-  ASSERT_EQ(RunCommand(&RunSynth, {"synth", "--out", root, "--frames", "1", "--seed", "900001", "--threads", "1",
-                                   "--val-fraction", "0"}),
-            0);
+  ASSERT_EQ(WriteScenes(root, 1), 0);
   const std::string image = root + "/training/image_2/000000.png";
   ASSERT_EQ(RunCommand(&RunDetect, {"detect", "--images", image, "--intrinsics", "700,710,600,180", "--out",
                                     dir.path() + "/a"}),
