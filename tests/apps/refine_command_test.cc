@@ -38,6 +38,19 @@ class RefineCommandTest : public ::testing::Test {
     std::ofstream(objects_) << text;
   }
 
+  // The error `refine` throws for an objects file holding `text` ("" and a
+  // test failure when it throws none).
+  std::string RefineError(const std::string& text) {
+    WriteObjects(text);
+    try {
+      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    ADD_FAILURE() << "no error for " << text;
+    return "";
+  }
+
   fs::path dir_;
   std::string objects_, calib_;
 };
@@ -66,14 +79,9 @@ TEST_F(RefineCommandTest, RefinesDemoCarsToJsonAndKittiLines) {
 
 TEST_F(RefineCommandTest, BadFieldsNameTheField) {
   auto expect_error = [&](const std::string& text, const std::string& needle) {
-    WriteObjects(text);
-    try {
-      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
-      ADD_FAILURE() << "no error for " << text;
-    } catch (const std::exception& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find(objects_), std::string::npos) << e.what();
-    }
+    const std::string error = RefineError(text);
+    EXPECT_NE(error.find(needle), std::string::npos) << error;
+    EXPECT_NE(error.find(objects_), std::string::npos) << error;
   };
   expect_error("{\"objects\": [", "malformed JSON");
   expect_error("{\"objects\": [{\"keypoints\": []}]}", "objects[0]: missing field \"dims_hwl\"");
@@ -209,13 +217,7 @@ TEST_F(RefineCommandTest, DeepNestingAndImplausibleNumbersAreErrorsNotCrashes) {
 
 TEST_F(RefineCommandTest, ImplausibleObjectNumbersNameTheField) {
   auto expect_error = [&](const std::string& text, const std::string& message) {
-    WriteObjects(text);
-    try {
-      RunCommand(&RunRefine, {"refine", "--objects", objects_, "--calib", calib_});
-      ADD_FAILURE() << "no error for " << text;
-    } catch (const std::exception& e) {
-      EXPECT_EQ(std::string(e.what()), objects_ + ": " + message);
-    }
+    EXPECT_EQ(RefineError(text), objects_ + ": " + message);
   };
   const std::string kp = "\"keypoints\": {\"wheel_fl\": [1, 2]}";
   expect_error("{\"objects\": [{\"dims_hwl\": [1.5, 1e308, 4], " + kp + "}]}",
