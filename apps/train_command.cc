@@ -3,8 +3,11 @@
 //   keylift train --out runs/small --synth 1000000 --threads 2
 //   keylift train --config my.json --out runs/kitti --data /data/kitti --split train
 //                 --val /data/kitti --val-split val --resume
+//   keylift train --nproc 2 --threads 1 ...      data parallel on this machine
+//   torchrun-style: RANK, WORLD_SIZE, MASTER_ADDR, MASTER_PORT in the environment
 #include <CLI/CLI.hpp>
 
+#include <cstdlib>
 #include <iostream>
 #include <optional>
 #include <string>
@@ -12,6 +15,8 @@
 
 #include "apps/cli.h"
 #include "apps/commands.h"
+#include "apps/launcher.h"
+#include "network/distributed.h"
 #include "network/config.h"
 #include "network/trainer.h"
 
@@ -29,6 +34,7 @@ int RunTrain(int argc, char** argv) {
   std::string config_path;
   network::TrainOptions options;
   bool print_config = false;
+  int nproc = 1;
   app.add_option("--config", config_path, "network config JSON (missing keys keep their defaults)");
   app.add_option("--out", options.out_dir, "run folder");
   app.add_option("--data", options.data_dirs, "KITTI-layout root (repeatable)");
@@ -46,6 +52,10 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--max-iterations", options.max_iterations, "stop after this many iterations in all");
   app.add_flag("--quiet", options.quiet, "no progress lines");
   app.add_flag("--print-config", print_config, "print the config (defaults or --config) and exit");
+  app.add_option("--nproc", nproc,
+                 "data-parallel worker processes on this machine (each with --threads); across machines "
+                 "set RANK, WORLD_SIZE, MASTER_ADDR, MASTER_PORT instead (docs/SCALE.md)")
+      ->check(CLI::Range(1, 256));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   network::NetworkConfig config;
   if (!config_path.empty()) config = network::ReadConfigFile(config_path);
@@ -57,7 +67,26 @@ int RunTrain(int argc, char** argv) {
     std::cerr << "keylift train: --out RUN_DIR is required\n";
     return 1;
   }
+  if (nproc > 1) {
+    if (std::getenv("WORLD_SIZE") != nullptr) {
+      throw UsageError("--nproc starts its own workers; it cannot run inside a job that sets WORLD_SIZE");
+    }
+    std::vector<std::string> worker_args = {"train"};
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--nproc") {
+        ++i;
+        continue;
+      }
+      if (a.rfind("--nproc=", 0) == 0) continue;
+      worker_args.push_back(a);
+    }
+    std::cerr << "keylift train: starting " << nproc << " worker processes\n";
+    return LaunchLocalWorkers(nproc, worker_args, std::cerr);
+  }
+  options.distributed = network::DistributedOptionsFromEnvironment();
   const network::TrainSummary summary = network::Train(config, options);
+  if (options.distributed.rank != 0) return 0;
   std::cerr << "keylift train: " << summary.iterations << " iterations, " << summary.images_per_second
             << " images/s, model " << summary.model_path << "\n";
   return 0;

@@ -19,10 +19,20 @@ keylift_add_library(NAME network
     model_file.cc
     trainer.cc
     detector.cc
+    distributed.cc
+    process_group.cc
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(keylift_network PUBLIC ${TORCH_LIBRARIES})
+# c10d's ProcessGroupGloo (data-parallel training) needs gloo's headers
+# (libgloo-dev; libtorch itself links libgloo.so.0).
+find_path(GLOO_INCLUDE_DIR gloo/algorithm.h)
+if(NOT GLOO_INCLUDE_DIR)
+  message(FATAL_ERROR "gloo headers not found: install libgloo-dev (scripts/setup.sh does)")
+endif()
+target_include_directories(keylift_network PRIVATE ${GLOO_INCLUDE_DIR})
+set_source_files_properties(process_group.cc PROPERTIES COMPILE_DEFINITIONS USE_C10D_GLOO)
 # The shipped model: DefaultModelPath() finds it in the source tree, else installed.
 target_compile_definitions(keylift_network PRIVATE KEYLIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   KEYLIFT_INSTALLED_MODEL="${CMAKE_INSTALL_FULL_DATADIR}/keylift/models/keylift_small.pt")

@@ -85,6 +85,7 @@ void VisitFields(StageConfig& c, V&& visit) {
 template <typename V>
 void VisitFields(TrainConfig& c, V&& visit) {
   visit("images_per_batch", c.images_per_batch);
+  visit("micro_batches", c.micro_batches);
   visit("learning_rate", c.learning_rate);
   visit("weight_decay", c.weight_decay);
   visit("grad_clip_norm", c.grad_clip_norm);
@@ -295,6 +296,8 @@ void NetworkConfig::Check() const {
   Require(loss.keypoint_beta > 0, "loss.keypoint_beta", loss.keypoint_beta, "> 0");
   Require(loss.consistency_beta > 0, "loss.consistency_beta", loss.consistency_beta, "> 0");
   Require(train.images_per_batch >= 1, "train.images_per_batch", train.images_per_batch, ">= 1");
+  Require(train.micro_batches >= 1 && train.micro_batches <= 1024, "train.micro_batches", train.micro_batches,
+          "in [1, 1024]");
   Require(train.learning_rate > 0, "train.learning_rate", train.learning_rate, "> 0");
   Require(train.weight_decay >= 0, "train.weight_decay", train.weight_decay, ">= 0");
   Require(train.grad_clip_norm >= 0, "train.grad_clip_norm", train.grad_clip_norm, ">= 0");

@@ -95,7 +95,11 @@ struct StageConfig {
 };
 
 struct TrainConfig {
-  int images_per_batch = 2;
+  int images_per_batch = 2;       // per micro-batch
+  // Gradient accumulation: each optimizer step averages the losses of
+  // micro_batches × world size micro-batches (docs/SCALE.md), so one process
+  // with micro_batches = N computes the step of N processes with 1.
+  int micro_batches = 1;
   double learning_rate = 1e-4;    // Adam
   double weight_decay = 1e-3;
   double grad_clip_norm = 10.0;   // 0: off

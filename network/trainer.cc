@@ -24,6 +24,7 @@
 #include "network/detector.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
+#include "network/process_group.h"
 #include "kitti/evaluation.h"
 
 namespace keylift::network {
@@ -44,14 +45,23 @@ uint64_t Mix(uint64_t x) {  // splitmix64
 
 struct Batch {
   int64_t iteration = 0;
-  std::vector<TrainingSample> samples;
+  std::vector<std::vector<TrainingSample>> micro;  // this rank's micro-batches
 };
 
-// Prepares the batches of iterations [first, last) ahead of the training loop.
+// The key of image j of the global batch (all ranks' micro-batches in rank
+// order). The first 64 keep the single-process sequence of earlier versions,
+// so runs resumed across versions see the same frames.
+uint64_t SampleKey(uint64_t seed, int64_t iteration, int64_t j) {
+  const uint64_t base = seed * 1000003ULL + static_cast<uint64_t>(iteration) * 64ULL;
+  return j < 64 ? Mix(base + static_cast<uint64_t>(j)) : Mix(Mix(base) + static_cast<uint64_t>(j));
+}
+
+// Prepares the batches of iterations [first, last) ahead of the training loop:
+// the micro-batches of global index rank × micro_batches + a, a < micro_batches.
 class Loader {
  public:
-  Loader(const SampleSource& source, const TrainConfig& config, int64_t first, int64_t last)
-      : source_(source), config_(config), next_(first), last_(last) {
+  Loader(const SampleSource& source, const TrainConfig& config, int64_t first, int64_t last, int rank)
+      : source_(source), config_(config), rank_(rank), next_(first), last_(last) {
     thread_ = std::thread([this] { Run(); });
   }
   ~Loader() {
@@ -78,22 +88,26 @@ class Loader {
       Batch batch;
       batch.iteration = iteration;
       try {
-        for (int j = 0; j < config_.images_per_batch; ++j) {
-          const uint64_t key = Mix(config_.seed * 1000003ULL + iteration * 64ULL + j);
-          // A frame that cannot be read is reported and replaced by another,
-          // chosen deterministically, so one bad file does not end the run.
-          for (int attempt = 0;; ++attempt) {
-            const int64_t index = static_cast<int64_t>(Mix(key + attempt) % source_.size());
-            try {
-              TrainingSample sample = source_.Get(index);
-              if ((Mix(key ^ 0xf11bULL) % 1000000) < config_.flip_probability * 1000000) {
-                FlipSample(&sample);
+        for (int a = 0; a < config_.micro_batches; ++a) {
+          const int64_t m = static_cast<int64_t>(rank_) * config_.micro_batches + a;
+          batch.micro.emplace_back();
+          for (int j = 0; j < config_.images_per_batch; ++j) {
+            const uint64_t key = SampleKey(config_.seed, iteration, m * config_.images_per_batch + j);
+            // A frame that cannot be read is reported and replaced by another,
+            // chosen deterministically, so one bad file does not end the run.
+            for (int attempt = 0;; ++attempt) {
+              const int64_t index = static_cast<int64_t>(Mix(key + attempt) % source_.size());
+              try {
+                TrainingSample sample = source_.Get(index);
+                if ((Mix(key ^ 0xf11bULL) % 1000000) < config_.flip_probability * 1000000) {
+                  FlipSample(&sample);
+                }
+                batch.micro.back().push_back(std::move(sample));
+                break;
+              } catch (const std::exception& e) {
+                std::cerr << "keylift train: skipping frame " << index << ": " << e.what() << "\n";
+                if (attempt >= 20) throw;
               }
-              batch.samples.push_back(std::move(sample));
-              break;
-            } catch (const std::exception& e) {
-              std::cerr << "keylift train: skipping frame " << index << ": " << e.what() << "\n";
-              if (attempt >= 20) throw;
             }
           }
         }
@@ -113,6 +127,7 @@ class Loader {
 
   const SampleSource& source_;
   TrainConfig config_;
+  int rank_;
   int64_t next_, last_;
   std::mutex mutex_;
   std::condition_variable changed_;
@@ -240,6 +255,14 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     throw std::invalid_argument("train: --threads " + std::to_string(options.threads) + " (1..256)");
   }
   torch::set_num_threads(options.threads);
+  // Data parallel: meet the other ranks first, so a bad rendezvous fails
+  // before minutes of data loading. Only rank 0 writes RUN_DIR.
+  std::unique_ptr<ProcessGroup> group;
+  if (options.distributed.enabled()) group = std::make_unique<ProcessGroup>(options.distributed);
+  const int rank = group ? group->rank() : 0;
+  const int world = group ? group->size() : 1;
+  const bool writer = rank == 0;
+  const bool quiet = options.quiet || !writer;
   // Denormal floats (Adam's second moments of near-zero gradients, decayed
   // weights of heads that a stage does not train) can slow CPU kernels down
   // a lot; flushing them to zero changes nothing measurable here.
@@ -269,6 +292,8 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   KeyliftNet net{nullptr};
   int64_t start = 0;
   if (options.resume && fs::exists(checkpoint)) {
+    // Every rank reads the checkpoint (RUN_DIR on a shared file system, or a
+    // copy per machine); the iteration check below catches a stale copy.
     LoadedModel loaded = LoadModelFile(checkpoint);
     // The network must be the checkpoint's; the training settings (stage
     // lengths, learning rate, ...) may change between runs.
@@ -279,7 +304,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
                                " holds a network with another config than --config (compare " +
                                options.out_dir + "/config.json)");
     }
-    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !options.quiet) {
+    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !quiet) {
       std::cerr << "keylift train: --resume: the training settings differ from the checkpoint's; "
                    "using --config's\n";
     }
@@ -308,14 +333,28 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       adam.weight_decay(run_config.train.weight_decay);
     }
   }
-  WriteConfigFile((fs::path(options.out_dir) / "config.json").string(), run_config);
+  if (group) {
+    int64_t first = 0, latest = 0;
+    group->MinMax(start, &first, &latest);
+    if (first != latest) {
+      throw std::runtime_error("train: rank " + std::to_string(rank) + " resumes at iteration " +
+                               std::to_string(start) + " but the group's ranks range over " +
+                               std::to_string(first) + ".." + std::to_string(latest) + ": every rank must read the same " +
+                               checkpoint + " (RUN_DIR on a shared file system)");
+    }
+    // The same seed initialises every rank alike; broadcasting rank 0's
+    // weights makes that a guarantee.
+    group->Broadcast(net->parameters());
+  }
+  if (writer) WriteConfigFile((fs::path(options.out_dir) / "config.json").string(), run_config);
 
   const TrainConfig& train = run_config.train;
   int64_t total = train.TotalIterations();
   if (options.max_iterations >= 0) total = std::min<int64_t>(total, options.max_iterations);
   // The log keeps the rows up to the checkpoint we resume from.
-  std::vector<std::vector<double>> log_rows = start > 0 ? ReadLog(log_path, start) : std::vector<std::vector<double>>();
-  {
+  std::vector<std::vector<double>> log_rows =
+      start > 0 && writer ? ReadLog(log_path, start) : std::vector<std::vector<double>>();
+  if (writer) {
     std::string text = LogHeader();
     if (start > 0) {
       std::ifstream in(log_path);
@@ -327,10 +366,14 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     }
     kitti::internal::WriteFileAtomically(log_path, text);
   }
-  std::ofstream log(log_path, std::ios::app);
-  if (!options.quiet) {
+  std::ofstream log;
+  if (writer) log.open(log_path, std::ios::app);
+  const int micro_total = world * train.micro_batches;
+  if (!quiet) {
     std::cerr << "keylift train: " << source->Describe() << "; iterations " << start << " -> " << total
-              << " on " << device << " with " << options.threads << " threads\n";
+              << " on " << device << " with " << options.threads << " threads";
+    if (world > 1) std::cerr << " per process, " << world << " processes";
+    std::cerr << "; " << micro_total * train.images_per_batch << " images per step\n";
   }
 
   TrainSummary summary;
@@ -340,7 +383,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   int64_t images_since_log = 0;
   const std::vector<torch::Tensor> parameters = net->parameters();
   if (start < total) {
-    Loader loader(*source, train, start, total);
+    Loader loader(*source, train, start, total, rank);
     for (int64_t iteration = start; iteration < total; ++iteration) {
       // Stage of this iteration.
       int64_t boundary = 0;
@@ -354,31 +397,55 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       }
       const std::set<std::string> enabled(stage->losses.begin(), stage->losses.end());
       Batch batch = loader.Pop();
-      torch::manual_seed(Mix(train.seed ^ (static_cast<uint64_t>(iteration) << 20)));
-      std::vector<ImageTargets> targets;
-      for (const TrainingSample& s : batch.samples) targets.push_back(MakeImageTargets(s, device));
-      const torch::Tensor images = MakeImageBatch(batch.samples, device);
-      const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled);
-      torch::Tensor loss = torch::zeros({}, images.options());
-      for (const auto& [name, value] : losses) loss = loss + value;
+      // Each micro-batch's loss enters the step with weight 1 / (all
+      // micro-batches of all ranks): the step is the mean over the global batch.
       optimizer.zero_grad();
-      if (loss.requires_grad()) {
-        loss.backward();
+      std::vector<double> sums(kLossNames.size() + 2, 0.0);  // losses, total, "some gradient"
+      std::set<std::string> present;  // the same on every rank: it follows the stage
+      for (int a = 0; a < train.micro_batches; ++a) {
+        const int64_t m = static_cast<int64_t>(rank) * train.micro_batches + a;
+        torch::manual_seed(Mix(train.seed ^ (static_cast<uint64_t>(iteration) << 20)) + static_cast<uint64_t>(m));
+        const std::vector<TrainingSample>& samples = batch.micro[a];
+        std::vector<ImageTargets> targets;
+        for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, device));
+        const torch::Tensor images = MakeImageBatch(samples, device);
+        const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled);
+        torch::Tensor loss = torch::zeros({}, images.options());
+        for (const auto& [name, value] : losses) loss = loss + value;
+        if (loss.requires_grad()) {
+          (micro_total == 1 ? loss : loss / static_cast<double>(micro_total)).backward();
+          sums.back() = 1.0;
+        }
+        for (size_t n = 0; n < kLossNames.size(); ++n) {
+          auto it = losses.find(kLossNames[n]);
+          if (it == losses.end()) continue;
+          sums[n] += it->second.item<double>() / micro_total;
+          present.insert(kLossNames[n]);
+        }
+        sums[kLossNames.size()] += loss.item<double>() / micro_total;
+      }
+      if (group) {
+        group->AllReduceGradients(parameters);
+        group->AllReduceSum(&sums);
+      }
+      if (sums.back() > 0.0) {
         if (train.grad_clip_norm > 0) torch::nn::utils::clip_grad_norm_(parameters, train.grad_clip_norm);
         optimizer.step();
       }
-      const double total_value = loss.item<double>();
+      const double total_value = sums[kLossNames.size()];
       if (!std::isfinite(total_value)) {
         throw std::runtime_error("train: the loss became " + std::to_string(total_value) + " at iteration " +
                                  std::to_string(iteration + 1) + " (lower train.learning_rate?)");
       }
       summary.total_losses.push_back(total_value);
       summary.last_losses.clear();
-      for (const auto& [name, value] : losses) summary.last_losses[name] = value.item<double>();
-      images_since_log += static_cast<int64_t>(batch.samples.size());
+      for (size_t n = 0; n < kLossNames.size(); ++n) {
+        if (present.count(kLossNames[n])) summary.last_losses[kLossNames[n]] = sums[n];
+      }
+      images_since_log += static_cast<int64_t>(micro_total) * train.images_per_batch;
       const int64_t done = iteration + 1;
       summary.iterations = done;
-      if (done % train.log_every == 0 || done == total) {
+      if (writer && (done % train.log_every == 0 || done == total)) {
         const auto now = std::chrono::steady_clock::now();
         const double window = std::chrono::duration<double>(now - last_log).count();
         const double rate = images_since_log / std::max(1e-9, window);
@@ -397,8 +464,8 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         row << "," << rate << "," << elapsed << "\n";
         log << row.str() << std::flush;
         log_rows.push_back(numeric);
-        if (!options.quiet) {
-          const double eta = (total - done) * train.images_per_batch / std::max(1e-9, rate);
+        if (!quiet) {
+          const double eta = (total - done) * micro_total * train.images_per_batch / std::max(1e-9, rate);
           std::fprintf(stderr, "it %ld/%ld [%s] loss %.4f", static_cast<long>(done), static_cast<long>(total),
                        stage->name.c_str(), total_value);
           for (const auto& [name, value] : summary.last_losses) {
@@ -408,13 +475,13 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         }
       }
       const bool last = done == total;
-      if (done % train.checkpoint_every == 0 || last) {
+      if (writer && (done % train.checkpoint_every == 0 || last)) {
         net->to(torch::kCPU);
         SaveModelFile(checkpoint, net, done, &optimizer);
         net->to(device);
         PlotLosses(log_rows, (fs::path(options.out_dir) / "loss.png").string());
       }
-      if (!options.val_dir.empty() && (done % train.val_every == 0 || last)) {
+      if (writer && !options.val_dir.empty() && (done % train.val_every == 0 || last)) {
         DetectorOptions detector_options;
         detector_options.threads = options.threads;
         const ValidationResult v = Validate(checkpoint, options.val_dir, options.val_split,
@@ -422,7 +489,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         std::ofstream val((fs::path(options.out_dir) / "val.csv").string(), std::ios::app);
         val << done << "," << v.ap2d_moderate_r40 << "," << v.ap3d_moderate_r40_iou05 << ","
             << v.ap3d_moderate_r40_iou07 << "," << v.mean_keypoint_error_px << "\n";
-        if (!options.quiet) {
+        if (!quiet) {
           std::fprintf(stderr, "val @%ld on %d frames: AP2D(mod, R40, 0.7) %.2f  AP3D(mod, R40) 0.5: %.2f 0.7: %.2f  "
                        "keypoint error %.2f px\n", static_cast<long>(done), v.frames, v.ap2d_moderate_r40,
                        v.ap3d_moderate_r40_iou05, v.ap3d_moderate_r40_iou07, v.mean_keypoint_error_px);
@@ -431,12 +498,12 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     }
   }
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
-  summary.images_per_second = std::max<int64_t>(0, summary.iterations - start) * train.images_per_batch /
-                              std::max(1e-9, summary.seconds);
+  summary.images_per_second = std::max<int64_t>(0, summary.iterations - start) * micro_total *
+                              train.images_per_batch / std::max(1e-9, summary.seconds);
   summary.model_path = (fs::path(options.out_dir) / "model.pt").string();
   // Also when --max-iterations stops at the checkpoint itself: the model
   // file of that checkpoint.
-  if (summary.iterations == total) {
+  if (writer && summary.iterations == total) {
     // The model file: weights, config and templates, without the optimizer.
     net->to(torch::kCPU);
     SaveModelFile(summary.model_path, net, summary.iterations);

@@ -8,8 +8,10 @@
 //   RUN_DIR/model.pt               the final model file
 //
 // Determinism: iteration i's samples, flips and RoI sampling depend only on
-// (train.seed, i), so a resumed run continues the same sequence, and the same
-// seed on one thread gives the same loss curve.
+// (train.seed, i, micro-batch index), so a resumed run continues the same
+// sequence, the same seed on one thread gives the same loss curve, and N
+// processes with train.micro_batches = 1 take the steps of one process with
+// train.micro_batches = N (tests/network/distributed_test.cc).
 // No torch in this header.
 #pragma once
 
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "network/config.h"
+#include "network/distributed.h"
 
 namespace keylift::network {
 
@@ -36,6 +39,9 @@ struct TrainOptions {
   std::string templates_path;          // templates.json (default: cad::DefaultTemplatesPath)
   int max_iterations = -1;             // stop early (tests); -1: the config's stages
   bool quiet = false;                  // no progress lines
+  // Data-parallel training (docs/SCALE.md): this process's rank in the
+  // group; world_size 1 trains alone. Only rank 0 writes RUN_DIR.
+  DistributedOptions distributed;
 };
 
 struct TrainSummary {

@@ -22,3 +22,12 @@ target_link_libraries(network_overfit_test PRIVATE keylift::network keylift::syn
 target_compile_options(network_overfit_test PRIVATE -Wall -Wextra)
 gtest_discover_tests(network_overfit_test DISCOVERY_TIMEOUT 60
   PROPERTIES RUN_SERIAL TRUE ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+# Data-parallel training: real `keylift train` processes (2 ranks on
+# loopback), about a minute; run alone for the same reason as the overfit test.
+add_executable(network_distributed_test distributed_test.cc)
+target_link_libraries(network_distributed_test PRIVATE keylift::network GTest::gtest GTest::gtest_main)
+target_compile_options(network_distributed_test PRIVATE -Wall -Wextra)
+add_dependencies(network_distributed_test keylift)
+target_compile_definitions(network_distributed_test PRIVATE KEYLIFT_BINARY="$<TARGET_FILE:keylift>")
+gtest_discover_tests(network_distributed_test DISCOVERY_TIMEOUT 60
+  PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
