@@ -13,7 +13,9 @@ add_library(keylift_apps STATIC
   synth_command.cc
   templates_command.cc
   label_command.cc
-  show_command.cc)
+  show_command.cc
+  shards.cc
+  merge_command.cc)
 target_include_directories(keylift_apps PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(keylift_apps PUBLIC
   keylift::solver CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -16,6 +16,7 @@ int RunSynth(int argc, char** argv);
 int RunTemplates(int argc, char** argv);
 int RunLabel(int argc, char** argv);
 int RunShow(int argc, char** argv);
+int RunMerge(int argc, char** argv);
 // Only with KEYLIFT_WITH_NETWORK (KEYLIFT_HAVE_NETWORK defined).
 int RunTrain(int argc, char** argv);
 int RunDetect(int argc, char** argv);

@@ -27,6 +27,7 @@
 #include "apps/cli.h"
 #include "apps/commands.h"
 #include "apps/image_header.h"
+#include "apps/shards.h"
 #include "apps/detection_drawing.h"
 #include "apps/drawing.h"
 #include "kitti/calib.h"
@@ -154,6 +155,7 @@ int RunDetect(int argc, char** argv) {
   std::string model_path = network::DefaultModelPath(), images, calib, kitti_root, split, out_dir;
   network::DetectorOptions options;
   bool draw = false;
+  std::string shard_text;
   app.add_option("--model", model_path, "model file (keylift train's RUN_DIR/model.pt)")->capture_default_str();
   app.add_option("--images", images,
                  "an image file, a folder of PNG/JPEG images, or a list (.txt/.lst, one path per line)");
@@ -186,6 +188,9 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
+  app.add_option("--shard", shard_text,
+                 "K/N: only the K-th of N contiguous blocks of the frame list (0 <= K < N); writes "
+                 "OUT/shards/K-of-N.json for keylift merge");
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   options.refine_options.compute_covariance = options.refine;
@@ -207,9 +212,17 @@ int RunDetect(int argc, char** argv) {
     fixed_camera = Camera(p);  // throws std::invalid_argument for a bad K
     calib = "--intrinsics";
   }
+  const std::optional<ShardSpec> shard =
+      shard_text.empty() ? std::nullopt : std::optional<ShardSpec>(ParseShard(shard_text));
   const network::Detector detector(model_path, options);
-  const std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
+  std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
   if (frames.empty()) throw std::runtime_error("no images to detect on");
+  std::vector<std::string> all_ids, failed_ids;
+  for (const Frame& f : frames) all_ids.push_back(f.id);
+  if (shard) {
+    const auto [first, last] = ShardRange(frames.size(), *shard);
+    frames = std::vector<Frame>(frames.begin() + first, frames.begin() + last);
+  }
   fs::create_directories(fs::path(out_dir) / "data");
   fs::create_directories(fs::path(out_dir) / "json");
   if (draw) fs::create_directories(fs::path(out_dir) / "vis");
@@ -255,6 +268,7 @@ int RunDetect(int argc, char** argv) {
     } catch (const std::exception& e) {
       std::fprintf(stderr, "%skeylift detect: frame %s: %s\n", line_start, frame.id.c_str(), e.what());
       ++failed;
+      failed_ids.push_back(frame.id);
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     // A bar on a terminal; every 10 % of the frames otherwise (logs).
@@ -263,6 +277,11 @@ int RunDetect(int argc, char** argv) {
     std::fprintf(stderr, "%s", line_start);
     std::fprintf(stderr, "detect [%-30s] %zu/%zu frames, %.2f frames/s%s", std::string(filled, '#').c_str(), f + 1,
                  frames.size(), (f + 1) / seconds, tty ? "" : "\n");
+  }
+  if (shard) {
+    std::vector<std::string> ids;
+    for (const Frame& f : frames) ids.push_back(f.id);
+    WriteShardManifest(out_dir, *shard, all_ids, ids, failed_ids, model_path);
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
   std::fprintf(stderr, "%skeylift detect: %zu frames (%d failed), %d cars, %.1f s, results in %s\n",

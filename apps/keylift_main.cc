@@ -26,6 +26,7 @@ Commands() {
           {"templates", {&keylift::RunTemplates, "generate CAD templates, recompute class mean dims"}},
           {"label", {&keylift::RunLabel, "keypoint labels (keypoints_2) from KITTI 3D ground truth"}},
           {"show", {&keylift::RunShow, "draw a frame's boxes, template wireframes and keypoints"}},
+          {"merge", {&keylift::RunMerge, "gather the shards of keylift detect --shard K/N into one folder"}},
 #ifdef KEYLIFT_HAVE_NETWORK
           {"train", {&keylift::RunTrain, "train the network (staged losses, checkpoints, --resume)"}},
           {"detect", {&keylift::RunDetect, "3D cars in images with a trained model (KITTI results + JSON)"}},

@@ -5,7 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <map>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -15,6 +17,7 @@
 
 #include "apps/cli.h"
 #include "apps/commands.h"
+#include "apps/shards.h"
 #include "kitti/evaluation.h"
 #include "kitti/label.h"
 #include "network/detector.h"
@@ -185,6 +188,71 @@ TEST(DetectCommand, DemoRunsTheShippedModelAndWritesThePicture) {
   EXPECT_NE(text.find("found "), std::string::npos) << text;
   const cv::Mat vis = cv::imread(png);
   EXPECT_FALSE(vis.empty());
+}
+
+// Every file under dir/sub, by name, with its bytes.
+std::map<std::string, std::string> Files(const std::string& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (!entry.is_regular_file()) continue;
+    std::ifstream in(entry.path(), std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    files[fs::relative(entry.path(), dir).string()] = ss.str();
+  }
+  return files;
+}
+
+TEST(DetectCommand, ShardedDetectionMergedEqualsOneRunByteForByte) {
+  synth::testing::TempDir dir("detect_shards");
+  const std::string root = dir.path() + "/scenes";
+  ASSERT_EQ(WriteScenes(root, 5), 0);
+  auto detect = [&](const std::string& out, const std::vector<std::string>& extra) {
+    std::vector<std::string> args = {"detect", "--kitti-root", root, "--out", out, "--refine", "--threads", "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return RunCommand(&RunDetect, args);
+  };
+  ASSERT_EQ(detect(dir.path() + "/whole", {}), 0);
+  ASSERT_EQ(detect(dir.path() + "/s0", {"--shard", "0/2"}), 0);
+  ASSERT_EQ(detect(dir.path() + "/s1", {"--shard", "1/2"}), 0);
+  // 5 frames in 2 contiguous blocks: 2 + 3.
+  EXPECT_EQ(Files(dir.path() + "/s0/data").size(), 2u);
+  EXPECT_EQ(Files(dir.path() + "/s1/data").size(), 3u);
+  ASSERT_EQ(RunCommand(&RunMerge, {"merge", "--out", dir.path() + "/merged", dir.path() + "/s0", dir.path() + "/s1"}),
+            0);
+  for (const std::string sub : {"data", "json"}) {
+    const auto whole = Files(dir.path() + "/whole/" + sub), merged = Files(dir.path() + "/merged/" + sub);
+    EXPECT_EQ(whole.size(), 5u);
+    EXPECT_TRUE(whole == merged) << sub << " differs after the merge";
+  }
+  // Shards written into one folder: merge only checks.
+  ASSERT_EQ(detect(dir.path() + "/shared", {"--shard", "0/2"}), 0);
+  ASSERT_EQ(detect(dir.path() + "/shared", {"--shard", "1/2"}), 0);
+  EXPECT_EQ(RunCommand(&RunMerge, {"merge", "--out", dir.path() + "/shared", dir.path() + "/shared"}), 0);
+  EXPECT_TRUE(Files(dir.path() + "/whole/data") == Files(dir.path() + "/shared/data"));
+
+  // An incomplete or inconsistent set of shards is refused, naming what is wrong.
+  auto merge_error = [&](const std::vector<std::string>& shards) -> std::string {
+    try {
+      MergeShards(shards, dir.path() + "/bad");
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "(merged)";
+  };
+  EXPECT_NE(merge_error({dir.path() + "/s0"}).find("shard 1 of 2 is missing"), std::string::npos);
+  EXPECT_NE(merge_error({dir.path() + "/s0", dir.path() + "/s0"}).find("given twice"), std::string::npos);
+  std::ofstream(dir.path() + "/four.txt") << "000000\n000001\n000002\n000003\n";
+  ASSERT_EQ(detect(dir.path() + "/other", {"--shard", "1/2", "--split", dir.path() + "/four.txt"}), 0);
+  EXPECT_NE(merge_error({dir.path() + "/s0", dir.path() + "/other"}).find("another frame list"), std::string::npos);
+  fs::remove(dir.path() + "/s1/data/000004.txt");
+  EXPECT_NE(merge_error({dir.path() + "/s0", dir.path() + "/s1"}).find("000004.txt is missing"), std::string::npos);
+  EXPECT_THROW(ParseShard("2/2"), UsageError);
+  EXPECT_THROW(ParseShard("1/0"), UsageError);
+  EXPECT_THROW(ParseShard("a/b"), UsageError);
+  EXPECT_THROW(ParseShard("1/2x"), UsageError);
+  EXPECT_EQ(ShardRange(5, {0, 2}), std::make_pair(size_t{0}, size_t{2}));
+  EXPECT_EQ(ShardRange(5, {1, 2}), std::make_pair(size_t{2}, size_t{5}));
 }
 
 TEST(DetectCommand, UsageErrors) {
