@@ -88,7 +88,12 @@ int RunTrain(int argc, char** argv) {
   const network::TrainSummary summary = network::Train(config, options);
   if (options.distributed.rank != 0) return 0;
   std::cerr << "keylift train: " << summary.iterations << " iterations, " << summary.images_per_second
-            << " images/s, model " << summary.model_path << "\n";
+            << " images/s";
+  if (options.distributed.enabled()) {
+    std::cerr << " (" << options.distributed.world_size << " processes; all-reduce " << summary.allreduce_seconds
+              << " s of " << summary.seconds << " s)";
+  }
+  std::cerr << ", model " << summary.model_path << "\n";
   return 0;
 }
 

@@ -326,6 +326,18 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
                                                       .weight_decay(run_config.train.weight_decay));
   if (start > 0) {
     LoadOptimizerState(checkpoint, &optimizer);
+    // libtorch's zero_grad() leaves a zero gradient on every parameter that
+    // ever had one, and Adam keeps moving those on momentum in iterations
+    // whose loss does not reach them (no positive RoI: the heads). The
+    // parameters with optimizer state are exactly those; give them their zero
+    // gradient back, or a resumed run drifts from an uninterrupted one.
+    for (auto& group : optimizer.param_groups()) {
+      for (auto& p : group.params()) {
+        if (optimizer.state().count(c10::guts::to_string(p.unsafeGetTensorImpl()))) {
+          p.mutable_grad() = torch::zeros_like(p);
+        }
+      }
+    }
     // The checkpoint's state carries its learning rate; the config's wins.
     for (auto& group : optimizer.param_groups()) {
       auto& adam = static_cast<torch::optim::AdamOptions&>(group.options());
@@ -425,8 +437,11 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         sums[kLossNames.size()] += loss.item<double>() / micro_total;
       }
       if (group) {
+        const auto reduce_begin = std::chrono::steady_clock::now();
         group->AllReduceGradients(parameters);
         group->AllReduceSum(&sums);
+        summary.allreduce_seconds +=
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - reduce_begin).count();
       }
       if (sums.back() > 0.0) {
         if (train.grad_clip_norm > 0) torch::nn::utils::clip_grad_norm_(parameters, train.grad_clip_norm);

@@ -47,7 +47,8 @@ struct TrainOptions {
 struct TrainSummary {
   int64_t iterations = 0;              // the last iteration done
   double seconds = 0.0;                // of this call
-  double images_per_second = 0.0;
+  double images_per_second = 0.0;     // of the whole group
+  double allreduce_seconds = 0.0;      // of this call, waiting on the group's collectives
   std::map<std::string, double> last_losses;  // of the last iteration
   std::vector<double> total_losses;    // every iteration of this call
   std::string model_path;

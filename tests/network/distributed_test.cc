@@ -89,7 +89,8 @@ class Scratch {
 };
 
 // A tiny network; iterations of one image per micro-batch, all losses on.
-std::string WriteConfig(const std::string& path, int micro_batches, int iterations, int log_every) {
+std::string WriteConfig(const std::string& path, int micro_batches, int iterations, int log_every,
+                        int checkpoint_every = 100000) {
   NetworkConfig c;
   c.input_width = 256;
   c.input_height = 96;
@@ -110,7 +111,7 @@ std::string WriteConfig(const std::string& path, int micro_batches, int iteratio
   c.train.learning_rate = 1e-3;
   c.train.weight_decay = 0.0;
   c.train.log_every = log_every;
-  c.train.checkpoint_every = 100000;
+  c.train.checkpoint_every = checkpoint_every;
   c.train.stages = {{"all", iterations, {"rpn", "box", "keypoint", "orientation", "dims", "consistency"}}};
   std::ofstream(path) << ConfigToJson(c);
   return path;
@@ -268,6 +269,42 @@ TEST(DistributedTrainingTest, TheLauncherStopsTheOthersWhenAWorkerDies) {
   EXPECT_NE(err.find("worker 1 (pid " + std::to_string(workers[1]) + ") was killed by signal 9"), std::string::npos)
       << err;
   EXPECT_EQ(::kill(workers[0], 0), -1) << "worker 0 outlived the launcher";
+}
+
+// Crash safety (issue 12): a run killed with SIGKILL at an arbitrary moment
+// (here: right after iteration 3 was logged, while checkpoints are written
+// every iteration) resumes from its last checkpoint and ends with the
+// weights of a run that was never interrupted, and its log has every
+// iteration once.
+TEST(TrainingCrashTest, KilledWithSigkillAndResumedEqualsUninterrupted) {
+  const Scratch dir("crash");
+  const std::string config = WriteConfig(dir / "six.json", 1, 6, 1, 1);
+  auto args = [&](const std::string& out) {
+    return std::vector<std::string>{"train", "--out", dir / out, "--threads", "1", "--synth", "16", "--config", config,
+                                    "--resume"};
+  };
+  const int whole = WaitFor(Start(args("whole"), {}, dir / "whole.err"), 240);
+  ASSERT_TRUE(WIFEXITED(whole) && WEXITSTATUS(whole) == 0) << ReadText(dir / "whole.err");
+
+  const pid_t victim = Start(args("killed"), {}, dir / "killed.err");
+  ASSERT_TRUE(WaitForText(dir / "killed.err", "it 3/", 120)) << ReadText(dir / "killed.err");
+  ::kill(victim, SIGKILL);
+  const int killed = WaitFor(victim, 10);
+  ASSERT_TRUE(WIFSIGNALED(killed)) << "the run ended before the kill: " << ReadText(dir / "killed.err");
+  ASSERT_FALSE(fs::exists(dir / "killed/model.pt"));
+  const int resumed = WaitFor(Start(args("killed"), {}, dir / "resumed.err"), 240);
+  ASSERT_TRUE(WIFEXITED(resumed) && WEXITSTATUS(resumed) == 0) << ReadText(dir / "resumed.err");
+  const std::string err = ReadText(dir / "resumed.err");
+  EXPECT_EQ(err.find("iterations 0 ->"), std::string::npos) << "it started again from 0: " << err;
+
+  const double difference = MaxDifference(Parameters(dir / "whole/model.pt"), Parameters(dir / "killed/model.pt"));
+  std::cout << "max |parameter difference| killed+resumed vs uninterrupted: " << difference << "\n";
+  EXPECT_LT(difference, 1e-6);
+  const std::string log = ReadText(dir / "killed/log.csv");
+  EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 7) << log;  // header + 6 iterations
+  for (int i = 1; i <= 6; ++i) {
+    EXPECT_NE(log.find("\n" + std::to_string(i) + ",all,"), std::string::npos) << "iteration " << i << ": " << log;
+  }
 }
 
 }  // namespace
