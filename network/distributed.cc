@@ -54,9 +54,11 @@ void DistributedOptions::Check() const {
 
 DistributedOptions DistributedOptionsFromEnvironment(const std::map<std::string, std::string>& env) {
   DistributedOptions o;
-  o.world_size = ParseInt(env, "WORLD_SIZE", 1, 1, 1 << 20);
-  o.rank = ParseInt(env, "RANK", 0, 0, 1 << 20);
-  o.local_rank = ParseInt(env, "LOCAL_RANK", o.rank, 0, 1 << 20);
+  // torchrun's names first; under SLURM (srun) its own, when torchrun's are absent.
+  const bool slurm = Get(env, "WORLD_SIZE").empty() && !Get(env, "SLURM_NTASKS").empty();
+  o.world_size = ParseInt(env, slurm ? "SLURM_NTASKS" : "WORLD_SIZE", 1, 1, 1 << 20);
+  o.rank = ParseInt(env, slurm ? "SLURM_PROCID" : "RANK", 0, 0, 1 << 20);
+  o.local_rank = ParseInt(env, slurm ? "SLURM_LOCALID" : "LOCAL_RANK", o.rank, 0, 1 << 20);
   o.master_addr = Get(env, "MASTER_ADDR");
   o.master_port = ParseInt(env, "MASTER_PORT", 0, 0, 65535);
   o.store_file = Get(env, "KEYLIFT_DIST_FILE");

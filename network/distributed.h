@@ -7,6 +7,8 @@
 //   KEYLIFT_DIST_FILE                   instead: a FileStore on a shared path (one machine, or NFS)
 //   KEYLIFT_DIST_TIMEOUT_S              how long a collective may wait (default 600 s)
 //   GLOO_SOCKET_IFNAME                  the network interface gloo binds (default: the host name's)
+// Under srun without these, SLURM_NTASKS, SLURM_PROCID and SLURM_LOCALID
+// stand in for WORLD_SIZE, RANK and LOCAL_RANK (MASTER_ADDR/PORT still needed).
 // WORLD_SIZE unset or 1: a single process, no rendezvous.
 #pragma once
 

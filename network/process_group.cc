@@ -19,7 +19,9 @@ struct ProcessGroup::Impl {
   [[noreturn]] void Fail(const std::string& what, const std::exception& e) const {
     throw std::runtime_error("distributed: rank " + std::to_string(options.rank) + " of " +
                              std::to_string(options.world_size) + ": " + what +
-                             " failed (did another rank stop?): " + e.what());
+                             " failed (did another rank stop? A rank that validates or checkpoints for longer "
+                             "than KEYLIFT_DIST_TIMEOUT_S = " + std::to_string(static_cast<int>(options.timeout_s)) +
+                             " s also ends the job): " + e.what());
   }
   // Launches one collective; a failure to launch is reported like a failure to finish.
   template <typename Launch>

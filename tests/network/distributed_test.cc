@@ -3,9 +3,12 @@
 // process on the same global batch, and a dead rank ending the job.
 // The ranks are real `keylift train` processes (KEYLIFT_BINARY), because
 // torch's global RNG and thread pool make in-process ranks meaningless.
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -52,6 +55,16 @@ TEST(DistributedOptionsTest, ReadsTheTorchrunVariables) {
       DistributedOptionsFromEnvironment({{"RANK", "1"}, {"WORLD_SIZE", "2"}, {"KEYLIFT_DIST_FILE", "/tmp/x"}});
   EXPECT_EQ(file.store_file, "/tmp/x");
   EXPECT_EQ(file.local_rank, 1);  // defaults to RANK
+  // srun: SLURM's names when torchrun's are absent; torchrun's win.
+  const DistributedOptions slurm = DistributedOptionsFromEnvironment(
+      {{"SLURM_NTASKS", "8"}, {"SLURM_PROCID", "5"}, {"SLURM_LOCALID", "1"}, {"MASTER_ADDR", "n1"}, {"MASTER_PORT", "29400"}});
+  EXPECT_EQ(slurm.world_size, 8);
+  EXPECT_EQ(slurm.rank, 5);
+  EXPECT_EQ(slurm.local_rank, 1);
+  const DistributedOptions both = DistributedOptionsFromEnvironment(
+      {{"SLURM_NTASKS", "8"}, {"SLURM_PROCID", "5"}, {"WORLD_SIZE", "2"}, {"RANK", "1"}, {"KEYLIFT_DIST_FILE", "/tmp/x"}});
+  EXPECT_EQ(both.world_size, 2);
+  EXPECT_EQ(both.rank, 1);
 }
 
 TEST(DistributedOptionsTest, BadVariablesAreNamed) {
@@ -177,6 +190,20 @@ bool WaitForText(const std::string& path, const std::string& text, double second
   return false;
 }
 
+// A TCP port that was free a moment ago (the kernel's pick for port 0).
+int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  address.sin_port = 0;
+  socklen_t length = sizeof(address);
+  EXPECT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+  EXPECT_EQ(::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length), 0);
+  ::close(fd);
+  return ntohs(address.sin_port);
+}
+
 std::vector<torch::Tensor> Parameters(const std::string& model) {
   return LoadModelFile(model).net->parameters();
 }
@@ -226,12 +253,14 @@ TEST(DistributedTrainingTest, TwoProcessesTakeTheStepsOfOneProcessWithTheWholeBa
 TEST(DistributedTrainingTest, AKilledRankEndsTheJobWithAMessage) {
   const Scratch dir("kill");
   const std::string config = WriteConfig(dir / "long.json", 1, 100000, 1);
-  const std::string store = dir / "rendezvous";
+  // torchrun's way (TCPStore at MASTER_ADDR:MASTER_PORT); --nproc, tested
+  // above and below, meets through a FileStore.
+  const std::string port = std::to_string(FreePort());
   std::vector<pid_t> ranks;
   for (int r = 0; r < 2; ++r) {
     ranks.push_back(Start({"train", "--out", dir / "run", "--threads", "1", "--synth", "16", "--config", config},
-                          {{"RANK", std::to_string(r)}, {"WORLD_SIZE", "2"}, {"KEYLIFT_DIST_FILE", store},
-                           {"KEYLIFT_DIST_TIMEOUT_S", "120"}},
+                          {{"RANK", std::to_string(r)}, {"WORLD_SIZE", "2"}, {"MASTER_ADDR", "127.0.0.1"},
+                           {"MASTER_PORT", port}, {"KEYLIFT_DIST_TIMEOUT_S", "120"}},
                           dir / ("rank" + std::to_string(r) + ".err")));
   }
   ASSERT_TRUE(WaitForText(dir / "rank0.err", "it 2/", 120)) << ReadText(dir / "rank0.err");
