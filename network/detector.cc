@@ -21,8 +21,26 @@
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "solver/geometry.h"
+#include "solver/plausibility.h"
 
 namespace keylift::network {
+namespace {
+
+// A box keylift's own readers accept (solver/plausibility.h): finite, within
+// 1e4 m, dims in (0, 100] m. A keypoints-only refinement of a car with few
+// visible keypoints can run off along the depth direction (measured: x =
+// -3e6 m on a held-out frame with --box-sigma 0); such a result is dropped for
+// the lifted box instead of being written.
+bool Plausible(const Box3d& b) {
+  for (int k = 0; k < 3; ++k) {
+    if (!(std::abs(b.location_in_cam[k]) <= limits::kMaxDistanceM)) return false;
+  }
+  return std::isfinite(b.yaw) && b.dims.h > 0 && b.dims.w > 0 && b.dims.l > 0 &&
+         b.dims.h <= limits::kMaxDimensionM && b.dims.w <= limits::kMaxDimensionM &&
+         b.dims.l <= limits::kMaxDimensionM;
+}
+
+}  // namespace
 
 void DetectorOptions::Check() const {
   if (threads < 1 || threads > 256) {
@@ -222,7 +240,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    if (Lift(observation, cad, camera, &d.lift) == LiftStatus::kOk) {
+    if (Lift(observation, cad, camera, &d.lift) == LiftStatus::kOk && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
     }
@@ -233,7 +251,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       o.keypoint_sigma_px = std::min(min_sigma, 1e3);
       o.compute_covariance = o.compute_covariance || impl_->options.ResolvedScoreMode() != "class";
       if (LiftAndRefine(observation, cad, camera, o, &d.refinement) &&
-          !(d.refinement.quality_flags & kQualityBehindCamera)) {
+          !(d.refinement.quality_flags & kQualityBehindCamera) && Plausible(d.refinement.box)) {
         d.refined = true;
         d.box = d.refinement.box;
         if (d.refinement.covariance && (*d.refinement.covariance)(2, 2) >= 0.0) {

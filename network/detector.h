@@ -85,7 +85,7 @@ struct Detection {
   int template_id = 0;
   Dimensions dims;                       // (h, w, l), metres
   LiftResult lift;                       // the closed-form lift
-  bool refined = false;                  // refinement ran and succeeded
+  bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
   bool has_box3d = false;                // lift (or refinement) succeeded
   Box3d box;                             // refined when refined, else lifted
