@@ -81,6 +81,7 @@ void VisitFields(StageConfig& c, V&& visit) {
   visit("name", c.name);
   visit("iterations", c.iterations);
   visit("losses", c.losses);
+  visit("learning_rate", c.learning_rate);
 }
 template <typename V>
 void VisitFields(TrainConfig& c, V&& visit) {
@@ -307,6 +308,8 @@ void NetworkConfig::Check() const {
   for (const StageConfig& stage : train.stages) {
     Require(stage.iterations >= 0, "train.stages[" + stage.name + "].iterations",
             stage.iterations, ">= 0");
+    Require(stage.learning_rate >= 0 && std::isfinite(stage.learning_rate),
+            "train.stages[" + stage.name + "].learning_rate", stage.learning_rate, ">= 0 (0: train.learning_rate)");
     for (const std::string& l : stage.losses) {
       if (!kLosses.count(l)) {
         throw std::invalid_argument("network config: train.stages[" + stage.name +

@@ -92,6 +92,7 @@ struct StageConfig {
   std::string name;
   int iterations = 0;
   std::vector<std::string> losses;
+  double learning_rate = 0.0;  // Adam's learning rate in this stage; 0: train.learning_rate
 };
 
 struct TrainConfig {

@@ -408,6 +408,11 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         }
       }
       const std::set<std::string> enabled(stage->losses.begin(), stage->losses.end());
+      const double learning_rate = stage->learning_rate > 0 ? stage->learning_rate : train.learning_rate;
+      for (auto& group : optimizer.param_groups()) {
+        auto& adam = static_cast<torch::optim::AdamOptions&>(group.options());
+        if (adam.lr() != learning_rate) adam.lr(learning_rate);
+      }
       Batch batch = loader.Pop();
       // Each micro-batch's loss enters the step with weight 1 / (all
       // micro-batches of all ranks): the step is the mean over the global batch.

@@ -82,7 +82,8 @@ NetworkConfig NonDefaultConfig() {
   c.train.weight_decay = 0.0;
   c.train.grad_clip_norm = 5.5;
   c.train.seed = 12345678901234ull;
-  c.train.stages = {{"only", 17, {"rpn", "consistency"}}, {"empty", 0, {}}};
+  c.train.stages = {{"only", 17, {"rpn", "consistency"}, 2.5e-5}, {"empty", 0, {}}};
+  c.train.micro_batches = 3;
   c.train.log_every = 3;
   c.train.checkpoint_every = 4;
   c.train.val_every = 5;
@@ -112,6 +113,9 @@ TEST(NetworkConfig, JsonRoundTrip) {
   EXPECT_EQ(parsed.train.stages[0].losses,
             (std::vector<std::string>{"rpn", "consistency"}));
   EXPECT_TRUE(parsed.train.stages[1].losses.empty());
+  EXPECT_EQ(parsed.train.stages[0].learning_rate, 2.5e-5);
+  EXPECT_EQ(parsed.train.stages[1].learning_rate, 0.0);  // train.learning_rate
+  EXPECT_EQ(parsed.train.micro_batches, 3);
   EXPECT_EQ(parsed.train.TotalIterations(), 17);
   // The default config round-trips too.
   EXPECT_EQ(
@@ -177,6 +181,9 @@ TEST(NetworkConfig, BadInputNamesTheKey) {
   ExpectError(
       R"({"train": {"stages": [{"name": "warm", "iterations": 5, "losses": ["rpn", "colour"]}]}})",
       {"tiny.json", "train.stages[warm].losses", "colour"});
+  ExpectError(R"({"train": {"stages": [{"name": "fine", "iterations": 5, "losses": [], "learning_rate": -1}]}})",
+              {"tiny.json", "train.stages[fine].learning_rate", "-1"});
+  ExpectError(R"({"train": {"micro_batches": 0}})", {"tiny.json", "train.micro_batches", "0"});
   ExpectError(R"({"input_width": 640,)", {"tiny.json", "JSON"});
   ExpectError("[1, 2]", {"tiny.json"});
 }
