@@ -300,6 +300,35 @@ TEST(DistributedTrainingTest, TheLauncherStopsTheOthersWhenAWorkerDies) {
   EXPECT_EQ(::kill(workers[0], 0), -1) << "worker 0 outlived the launcher";
 }
 
+// train.stages[i].learning_rate replaces train.learning_rate in its stage:
+// a run whose two stages both say 1e-3 under a global 5e-2 takes the steps
+// of a run at 1e-3 throughout, and one whose stages defer to the global
+// rate does not.
+TEST(TrainingScheduleTest, AStageLearningRateReplacesTheGlobalOne) {
+  const Scratch dir("schedule");
+  auto write = [&](const std::string& name, double global, double first, double second) {
+    NetworkConfig c = ParseConfigJson(ReadText(WriteConfig(dir / (name + ".json"), 1, 2, 1)), name);
+    c.train.learning_rate = global;
+    const std::vector<std::string> all = {"rpn", "box", "keypoint", "orientation", "dims", "consistency"};
+    c.train.stages = {{"a", 1, all, first}, {"b", 1, all, second}};
+    std::ofstream(dir / (name + ".json")) << ConfigToJson(c);
+    return dir / (name + ".json");
+  };
+  auto train = [&](const std::string& config, const std::string& name) {
+    const int status = WaitFor(Start({"train", "--out", dir / name, "--threads", "1", "--synth", "4", "--quiet",
+                                      "--config", config},
+                                     {}, dir / (name + ".err")),
+                               240);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadText(dir / (name + ".err"));
+    return Parameters(dir / (name + "/model.pt"));
+  };
+  const auto plain = train(write("plain", 1e-3, 0.0, 0.0), "plain");
+  const auto staged = train(write("staged", 5e-2, 1e-3, 1e-3), "staged");
+  const auto global = train(write("global", 5e-2, 0.0, 0.0), "global");
+  EXPECT_EQ(MaxDifference(plain, staged), 0.0);
+  EXPECT_GT(MaxDifference(plain, global), 1e-2);
+}
+
 // Crash safety (issue 12): a run killed with SIGKILL at an arbitrary moment
 // (here: right after iteration 3 was logged, while checkpoints are written
 // every iteration) resumes from its last checkpoint and ends with the
