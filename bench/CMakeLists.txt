@@ -25,6 +25,13 @@ if(TARGET keylift::synth)
   target_compile_options(synth_bench PRIVATE -Wall -Wextra)
 endif()
 
+# synth_stats: image and label statistics of a real and a synthetic KITTI root, side by side.
+if(TARGET keylift::synth)
+  add_executable(synth_stats synth_stats.cc)
+  target_link_libraries(synth_stats PRIVATE keylift::synth CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(synth_stats PRIVATE -Wall -Wextra)
+endif()
+
 # rasteriser_bench: cad::Rasterise (1 and 2 threads) and keypoint labels vs cv::fillConvexPoly.
 if(TARGET keylift::cad AND TARGET keylift::kitti)
   find_package(OpenCV REQUIRED COMPONENTS core imgproc)

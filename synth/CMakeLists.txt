@@ -7,6 +7,7 @@ keylift_add_library(NAME synth
     car_distribution.cc
     car_distribution_default.cc
     dataset_generator.cc
+    dataset_statistics.cc
     scene.cc
     scene_labels.cc
     scene_renderer.cc
