@@ -35,6 +35,7 @@ add_subdirectory(solver)
 if(NOT KEYLIFT_SOLVER_ONLY)
   add_subdirectory(cad_models)
   add_subdirectory(kitti)
+  add_subdirectory(labelling)
   add_subdirectory(synth)
   if(KEYLIFT_WITH_NETWORK)
     # At top level so that torch's imported targets are visible to apps/,

@@ -26,6 +26,7 @@
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/keypoint_label.h"
+#include "labelling/keypoint_labels.h"
 #include "kitti/label.h"
 #include "kitti/text_io.h"
 #include "solver/plausibility.h"
@@ -105,7 +106,7 @@ int RunLabel(int argc, char** argv) {
   std::optional<Camera> fallback_camera;
   if (!calib_fallback.empty())
     fallback_camera = kitti::ReadCalibFile(calib_fallback).camera2();
-  kitti::KeypointLabelOptions options;
+  labelling::KeypointLabelOptions options;
   options.with_van = with_van;
   options.rasteriser.num_threads = 1;  // parallel over frames instead
 
@@ -141,7 +142,7 @@ int RunLabel(int argc, char** argv) {
           width = size.width;
           height = size.height;
         }
-        kitti::KeypointLabelOptions frame_options = options;
+        labelling::KeypointLabelOptions frame_options = options;
         if (objects.size() >= kObjectsWorthReporting) {
           frame_options.progress = [&, id, n = objects.size()](int step, int steps) {
             std::lock_guard<std::mutex> lock(detail_mutex);
@@ -150,7 +151,7 @@ int RunLabel(int argc, char** argv) {
           };
         }
         const std::vector<kitti::KeypointLabel> labels =
-            kitti::ComputeKeypointLabels(objects, *camera, width, height,
+            labelling::ComputeKeypointLabels(objects, *camera, width, height,
                                          templates, frame_options);
         kitti::WriteKeypointFile(out_dir + "/" + id + ".txt", labels);
         for (const kitti::KeypointLabel& label : labels) {

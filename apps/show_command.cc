@@ -20,12 +20,14 @@
 #include "apps/commands.h"
 #include "apps/image_header.h"
 #include "apps/drawing.h"
+#include "cad_models/occluder_meshes.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
 #include "kitti/text_io.h"
+#include "labelling/keypoint_labels.h"
 
 namespace keylift {
 namespace {
@@ -83,11 +85,11 @@ int RunShow(int argc, char** argv) {
   // Steps: the 4 of ComputeKeypointLabels, wireframes, boxes and keypoints.
   std::optional<Progress> progress;
   progress.emplace("show: " + id + " (" + std::to_string(objects.size()) + " objects), step", 6);
-  kitti::KeypointLabelOptions options;
+  labelling::KeypointLabelOptions options;
   options.with_van = with_van;
   options.progress = [&](int step, int) { progress->Update(step); };
   cad::RenderBuffers render;
-  std::vector<kitti::KeypointLabel> labels = kitti::ComputeKeypointLabels(
+  std::vector<kitti::KeypointLabel> labels = labelling::ComputeKeypointLabels(
       objects, camera, image.cols, image.rows, templates, options, &render);
   if (!keypoints_dir.empty()) {
     const std::string path = keypoints_dir + "/" + id + ".txt";
@@ -117,9 +119,13 @@ int RunShow(int argc, char** argv) {
   cv::Mat overlay = image.clone();
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
-    if (shown_faces[i].empty() || !kitti::IsOccluderType(o.type)) continue;
+    if (shown_faces[i].empty() || !labelling::IsOccluderType(o.type)) continue;
+    // Cars and vans with their template; the other occluders with their
+    // simple mesh (cad_models/occluder_meshes.h).
+    const bool car_or_van = o.type == "Car" || o.type == "Van";
     const cad::TriangleMesh& mesh =
-        templates[cad::AssignTemplate(o.box.dims, templates)].mesh;
+        car_or_van ? templates[cad::AssignTemplate(o.box.dims, templates)].mesh
+                   : *cad::OccluderMeshForType(o.type);
     for (int32_t f : shown_faces[i]) {
       cv::Point2d p[3];
       bool in_front = true;
@@ -142,7 +148,7 @@ int RunShow(int argc, char** argv) {
 
   for (size_t i = 0; i < objects.size(); ++i) {
     const kitti::Object& o = objects[i];
-    const bool car = kitti::IsOccluderType(o.type);
+    const bool car = o.type == "Car" || o.type == "Van";
     const cv::Scalar box_colour =
         car ? cv::Scalar(0, 255, 0) : cv::Scalar(160, 160, 160);
     cv::rectangle(image, cv::Point2d(o.box2d(0), o.box2d(1)),

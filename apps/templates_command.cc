@@ -36,6 +36,7 @@ std::vector<cad::TemplateEntry> Generate(const std::string& dir) {
     e.mesh_file = "templates/" + profile.name + ".obj";
     e.h_over_l = profile.reference_dims.h / profile.reference_dims.l;
     e.w_over_l = profile.reference_dims.w / profile.reference_dims.l;
+    e.class_centre = profile.class_centre;
     std::vector<int> groups(car.face_parts.size());
     for (size_t f = 0; f < groups.size(); ++f)
       groups[f] = static_cast<int>(car.face_parts[f]);

@@ -37,7 +37,7 @@ if(TARGET keylift::cad AND TARGET keylift::kitti)
   find_package(OpenCV REQUIRED COMPONENTS core imgproc)
   add_executable(rasteriser_bench rasteriser_bench.cc)
   target_link_libraries(rasteriser_bench PRIVATE
-    keylift::cad keylift::kitti opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
+    keylift::cad keylift::kitti keylift::labelling opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(rasteriser_bench PRIVATE -Wall -Wextra)
 endif()
 

@@ -29,6 +29,7 @@
 #include "cad_models/rasteriser.h"
 #include "cad_models/template_library.h"
 #include "kitti/keypoint_label.h"
+#include "labelling/keypoint_labels.h"
 #include "solver/geometry.h"
 
 namespace keylift {
@@ -229,16 +230,16 @@ int main(int argc, char** argv) {
   }
   {
     std::vector<double> ms;
-    kitti::KeypointLabelOptions options;
+    labelling::KeypointLabelOptions options;
     for (const Scene& scene : scenes) {
       const auto t0 = std::chrono::steady_clock::now();
-      kitti::ComputeKeypointLabels(scene.cars, camera, kWidth, kHeight,
+      labelling::ComputeKeypointLabels(scene.cars, camera, kWidth, kHeight,
                                    templates, options);
       ms.push_back(std::chrono::duration<double, std::milli>(
                        std::chrono::steady_clock::now() - t0)
                        .count());
     }
-    row("kitti::ComputeKeypointLabels (cars), 1 thread", ms);
+    row("labelling::ComputeKeypointLabels (cars), 1 thread", ms);
   }
   if (!json_path.empty()) {
     nlohmann::json root = {{"bench", "rasteriser_bench"},

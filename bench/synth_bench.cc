@@ -196,7 +196,7 @@ int main(int argc, char** argv) {
     const auto cars = keylift::synth::ComputeCarLabels(scene, generator.renderer(),
                                                        render_out.buffers, options.labels);
     const auto t3 = Clock::now();
-    keylift::kitti::KeypointLabelOptions keypoint_options;
+    keylift::labelling::KeypointLabelOptions keypoint_options;
     keypoint_options.rasteriser.num_threads = 1;
     const auto kps = keylift::synth::ComputeCarKeypoints(scene, cars, templates,
                                                          render_out.buffers, keypoint_options);

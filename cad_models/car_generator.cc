@@ -11,8 +11,6 @@ namespace {
 
 constexpr double kLowerHalfWidth = 0.5;   // body side
 constexpr double kFloorHalfWidth = 0.47;  // body side at the floor
-constexpr double kGlassHalfWidth = 0.46;  // side glass (shoulder ledge inboard)
-constexpr double kRoofHalfWidth = 0.40;   // flat part of the roof
 constexpr double kRoofRounding = 0.035;   // roof-edge rounding height
 constexpr double kWheelOuterZ = 0.485;  // outer hub face, inside the body side
 constexpr double kTyreWidthM = 0.21;
@@ -107,6 +105,23 @@ void CheckProfile(const CarProfile& p) {
         p.b_pillar_x - kBPillarHalfWidth > p.c_pillar_x)) {
     Fail(p, "pillars must be ordered A > B > C along x");
   }
+  if (!(p.glass_belt_half_width < kLowerHalfWidth &&
+        p.glass_top_half_width <= p.glass_belt_half_width &&
+        p.roof_half_width < p.glass_top_half_width && p.roof_half_width > 0.0)) {
+    Fail(p, "greenhouse widths must satisfy 0 < roof < glass top <= glass belt < 0.5");
+  }
+  if (!(p.pillar_inset >= 0.0 &&
+        p.pillar_inset <= p.glass_top_half_width - p.roof_half_width)) {
+    Fail(p, "pillar inset must be in [0, glass top - roof half width]");
+  }
+  if (!(p.headlight_inset_m >= 0.0 && p.headlight_inset_m < 0.5 * p.reference_dims.w)) {
+    Fail(p, "headlight inset must be in [0, w / 2)");
+  }
+  if (p.headlight_height_m >= 0.0 &&
+      !(p.headlight_height_m / p.reference_dims.h < -p.top_line.front().y() &&
+        p.headlight_height_m / p.reference_dims.h > p.clearance)) {
+    Fail(p, "headlight height must lie on the front face (between the floor and its top)");
+  }
   if (!(p.wheel_radius_m > 0.0 && p.front_axle_x > p.rear_axle_x)) {
     Fail(p,
          "wheel radius must be > 0 and the front axle ahead of the rear one");
@@ -131,86 +146,124 @@ const char* CarPartName(CarPart part) {
   return "body";
 }
 
+// Proportions of real European cars of each class (published overall
+// dimensions, wheelbase and tyre sizes; lamp heights and greenhouse widths
+// as documented in docs/CAD_TEMPLATES.md, which names the source of each).
 std::vector<CarProfile> DefaultCarProfiles() {
   std::vector<CarProfile> profiles(5);
-  auto& sedan = profiles[0];
+  auto& sedan = profiles[0];  // VW Passat B6 saloon, BMW 3 Series E90
   sedan.name = "sedan";
-  sedan.reference_dims = {1.44, 1.76, 4.50};
-  sedan.top_line = {{0.5, -0.40},   {0.47, -0.50},  {0.40, -0.55},
-                    {0.16, -0.63},  {0.0, -0.97},   {-0.04, -1.0},
+  sedan.reference_dims = {1.46, 1.80, 4.65};
+  sedan.top_line = {{0.5, -0.52},   {0.47, -0.58},  {0.40, -0.61},
+                    {0.17, -0.64},  {0.0, -0.97},   {-0.04, -1.0},
                     {-0.20, -1.0},  {-0.25, -0.96}, {-0.38, -0.64},
-                    {-0.47, -0.62}, {-0.5, -0.50}};
+                    {-0.47, -0.62}, {-0.5, -0.52}};
   sedan.belt_y = -0.64;
   sedan.a_pillar_x = 0.0;
   sedan.b_pillar_x = -0.12;
   sedan.c_pillar_x = -0.25;
   sedan.clearance = 0.10;
-  sedan.wheel_radius_m = 0.32;
-  sedan.front_axle_x = 0.30;
-  sedan.rear_axle_x = -0.28;
+  sedan.wheel_radius_m = 0.316;  // 205/55 R16
+  sedan.front_axle_x = 0.305;
+  sedan.rear_axle_x = -0.265;
+  sedan.glass_belt_half_width = 0.45;
+  sedan.glass_top_half_width = 0.38;
+  sedan.roof_half_width = 0.33;
+  sedan.pillar_inset = 0.04;
+  sedan.headlight_height_m = 0.68;
+  sedan.headlight_inset_m = 0.33;
+  sedan.class_centre = {1.45, 1.65, 4.20};
 
-  auto& hatch = profiles[1];
+  auto& hatch = profiles[1];  // VW Golf VI, VW Polo V
   hatch.name = "hatchback";
-  hatch.reference_dims = {1.46, 1.70, 3.65};
-  hatch.top_line = {{0.5, -0.42},   {0.46, -0.52},  {0.38, -0.57},
-                    {0.20, -0.62},  {0.03, -0.97},  {-0.01, -1.0},
-                    {-0.36, -0.99}, {-0.40, -0.95}, {-0.48, -0.66},
+  hatch.reference_dims = {1.47, 1.74, 4.10};
+  hatch.top_line = {{0.5, -0.52},   {0.46, -0.58},  {0.38, -0.61},
+                    {0.20, -0.615}, {0.03, -0.97},  {-0.01, -1.0},
+                    {-0.33, -0.99}, {-0.37, -0.95}, {-0.47, -0.66},
                     {-0.5, -0.56}};
   hatch.belt_y = -0.62;
   hatch.a_pillar_x = 0.03;
   hatch.b_pillar_x = -0.16;
-  hatch.c_pillar_x = -0.40;
+  hatch.c_pillar_x = -0.37;
   hatch.clearance = 0.10;
-  hatch.wheel_radius_m = 0.30;
-  hatch.front_axle_x = 0.29;
-  hatch.rear_axle_x = -0.33;
+  hatch.wheel_radius_m = 0.317;  // 195/65 R15
+  hatch.front_axle_x = 0.295;
+  hatch.rear_axle_x = -0.315;
+  hatch.glass_belt_half_width = 0.45;
+  hatch.glass_top_half_width = 0.38;
+  hatch.roof_half_width = 0.33;
+  hatch.pillar_inset = 0.04;
+  hatch.headlight_height_m = 0.70;
+  hatch.headlight_inset_m = 0.32;
+  hatch.class_centre = {1.47, 1.60, 3.55};
 
-  auto& estate = profiles[2];
+  auto& estate = profiles[2];  // VW Passat B6 Variant
   estate.name = "estate";
-  estate.reference_dims = {1.48, 1.80, 5.00};
-  estate.top_line = {{0.5, -0.40},  {0.47, -0.50},  {0.40, -0.55},
-                     {0.17, -0.63}, {0.02, -0.97},  {-0.02, -1.0},
-                     {-0.42, -1.0}, {-0.45, -0.97}, {-0.49, -0.66},
-                     {-0.5, -0.58}};
+  estate.reference_dims = {1.49, 1.80, 4.75};
+  estate.top_line = {{0.5, -0.52},  {0.47, -0.58},  {0.40, -0.61},
+                     {0.17, -0.635}, {0.02, -0.97}, {-0.02, -1.0},
+                     {-0.38, -1.0}, {-0.41, -0.97}, {-0.49, -0.68},
+                     {-0.5, -0.60}};
   estate.belt_y = -0.64;
   estate.a_pillar_x = 0.02;
   estate.b_pillar_x = -0.14;
-  estate.c_pillar_x = -0.45;
+  estate.c_pillar_x = -0.41;
   estate.clearance = 0.10;
-  estate.wheel_radius_m = 0.32;
-  estate.front_axle_x = 0.31;
-  estate.rear_axle_x = -0.30;
+  estate.wheel_radius_m = 0.316;  // 205/55 R16
+  estate.front_axle_x = 0.305;
+  estate.rear_axle_x = -0.265;
+  estate.glass_belt_half_width = 0.45;
+  estate.glass_top_half_width = 0.38;
+  estate.roof_half_width = 0.33;
+  estate.pillar_inset = 0.04;
+  estate.headlight_height_m = 0.68;
+  estate.headlight_inset_m = 0.33;
+  estate.class_centre = {1.48, 1.70, 4.55};
 
-  auto& suv = profiles[3];
+  auto& suv = profiles[3];  // VW Tiguan (2007)
   suv.name = "suv";
-  suv.reference_dims = {1.78, 1.90, 4.55};
-  suv.top_line = {{0.5, -0.45},   {0.46, -0.54}, {0.38, -0.56}, {0.25, -0.58},
-                  {0.09, -0.97},  {0.05, -1.0},  {-0.40, -1.0}, {-0.43, -0.96},
-                  {-0.48, -0.62}, {-0.5, -0.52}};
+  suv.reference_dims = {1.68, 1.81, 4.43};
+  suv.top_line = {{0.5, -0.55},   {0.46, -0.58}, {0.38, -0.59}, {0.25, -0.59},
+                  {0.09, -0.97},  {0.05, -1.0},  {-0.36, -1.0}, {-0.39, -0.96},
+                  {-0.48, -0.62}, {-0.5, -0.54}};
   suv.belt_y = -0.59;
   suv.a_pillar_x = 0.09;
   suv.b_pillar_x = -0.14;
-  suv.c_pillar_x = -0.43;
+  suv.c_pillar_x = -0.39;
   suv.clearance = 0.12;
-  suv.wheel_radius_m = 0.38;
+  suv.wheel_radius_m = 0.345;  // 215/65 R16
   suv.front_axle_x = 0.30;
-  suv.rear_axle_x = -0.30;
+  suv.rear_axle_x = -0.29;
+  suv.glass_belt_half_width = 0.45;
+  suv.glass_top_half_width = 0.40;
+  suv.roof_half_width = 0.35;
+  suv.pillar_inset = 0.04;
+  suv.headlight_height_m = 0.85;
+  suv.headlight_inset_m = 0.33;
+  suv.class_centre = {1.70, 1.70, 4.10};
 
-  auto& van = profiles[4];
+  auto& van = profiles[4];  // VW Caddy III, VW Touran
   van.name = "van";
-  van.reference_dims = {1.98, 1.86, 4.80};
-  van.top_line = {{0.5, -0.42},  {0.45, -0.52},  {0.36, -0.545},
+  van.reference_dims = {1.85, 1.80, 4.40};
+  van.top_line = {{0.5, -0.52},  {0.45, -0.545}, {0.36, -0.55},
                   {0.22, -0.88}, {0.16, -0.97},  {0.12, -1.0},
-                  {-0.45, -1.0}, {-0.47, -0.97}, {-0.495, -0.58},
+                  {-0.41, -1.0}, {-0.43, -0.97}, {-0.49, -0.58},
                   {-0.5, -0.50}};
   van.belt_y = -0.55;
   van.a_pillar_x = 0.16;
   van.b_pillar_x = -0.10;
-  van.c_pillar_x = -0.47;
+  van.c_pillar_x = -0.43;
   van.clearance = 0.09;
-  van.wheel_radius_m = 0.33;
-  van.front_axle_x = 0.33;
-  van.rear_axle_x = -0.32;
+  van.wheel_radius_m = 0.32;  // 205/55 R16
+  van.front_axle_x = 0.31;
+  van.rear_axle_x = -0.30;
+  van.glass_belt_half_width = 0.46;
+  van.glass_top_half_width = 0.41;
+  van.roof_half_width = 0.36;
+  van.pillar_inset = 0.04;
+  van.headlight_height_m = 0.90;
+  van.headlight_inset_m = 0.33;
+  van.class_centre = {1.90, 1.75, 4.40};
   return profiles;
 }
 
@@ -231,6 +284,14 @@ GeneratedCar GenerateCar(const CarProfile& p) {
       }
     }
     return y;
+  };
+
+  // The side glass leans from the belt to the roof edge; where the greenhouse
+  // is lower than the belt (bonnet, boot) the section collapses onto the top.
+  auto glass_top = [&](double top) {
+    const double span = std::max(1e-9, p.belt_y - (-1.0));
+    const double t = std::clamp((p.belt_y - top) / span, 0.0, 1.0);
+    return p.glass_belt_half_width + t * (p.glass_top_half_width - p.glass_belt_half_width);
   };
 
   // Stations, front to rear: a regular grid plus every x where the surface
@@ -274,12 +335,12 @@ GeneratedCar GenerateCar(const CarProfile& p) {
         Eigen::Vector2d(kFloorHalfWidth, low),
         Eigen::Vector2d(kLowerHalfWidth, shoulder),
         Eigen::Vector2d(kLowerHalfWidth, belt),
-        Eigen::Vector2d(kGlassHalfWidth, belt),
-        Eigen::Vector2d(kGlassHalfWidth, top + rounding),
-        Eigen::Vector2d(kRoofHalfWidth, top),
-        Eigen::Vector2d(-kRoofHalfWidth, top),
-        Eigen::Vector2d(-kGlassHalfWidth, top + rounding),
-        Eigen::Vector2d(-kGlassHalfWidth, belt),
+        Eigen::Vector2d(p.glass_belt_half_width, belt),
+        Eigen::Vector2d(glass_top(top), top + rounding),
+        Eigen::Vector2d(p.roof_half_width, top),
+        Eigen::Vector2d(-p.roof_half_width, top),
+        Eigen::Vector2d(-glass_top(top), top + rounding),
+        Eigen::Vector2d(-p.glass_belt_half_width, belt),
         Eigen::Vector2d(-kLowerHalfWidth, belt),
         Eigen::Vector2d(-kLowerHalfWidth, shoulder),
         Eigen::Vector2d(-kFloorHalfWidth, low)};
@@ -378,11 +439,18 @@ GeneratedCar GenerateCar(const CarProfile& p) {
   car.cad.keypoints[kWheelFr] = wheel_centres[1];
   car.cad.keypoints[kWheelRl] = wheel_centres[2];
   car.cad.keypoints[kWheelRr] = wheel_centres[3];
+  // Window corners: the top one on the roof edge (segment from the glass top
+  // edge to the roof's flat part), pillar_inset inboard of the glass edge;
+  // the bottom one on the base of the side glass at the belt line.
   auto pillar = [&](double x, double side, bool top) {
+    if (!top) return Eigen::Vector3d(x, p.belt_y, side * p.glass_belt_half_width);
     const double roof = Interpolate(p.top_line, x);
     const double rounding = std::min(kRoofRounding, p.belt_y - roof);
-    return Eigen::Vector3d(x, top ? roof + rounding : p.belt_y,
-                           side * kGlassHalfWidth);
+    const double z_edge = glass_top(roof);
+    const double z = z_edge - p.pillar_inset;
+    const double t = (z_edge - z) / std::max(1e-9, z_edge - p.roof_half_width);
+    const double y = (roof + rounding) + t * (roof - (roof + rounding));
+    return Eigen::Vector3d(x, y, side * z);
   };
   car.cad.keypoints[kWindshieldTopL] = pillar(p.a_pillar_x, 1.0, true);
   car.cad.keypoints[kWindshieldTopR] = pillar(p.a_pillar_x, -1.0, true);
@@ -393,9 +461,13 @@ GeneratedCar GenerateCar(const CarProfile& p) {
   car.cad.keypoints[kRearwindowBottomL] = pillar(p.c_pillar_x, 1.0, false);
   car.cad.keypoints[kRearwindowBottomR] = pillar(p.c_pillar_x, -1.0, false);
   const double front_top = p.top_line.front().y();
-  const double headlight_y = front_top + 0.3 * (floor_y(0.5) - front_top);
-  car.cad.keypoints[kHeadlightL] = Eigen::Vector3d(0.5, headlight_y, 0.33);
-  car.cad.keypoints[kHeadlightR] = Eigen::Vector3d(0.5, headlight_y, -0.33);
+  const double headlight_y = p.headlight_height_m >= 0.0
+                                 ? -p.headlight_height_m / dims.h
+                                 : front_top + 0.3 * (floor_y(0.5) - front_top);
+  const double headlight_z =
+      p.headlight_inset_m > 0.0 ? 0.5 - p.headlight_inset_m / dims.w : 0.33;
+  car.cad.keypoints[kHeadlightL] = Eigen::Vector3d(0.5, headlight_y, headlight_z);
+  car.cad.keypoints[kHeadlightR] = Eigen::Vector3d(0.5, headlight_y, -headlight_z);
   car.cad.Check();
   car.mesh = std::move(builder.mesh());
   car.face_parts = std::move(builder.parts());

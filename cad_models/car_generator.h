@@ -10,15 +10,26 @@
 // [-1, 0] by height with y down and 0 on the ground, z in [-1/2, 1/2] by width,
 // driver's left = +z).
 //
-// Keypoints (DESIGN §3) lie on the surface:
-//   windshield_top_*     front end of the side window at the roof edge (where
-//                        the windshield meets the roof, A-pillar top);
-//   windshield_bottom_*  the belt-line point straight below it (same x and z):
-//                        the pair is exactly vertical in the object frame, as
-//                        instance depth needs;
-//   rearwindow_*         the same at the rear end of the side window
-//   (C-pillar); wheel_*              centre of the outer hub face; headlight_*
-//   on the front face near its top corners.
+// The greenhouse has tumblehome: the side glass leans inward from the belt
+// line (half width glass_belt_half_width) to the roof edge
+// (glass_top_half_width), and the roof between the edges is narrower still
+// (roof_half_width), as on real cars.
+//
+// Keypoints (DESIGN §3) lie on the surface, where they sit on real cars
+// (sources of the proportions: docs/CAD_TEMPLATES.md):
+//   windshield_top_*     top corner of the windshield glass: at the A-pillar
+//                        station, on the roof edge, pillar_inset inboard of
+//                        the side glass's top edge (the pillar's width);
+//   windshield_bottom_*  the belt-line point below it (same x) on the base of
+//                        the side glass: the pair is vertical in x and leans
+//                        by the tumblehome in z (the lean and what it costs
+//                        the lifting are measured in docs/CAD_TEMPLATES.md);
+//   rearwindow_*         the same at the C-pillar station (top corner of the
+//                        rear window, belt-line point below it);
+//   wheel_*              centre of the outer hub face, at the axles;
+//   headlight_*          lamp centre on the front face, headlight_height_m
+//                        above the ground and headlight_inset_m in from the
+//                        car's side.
 #pragma once
 
 #include <string>
@@ -43,6 +54,16 @@ struct CarProfile {
   double wheel_radius_m = 0.32;
   double front_axle_x = 0.3;
   double rear_axle_x = -0.32;
+  // Greenhouse cross-section (normalised by width; see above).
+  double glass_belt_half_width = 0.46;
+  double glass_top_half_width = 0.46;
+  double roof_half_width = 0.40;
+  double pillar_inset = 0.0;  // windshield / rear-window corner inboard of the glass top edge
+  double headlight_height_m = -1.0;  // < 0: 30 % down the front face (before issue 11)
+  double headlight_inset_m = 0.0;    // lamp centre from the car's side; 0 = z 0.33
+  // Centre of the class in KITTI box dimensions, for the assignment
+  // (template_library.h); all zero = none.
+  Dimensions class_centre{0.0, 0.0, 0.0};
 };
 
 // Face groups of a generated mesh, written as OBJ `g` names (body,

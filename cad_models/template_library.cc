@@ -94,6 +94,15 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
                         where + " ratios");
     if (!(e.h_over_l > 0.0 && e.w_over_l > 0.0))
       Fail(json_path, where, "ratios must be > 0");
+    if (item.contains("class_centre_hwl")) {
+      const Eigen::Vector3d centre =
+          Vector3(item.at("class_centre_hwl"), json_path, where + " class_centre_hwl");
+      e.class_centre = Dimensions::FromHwl(centre);
+      if (!e.class_centre.IsValid() || centre.maxCoeff() > limits::kMaxDimensionM)
+        Fail(json_path, where + " class_centre_hwl",
+             "must be in (0, " + std::to_string(static_cast<int>(limits::kMaxDimensionM)) +
+                 "] m, got " + JsonExcerpt(item.at("class_centre_hwl")));
+    }
     const Eigen::Vector3d hwl =
         Vector3(Field(item, "mean_dims_hwl", json_path, where), json_path,
                 where + " mean_dims_hwl");
@@ -181,6 +190,8 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     } catch (const std::exception& err) {
       Fail(json_path, where, err.what());  // LoadMesh's message names the mesh
     }
+    if (!entries.empty() && entries.front().class_centre.IsValid() != e.class_centre.IsValid())
+      Fail(json_path, where, "class_centre_hwl must be given for every template or for none");
     entries.push_back(std::move(e));
   }
   return entries;
@@ -228,9 +239,17 @@ void WriteTemplates(const std::string& json_path,
          {"keypoints", keypoints},
          {"vertical_pairs", pairs}});
   }
+  const bool centres = !entries.empty() && entries.front().class_centre.IsValid();
+  if (centres) {
+    for (size_t t = 0; t < entries.size(); ++t) {
+      const Dimensions& c = entries[t].class_centre;
+      list[t]["class_centre_hwl"] = {c.h, c.w, c.l};
+    }
+  }
   const json root = {
       {"format", "keylift-templates-1"},
-      {"assignment", "nearest template in (log h/l, log w/l), Euclidean"},
+      {"assignment", centres ? "nearest class_centre_hwl in (log h, log l), Euclidean"
+                             : "nearest template in (log h/l, log w/l), Euclidean"},
       {"mean_dims",
        "mean (h, w, l) in metres of the KITTI train-split Car boxes assigned "
        "to "
@@ -249,13 +268,17 @@ int AssignTemplate(const Dimensions& dims,
   }
   if (templates.empty())
     throw std::invalid_argument("AssignTemplate: no templates");
-  const Eigen::Vector2d car = LogRatios(dims.h / dims.l, dims.w / dims.l);
+  const bool centres = templates.front().class_centre.IsValid();
+  const Eigen::Vector2d car = centres ? Eigen::Vector2d(std::log(dims.h), std::log(dims.l))
+                                      : LogRatios(dims.h / dims.l, dims.w / dims.l);
   int best = 0;
   double best_distance = std::numeric_limits<double>::infinity();
   for (size_t t = 0; t < templates.size(); ++t) {
-    const double d =
-        (car - LogRatios(templates[t].h_over_l, templates[t].w_over_l))
-            .squaredNorm();
+    const TemplateEntry& e = templates[t];
+    const Eigen::Vector2d centre =
+        centres ? Eigen::Vector2d(std::log(e.class_centre.h), std::log(e.class_centre.l))
+                : LogRatios(e.h_over_l, e.w_over_l);
+    const double d = (car - centre).squaredNorm();
     if (d < best_distance) {
       best_distance = d;
       best = static_cast<int>(t);

@@ -1,5 +1,6 @@
-# keylift::kitti — KITTI label/calib/result/ImageSets I/O, keypoint labels,
-# the official AP evaluation and pose-error metrics. See DESIGN.md §1.
+# keylift::kitti — KITTI label/calib/result/ImageSets I/O, keypoints_2 files,
+# the official AP evaluation and pose-error metrics. See DESIGN.md §1. It does
+# not link keylift::cad: keypoint visibility by rendering is labelling/.
 # No OpenCV here: the precision-recall PNGs are drawn by `keylift eval`.
 find_package(Threads REQUIRED)
 keylift_add_library(NAME kitti
@@ -14,5 +15,5 @@ keylift_add_library(NAME kitti
     evaluation_io.cc
     pose_errors.cc
     keypoint_label.cc
-  PUBLIC_LINK keylift::solver keylift::cad
+  PUBLIC_LINK keylift::solver
   PRIVATE_LINK Threads::Threads)

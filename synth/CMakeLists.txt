@@ -11,5 +11,5 @@ keylift_add_library(NAME synth
     scene.cc
     scene_labels.cc
     scene_renderer.cc
-  PUBLIC_LINK keylift::cad keylift::kitti opencv_core opencv_imgproc opencv_imgcodecs
+  PUBLIC_LINK keylift::cad keylift::kitti keylift::labelling opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK Threads::Threads)

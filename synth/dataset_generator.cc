@@ -139,7 +139,7 @@ void DatasetGenerator::Generate(uint64_t seed, int frame_index, SynthFrame* fram
   frame->cars = ComputeCarLabels(frame->scene, renderer_, frame->render.buffers, options_.labels);
   frame->labels.clear();
   for (const CarLabel& car : frame->cars) frame->labels.push_back(car.object);
-  kitti::KeypointLabelOptions keypoint_options;
+  labelling::KeypointLabelOptions keypoint_options;
   keypoint_options.rasteriser.num_threads = 1;  // frames are parallel
   frame->keypoints = ComputeCarKeypoints(frame->scene, frame->cars, templates_,
                                          frame->render.buffers, keypoint_options);

@@ -144,7 +144,7 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     const std::vector<CarLabel>& cars,
     const std::vector<cad::TemplateEntry>& templates,
     const cad::RenderBuffers& buffers,
-    const kitti::KeypointLabelOptions& options) {
+    const labelling::KeypointLabelOptions& options) {
   const Camera camera(scene.projection);
   std::vector<kitti::Object> objects(scene.cars.size());
   for (size_t i = 0; i < scene.cars.size(); ++i) {
@@ -160,7 +160,7 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     }
   }
   const std::vector<kitti::KeypointLabel> all =
-      kitti::ComputeKeypointLabels(objects, camera, scene.width, scene.height, templates, options);
+      labelling::ComputeKeypointLabels(objects, camera, scene.width, scene.height, templates, options);
   std::vector<kitti::KeypointLabel> labels;
   labels.reserve(cars.size());
   for (const CarLabel& car : cars) {
@@ -169,13 +169,17 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     for (int k = 0; k < kNumKeypoints; ++k) {
       if (!label.visible[k]) continue;
       // Visible among the cars (their glass rules included); hidden in the
-      // scene when all four pixel centres around it show a distractor nearer
-      // than the keypoint minus the same tolerance (kitti/keypoint_label.h,
+      // scene when distractors nearer than the keypoint minus the same
+      // tolerance cover more than 1 - min_support of its bilinear
+      // neighbourhood in the frame's z-buffer (labelling/keypoint_labels.h,
       // "Visibility rule"). A pixel showing a car was judged by the car pass.
       const double z = scene.cars[car.car_index].box.PointInCamera(cad.keypoints[k]).z();
-      label.visible[k] = kitti::PassesDepthTest(
-          buffers, label.uv_in_image[k], z, options,
-          [&](int index) { return buffers.instance_id[index] >= kFirstDistractorId; });
+      const double support = labelling::SupportWeight(
+          buffers, label.uv_in_image[k], z, options, [&](int index, double threshold) {
+            return buffers.instance_id[index] >= kFirstDistractorId &&
+                   buffers.depth[index] < threshold;
+          });
+      label.visible[k] = support >= options.min_support - 1e-12;
     }
     labels.push_back(label);
   }

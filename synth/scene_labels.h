@@ -17,19 +17,21 @@
 //               and 3 (unknown) when fewer than min_visible_pixels pixels are
 //               visible; a car with no visible pixel gets no label at all;
 //   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw);
-//   keypoints   kitti::ComputeKeypointLabels (the code `keylift label` runs
+//   keypoints   labelling::ComputeKeypointLabels (the code `keylift label` runs
 //               on real KITTI, glass rules included) on all cars of the
-//               scene; a keypoint it finds visible is then hidden when all
-//               four pixel centres around it show a distractor nearer than
-//               the keypoint minus the same tolerance, in the frame's own
-//               z-buffer (ComputeKeypointLabels renders only cars and takes
-//               no buffers in).
+//               scene; a keypoint it finds visible is then hidden when
+//               distractors nearer than the keypoint minus the same
+//               tolerance cover more than 1 - min_support of its bilinear
+//               pixel neighbourhood in the frame's own z-buffer
+//               (ComputeKeypointLabels renders only the labelled objects and
+//               takes no buffers in).
 #pragma once
 
 #include <vector>
 
 #include "cad_models/rasteriser.h"
 #include "kitti/keypoint_label.h"
+#include "labelling/keypoint_labels.h"
 #include "kitti/label.h"
 #include "synth/scene.h"
 #include "synth/scene_renderer.h"
@@ -68,6 +70,6 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     const std::vector<CarLabel>& cars,
     const std::vector<cad::TemplateEntry>& templates,
     const cad::RenderBuffers& buffers,
-    const kitti::KeypointLabelOptions& options = kitti::KeypointLabelOptions());
+    const labelling::KeypointLabelOptions& options = labelling::KeypointLabelOptions());
 
 }  // namespace keylift::synth

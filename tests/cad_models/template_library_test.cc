@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <Eigen/Geometry>
 #include <cmath>
 #include <filesystem>
@@ -125,9 +127,25 @@ TEST_F(TemplatesTest, MeshesAreNormalisedClosedAndFaceOutwards) {
   }
 }
 
-TEST_F(TemplatesTest, VerticalPairsAreVerticalInTheImageAtKittiPoses) {
+// The vertical pairs: top and bottom share x (vertical seen from the side),
+// and lean inward by the greenhouse's tumblehome, at most 25 degrees in the
+// object frame; in the image at KITTI poses their median lean is below 15
+// degrees and the worst (6 m away, 8 m to the side) below 40 degrees
+// (docs/CAD_TEMPLATES.md measures what the lean costs the lifting).
+TEST_F(TemplatesTest, VerticalPairsAreNearVerticalInTheImageAtKittiPoses) {
   const Camera camera = Camera::KittiDefault();
+  std::vector<double> leans;
   for (const TemplateEntry& e : *library_) {
+    const Eigen::Vector3d scale(e.cad.mean_dims.l, e.cad.mean_dims.h, e.cad.mean_dims.w);
+    for (const VerticalPair& pair : e.cad.vertical_pairs) {
+      const Eigen::Vector3d d =
+          scale.cwiseProduct(e.cad.keypoints[pair.bottom] - e.cad.keypoints[pair.top]);
+      EXPECT_EQ(d.x(), 0.0) << e.cad.name;
+      ASSERT_GT(d.y(), 0.0) << e.cad.name;
+      const double lean = std::atan2(std::abs(d.z()), d.y()) * 180.0 / kPi;
+      EXPECT_LT(lean, 25.0) << e.cad.name;
+      EXPECT_GT(lean, 5.0) << e.cad.name << ": no tumblehome";
+    }
     for (double x : {-8.0, -3.0, 0.0, 4.0, 9.0}) {
       for (double z : {6.0, 15.0, 35.0}) {
         for (int k = 0; k < 12; ++k) {
@@ -144,28 +162,40 @@ TEST_F(TemplatesTest, VerticalPairsAreVerticalInTheImageAtKittiPoses) {
             ASSERT_GT(dv, 0.0) << e.cad.name;
             const double degrees =
                 std::atan2(std::abs(bottom.x() - top.x()), dv) * 180.0 / kPi;
-            EXPECT_LT(degrees, 2.0)
+            EXPECT_LT(degrees, 40.0)
                 << e.cad.name << " x " << x << " z " << z << " yaw " << box.yaw;
+            leans.push_back(degrees);
           }
         }
       }
     }
   }
+  std::nth_element(leans.begin(), leans.begin() + leans.size() / 2, leans.end());
+  EXPECT_LT(leans[leans.size() / 2], 15.0);
 }
 
-TEST_F(TemplatesTest, AssignmentFollowsTheRatios) {
+TEST_F(TemplatesTest, AssignmentFollowsTheClassCentres) {
   const auto& library = *library_;
   for (size_t t = 0; t < library.size(); ++t) {
-    // A car with exactly the template's ratios, at any size, gets it.
-    for (double l : {3.5, 4.5}) {
-      const Dimensions dims{library[t].h_over_l * l, library[t].w_over_l * l,
-                            l};
+    ASSERT_TRUE(library[t].class_centre.IsValid()) << library[t].cad.name;
+    // A car at the class centre's (h, l) gets it, whatever its width.
+    for (double w : {1.4, 1.7, 2.0}) {
+      const Dimensions dims{library[t].class_centre.h, w, library[t].class_centre.l};
       EXPECT_EQ(AssignTemplate(dims, library), static_cast<int>(t));
     }
   }
-  // A tall short car is not the long low estate.
-  const int tall = AssignTemplate(Dimensions{2.0, 1.8, 4.6}, library);
-  EXPECT_EQ(library[tall].cad.name, "van");
+  // A tall car is a van, a short low one a hatchback, a long low one an estate.
+  EXPECT_EQ(library[AssignTemplate(Dimensions{2.0, 1.8, 4.6}, library)].cad.name, "van");
+  EXPECT_EQ(library[AssignTemplate(Dimensions{1.45, 1.6, 3.4}, library)].cad.name, "hatchback");
+  EXPECT_EQ(library[AssignTemplate(Dimensions{1.45, 1.7, 4.7}, library)].cad.name, "estate");
+  EXPECT_EQ(library[AssignTemplate(Dimensions{1.72, 1.7, 4.1}, library)].cad.name, "suv");
+  // Without class centres (older files) the ratios decide.
+  std::vector<TemplateEntry> legacy = library;
+  for (TemplateEntry& e : legacy) e.class_centre = Dimensions{0.0, 0.0, 0.0};
+  for (size_t t = 0; t < legacy.size(); ++t) {
+    const Dimensions dims{legacy[t].h_over_l * 4.0, legacy[t].w_over_l * 4.0, 4.0};
+    EXPECT_EQ(AssignTemplate(dims, legacy), static_cast<int>(t));
+  }
   EXPECT_THROW(AssignTemplate(Dimensions{0.0, 1.0, 1.0}, library),
                std::invalid_argument);
   EXPECT_THROW(AssignTemplate(Dimensions{NAN, 1.0, 1.0}, library),
@@ -214,6 +244,11 @@ TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
   ExpectLoadError(
       [](nlohmann::json* j) { (*j)["templates"][1]["keypoints"].erase(3); },
       "expected 14 keypoints");
+  ExpectLoadError([](nlohmann::json* j) { (*j)["templates"][2].erase("class_centre_hwl"); },
+                  "class_centre_hwl must be given for every template or for none");
+  ExpectLoadError(
+      [](nlohmann::json* j) { (*j)["templates"][0]["class_centre_hwl"][0] = -1.0; },
+      "class_centre_hwl");
   ExpectLoadError(
       [](nlohmann::json* j) {
         (*j)["templates"][0]["keypoints"][2]["name"] = "wheel_middle";

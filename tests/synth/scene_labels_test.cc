@@ -174,7 +174,7 @@ std::vector<int> NeighbourPixels(const cad::RenderBuffers& buffers, const Eigen:
 TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
   const SceneRenderer renderer(Templates());
   const CarDistribution distribution = CarDistribution::Default();
-  const kitti::KeypointLabelOptions options;
+  const labelling::KeypointLabelOptions options;
   int visible = 0;
   int visible_on_own_pixels = 0;
   int hidden_in_image = 0;
@@ -194,7 +194,7 @@ TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
       o.box = car.box;
       objects.push_back(o);
     }
-    const std::vector<kitti::KeypointLabel> cars_only = kitti::ComputeKeypointLabels(
+    const std::vector<kitti::KeypointLabel> cars_only = labelling::ComputeKeypointLabels(
         objects, Camera::KittiDefault(), scene.width, scene.height, Templates());
     ASSERT_EQ(keypoints.size(), cars.size());
     for (size_t c = 0; c < cars.size(); ++c) {
@@ -259,7 +259,7 @@ TEST(SceneKeypoints, DistractorsHideKeypointsThatOnlyCarsWouldNot) {
   kitti::Object object;
   object.type = "Car";
   object.box = scene.cars[0].box;
-  const kitti::KeypointLabel cars_only = kitti::ComputeKeypointLabels(
+  const kitti::KeypointLabel cars_only = labelling::ComputeKeypointLabels(
       {object}, Camera::KittiDefault(), scene.width, scene.height, Templates())[0];
   int hidden_by_wall = 0;
   for (int k = 0; k < kNumKeypoints; ++k) {
