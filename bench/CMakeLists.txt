@@ -32,6 +32,14 @@ if(TARGET keylift::synth)
   target_compile_options(synth_stats PRIVATE -Wall -Wextra)
 endif()
 
+# template_bench: depth bias of the CAD templates on real KITTI poses, and the solver oracle.
+if(TARGET keylift::synth AND TARGET keylift::labelling)
+  add_executable(template_bench template_bench.cc)
+  target_link_libraries(template_bench PRIVATE keylift::synth keylift::labelling CLI11::CLI11
+    nlohmann_json::nlohmann_json)
+  target_compile_options(template_bench PRIVATE -Wall -Wextra)
+endif()
+
 # rasteriser_bench: cad::Rasterise (1 and 2 threads) and keypoint labels vs cv::fillConvexPoly.
 if(TARGET keylift::cad AND TARGET keylift::kitti)
   find_package(OpenCV REQUIRED COMPONENTS core imgproc)

@@ -287,6 +287,7 @@ void SceneOptions::Check() const {
   if (!(max_noise_sigma >= 0.0 && max_noise_sigma <= 64.0)) {
     fail("max_noise_sigma", max_noise_sigma);
   }
+  if (!(realism >= 0.0 && realism <= 1.0)) fail("realism", realism);
 }
 
 double Road::Along(double x, double z) const {
@@ -358,6 +359,18 @@ Scene SampleScene(const SceneOptions& options,
     scene.blur_sigma = rng.Uniform(0.3, std::max(0.3, options.max_blur_sigma));
   }
   scene.noise_sigma = rng.Uniform(0.0, options.max_noise_sigma);
+  if (options.realism > 0.0) {
+    // A stream of its own: the rest of the scene is the same as at realism 0.
+    Rng look(SplitMix64(seed ^ 0x7265616C69736DULL));
+    const double r = options.realism;
+    scene.realism = r;
+    scene.exposure = static_cast<float>(std::exp(r * look.Uniform(0.0, std::log(1.5))));
+    scene.contrast = static_cast<float>(r * look.Uniform(0.1, 0.3));
+    scene.texture = static_cast<float>(r * look.Uniform(0.3, 0.6));
+    scene.dark_albedo = static_cast<float>(1.0 - r * look.Uniform(0.45, 0.7));
+    scene.ground_gain = static_cast<float>(1.0 + r * look.Uniform(0.3, 0.7));
+    scene.texture_seed = static_cast<uint32_t>(look.Next());
+  }
   return scene;
 }
 

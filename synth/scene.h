@@ -39,6 +39,14 @@ struct SceneOptions {
   double blur_probability = 0.25; // chance of a Gaussian blur on the image
   double max_blur_sigma = 1.2;    // px
   double max_noise_sigma = 4.0;   // sensor noise, 8-bit levels, uniform in [0, max]
+  // Realism / domain randomisation strength in [0, 1] (issue 11). 0 = the
+  // style the shipped model was trained on (byte-identical scenes). Above 0,
+  // per frame and scaled by it: image-space texture (value noise at 2.5 and
+  // 8 px plus grain) on the ground, distractors and (weaker) cars, darker
+  // facades and foliage, brighter road, an exposure gain up to 1.5x with
+  // clipping at 255 and a contrast curve (sensor response). Drawn from a
+  // stream of its own, so the geometry and labels of a seed do not change.
+  double realism = 0.0;
   // Throws std::invalid_argument naming the field and value.
   void Check() const;
 };
@@ -117,6 +125,14 @@ struct Scene {
   int background_index = -1;  // -1: procedural sky; else a background photo
   double blur_sigma = 0.0;    // 0: no blur
   double noise_sigma = 0.0;   // 8-bit levels
+  // SceneOptions::realism and the look it drew (all neutral at 0).
+  double realism = 0.0;
+  float exposure = 1.0f;      // linear gain before clipping
+  float contrast = 0.0f;      // c + contrast * (c - 1/2) after the gain
+  float texture = 0.0f;       // relative albedo modulation amplitude
+  float dark_albedo = 1.0f;   // distractor albedo factor (facades, foliage)
+  float ground_gain = 1.0f;   // ground albedo factor
+  uint32_t texture_seed = 0;
 };
 
 // Instance ids in the render buffers: car i has id i, distractor j has

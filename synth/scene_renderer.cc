@@ -452,6 +452,8 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
   const RoadFrame road_frame(scene.road);
   const double inverse_fog = 1.0 / light.fog_distance;
   out->image.create(scene.height, scene.width, CV_8UC3);
+  const bool realism = scene.realism > 0.0;
+  const double haze_scale = 1.0 - 0.6 * scene.realism;
   for (int y = 0; y < scene.height; ++y) {
     cv::Vec3b* row = out->image.ptr<cv::Vec3b>(y);
     const uint8_t* shadow_row = shadow.ptr<uint8_t>(y);
@@ -532,8 +534,30 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
           }
         }
       }
+      if (realism) {
+        // Image-space texture: two octaves of value noise and grain, in
+        // [-1, 1] before the amplitude; none on the sky.
+        const float n =
+            scene.texture *
+            (1.0f * (ValueNoise(x / 2.5, y / 2.5, scene.texture_seed) - 0.5f) +
+             0.6f * (ValueNoise(x / 8.0, y / 8.0, scene.texture_seed + 1) - 0.5f) +
+             1.0f * (Hash(x, y, scene.texture_seed + 2) - 0.5f));
+        if (id >= kFirstDistractorId) {
+          c *= scene.dark_albedo * (1.0f + n);
+        } else if (id >= 0) {
+          c *= 1.0f + 0.3f * n;
+        } else if (distance > 0.0) {
+          c *= scene.ground_gain * (1.0f + 0.6f * n);
+        }
+      }
       if (distance > 0.0) {  // sky and photos carry their own haze
-        c = Mix(haze, c, std::exp(static_cast<float>(-distance * inverse_fog)));
+        // Realism thins the haze (KITTI's horizon band is dark foliage and
+        // facades, not a bright mist).
+        c = Mix(haze, c, std::exp(static_cast<float>(-distance * inverse_fog * haze_scale)));
+      }
+      if (realism) {  // exposure (clipped by saturate_cast) and a contrast curve
+        if (distance > 0.0) c *= scene.exposure;  // the sky is metered, not pushed
+        c += scene.contrast * (c - Vec3f::Constant(0.5f));
       }
       row[x] = cv::Vec3b(cv::saturate_cast<uint8_t>(255.0f * c.z()),
                          cv::saturate_cast<uint8_t>(255.0f * c.y()),

@@ -346,6 +346,41 @@ TEST(KeypointLabelTest, DontCareRegionsDecideNothingButMarkTheirKeypoints) {
   EXPECT_LT(marked, kNumKeypoints);
 }
 
+// A rear hub seen from (nearly) straight behind sits on the car's outline:
+// some of its pixel centres show the background, the others the nearer rear
+// panel. The old rule (one centre of four passing, background included)
+// called it visible; the support rule hides it.
+TEST(KeypointLabelTest, RearHubOnTheSilhouetteFromBehindIsHidden) {
+  int on_silhouette = 0;
+  for (const cad::TemplateEntry& t : Templates()) {
+    for (double x = -4.0; x <= 4.0; x += 0.05) {
+      // yaw = -pi/2: the rear faces the camera.
+      const Object car = Car(Eigen::Vector3d(x, 1.65, 10.0), -kPi / 2, t.cad.mean_dims);
+      cad::RenderBuffers render;
+      const KeypointLabel label = ComputeKeypointLabels({car}, KittiCamera(), 1242, 375,
+                                                        Templates(), KeypointLabelOptions(),
+                                                        &render)[0];
+      for (int k : {kWheelRl, kWheelRr}) {
+        const Eigen::Vector2d& uv = label.uv_in_image[k];
+        const double z = car.box.PointInCamera(Templates()[label.template_id].cad.keypoints[k]).z();
+        bool old_rule = false, background = false;
+        double support = 0.0;
+        ForEachNeighbourPixel(render, uv, [&](int index, double weight) {
+          const float depth = render.depth[index];
+          const bool empty = depth == cad::RenderBuffers::kEmptyDepth;
+          background |= empty;
+          old_rule |= empty || depth >= z - (0.10 + 0.01 * z);
+          if (!empty && depth >= z - (0.10 + 0.01 * z)) support += weight;
+        });
+        EXPECT_EQ(label.visible[k], support >= 0.5) << t.cad.name << " x " << x;
+        // On the outline, called visible by the old rule, hidden now.
+        if (background && old_rule && support < 0.5) ++on_silhouette;
+      }
+    }
+  }
+  EXPECT_GT(on_silhouette, 0) << "no rear hub on the outline in the scan";
+}
+
 TEST(KeypointLabelTest, InvalidInputThrows) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   Object bad = Car(Eigen::Vector3d(0, 1.65, 10), 0.0, dims);

@@ -7,6 +7,10 @@
 #include <filesystem>
 
 #include "solver/geometry.h"
+#include "synth/car_distribution.h"
+#include "synth/random.h"
+#include "synth/scene_renderer.h"
+#include "tests/synth/synth_test_util.h"
 
 namespace keylift::synth {
 namespace {
@@ -96,6 +100,41 @@ TEST(DatasetStatisticsTest, RealKittiFramesGiveFiguresInTheRangeOfTheIssue) {
   EXPECT_GT(s.road_axis_share, 0.6);
   EXPECT_GT(s.grid_axis_share, 0.8);
   EXPECT_GT(s.grid_axis_share, s.road_axis_share);
+}
+
+// --realism: the same geometry, more texture and clipping, deterministic.
+TEST(DatasetStatisticsTest, RealismAddsTextureAndClippingButKeepsTheScene) {
+  const SceneRenderer renderer(testing::Templates());
+  DatasetStatistics plain, real;
+  for (int frame = 0; frame < 4; ++frame) {
+    SceneOptions options;
+    const Scene a = SampleScene(options, CarDistribution::Default(), testing::Templates(),
+                                Camera::KittiDefault(), FrameSeed(5, frame));
+    options.realism = 1.0;
+    const Scene b = SampleScene(options, CarDistribution::Default(), testing::Templates(),
+                                Camera::KittiDefault(), FrameSeed(5, frame));
+    ASSERT_EQ(a.cars.size(), b.cars.size());
+    for (size_t c = 0; c < a.cars.size(); ++c) {
+      EXPECT_EQ(a.cars[c].box.location_in_cam, b.cars[c].box.location_in_cam);
+      EXPECT_EQ(a.cars[c].box.yaw, b.cars[c].box.yaw);
+    }
+    EXPECT_EQ(a.distractors.size(), b.distractors.size());
+    EXPECT_EQ(a.realism, 0.0);
+    EXPECT_GT(b.exposure, 1.0f);
+    const RenderedScene ra = renderer.Render(a);
+    const RenderedScene rb = renderer.Render(b);
+    EXPECT_EQ(ra.buffers.instance_id, rb.buffers.instance_id);  // same geometry
+    const RenderedScene again = renderer.Render(b);
+    EXPECT_EQ(cv::norm(rb.image, again.image, cv::NORM_INF), 0.0);  // same seed, same bytes
+    AddImage(ra.image, &plain);
+    AddImage(rb.image, &real);
+  }
+  const StatisticsSummary p = Summarise(plain), r = Summarise(real);
+  EXPECT_GT(r.gradient_share, p.gradient_share + 0.05);
+  EXPECT_GT(r.clipped_share, p.clipped_share);
+  SceneOptions bad;
+  bad.realism = 1.5;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
 }
 
 }  // namespace

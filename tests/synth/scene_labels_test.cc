@@ -161,7 +161,7 @@ TEST(SceneLabels, RejectsBadOptionsAndMismatchedBuffers) {
   EXPECT_THROW(ComputeCarLabels(smaller, renderer, render.buffers), std::invalid_argument);
 }
 
-// The four pixel centres kitti/keypoint_label.h samples around a keypoint.
+// The four pixel centres labelling/keypoint_labels.h samples around a keypoint.
 std::vector<int> NeighbourPixels(const cad::RenderBuffers& buffers, const Eigen::Vector2d& uv) {
   const int x0 = std::clamp(static_cast<int>(std::floor(uv.x())), 0, buffers.width - 1);
   const int y0 = std::clamp(static_cast<int>(std::floor(uv.y())), 0, buffers.height - 1);
@@ -216,13 +216,15 @@ TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
         }
         const double threshold =
             p.z() - (options.depth_tolerance_m + options.depth_tolerance_rel * p.z());
-        bool blocked = true;  // every neighbour shows a nearer distractor
-        bool own = false;     // some neighbour is this car
-        for (int index : NeighbourPixels(render.buffers, uv)) {
-          blocked &= render.buffers.instance_id[index] >= kFirstDistractorId &&
-                     render.buffers.depth[index] < threshold;
+        double support = 0.0;  // bilinear weight not covered by a nearer distractor
+        bool own = false;      // some neighbour is this car
+        labelling::ForEachNeighbourPixel(render.buffers, uv, [&](int index, double weight) {
+          if (!(render.buffers.instance_id[index] >= kFirstDistractorId &&
+                render.buffers.depth[index] < threshold))
+            support += weight;
           own |= render.buffers.instance_id[index] == cars[c].car_index;
-        }
+        });
+        const bool blocked = support < options.min_support - 1e-12;
         EXPECT_EQ(label.visible[k], reference.visible[k] && !blocked)
             << "frame " << frame << " car " << c << " kp " << k;
         if (label.visible[k]) {
