@@ -112,6 +112,8 @@ int main(int argc, char** argv) {
   app.add_option("--png-compression", options.png_compression,
                  "zlib level 0..9, -1 = OpenCV's speed preset")
       ->capture_default_str();
+  app.add_option("--realism", options.scene.realism, "SceneOptions::realism in [0, 1]")
+      ->capture_default_str();
   app.add_option("--out", out_dir, "scratch folder (removed at the end)")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON here");
   std::string example_path;
@@ -143,6 +145,7 @@ int main(int argc, char** argv) {
   json["repeats"] = repeats;
   json["width"] = options.scene.width;
   json["height"] = options.scene.height;
+  json["realism"] = options.scene.realism;
   json["hardware_concurrency"] = std::thread::hardware_concurrency();
 
   std::printf("synth_bench: %d frames of %dx%d per run, %d runs per thread count\n\n", frames,
@@ -215,7 +218,7 @@ int main(int argc, char** argv) {
       {"sample scene", &sample},
       {"render (raster + shade)", &render},
       {"2D labels (+ alone renders)", &labels},
-      {"keypoints (kitti label code)", &keypoints},
+      {"keypoints (labelling code)", &keypoints},
       {"PNG encode", &encode}};
   for (const auto& [name, values] : stages) {
     std::printf("| %-25s | %15.2f |\n", name, Median(*values));
