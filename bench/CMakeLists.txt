@@ -25,12 +25,27 @@ if(TARGET keylift::synth)
   target_compile_options(synth_bench PRIVATE -Wall -Wextra)
 endif()
 
+# synth_stats: image and label statistics of a real and a synthetic KITTI root, side by side.
+if(TARGET keylift::synth)
+  add_executable(synth_stats synth_stats.cc)
+  target_link_libraries(synth_stats PRIVATE keylift::synth CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_compile_options(synth_stats PRIVATE -Wall -Wextra)
+endif()
+
+# template_bench: depth bias of the CAD templates on real KITTI poses, and the solver oracle.
+if(TARGET keylift::synth AND TARGET keylift::labelling)
+  add_executable(template_bench template_bench.cc)
+  target_link_libraries(template_bench PRIVATE keylift::synth keylift::labelling CLI11::CLI11
+    nlohmann_json::nlohmann_json)
+  target_compile_options(template_bench PRIVATE -Wall -Wextra)
+endif()
+
 # rasteriser_bench: cad::Rasterise (1 and 2 threads) and keypoint labels vs cv::fillConvexPoly.
 if(TARGET keylift::cad AND TARGET keylift::kitti)
   find_package(OpenCV REQUIRED COMPONENTS core imgproc)
   add_executable(rasteriser_bench rasteriser_bench.cc)
   target_link_libraries(rasteriser_bench PRIVATE
-    keylift::cad keylift::kitti opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
+    keylift::cad keylift::kitti keylift::labelling opencv_core opencv_imgproc CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(rasteriser_bench PRIVATE -Wall -Wextra)
 endif()
 

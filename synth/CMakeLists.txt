@@ -7,8 +7,9 @@ keylift_add_library(NAME synth
     car_distribution.cc
     car_distribution_default.cc
     dataset_generator.cc
+    dataset_statistics.cc
     scene.cc
     scene_labels.cc
     scene_renderer.cc
-  PUBLIC_LINK keylift::cad keylift::kitti opencv_core opencv_imgproc opencv_imgcodecs
+  PUBLIC_LINK keylift::cad keylift::kitti keylift::labelling opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK Threads::Threads)
