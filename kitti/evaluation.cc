@@ -130,7 +130,7 @@ int CleanFrame(const PreparedFrame& f,
     }
     const bool ignore = f.gt_occlusion[i] > kMaxOcclusion[difficulty] ||
                         f.gt_truncation[i] > kMaxTruncation[difficulty] ||
-                        f.gt_height[i] <= kMinHeight[difficulty];
+                        f.gt_height[i] < kMinHeight[difficulty];
     if (valid_class == 1 && !ignore) {
       (*ignored_gt)[i] = 0;
       ++num_valid;
@@ -409,13 +409,11 @@ std::vector<EvaluationResult> EvaluateSets(const std::vector<EvalFrame>& frames,
       if (d.alpha == -10) compute_aos = false;
       const int c = EvalClassOf(d.type);
       if (c < 0) continue;
+      // The devkit's loadDetections: BEV needs only x != -1000, 3D only y.
       const Eigen::Vector3d& t = d.box.location_in_cam;
       if (d.box2d(0) >= 0) evaluated[c][0] = true;
-      if (t.x() != -1000 && t.z() != -1000 && d.box.dims.w > 0 && d.box.dims.l > 0)
-        evaluated[c][1] = true;
-      if (t.x() != -1000 && t.y() != -1000 && t.z() != -1000 && d.box.dims.h > 0 &&
-          d.box.dims.w > 0 && d.box.dims.l > 0)
-        evaluated[c][2] = true;
+      if (t.x() != -1000) evaluated[c][1] = true;
+      if (t.y() != -1000) evaluated[c][2] = true;
     }
   }
 

@@ -5,9 +5,9 @@
 //   neighbouring classes (Van for Car, Person_sitting for Pedestrian) are
 //   ignored ground truth: a detection on them is neither TP nor FP;
 // - difficulties easy / moderate / hard: a ground-truth box counts when
-//   occlusion <= 0/1/2, truncation <= 0.15/0.3/0.5 and 2D height > 40/25/25 px
-//   (strictly greater: the devkit ignores `height <= MIN_HEIGHT`); otherwise
-//   it is ignored. Detections lower than the minimum height (height truncated
+//   occlusion <= 0/1/2, truncation <= 0.15/0.3/0.5 and 2D height >= 40/25/25 px
+//   (the devkit ignores `height < MIN_HEIGHT`: a 40.0 px box is easy; the
+//   Python evaluators' `<=` is not the devkit's rule); otherwise it is ignored. Detections lower than the minimum height (height truncated
 //   to an int, then `< MIN_HEIGHT`) are ignored;
 // - unassigned detections overlapping a DontCare region by more than the
 //   class threshold (intersection over the detection's own area, in the
@@ -17,8 +17,8 @@
 //   41 recall points, precision and AOS made monotone by the maximum to the
 //   right; AP R11 = mean of points 0, 4, ..., 40; AP R40 = mean of 1..40;
 // - a class is evaluated for a metric only when at least one detection of it
-//   is usable for that metric (2D: x1 >= 0; BEV: x, z != −1000, w, l > 0;
-//   3D: also y != −1000, h > 0); AOS only for 2D and only when no detection
+//   is usable for that metric, by the devkit's test alone (2D: x1 >= 0;
+//   BEV: x != −1000; 3D: y != −1000); AOS only for 2D and only when no detection
 //   has alpha == −10.
 // Departures (documented in docs/EVALUATION.md): precision of a recall point
 // with no TP and no FP is 0 (the devkit divides 0/0); overlap areas use |dims|.

@@ -199,12 +199,15 @@ TEST(EvaluationTest, PersonSittingIsIgnoredForPedestrians) {
 
 TEST(EvaluationTest, DifficultyFiltersAtTheirBoundaries) {
   EvalFrame f;
-  // Heights: 40 exactly is NOT easy (the devkit ignores height <= 40); 40.5
-  // is. 25 exactly is not moderate/hard, 25.5 is.
+  // Heights: 40 exactly IS easy (evaluate_object_3d_offline.cpp ignores
+  // `height < MIN_HEIGHT`; `<=` is the Python evaluators' rule); 39.5 is not.
+  // 25 exactly is moderate/hard, 24.5 is not.
   f.ground_truth.push_back(MakeObject("Car", 0, 100, 40.0, 0, 10));
   f.ground_truth.push_back(MakeObject("Car", 100, 100, 40.5, 3, 10));
   f.ground_truth.push_back(MakeObject("Car", 200, 100, 25.0, 6, 10));
   f.ground_truth.push_back(MakeObject("Car", 300, 100, 25.5, 9, 10));
+  f.ground_truth.push_back(MakeObject("Car", 800, 100, 39.5, 24, 10));
+  f.ground_truth.push_back(MakeObject("Car", 900, 100, 24.5, 27, 10));
   // Occlusion: <= 0 / 1 / 2 per level. Truncation: <= 0.15 / 0.3 / 0.5.
   Object occluded1 = MakeObject("Car", 400, 100, 60, 12, 10);
   occluded1.occlusion = 1;
@@ -218,12 +221,42 @@ TEST(EvaluationTest, DifficultyFiltersAtTheirBoundaries) {
   f.detections.push_back(MakeObject("Car", 0, 100, 40, 0, 10, 0.5));  // keeps Car evaluated
   const EvaluationResult r = Evaluate({f}, {});
   const auto& curves = r.Get(kCar, EvalMetric::kImage).curves;
-  // easy: 40.5, truncated15            -> 2
-  // moderate: + 40, 25.5, occluded1, truncated31? no (0.31 > 0.3) -> 2 + 3 = 5
-  // hard: + 25? no (<= 25), truncated31 (<= 0.5) -> 6; occluded3 never.
-  EXPECT_EQ(curves[0].num_ground_truth, 2);
-  EXPECT_EQ(curves[1].num_ground_truth, 5);
-  EXPECT_EQ(curves[2].num_ground_truth, 6);
+  // easy: 40, 40.5, truncated15 -> 3 (39.5 too low)
+  // moderate: + 39.5, 25, 25.5, occluded1 -> 7 (24.5 too low; truncated31:
+  //   0.31 > 0.3)
+  // hard: + truncated31 (<= 0.5) -> 8; occluded3 never.
+  EXPECT_EQ(curves[0].num_ground_truth, 3);
+  EXPECT_EQ(curves[1].num_ground_truth, 7);
+  EXPECT_EQ(curves[2].num_ground_truth, 8);
+}
+
+TEST(EvaluationTest, MetricEligibilityIsTheDevkitsTest) {
+  // loadDetections: BEV is evaluated when some detection of the class has
+  // x != -1000, 3D when some has y != -1000; z and the dimensions play no
+  // part (a detection with z = -1000 and dims -1 still switches BEV/3D on).
+  auto run = [](double x, double y) {
+    EvalFrame f;
+    f.ground_truth.push_back(MakeObject("Car", 100, 100, 45, 0, 20));
+    Object d = MakeObject("Car", 100, 100, 45, x, -1000, 0.9);
+    d.box.location_in_cam.y() = y;
+    d.box.dims = Dimensions{-1, -1, -1};
+    f.detections.push_back(d);
+    return Evaluate({f}, {});
+  };
+  const EvaluationResult both = run(1.0, 1.6);
+  EXPECT_TRUE(both.Get(kCar, EvalMetric::kImage).evaluated);
+  EXPECT_TRUE(both.Get(kCar, EvalMetric::kBev).evaluated);
+  EXPECT_TRUE(both.Get(kCar, EvalMetric::k3d).evaluated);
+  const EvaluationResult bev_only = run(1.0, -1000);
+  EXPECT_TRUE(bev_only.Get(kCar, EvalMetric::kBev).evaluated);
+  EXPECT_FALSE(bev_only.Get(kCar, EvalMetric::k3d).evaluated);
+  const EvaluationResult only_3d = run(-1000, 1.6);
+  EXPECT_FALSE(only_3d.Get(kCar, EvalMetric::kBev).evaluated);
+  EXPECT_TRUE(only_3d.Get(kCar, EvalMetric::k3d).evaluated);
+  const EvaluationResult image_only = run(-1000, -1000);
+  EXPECT_TRUE(image_only.Get(kCar, EvalMetric::kImage).evaluated);
+  EXPECT_FALSE(image_only.Get(kCar, EvalMetric::kBev).evaluated);
+  EXPECT_FALSE(image_only.Get(kCar, EvalMetric::k3d).evaluated);
 }
 
 TEST(EvaluationTest, DetectionHeightFilterTruncatesToPixels) {

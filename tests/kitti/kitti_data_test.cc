@@ -72,10 +72,16 @@ TEST(KittiDataTest, GroundTruthAsResultsGivesHundredOnVal) {
   EXPECT_GE(checked, 18);
 }
 
-TEST(KittiDataTest, PointGnnValMatchesItsPublishedNumbers) {
+TEST(KittiDataTest, PointGnnValMatchesTheOfficialDevkit) {
   SKIP_WITHOUT_DATA();
-  // Point-GNN (Shi & Rajkumar, CVPR 2020) reports on the 3DOP val split, Car,
-  // R11 at IoU 0.7: 3D 87.89 / 78.34 / 77.38, BEV 89.82 / 88.31 / 87.16.
+  // The official evaluate_object_3d_offline.cpp, run on the same 3769 result
+  // files (docs/EVALUATION.md, "Validation on real data"), gives for Car at
+  // IoU 0.7 (easy / moderate / hard):
+  //   3D  R11 87.8823 78.3329 77.3747   R40 90.8385 82.2890 77.7154
+  //   BEV R11 89.8241 88.3035 87.1560   R40 93.1997 89.5888 86.9740
+  // Point-GNN's published 87.89 / 78.34 / 77.38 (3D R11) are these under the
+  // Python evaluators' `height <= MIN_HEIGHT`, which drops six val Cars that
+  // are exactly 40 or 25 px tall.
   EvalInputOptions in;
   in.ground_truth = DataRoot() + "/kitti/training/label_2";
   in.results = DataRoot() + "/predictions/pointgnn_val";
@@ -86,12 +92,17 @@ TEST(KittiDataTest, PointGnnValMatchesItsPublishedNumbers) {
   EvaluationOptions options;
   options.num_threads = 2;
   const EvaluationResult r = Evaluate(input.frames, options);
-  const double published_3d[3] = {87.89, 78.34, 77.38};
-  const double published_bev[3] = {89.82, 88.31, 87.16};
+  const double devkit_3d_r11[3] = {87.8823, 78.3329, 77.3747};
+  const double devkit_3d_r40[3] = {90.8385, 82.2890, 77.7154};
+  const double devkit_bev_r11[3] = {89.8241, 88.3035, 87.1560};
+  const double devkit_bev_r40[3] = {93.1997, 89.5888, 86.9740};
   for (int d = 0; d < 3; ++d) {
-    EXPECT_NEAR(r.Get(EvalClass::kCar, EvalMetric::k3d).curves[d].ApR11(), published_3d[d], 0.005);
-    EXPECT_NEAR(r.Get(EvalClass::kCar, EvalMetric::kBev).curves[d].ApR11(), published_bev[d],
-                0.005);
+    const PrCurve& c3d = r.Get(EvalClass::kCar, EvalMetric::k3d).curves[d];
+    const PrCurve& bev = r.Get(EvalClass::kCar, EvalMetric::kBev).curves[d];
+    EXPECT_NEAR(c3d.ApR11(), devkit_3d_r11[d], 0.001) << d;
+    EXPECT_NEAR(c3d.ApR40(), devkit_3d_r40[d], 0.001) << d;
+    EXPECT_NEAR(bev.ApR11(), devkit_bev_r11[d], 0.001) << d;
+    EXPECT_NEAR(bev.ApR40(), devkit_bev_r40[d], 0.001) << d;
   }
 }
 
