@@ -2,7 +2,8 @@
 // a CAD template, its keypoints are projected through KITTI's P2 with pixel
 // noise, and Lift + Refine recover the 3D box; a table compares with the
 // truth. --objects-out/--calib-out write the same cars as input for
-// `keylift refine`.
+// `keylift refine`, --truth-out their true boxes as KITTI label lines (in
+// --objects-out order) so that a caller can score what refine returns.
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
@@ -20,6 +21,7 @@
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
+#include "kitti/label.h"
 #include "kitti/text_io.h"
 #include "solver/pose_refiner.h"
 
@@ -59,13 +61,15 @@ int RunSolverDemo(int argc, char** argv) {
   unsigned seed = 1;
   double sigma_px = 1.0;
   std::string templates_path = cad::DefaultTemplatesPath();
-  std::string objects_out, calib_out;
+  std::string objects_out, calib_out, truth_out;
   app.add_option("--cars", num_cars, "number of cars")->capture_default_str()->check(CLI::Range(1, 1000000));
   app.add_option("--seed", seed, "random seed")->capture_default_str();
   app.add_option("--sigma", sigma_px, "keypoint pixel noise (sd)")->capture_default_str()->check(CLI::Range(0.0, 100.0));
   app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
   app.add_option("--objects-out", objects_out, "write the observations as `keylift refine` input");
   app.add_option("--calib-out", calib_out, "write the KITTI calib used");
+  app.add_option("--truth-out", truth_out,
+                 "write the true boxes as KITTI label lines, one per car in --objects-out order");
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
@@ -89,6 +93,7 @@ int RunSolverDemo(int argc, char** argv) {
               "z_lift", "z_ref", "dz_ref%", "dyaw_deg", "sd_z", "iter", "flags");
   std::vector<double> depth_errors, yaw_errors, lift_errors;
   nlohmann::json objects = nlohmann::json::array();
+  std::vector<kitti::Object> truths;
   int failures = 0;
   for (int i = 0; i < num_cars; ++i) {
     ObjectRecord record;
@@ -129,6 +134,12 @@ int RunSolverDemo(int argc, char** argv) {
     obs.dims = truth.dims;
     obs.orientation = OrientationPrior{WrapAngle(truth.Alpha() + prior_sigma * noise(rng)), prior_sigma};
     objects.push_back(ObjectToJson(record));
+    kitti::Object truth_label;
+    truth_label.type = "Car";
+    truth_label.box = truth;
+    truth_label.alpha = truth.Alpha();
+    if (const auto rect = ProjectedRectangle(truth, camera)) truth_label.box2d = *rect;
+    truths.push_back(truth_label);
 
     RefineResult result;
     const bool ok = LiftAndRefine(obs, cad, camera, options, &result);
@@ -160,6 +171,10 @@ int RunSolverDemo(int argc, char** argv) {
                                      {"objects", objects}};
     kitti::internal::WriteFileAtomically(objects_out, document.dump(2) + "\n");
     std::printf("wrote %s\n", objects_out.c_str());
+  }
+  if (!truth_out.empty()) {
+    kitti::WriteLabelFile(truth_out, truths);
+    std::printf("wrote %s\n", truth_out.c_str());
   }
   if (!calib_out.empty()) {
     kitti::Calib calib;

@@ -24,6 +24,10 @@ using internal::BuildTerms;
 using internal::kMaxResiduals;
 using internal::Terms;
 
+// A covariance (or information matrix) whose smallest eigenvalue is below
+// this fraction of its largest is rank deficient: kQualityCovarianceFailed.
+constexpr double kMinReciprocalCondition = 1e-12;
+
 struct Solution {
   Eigen::Vector4d pose;
   Eigen::Vector3d dims_hwl;
@@ -157,12 +161,20 @@ void CeresCovariance(CeresRun* run,
   const double* pose = run->pose.data();
   const std::vector<std::pair<const double*, const double*>> blocks = {{pose, pose}};
   Eigen::Matrix<double, 4, 4, Eigen::RowMajor> matrix;
+  // Compute() checks the singular values of J, of which there are only
+  // min(rows, 4): with fewer than 4 residuals it returns the rank-deficient
+  // pseudo-inverse as a success. The eigenvalues of the result are checked
+  // with the TinySolver path's rule, so both back ends fail alike.
   if (estimator.Compute(blocks, &run->problem) &&
       estimator.GetCovarianceBlock(pose, pose, matrix.data()) && matrix.allFinite()) {
-    *covariance = Eigen::Matrix4d(matrix);
-  } else {
-    *covariance_failed = true;
+    const Eigen::Vector4d values =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d>(Eigen::Matrix4d(matrix)).eigenvalues();
+    if (values(0) > kMinReciprocalCondition * values(3)) {
+      *covariance = Eigen::Matrix4d(matrix);
+      return;
+    }
   }
+  *covariance_failed = true;
 }
 
 // (J^T J)^-1 of the TinySolver residuals at the solution.
@@ -177,7 +189,7 @@ void TinyCovariance(const Terms& terms,
   const Eigen::Matrix4d information = jacobian.transpose() * jacobian;
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eigen(information);
   const Eigen::Vector4d values = eigen.eigenvalues();
-  if (eigen.info() != Eigen::Success || !(values(0) > 1e-12 * values(3))) {
+  if (eigen.info() != Eigen::Success || !(values(0) > kMinReciprocalCondition * values(3))) {
     *covariance_failed = true;
     return;
   }

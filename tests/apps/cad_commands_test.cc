@@ -10,6 +10,9 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
 #include "apps/cli.h"
 #include "apps/commands.h"
 #include "tests/apps/run_command.h"
@@ -129,9 +132,35 @@ TEST_F(CadCommandsTest, ShowWritesAPng) {
   EXPECT_EQ(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(),
                                   "--id", "000000", "--out", png.string()}),
             0);
-  const std::string bytes = ReadAll(png);
-  ASSERT_GT(bytes.size(), 1000u);
-  EXPECT_EQ(bytes.substr(1, 3), "PNG");
+  // Decoded, the picture is the 1242 x 375 stand-in frame (no image_2 here)
+  // with frame 000000's labels drawn where they are (cv::Point2d rounds): the
+  // Car's 2D box (587.01, 173.33)-(614.12, 200.12) in green, the DontCare box
+  // from x1 503.89 in grey, the background untouched far from both. Keypoint
+  // marks and the template name share the box's left and bottom edges, so the
+  // test reads the right and top ones.
+  const cv::Mat image = cv::imread(png.string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(image.empty()) << png;
+  ASSERT_EQ(image.cols, 1242);
+  ASSERT_EQ(image.rows, 375);
+  const auto pixel = [&](int x, int y) { return image.at<cv::Vec3b>(y, x); };
+  EXPECT_EQ(pixel(5, 5), cv::Vec3b(40, 40, 40));
+  EXPECT_EQ(pixel(1200, 350), cv::Vec3b(40, 40, 40));
+  const cv::Vec3b green(0, 255, 0), grey(160, 160, 160);
+  const auto count_on_column = [&](int x, int y0, int y1, const cv::Vec3b& colour) {
+    int n = 0;
+    for (int y = y0; y <= y1; ++y) n += pixel(x, y) == colour;
+    return n;
+  };
+  const auto count_on_row = [&](int y, int x0, int x1, const cv::Vec3b& colour) {
+    int n = 0;
+    for (int x = x0; x <= x1; ++x) n += pixel(x, y) == colour;
+    return n;
+  };
+  EXPECT_GE(count_on_column(614, 175, 198, green), 20);  // of 24
+  EXPECT_GE(count_on_row(173, 590, 611, green), 15);     // of 22
+  EXPECT_EQ(count_on_column(560, 175, 198, green), 0);
+  EXPECT_GE(count_on_column(504, 171, 188, grey), 15);   // of 18
+  EXPECT_EQ(count_on_column(500, 171, 188, grey), 0);
   EXPECT_THROW(RunCommand(&RunShow, {"show", "--kitti-root", root_.string(),
                                      "--id", "000001", "--out", png.string()}),
                std::runtime_error);  // no calib

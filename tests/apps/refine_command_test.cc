@@ -1,3 +1,5 @@
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +13,7 @@
 #include "tests/apps/run_command.h"
 #include "kitti/calib.h"
 #include "kitti/label.h"
+#include "solver/geometry.h"
 
 namespace keylift {
 namespace {
@@ -28,8 +31,10 @@ class RefineCommandTest : public ::testing::Test {
     fs::create_directories(dir_);
     objects_ = (dir_ / "objects.json").string();
     calib_ = (dir_ / "calib.txt").string();
+    truth_ = (dir_ / "truth.txt").string();
     ASSERT_EQ(RunCommand(&RunDemo, {"demo", "--solver", "--cars", "6", "--seed", "3", "--sigma", "0.5",
-                             "--objects-out", objects_, "--calib-out", calib_}),
+                             "--objects-out", objects_, "--calib-out", calib_, "--truth-out",
+                             truth_}),
               0);
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -52,7 +57,7 @@ class RefineCommandTest : public ::testing::Test {
   }
 
   fs::path dir_;
-  std::string objects_, calib_;
+  std::string objects_, calib_, truth_;
 };
 
 TEST_F(RefineCommandTest, RefinesDemoCarsToJsonAndKittiLines) {
@@ -64,12 +69,32 @@ TEST_F(RefineCommandTest, RefinesDemoCarsToJsonAndKittiLines) {
   std::ifstream in(out);
   const nlohmann::json poses = nlohmann::json::parse(in);
   ASSERT_EQ(poses["objects"].size(), 6u);
-  for (const auto& pose : poses["objects"]) {
+  // The demo knows the true boxes: 0.5 px keypoint noise leaves the closed-form
+  // lift 3 % off in depth (median over these cars, as `demo` prints), the
+  // refinement well under 1 %.
+  const std::vector<kitti::Object> truth = kitti::ReadLabelFile(truth_);
+  ASSERT_EQ(truth.size(), 6u);
+  std::vector<double> depth_errors;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    const auto& pose = poses["objects"][i];
     EXPECT_EQ(pose["status"], "ok");
-    EXPECT_EQ(pose["location"].size(), 3u);
+    ASSERT_EQ(pose["location"].size(), 3u);
     EXPECT_EQ(pose["covariance_xyz_yaw"].size(), 4u);
-    EXPECT_GT(pose["location"][2].get<double>(), 3.0);
+    const Eigen::Vector3d location(pose["location"][0].get<double>(),
+                                   pose["location"][1].get<double>(),
+                                   pose["location"][2].get<double>());
+    const Box3d& true_box = truth[i].box;
+    const double depth_error =
+        std::abs(location.z() - true_box.location_in_cam.z()) / true_box.location_in_cam.z();
+    depth_errors.push_back(depth_error);
+    EXPECT_LT(depth_error, 0.01) << "car " << i;
+    EXPECT_LT((location - true_box.location_in_cam).norm(), 0.01 * true_box.location_in_cam.z())
+        << "car " << i;
+    EXPECT_LT(std::abs(WrapAngle(pose["yaw"].get<double>() - true_box.yaw)), 3.0 * kPi / 180)
+        << "car " << i;
   }
+  std::sort(depth_errors.begin(), depth_errors.end());
+  EXPECT_LT(depth_errors[depth_errors.size() / 2], 0.005);
   const std::vector<kitti::Object> results = kitti::ReadLabelFile(kitti_out);
   ASSERT_EQ(results.size(), 6u);
   EXPECT_NEAR(results[0].box.location_in_cam.z(), poses["objects"][0]["location"][2].get<double>(),

@@ -195,8 +195,8 @@ void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit,
         t["mesh"].get<std::string>();
   }
   edit(&root);
-  const auto path =
-      std::filesystem::temp_directory_path() / "keylift_bad_templates.json";
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("keylift_bad_templates_" + std::to_string(::getpid()) + ".json");
   std::ofstream(path) << root.dump();
   try {
     LoadTemplates(path.string());
@@ -206,6 +206,7 @@ void ExpectLoadError(const std::function<void(nlohmann::json*)>& edit,
     EXPECT_NE(what.find(path.string()), std::string::npos) << what;
     EXPECT_NE(what.find(needle), std::string::npos) << what;
   }
+  std::filesystem::remove(path);
 }
 
 TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
@@ -253,8 +254,8 @@ TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
       },
       "num_train_cars");
   // Broken JSON.
-  const auto path =
-      std::filesystem::temp_directory_path() / "keylift_broken.json";
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("keylift_broken_" + std::to_string(::getpid()) + ".json");
   std::ofstream(path) << "{\"templates\": [";
   try {
     LoadTemplates(path.string());
@@ -264,6 +265,7 @@ TEST(LoadTemplatesTest, BadFilesGiveClearErrors) {
               std::string::npos)
         << e.what();
   }
+  std::filesystem::remove(path);
 }
 
 // The repository's templates.json (meshes by absolute path) as text, edited

@@ -1,6 +1,7 @@
 #include "solver/lifting.h"
 
 #include <cmath>
+#include <iostream>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -65,16 +66,27 @@ TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
   const CadTemplate t = SedanTemplate(true);
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> x(-12, 12), z(6, 60), yaw(-kPi, kPi);
+  int tested = 0;
+  int without_pair = 0;
   for (int trial = 0; trial < 200; ++trial) {
     const Box3d truth = MakeBox(x(rng), z(rng), yaw(rng));
     ObjectObservation obs = Observe(truth, t, camera, NearestKeypoints(truth, t, 8));
     obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
     LiftResult lifted;
-    if (Lift(obs, t, camera, &lifted) == LiftStatus::kNoVisiblePair) continue;
+    if (Lift(obs, t, camera, &lifted) == LiftStatus::kNoVisiblePair) {
+      ++without_pair;
+      continue;
+    }
+    ++tested;
     ASSERT_EQ(lifted.status, LiftStatus::kOk) << lifted.message;
     EXPECT_LT((lifted.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
     EXPECT_LT(std::abs(WrapAngle(lifted.box.yaw - truth.yaw)), 1e-9);
   }
+  // The 8 nearest keypoints hold a vertical pair for most poses; a skip count
+  // near 200 would make this test vacuous.
+  std::cout << tested << " of 200 poses had a visible vertical pair\n";
+  EXPECT_GE(tested, 150);
+  EXPECT_EQ(tested + without_pair, 200);
 }
 
 TEST(Lift, PicksTheTallestVisiblePair) {

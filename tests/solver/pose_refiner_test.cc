@@ -2,10 +2,15 @@
 
 #include <cmath>
 #include <iostream>
+#include <memory>
+#include <numeric>
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <gtest/gtest.h>
+
+#include "solver/residuals.h"
 
 #include "solver_test_util.h"
 
@@ -435,11 +440,236 @@ TEST_F(PoseRefinerTest, BriefReportAndFlagsAreReadable) {
   RefineResult result;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, RefineOptions(), &result));
   const std::string report = result.summary.BriefReport();
-  EXPECT_NE(report.find("converged"), std::string::npos) << report;
-  EXPECT_NE(report.find("8 keypoints"), std::string::npos) << report;
+  // The report opens with the back end and its verdict ("not converged" also
+  // contains "converged", so the whole prefix is compared).
+  EXPECT_EQ(report.rfind("ceres::TinySolver, converged: cost ", 0), 0u) << report;
+  EXPECT_NE(report.find(" 8 keypoints"), std::string::npos) << report;
   EXPECT_EQ(QualityFlagsToString(kQualityOk), "ok");
   EXPECT_EQ(QualityFlagsToString(kQualityFewKeypoints | kQualityYawAmbiguous),
             "few_keypoints,yaw_ambiguous");
+  RefineOptions one_step;
+  one_step.max_iterations = 1;
+  Box3d far_start = truth;
+  far_start.location_in_cam += Eigen::Vector3d(1.0, 0.0, 3.0);
+  far_start.yaw += 0.3;
+  ASSERT_TRUE(Refine(obs, template_, camera_, far_start, one_step, &result));
+  EXPECT_EQ(result.summary.BriefReport().rfind("ceres::TinySolver, not converged: cost ", 0), 0u)
+      << result.summary.BriefReport();
+}
+
+// One iteration from a start 3 m and 0.3 rad away cannot converge; the default
+// budget does. Both back ends flag the first and not the second.
+TEST_F(PoseRefinerTest, NotConvergedFlagFollowsTheSolver) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  Box3d far_start = truth;
+  far_start.location_in_cam += Eigen::Vector3d(1.0, 0.0, 3.0);
+  far_start.yaw += 0.3;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.backend = backend;
+    options.max_iterations = 1;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
+    EXPECT_FALSE(result.summary.converged);
+    EXPECT_NE(result.quality_flags & kQualityNotConverged, 0u)
+        << QualityFlagsToString(result.quality_flags);
+    options.max_iterations = 50;
+    ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
+    EXPECT_TRUE(result.summary.converged) << result.summary.BriefReport();
+    EXPECT_EQ(result.quality_flags & kQualityNotConverged, 0u)
+        << QualityFlagsToString(result.quality_flags);
+    EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
+  }
+}
+
+// One visible keypoint and no orientation prior: every yaw start fits it
+// exactly (cost 0), so a start > 30 deg from the winner ties with it.
+// Ten keypoints and a good prior leave no such tie.
+TEST_F(PoseRefinerTest, YawAmbiguousFlagsTiedStartsOnly) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  RefineOptions options;
+  options.use_box_fit = false;
+  RefineResult result;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result)) << result.summary.message;
+  EXPECT_EQ(result.summary.num_starts, 4);
+  EXPECT_NE(result.quality_flags & kQualityYawAmbiguous, 0u)
+      << QualityFlagsToString(result.quality_flags);
+
+  ObjectObservation many = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10));
+  RefineOptions no_prior;
+  no_prior.use_orientation_prior = false;  // 4 starts, but the keypoints decide
+  ASSERT_TRUE(Refine(many, template_, camera_, truth, no_prior, &result));
+  EXPECT_EQ(result.summary.num_starts, 4);
+  EXPECT_EQ(result.quality_flags & kQualityYawAmbiguous, 0u)
+      << QualityFlagsToString(result.quality_flags);
+  EXPECT_LT(YawError(result.box.yaw, truth.yaw), 1e-6);
+}
+
+// A car straddling the camera plane: its bumper and front wheels are in front,
+// its centre 0.6 m behind. Refine starts in front (it must) and ends on the
+// true pose, whose centre is behind the camera.
+TEST_F(PoseRefinerTest, BehindCameraFlagsACentreBehindTheCamera) {
+  Box3d truth = MakeBox(0.3, -0.6, -kPi / 2);  // front (+x in the object) along +z
+  std::vector<int> in_front;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    if (truth.PointInCamera(template_.keypoints[k]).z() > 0.5) in_front.push_back(k);
+  }
+  ASSERT_EQ(in_front.size(), 4u);  // headlights and front wheels
+  ObjectObservation obs = Observe(truth, template_, camera_, in_front);
+  obs.box2d.reset();
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.05};
+  Box3d start = truth;
+  start.location_in_cam.z() = 0.3;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.backend = backend;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, start, options, &result)) << result.summary.message;
+    EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6)
+        << result.summary.BriefReport();
+    EXPECT_NE(result.quality_flags & kQualityBehindCamera, 0u)
+        << QualityFlagsToString(result.quality_flags);
+  }
+  // The same car 4 m further away is in front: no flag.
+  truth.location_in_cam.z() += 4.0;
+  ObjectObservation in_view = Observe(truth, template_, camera_, in_front);
+  in_view.box2d.reset();
+  in_view.orientation = OrientationPrior{truth.Alpha(), 0.05};
+  RefineResult result;
+  ASSERT_TRUE(Refine(in_view, template_, camera_, truth, RefineOptions(), &result));
+  EXPECT_EQ(result.quality_flags & kQualityBehindCamera, 0u);
+}
+
+// Two residuals for four unknowns: J^T J has rank 2 and no covariance exists.
+TEST_F(PoseRefinerTest, CovarianceFailedOnARankDeficientProblem) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  ObjectObservation many = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  many.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.backend = backend;
+    options.compute_covariance = true;
+    options.use_orientation_prior = false;
+    options.num_yaw_starts = 1;
+    SCOPED_TRACE(static_cast<int>(backend));
+    RefineResult result;
+    ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result));
+    EXPECT_NE(result.quality_flags & kQualityCovarianceFailed, 0u)
+        << (result.covariance ? *result.covariance : Eigen::Matrix4d::Zero());
+    EXPECT_FALSE(result.covariance.has_value());
+    options.use_orientation_prior = true;
+    ASSERT_TRUE(Refine(many, template_, camera_, truth, options, &result));
+    EXPECT_EQ(result.quality_flags & kQualityCovarianceFailed, 0u);
+    ASSERT_TRUE(result.covariance.has_value());
+    EXPECT_TRUE(result.covariance->allFinite());
+  }
+}
+
+// kAuto: ceres::Problem when dimensions are refined (TinySolver has no
+// dimension block), TinySolver otherwise; the summary names the one used.
+TEST_F(PoseRefinerTest, AutoBackendPicksCeresOnlyForDimensions) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, template_, camera_, all);
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  obs.dims.l *= 1.1;  // a wrong length that only a dimension block can fix
+  RefineOptions options;
+  ASSERT_EQ(options.backend, RefineOptions::Backend::kAuto);
+  RefineResult result;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.summary.message.rfind("ceres::TinySolver", 0), 0u) << result.summary.message;
+  EXPECT_EQ(result.box.dims.l, obs.dims.l);
+  options.refine_dimensions = true;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.summary.message.rfind("ceres::Problem", 0), 0u) << result.summary.message;
+  EXPECT_LT(std::abs(result.box.dims.l - truth.dims.l), std::abs(obs.dims.l - truth.dims.l));
+}
+
+// With an outlier keypoint whose Huber term is active, the covariance is the
+// inverse Gauss-Newton information of the robust cost each back end
+// minimises, recomputed here from the public functors alone:
+//   ceres::Problem: ceres::Covariance scales a block's Jacobian by
+//                   sqrt(rho'(s)) (rho'' < 0 on Huber's linear part, so
+//                   Ceres' corrector applies no second-order term);
+//   TinySolver:     the Jacobian of the rescaled residual
+//                   sqrt(rho(s)) r / |r| (ApplyHuberInPlace).
+// Both carry less information from the outlier than a plain least-squares
+// term would, so the covariance without Huber is smaller.
+TEST_F(PoseRefinerTest, CovarianceWithActiveHuberTerms) {
+  const Box3d truth = MakeBox(1.0, 15.0, 0.7);
+  const std::vector<int> visible = NearestKeypoints(truth, template_, 9);
+  ObjectObservation obs = Observe(truth, template_, camera_, visible);
+  obs.box2d.reset();
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  obs.uv_in_image[visible[0]] += Eigen::Vector2d(25.0, -15.0);
+  const double huber = 2.0;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.backend = backend;
+    options.compute_covariance = true;
+    options.keypoint_huber = huber;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, truth, options, &result));
+    ASSERT_TRUE(result.covariance.has_value());
+    const double pose[4] = {result.box.location_in_cam.x(), result.box.location_in_cam.y(),
+                            result.box.location_in_cam.z(), result.box.yaw};
+    const Eigen::Vector3d dims = obs.dims.AsHwl();
+    const double* parameters[2] = {pose, dims.data()};
+    Eigen::Matrix4d information = Eigen::Matrix4d::Zero();
+    Eigen::Matrix4d plain_information = Eigen::Matrix4d::Zero();
+    int active = 0;
+    for (int id : visible) {
+      std::unique_ptr<ceres::CostFunction> cost(KeypointReprojectionError::Create(
+          camera_.projection(), template_.keypoints[id], obs.uv_in_image[id], 1.0));
+      Eigen::Vector2d r;
+      Eigen::Matrix<double, 2, 4, Eigen::RowMajor> j;
+      Eigen::Matrix<double, 2, 3, Eigen::RowMajor> j_dims;
+      double* jacobians[2] = {j.data(), j_dims.data()};
+      ASSERT_TRUE(cost->Evaluate(parameters, r.data(), jacobians));
+      const Eigen::Matrix<double, 2, 4> jacobian = j;
+      plain_information += jacobian.transpose() * jacobian;
+      const double norm = r.norm();
+      if (norm <= huber) {
+        information += jacobian.transpose() * jacobian;
+        continue;
+      }
+      ++active;
+      Eigen::Matrix<double, 2, 4> robust;
+      if (backend == RefineOptions::Backend::kCeresProblem) {
+        robust = std::sqrt(huber / norm) * jacobian;  // sqrt(rho'), rho' = delta / |r|
+      } else {
+        const double g = std::sqrt(2.0 * huber * norm - huber * huber);
+        const Eigen::Matrix2d d_rescaled =
+            (g / norm) * Eigen::Matrix2d::Identity() +
+            (huber * (huber - norm) / (g * norm * norm * norm)) * r * r.transpose();
+        robust = d_rescaled * jacobian;
+      }
+      information += robust.transpose() * robust;
+    }
+    ASSERT_EQ(active, 1);
+    std::unique_ptr<ceres::CostFunction> prior(
+        OrientationPriorError::Create(obs.orientation->alpha, obs.orientation->sigma));
+    double r_prior;
+    Eigen::Matrix<double, 1, 4> j_prior;
+    double* prior_jacobians[1] = {j_prior.data()};
+    ASSERT_TRUE(prior->Evaluate(parameters, &r_prior, prior_jacobians));
+    information += j_prior.transpose() * j_prior;
+    plain_information += j_prior.transpose() * j_prior;
+    const Eigen::Matrix4d expected = information.inverse();
+    EXPECT_LT((*result.covariance - expected).norm(), 1e-6 * expected.norm())
+        << "got\n" << *result.covariance << "\nexpected\n" << expected;
+    // Huber discounts the outlier: the pose is less certain than a plain
+    // least-squares covariance at the same point says.
+    const Eigen::Matrix4d plain = plain_information.inverse();
+    EXPECT_GT((*result.covariance)(2, 2), plain(2, 2));
+  }
 }
 
 }  // namespace
