@@ -84,6 +84,17 @@ T YawFromAlpha(const T& alpha, const T& x, const T& z) {
   return WrapAngle(T(alpha + RayAngle(x, z)));
 }
 
+// diag(l, h, w) * k_hat: a normalised CAD point k_hat (DESIGN §2, x by length,
+// y by height, z by width) in metres in the object frame; dims_hwl = (h, w, l),
+// KITTI order. The one place that scaling is written.
+template <typename D>
+Eigen::Matrix<D, 3, 1> ScaledPointInObject(const Eigen::Matrix<D, 3, 1>& dims_hwl,
+                                           const Eigen::Matrix<double, 3, 1>& normalised_point_in_obj) {
+  return Eigen::Matrix<D, 3, 1>(dims_hwl(2) * normalised_point_in_obj(0),
+                                dims_hwl(0) * normalised_point_in_obj(1),
+                                dims_hwl(1) * normalised_point_in_obj(2));
+}
+
 // A normalised CAD point k_hat (DESIGN §2) scaled to metres and placed in the
 // camera: cam_from_obj_rotation * diag(l, h, w) * k_hat + location. Takes the
 // rotation so that callers placing many points compute RotationY(yaw) once.
@@ -96,11 +107,8 @@ Eigen::Matrix<T, 3, 1> ObjectPointInCamera(
     const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
     const Eigen::Matrix<D, 3, 1>& dims_hwl,
     const Eigen::Matrix<double, 3, 1>& normalised_point_in_obj) {
-  const Eigen::Matrix<D, 3, 1> point_in_obj(
-      dims_hwl(2) * normalised_point_in_obj(0),
-      dims_hwl(0) * normalised_point_in_obj(1),
-      dims_hwl(1) * normalised_point_in_obj(2));
-  return cam_from_obj_rotation * point_in_obj + location_in_cam;
+  return cam_from_obj_rotation * ScaledPointInObject(dims_hwl, normalised_point_in_obj) +
+         location_in_cam;
 }
 
 template <typename T>

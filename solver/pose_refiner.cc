@@ -13,16 +13,16 @@
 #include <Eigen/Eigenvalues>
 
 #include "solver/geometry.h"
-#include "solver/pose_cost.h"
+#include "solver/internal/residual_blocks.h"
 #include "solver/residuals.h"
 
 namespace keylift {
 namespace {
 
-using internal::AnalyticPoseCost;
-using internal::BuildTerms;
+using internal::BuildResidualBlocks;
 using internal::kMaxResiduals;
-using internal::Terms;
+using internal::ResidualBlocks;
+using internal::TinyCost;
 
 // A covariance (or information matrix) whose smallest eigenvalue is below
 // this fraction of its largest is rank deficient: kQualityCovarianceFailed.
@@ -38,12 +38,12 @@ struct Solution {
   bool ok = false;
 };
 
-Solution SolveTiny(const Terms& terms,
+Solution SolveTiny(const ResidualBlocks& blocks,
                    const Eigen::Vector4d& start,
                    const Eigen::Vector3d& dims_hwl,
                    const RefineOptions& options) {
-  const AnalyticPoseCost function{&terms, dims_hwl};
-  ceres::TinySolver<AnalyticPoseCost> solver;
+  const TinyCost function(&blocks, dims_hwl);
+  ceres::TinySolver<TinyCost> solver;
   solver.options.max_num_iterations = options.max_iterations;
   solver.options.gradient_tolerance = options.gradient_tolerance;
   solver.options.parameter_tolerance = options.parameter_tolerance;
@@ -55,7 +55,7 @@ Solution SolveTiny(const Terms& terms,
   // like ceres::Solver's relative one for noisy data; noise-free data converge
   // quadratically and still end on the exact pose (tests/solver).
   solver.options.function_tolerance =
-      options.function_tolerance * std::max(1.0, 0.5 * (terms.NumResiduals() - 4));
+      options.function_tolerance * std::max(1.0, 0.5 * (blocks.num_residuals() - 4));
   Eigen::Vector4d pose = start;
   const auto& summary = solver.Solve(function, &pose);
   Solution solution;
@@ -65,34 +65,9 @@ Solution SolveTiny(const Terms& terms,
   solution.final_cost = summary.final_cost;
   solution.iterations = summary.iterations;
   solution.converged =
-      summary.status != ceres::TinySolver<AnalyticPoseCost>::HIT_MAX_ITERATIONS;
+      summary.status != ceres::TinySolver<TinyCost>::HIT_MAX_ITERATIONS;
   solution.ok = pose.allFinite() && std::isfinite(summary.final_cost);
   return solution;
-}
-
-void AddCeresBlocks(const Terms& terms, double* pose, double* dims, ceres::Problem* problem) {
-  for (const Terms::Keypoint& keypoint : terms.keypoints) {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<KeypointReprojectionError, 2, 4, 3>(
-            new KeypointReprojectionError(keypoint.error)),
-        new ceres::HuberLoss(terms.keypoint_huber), pose, dims);
-  }
-  if (terms.box) {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(new BoxFitError(*terms.box)),
-        new ceres::HuberLoss(terms.box_huber), pose, dims);
-  }
-  if (terms.orientation) {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<OrientationPriorError, 1, 4>(
-            new OrientationPriorError(*terms.orientation)),
-        nullptr, pose);
-  }
-  if (terms.ground) {
-    problem->AddResidualBlock(new ceres::AutoDiffCostFunction<GroundPlaneError, 1, 4>(
-                                  new GroundPlaneError(*terms.ground)),
-                              nullptr, pose);
-  }
 }
 
 // One ceres::Problem and the parameter blocks it points into, kept after the
@@ -103,7 +78,7 @@ struct CeresRun {
   ceres::Problem problem;
 };
 
-Solution SolveCeres(const Terms& terms,
+Solution SolveCeres(const ResidualBlocks& blocks,
                     const Eigen::Vector4d& start,
                     const Eigen::Vector3d& dims_hwl,
                     const RefineOptions& options,
@@ -116,10 +91,8 @@ Solution SolveCeres(const Terms& terms,
   double* dims = run->dims_hwl.data();
   problem.AddParameterBlock(pose, 4);
   problem.AddParameterBlock(dims, 3);
-  AddCeresBlocks(terms, pose, dims, &problem);
+  internal::AddToProblem(blocks, pose, dims, &problem);
   if (options.refine_dimensions) {
-    problem.AddResidualBlock(DimensionPriorError::Create(dims_hwl, options.dims_sigma_m),
-                             nullptr, dims);
     for (int i = 0; i < 3; ++i) problem.SetParameterLowerBound(dims, i, 0.05);
   } else {
     problem.SetParameterBlockConstant(dims);
@@ -178,11 +151,11 @@ void CeresCovariance(CeresRun* run,
 }
 
 // (J^T J)^-1 of the TinySolver residuals at the solution.
-void TinyCovariance(const Terms& terms,
+void TinyCovariance(const ResidualBlocks& blocks,
                     const Solution& solution,
                     std::optional<Eigen::Matrix4d>* covariance,
                     bool* covariance_failed) {
-  const AnalyticPoseCost function{&terms, solution.dims_hwl};
+  const TinyCost function(&blocks, solution.dims_hwl);
   Eigen::Matrix<double, kMaxResiduals, 1> residuals;
   Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
   function(solution.pose.data(), residuals.data(), jacobian.data());
@@ -263,7 +236,7 @@ bool RefineFromStarts(const ObjectObservation& observation,
                       const std::vector<Box3d>& starts,
                       const RefineOptions& options,
                       RefineResult* result) {
-  const Terms terms = BuildTerms(observation, cad_template, camera, options);
+  const ResidualBlocks blocks = BuildResidualBlocks(observation, cad_template, camera, options);
   const bool use_ceres = UseCeres(options);
   const bool keep_runs = use_ceres && options.compute_covariance;
   std::vector<Solution> solutions;
@@ -275,8 +248,8 @@ bool RefineFromStarts(const ObjectObservation& observation,
                                start.location_in_cam.z(), start.yaw);
     const Eigen::Vector3d dims = observation.dims.AsHwl();
     solutions.push_back(
-        use_ceres ? SolveCeres(terms, pose, dims, options, keep_runs ? &runs[i] : nullptr)
-                  : SolveTiny(terms, pose, dims, options));
+        use_ceres ? SolveCeres(blocks, pose, dims, options, keep_runs ? &runs[i] : nullptr)
+                  : SolveTiny(blocks, pose, dims, options));
   }
   int best = -1;
   for (int i = 0; i < static_cast<int>(solutions.size()); ++i) {
@@ -285,7 +258,8 @@ bool RefineFromStarts(const ObjectObservation& observation,
   }
   RefineSummary& summary = result->summary;
   summary.num_starts = static_cast<int>(starts.size());
-  summary.num_visible_keypoints = static_cast<int>(terms.keypoints.size());
+  summary.num_visible_keypoints =
+      static_cast<int>(blocks.blocks<KeypointReprojectionError>().size());
   if (best < 0) {
     result->status = RefineStatus::kSolverFailed;
     summary.message = "the solver returned no finite solution from any start";
@@ -339,13 +313,14 @@ bool RefineFromStarts(const ObjectObservation& observation,
     } else {
       Solution at_optimum = solution;
       at_optimum.pose(3) = box.yaw;
-      if (options.covariance_box_sigma_px > 0.0 && terms.box) {
+      if (options.covariance_box_sigma_px > 0.0 && !blocks.blocks<BoxFitError>().empty()) {
         RefineOptions covariance_options = options;
         covariance_options.box_sigma_px = options.covariance_box_sigma_px;
-        const Terms covariance_terms = BuildTerms(observation, cad_template, camera, covariance_options);
-        TinyCovariance(covariance_terms, at_optimum, &result->covariance, &failed);
+        const ResidualBlocks covariance_blocks =
+            BuildResidualBlocks(observation, cad_template, camera, covariance_options);
+        TinyCovariance(covariance_blocks, at_optimum, &result->covariance, &failed);
       } else {
-        TinyCovariance(terms, at_optimum, &result->covariance, &failed);
+        TinyCovariance(blocks, at_optimum, &result->covariance, &failed);
       }
     }
     if (failed) result->quality_flags |= kQualityCovarianceFailed;

@@ -1,8 +1,17 @@
 // The reprojection-consistency residuals (DESIGN §4): header-only functors in
-// the style of Ceres' SnavelyReprojectionError. The same functors build the
-// Ceres refinement (solver/pose_refiner.cc) and are meant to be evaluated with
-// ceres::Jet for the training loss, so nothing here is Ceres-solver specific
-// except the Create() factories.
+// the style of Ceres' SnavelyReprojectionError, each the one definition of its
+// residual. Every functor carries
+//   - its templated maths (operator() for ceres::AutoDiffCostFunction and the
+//     training loss's ceres::Jet evaluation),
+//   - kNumResiduals and kParameters (which of the pose / dims blocks it reads),
+//   - EvaluateWithJacobian(): the value and the analytic Jacobian with respect
+//     to the pose, for the TinySolver fast path, next to the maths it
+//     differentiates (tests/solver/residuals_test.cc checks each against
+//     autodiff of operator()),
+//   - a Create() factory for ceres::Problem.
+// The refinement builds one list of blocks from these (solver/internal/
+// residual_blocks.h) that both back ends loop over; a new prior is a new
+// functor here plus the line that adds it to that list.
 //
 // Parameter blocks:
 //   pose = [x, y, z, yaw]: location_in_cam (the box's bottom centre in camera
@@ -24,40 +33,43 @@
 #include <ceres/autodiff_cost_function.h>
 #include <ceres/jet.h>
 #include <Eigen/Core>
+#include <glog/logging.h>
 
 #include "solver/box3d.h"
 #include "solver/geometry.h"
+#include "solver/internal/projection.h"
 
 namespace keylift {
 
-// The value of a double or of a ceres::Jet (its scalar part).
-inline double ScalarPart(double x) { return x; }
-template <typename T, int N>
-T ScalarPart(const ceres::Jet<T, N>& x) {
-  return x.a;
-}
-template <typename T, int R, int C>
-Eigen::Matrix<double, R, C> ScalarPart(const Eigen::Matrix<T, R, C>& m) {
-  return m.unaryExpr([](const T& x) { return ScalarPart(x); }).template cast<double>();
-}
+using internal::PoseJacobianRow;
 
-// Projective depth below which a point counts as behind the camera; the
-// residuals clamp to it so that a step through the camera gives a large, finite
-// cost instead of a sign flip (TinySolver ignores evaluation failures).
-constexpr double kMinProjectiveDepth = 1e-3;
+// Which parameter blocks a residual reads (see the header comment).
+enum class ResidualParameters { kPose, kDims, kPoseAndDims };
 
-template <typename T>
-Eigen::Matrix<T, 2, 1> ProjectClamped(const Eigen::Matrix<double, 3, 4>& projection,
-                                      const Eigen::Matrix<T, 3, 1>& point_in_cam) {
-  const Eigen::Matrix<T, 3, 1> h = projection.leftCols<3>() * point_in_cam +
-                                   projection.col(3).cast<T>();
-  T depth = h(2);
-  if (depth < T(kMinProjectiveDepth)) depth = T(kMinProjectiveDepth);
-  return Eigen::Matrix<T, 2, 1>(h(0) / depth, h(1) / depth);
-}
+// The point where the fast path evaluates every block: pose [x, y, z, yaw]
+// and dims [h, w, l] as doubles, with the yaw's rotation computed once.
+struct PoseValue {
+  PoseValue(const double* pose, const Eigen::Vector3d& dims_hwl)
+      : pose(pose),
+        location_in_cam(pose[0], pose[1], pose[2]),
+        cos_yaw(std::cos(pose[3])),
+        sin_yaw(std::sin(pose[3])),
+        cam_from_obj_rotation(RotationY(pose[3])),
+        dims_hwl(dims_hwl) {}
+
+  const double* pose;
+  Eigen::Vector3d location_in_cam;
+  double cos_yaw;
+  double sin_yaw;
+  Eigen::Matrix3d cam_from_obj_rotation;
+  Eigen::Vector3d dims_hwl;
+};
 
 // (pi(P2, location + R_y(yaw) diag(l, h, w) k_hat) - uv) / sigma. 2 residuals.
 struct KeypointReprojectionError {
+  static constexpr int kNumResiduals = 2;
+  static constexpr ResidualParameters kParameters = ResidualParameters::kPoseAndDims;
+
   KeypointReprojectionError(const Eigen::Matrix<double, 3, 4>& projection,
                             const Eigen::Vector3d& normalised_keypoint_in_obj,
                             const Eigen::Vector2d& uv_in_image,
@@ -75,7 +87,7 @@ struct KeypointReprojectionError {
   }
 
   // The same residual with the rotation computed by the caller, for costs
-  // that place many keypoints of one pose (solver/pose_refiner.cc).
+  // that place many keypoints of one pose.
   template <typename T, typename D>
   bool Evaluate(const Eigen::Matrix<T, 3, 1>& location_in_cam,
                 const Eigen::Matrix<T, 3, 3>& cam_from_obj_rotation,
@@ -84,10 +96,27 @@ struct KeypointReprojectionError {
     const Eigen::Matrix<T, 3, 1> keypoint_in_cam =
         ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
                             normalised_keypoint_in_obj);
-    const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(projection, keypoint_in_cam);
+    const Eigen::Matrix<T, 2, 1> uv = internal::ProjectClamped(projection, keypoint_in_cam);
     residuals[0] = (uv(0) - uv_in_image(0)) * inverse_sigma;
     residuals[1] = (uv(1) - uv_in_image(1)) * inverse_sigma;
     return true;
+  }
+
+  // Value, and d/d[x, y, z, yaw] (dims held) when jacobian is not null.
+  void EvaluateWithJacobian(const PoseValue& at,
+                            double* residuals,
+                            PoseJacobianRow* jacobian) const {
+    if (jacobian == nullptr) {
+      Evaluate(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, residuals);
+      return;
+    }
+    const internal::ProjectedPoint p = internal::ProjectWithDerivative(
+        projection, at.location_in_cam, at.cos_yaw, at.sin_yaw,
+        ScaledPointInObject(at.dims_hwl, normalised_keypoint_in_obj));
+    residuals[0] = (p.uv.x() - uv_in_image.x()) * inverse_sigma;
+    residuals[1] = (p.uv.y() - uv_in_image.y()) * inverse_sigma;
+    jacobian[0] = p.du * inverse_sigma;
+    jacobian[1] = p.dv * inverse_sigma;
   }
 
   static ceres::CostFunction* Create(const Eigen::Matrix<double, 3, 4>& projection,
@@ -110,6 +139,9 @@ struct KeypointReprojectionError {
 // false (cut by the image border) gives 0. The rectangle is a min/max over
 // corners: piecewise smooth, differentiable almost everywhere.
 struct BoxFitError {
+  static constexpr int kNumResiduals = 4;
+  static constexpr ResidualParameters kParameters = ResidualParameters::kPoseAndDims;
+
   BoxFitError(const Eigen::Matrix<double, 3, 4>& projection,
               const Eigen::Vector4d& box2d,
               const std::array<bool, 4>& use_side,
@@ -120,7 +152,7 @@ struct BoxFitError {
         inverse_sigma(1.0 / sigma_px) {}
 
   // Which sides of a 2D box carry information: those farther than margin_px
-  // from the image border.
+  // from the border of an image_width x image_height image.
   static std::array<bool, 4> SidesInsideImage(const Eigen::Vector4d& box2d,
                                               int image_width,
                                               int image_height,
@@ -147,19 +179,10 @@ struct BoxFitError {
     // the same value and (almost everywhere) derivative as a min/max over all
     // 8, at half the cost for Jets.
     std::array<Eigen::Vector2d, 8> uv_values;
-    const Eigen::Matrix3d rotation_value = ScalarPart(cam_from_obj_rotation);
-    const Eigen::Vector3d location_value = ScalarPart(location_in_cam);
-    const Eigen::Vector3d dims_value = ScalarPart(dims_hwl);
-    int extreme[4] = {0, 0, 0, 0};
-    for (int i = 0; i < 8; ++i) {
-      uv_values[i] = ProjectClamped(
-          projection, ObjectPointInCamera(location_value, rotation_value, dims_value,
-                                          kNormalisedBoxCorners[i]));
-      for (int axis = 0; axis < 2; ++axis) {
-        if (uv_values[i](axis) < uv_values[extreme[axis]](axis)) extreme[axis] = i;
-        if (uv_values[i](axis) > uv_values[extreme[axis + 2]](axis)) extreme[axis + 2] = i;
-      }
-    }
+    const std::array<int, 4> extreme =
+        ExtremeCorners(internal::ScalarPart(location_in_cam),
+                       internal::ScalarPart(cam_from_obj_rotation),
+                       internal::ScalarPart(dims_hwl), &uv_values);
     T rect[4];
     for (int side = 0; side < 4; ++side) {
       if (!use_side[side]) continue;
@@ -167,7 +190,7 @@ struct BoxFitError {
         rect[side] = uv_values[extreme[side]](side % 2);
         continue;
       }
-      const Eigen::Matrix<T, 2, 1> uv = ProjectClamped(
+      const Eigen::Matrix<T, 2, 1> uv = internal::ProjectClamped(
           projection, ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
                                           kNormalisedBoxCorners[extreme[side]]));
       rect[side] = uv(side % 2);
@@ -176,6 +199,31 @@ struct BoxFitError {
       residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma) : T(0.0);
     }
     return true;
+  }
+
+  void EvaluateWithJacobian(const PoseValue& at,
+                            double* residuals,
+                            PoseJacobianRow* jacobian) const {
+    if (jacobian == nullptr) {
+      Evaluate(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, residuals);
+      return;
+    }
+    std::array<Eigen::Vector2d, 8> uv_values;
+    const std::array<int, 4> extreme =
+        ExtremeCorners(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, &uv_values);
+    for (int side = 0; side < 4; ++side) {
+      if (!use_side[side]) {
+        residuals[side] = 0.0;
+        jacobian[side].setZero();
+        continue;
+      }
+      const int axis = side % 2;
+      const internal::ProjectedPoint corner = internal::ProjectWithDerivative(
+          projection, at.location_in_cam, at.cos_yaw, at.sin_yaw,
+          ScaledPointInObject(at.dims_hwl, kNormalisedBoxCorners[extreme[side]]));
+      residuals[side] = (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma;
+      jacobian[side] = (axis == 0 ? corner.du : corner.dv) * inverse_sigma;
+    }
   }
 
   static ceres::CostFunction* Create(const Eigen::Matrix<double, 3, 4>& projection,
@@ -190,11 +238,34 @@ struct BoxFitError {
   const Eigen::Vector4d box2d;
   const std::array<bool, 4> use_side;
   const double inverse_sigma;
+
+ private:
+  // Indices of the corners with the smallest u, smallest v, largest u,
+  // largest v (the order of box2d), and every corner's pixel.
+  std::array<int, 4> ExtremeCorners(const Eigen::Vector3d& location_in_cam,
+                                    const Eigen::Matrix3d& cam_from_obj_rotation,
+                                    const Eigen::Vector3d& dims_hwl,
+                                    std::array<Eigen::Vector2d, 8>* uv) const {
+    std::array<int, 4> extreme = {0, 0, 0, 0};
+    for (int i = 0; i < 8; ++i) {
+      (*uv)[i] = internal::ProjectClamped(
+          projection, ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
+                                          kNormalisedBoxCorners[i]));
+      for (int axis = 0; axis < 2; ++axis) {
+        if ((*uv)[i](axis) < (*uv)[extreme[axis]](axis)) extreme[axis] = i;
+        if ((*uv)[i](axis) > (*uv)[extreme[axis + 2]](axis)) extreme[axis + 2] = i;
+      }
+    }
+    return extreme;
+  }
 };
 
 // wrap(alpha(pose) - alpha_prior) / sigma, alpha(pose) = yaw - atan2(x, z).
 // 1 residual.
 struct OrientationPriorError {
+  static constexpr int kNumResiduals = 1;
+  static constexpr ResidualParameters kParameters = ResidualParameters::kPose;
+
   OrientationPriorError(double alpha, double sigma)
       : alpha(alpha), inverse_sigma(1.0 / sigma) {}
 
@@ -203,9 +274,20 @@ struct OrientationPriorError {
     // alpha(pose) - alpha_prior brought into [-pi, pi] by a whole number of
     // turns chosen on the value: derivative 1, no sin/cos/atan2 of a Jet.
     const T difference = pose[3] - RayAngle(pose[0], pose[2]) - alpha;
-    const double turns = std::round(ScalarPart(difference) / (2.0 * kPi));
+    const double turns = std::round(internal::ScalarPart(difference) / (2.0 * kPi));
     residuals[0] = (difference - 2.0 * kPi * turns) * inverse_sigma;
     return true;
+  }
+
+  void EvaluateWithJacobian(const PoseValue& at,
+                            double* residuals,
+                            PoseJacobianRow* jacobian) const {
+    (*this)(at.pose, residuals);
+    if (jacobian == nullptr) return;
+    // d atan2(x, z) = (z dx - x dz) / (x^2 + z^2).
+    const double x = at.pose[0], z = at.pose[2];
+    const double rho2 = x * x + z * z;
+    jacobian[0] = PoseJacobianRow(-z / rho2, 0.0, x / rho2, 1.0) * inverse_sigma;
   }
 
   static ceres::CostFunction* Create(double alpha, double sigma) {
@@ -219,6 +301,9 @@ struct OrientationPriorError {
 
 // (dims - dims_prior) / sigma, dims = [h, w, l]. 3 residuals.
 struct DimensionPriorError {
+  static constexpr int kNumResiduals = 3;
+  static constexpr ResidualParameters kParameters = ResidualParameters::kDims;
+
   DimensionPriorError(const Eigen::Vector3d& dims_hwl, double sigma_m)
       : dims_hwl(dims_hwl), inverse_sigma(1.0 / sigma_m) {}
 
@@ -228,6 +313,15 @@ struct DimensionPriorError {
       residuals[i] = (dims[i] - T(dims_hwl(i))) * T(inverse_sigma);
     }
     return true;
+  }
+
+  // The pose block does not enter: zero rows.
+  void EvaluateWithJacobian(const PoseValue& at,
+                            double* residuals,
+                            PoseJacobianRow* jacobian) const {
+    (*this)(at.dims_hwl.data(), residuals);
+    if (jacobian == nullptr) return;
+    for (int i = 0; i < 3; ++i) jacobian[i].setZero();
   }
 
   static ceres::CostFunction* Create(const Eigen::Vector3d& dims_hwl,
@@ -243,6 +337,9 @@ struct DimensionPriorError {
 // (normal . location - offset) / sigma: the box's bottom centre on the ground
 // plane (KITTI: normal (0, 1, 0), offset = camera height 1.65 m). 1 residual.
 struct GroundPlaneError {
+  static constexpr int kNumResiduals = 1;
+  static constexpr ResidualParameters kParameters = ResidualParameters::kPose;
+
   GroundPlaneError(const Eigen::Vector3d& normal, double offset_m, double sigma_m)
       : normal(normal.normalized()), offset_m(offset_m), inverse_sigma(1.0 / sigma_m) {}
 
@@ -252,6 +349,14 @@ struct GroundPlaneError {
     residuals[0] =
         (normal.cast<T>().dot(location_in_cam) - T(offset_m)) * T(inverse_sigma);
     return true;
+  }
+
+  void EvaluateWithJacobian(const PoseValue& at,
+                            double* residuals,
+                            PoseJacobianRow* jacobian) const {
+    (*this)(at.pose, residuals);
+    if (jacobian == nullptr) return;
+    jacobian[0] = PoseJacobianRow(normal.x(), normal.y(), normal.z(), 0.0) * inverse_sigma;
   }
 
   static ceres::CostFunction* Create(const Eigen::Vector3d& normal,
@@ -266,11 +371,12 @@ struct GroundPlaneError {
   const double inverse_sigma;
 };
 
-// Scales a whitened residual block r (n entries) so that its squared norm
-// becomes Ceres' HuberLoss(delta) rho(|r|^2): rho(s) = s for s <= delta^2,
-// 2 delta sqrt(s) - delta^2 otherwise. Gauss-Newton on the rescaled residual
-// minimises the same robust cost; used where no ceres::LossFunction exists
-// (TinySolver, the training loss).
+// The Huber scaling, written once. A whitened residual block r (n entries)
+// rescaled by sqrt(rho(|r|^2)) / |r| has squared norm Ceres'
+// HuberLoss(delta) rho(s): rho(s) = s for s <= delta^2, 2 delta sqrt(s) -
+// delta^2 otherwise. Gauss-Newton on the rescaled residual minimises the same
+// robust cost; used where no ceres::LossFunction exists (TinySolver, the
+// training loss). T is double or a ceres::Jet.
 template <typename T>
 void ApplyHuberInPlace(double delta, int n, T* residuals) {
   using std::sqrt;
@@ -280,6 +386,25 @@ void ApplyHuberInPlace(double delta, int n, T* residuals) {
   const T norm = sqrt(s);
   const T scale = sqrt(T(2.0 * delta) * norm - T(delta * delta)) / norm;
   for (int i = 0; i < n; ++i) residuals[i] *= scale;
+}
+
+// The same rescaling with the Jacobian rows of the block (d r_i / d pose)
+// carried through: the template above evaluated on ceres::Jet<double, 4>, so
+// the formula exists once. n <= 4.
+inline void ApplyHuberInPlace(double delta, int n, double* residuals, PoseJacobianRow* jacobian) {
+  if (jacobian == nullptr) {
+    ApplyHuberInPlace(delta, n, residuals);
+    return;
+  }
+  CHECK_LE(n, 4) << "ApplyHuberInPlace: a Jacobian block of " << n << " rows";
+  using Jet4 = ceres::Jet<double, 4>;
+  std::array<Jet4, 4> r;
+  for (int i = 0; i < n; ++i) r[i] = Jet4(residuals[i], jacobian[i].transpose());
+  ApplyHuberInPlace(delta, n, r.data());
+  for (int i = 0; i < n; ++i) {
+    residuals[i] = r[i].a;
+    jacobian[i] = r[i].v.transpose();
+  }
 }
 
 }  // namespace keylift

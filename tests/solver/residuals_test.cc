@@ -1,6 +1,9 @@
 #include "solver/residuals.h"
 
+#include <array>
+#include <cmath>
 #include <memory>
+#include <vector>
 
 #include <ceres/gradient_checker.h>
 #include <ceres/loss_function.h>
@@ -120,6 +123,101 @@ TEST_F(ResidualsTest, PriorsHandComputedAndGradients) {
   EXPECT_LT(MaxRelativeError(c1.get(), {pose_}), kMaxRelativeError);
   EXPECT_LT(MaxRelativeError(c2.get(), {dims_}), kMaxRelativeError);
   EXPECT_LT(MaxRelativeError(c3.get(), {pose_}), kMaxRelativeError);
+}
+
+// Each functor's analytic EvaluateWithJacobian (the TinySolver fast path)
+// against autodiff of its own templated operator(), through its Create()
+// factory: the value exactly, the pose Jacobian to 1e-9.
+template <typename Functor>
+void ExpectAnalyticMatchesAutodiff(const Functor& functor,
+                                   ceres::CostFunction* cost,
+                                   const double* pose,
+                                   const double* dims) {
+  std::unique_ptr<ceres::CostFunction> owned(cost);
+  constexpr int kN = Functor::kNumResiduals;
+  const bool uses_pose = Functor::kParameters != ResidualParameters::kDims;
+  const bool uses_dims = Functor::kParameters != ResidualParameters::kPose;
+  std::vector<const double*> parameters;
+  if (uses_pose) parameters.push_back(pose);
+  if (uses_dims) parameters.push_back(dims);
+  double r_auto[kN];
+  Eigen::Matrix<double, kN, 4, Eigen::RowMajor> j_auto = decltype(j_auto)::Zero();
+  Eigen::Matrix<double, kN, 3, Eigen::RowMajor> j_dims;
+  std::vector<double*> jacobians;
+  if (uses_pose) jacobians.push_back(j_auto.data());
+  if (uses_dims) jacobians.push_back(j_dims.data());
+  ASSERT_TRUE(owned->Evaluate(parameters.data(), r_auto, jacobians.data()));
+  const PoseValue at(pose, Eigen::Vector3d(dims[0], dims[1], dims[2]));
+  double r_value[kN], r_analytic[kN];
+  PoseJacobianRow j_analytic[kN];
+  functor.EvaluateWithJacobian(at, r_value, nullptr);
+  functor.EvaluateWithJacobian(at, r_analytic, j_analytic);
+  for (int i = 0; i < kN; ++i) {
+    EXPECT_NEAR(r_value[i], r_auto[i], 1e-12 * (1.0 + std::abs(r_auto[i]))) << i;
+    EXPECT_NEAR(r_analytic[i], r_auto[i], 1e-9 * (1.0 + std::abs(r_auto[i]))) << i;
+    EXPECT_LT((j_analytic[i] - j_auto.row(i)).template lpNorm<Eigen::Infinity>(),
+              1e-9 * (1.0 + j_auto.row(i).template lpNorm<Eigen::Infinity>()))
+        << "row " << i << ": analytic " << j_analytic[i] << ", autodiff " << j_auto.row(i);
+  }
+}
+
+TEST_F(ResidualsTest, AnalyticJacobiansMatchAutodiffOfEachFunctor) {
+  const Eigen::Matrix<double, 3, 4>& P = camera_.projection();
+  const Eigen::Vector2d uv(700.0, 190.0);
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    const KeypointReprojectionError keypoint(P, template_.keypoints[k], uv, 1.5);
+    ExpectAnalyticMatchesAutodiff(keypoint, KeypointReprojectionError::Create(
+                                                P, template_.keypoints[k], uv, 1.5),
+                                  pose_, dims_);
+  }
+  const Eigen::Vector4d box(600.0, 150.0, 760.0, 230.0);
+  for (const std::array<bool, 4>& sides : {std::array<bool, 4>{true, true, true, true},
+                                           std::array<bool, 4>{false, true, true, false}}) {
+    const BoxFitError fit(P, box, sides, 3.0);
+    ExpectAnalyticMatchesAutodiff(fit, BoxFitError::Create(P, box, sides, 3.0), pose_, dims_);
+  }
+  const OrientationPriorError orientation(WrapAngle(0.6 + kPi - 0.01), 0.2);
+  ExpectAnalyticMatchesAutodiff(orientation, OrientationPriorError::Create(orientation.alpha, 0.2),
+                                pose_, dims_);
+  const Eigen::Vector3d normal(0.02, 1.0, -0.01);
+  const GroundPlaneError ground(normal, 1.65, 0.1);
+  ExpectAnalyticMatchesAutodiff(ground, GroundPlaneError::Create(normal, 1.65, 0.1), pose_, dims_);
+  const Eigen::Vector3d prior(1.4, 1.7, 4.1);
+  const DimensionPriorError dimension(prior, 0.15);
+  ExpectAnalyticMatchesAutodiff(dimension, DimensionPriorError::Create(prior, 0.15), pose_, dims_);
+}
+
+// The Jacobian form of ApplyHuberInPlace carries d r / d pose through the
+// rescaling: against finite differences of the value form.
+TEST(ApplyHuber, JacobianRowsFollowTheChainRule) {
+  const auto block = [](const Eigen::Vector4d& p, double* r) {
+    r[0] = 3.0 * p(0) - p(3) * p(1);
+    r[1] = p(2) * p(2) + 0.5 * p(3);
+  };
+  const auto rows = [](const Eigen::Vector4d& p, PoseJacobianRow* j) {
+    j[0] = PoseJacobianRow(3.0, -p(3), 0.0, -p(1));
+    j[1] = PoseJacobianRow(0.0, 0.0, 2.0 * p(2), 0.5);
+  };
+  for (const Eigen::Vector4d& p : {Eigen::Vector4d(0.1, 0.2, 0.3, 0.4),
+                                   Eigen::Vector4d(2.0, -1.0, 3.0, 0.5)}) {
+    double r[2];
+    PoseJacobianRow j[2];
+    block(p, r);
+    rows(p, j);
+    ApplyHuberInPlace(2.0, 2, r, j);
+    for (int c = 0; c < 4; ++c) {
+      const double h = 1e-6;
+      Eigen::Vector4d pp = p, pm = p;
+      pp(c) += h;
+      pm(c) -= h;
+      double rp[2], rm[2];
+      block(pp, rp);
+      block(pm, rm);
+      ApplyHuberInPlace(2.0, 2, rp);
+      ApplyHuberInPlace(2.0, 2, rm);
+      for (int i = 0; i < 2; ++i) EXPECT_NEAR(j[i](c), (rp[i] - rm[i]) / (2 * h), 1e-6);
+    }
+  }
 }
 
 TEST(ApplyHuber, SquaredNormEqualsCeresHuberRho) {

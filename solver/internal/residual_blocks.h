@@ -1,0 +1,132 @@
+// Internal to the solver: the one list of residual blocks that Refine()'s two
+// back ends minimise. BuildResidualBlocks() turns an observation and the
+// options into functors of solver/residuals.h, each with its robust loss;
+// AddToProblem() hands them to a ceres::Problem (ceres::HuberLoss) and
+// TinyCost evaluates them for ceres::TinySolver (ApplyHuberInPlace and each
+// functor's EvaluateWithJacobian), so both minimise
+//   1/2 sum_blocks rho(|r_b|^2).
+// A new residual type: its functor in solver/residuals.h, one more entry in
+// ResidualBlocks::Lists, and the line in BuildResidualBlocks that adds it.
+//
+// pose = [x, y, z, yaw], location_in_cam is the box's bottom centre in camera 0
+// (metres), yaw KITTI rotation_y (rad); dims = [h, w, l] (metres).
+#pragma once
+
+#include <tuple>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include <ceres/ceres.h>
+#include <Eigen/Core>
+
+#include "solver/cad_template.h"
+#include "solver/camera.h"
+#include "solver/object_observation.h"
+#include "solver/residuals.h"
+
+namespace keylift {
+
+struct RefineOptions;
+
+namespace internal {
+
+// The most residuals TinySolver's fixed-size problem holds: 14 keypoints x 2 +
+// box 4 + orientation 1 + ground 1 (the dimension prior is Ceres-only).
+constexpr int kMaxResiduals = 2 * kNumKeypoints + 4 + 1 + 1;
+
+// A functor of solver/residuals.h and its robust loss.
+template <typename Functor>
+struct ResidualBlock {
+  Functor functor;
+  double huber = 0.0;  // Huber threshold in whitened units (sigmas); 0: plain squares
+};
+
+class ResidualBlocks {
+ public:
+  template <typename Functor>
+  void Add(const Functor& functor, double huber = 0.0) {
+    std::get<std::vector<ResidualBlock<Functor>>>(lists_).push_back({functor, huber});
+    num_residuals_ += Functor::kNumResiduals;
+  }
+
+  // visitor(const ResidualBlock<F>&) for every block, in a fixed order: by
+  // functor type as in Lists, then in the order added.
+  template <typename Visitor>
+  void ForEach(Visitor&& visitor) const {
+    std::apply(
+        [&](const auto&... lists) {
+          (..., [&](const auto& list) {
+            for (const auto& block : list) visitor(block);
+          }(lists));
+        },
+        lists_);
+  }
+
+  template <typename Functor>
+  const std::vector<ResidualBlock<Functor>>& blocks() const {
+    return std::get<std::vector<ResidualBlock<Functor>>>(lists_);
+  }
+  int num_residuals() const { return num_residuals_; }
+
+ private:
+  using Lists = std::tuple<std::vector<ResidualBlock<KeypointReprojectionError>>,
+                           std::vector<ResidualBlock<BoxFitError>>,
+                           std::vector<ResidualBlock<OrientationPriorError>>,
+                           std::vector<ResidualBlock<GroundPlaneError>>,
+                           std::vector<ResidualBlock<DimensionPriorError>>>;
+  Lists lists_;
+  int num_residuals_ = 0;
+};
+
+// Keypoints (one block each, sigma keypoint_sigma_px / sqrt(confidence),
+// Huber), the box fit (sides cut by the image border dropped, Huber), the
+// orientation, ground-plane and (refine_dimensions) dimension priors.
+ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
+                                   const CadTemplate& cad_template,
+                                   const Camera& camera,
+                                   const RefineOptions& options);
+
+// Adds every block to `problem` with ceres::HuberLoss where the block has one.
+void AddToProblem(const ResidualBlocks& blocks, double* pose, double* dims, ceres::Problem* problem);
+
+// The ceres::TinySolver Function interface over the pose: residuals and, when
+// jacobian is not null, the column-major kMaxResiduals x 4 Jacobian; dims held
+// at dims_hwl. Needs blocks.num_residuals() <= kMaxResiduals (CHECKed).
+struct TinyCost {
+  using Scalar = double;
+  enum { NUM_RESIDUALS = kMaxResiduals, NUM_PARAMETERS = 4 };
+
+  TinyCost(const ResidualBlocks* blocks, const Eigen::Vector3d& dims_hwl);
+  bool operator()(const double* pose, double* residuals, double* jacobian) const;
+
+  const ResidualBlocks* blocks;
+  Eigen::Vector3d dims_hwl;
+};
+
+// The robust residual vector of the blocks evaluated on T = double or
+// ceres::Jet through each functor's templated operator(): the autodiff
+// reference TinyCost is tested against (tests/solver/residual_blocks_test.cc).
+template <typename T>
+void EvaluateBlocks(const ResidualBlocks& blocks,
+                    const T* pose,
+                    const Eigen::Vector3d& dims_hwl,
+                    T* residuals) {
+  const T dims[3] = {T(dims_hwl(0)), T(dims_hwl(1)), T(dims_hwl(2))};
+  int k = 0;
+  blocks.ForEach([&](const auto& block) {
+    using Functor = std::decay_t<decltype(block.functor)>;
+    if constexpr (Functor::kParameters == ResidualParameters::kPoseAndDims) {
+      block.functor(pose, dims, residuals + k);
+    } else if constexpr (Functor::kParameters == ResidualParameters::kPose) {
+      block.functor(pose, residuals + k);
+    } else {
+      block.functor(dims, residuals + k);
+    }
+    if (block.huber > 0.0) ApplyHuberInPlace(block.huber, Functor::kNumResiduals, residuals + k);
+    k += Functor::kNumResiduals;
+  });
+}
+
+}  // namespace internal
+}  // namespace keylift
