@@ -47,21 +47,20 @@ using internal::PoseJacobianRow;
 enum class ResidualParameters { kPose, kDims, kPoseAndDims };
 
 // The point where the fast path evaluates every block: pose [x, y, z, yaw]
-// and dims [h, w, l] as doubles, with the yaw's rotation computed once.
+// and dims [h, w, l] as doubles, with the yaw's cosine and sine computed once
+// (R_y(yaw) = [[c, 0, s], [0, 1, 0], [-s, 0, c]]).
 struct PoseValue {
   PoseValue(const double* pose, const Eigen::Vector3d& dims_hwl)
       : pose(pose),
         location_in_cam(pose[0], pose[1], pose[2]),
         cos_yaw(std::cos(pose[3])),
         sin_yaw(std::sin(pose[3])),
-        cam_from_obj_rotation(RotationY(pose[3])),
         dims_hwl(dims_hwl) {}
 
   const double* pose;
   Eigen::Vector3d location_in_cam;
   double cos_yaw;
   double sin_yaw;
-  Eigen::Matrix3d cam_from_obj_rotation;
   Eigen::Vector3d dims_hwl;
 };
 
@@ -107,7 +106,13 @@ struct KeypointReprojectionError {
                             double* residuals,
                             PoseJacobianRow* jacobian) const {
     if (jacobian == nullptr) {
-      Evaluate(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, residuals);
+      // Evaluate() with the rotation's sine and cosine (tested equal).
+      const Eigen::Vector2d uv = internal::ProjectClamped(
+          projection, internal::PlaceInCamera(at.location_in_cam, at.cos_yaw, at.sin_yaw,
+                                              ScaledPointInObject(at.dims_hwl,
+                                                                  normalised_keypoint_in_obj)));
+      residuals[0] = (uv.x() - uv_in_image.x()) * inverse_sigma;
+      residuals[1] = (uv.y() - uv_in_image.y()) * inverse_sigma;
       return;
     }
     const internal::ProjectedPoint p = internal::ProjectWithDerivative(
@@ -179,9 +184,11 @@ struct BoxFitError {
     // the same value and (almost everywhere) derivative as a min/max over all
     // 8, at half the cost for Jets.
     std::array<Eigen::Vector2d, 8> uv_values;
+    // R_y(yaw) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
     const std::array<int, 4> extreme =
         ExtremeCorners(internal::ScalarPart(location_in_cam),
-                       internal::ScalarPart(cam_from_obj_rotation),
+                       internal::ScalarPart(cam_from_obj_rotation(0, 0)),
+                       internal::ScalarPart(cam_from_obj_rotation(0, 2)),
                        internal::ScalarPart(dims_hwl), &uv_values);
     T rect[4];
     for (int side = 0; side < 4; ++side) {
@@ -204,20 +211,17 @@ struct BoxFitError {
   void EvaluateWithJacobian(const PoseValue& at,
                             double* residuals,
                             PoseJacobianRow* jacobian) const {
-    if (jacobian == nullptr) {
-      Evaluate(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, residuals);
-      return;
-    }
     std::array<Eigen::Vector2d, 8> uv_values;
     const std::array<int, 4> extreme =
-        ExtremeCorners(at.location_in_cam, at.cam_from_obj_rotation, at.dims_hwl, &uv_values);
+        ExtremeCorners(at.location_in_cam, at.cos_yaw, at.sin_yaw, at.dims_hwl, &uv_values);
     for (int side = 0; side < 4; ++side) {
-      if (!use_side[side]) {
-        residuals[side] = 0.0;
-        jacobian[side].setZero();
+      const int axis = side % 2;
+      if (jacobian == nullptr || !use_side[side]) {
+        residuals[side] =
+            use_side[side] ? (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma : 0.0;
+        if (jacobian != nullptr) jacobian[side].setZero();
         continue;
       }
-      const int axis = side % 2;
       const internal::ProjectedPoint corner = internal::ProjectWithDerivative(
           projection, at.location_in_cam, at.cos_yaw, at.sin_yaw,
           ScaledPointInObject(at.dims_hwl, kNormalisedBoxCorners[extreme[side]]));
@@ -243,14 +247,16 @@ struct BoxFitError {
   // Indices of the corners with the smallest u, smallest v, largest u,
   // largest v (the order of box2d), and every corner's pixel.
   std::array<int, 4> ExtremeCorners(const Eigen::Vector3d& location_in_cam,
-                                    const Eigen::Matrix3d& cam_from_obj_rotation,
+                                    double cos_yaw,
+                                    double sin_yaw,
                                     const Eigen::Vector3d& dims_hwl,
                                     std::array<Eigen::Vector2d, 8>* uv) const {
     std::array<int, 4> extreme = {0, 0, 0, 0};
     for (int i = 0; i < 8; ++i) {
       (*uv)[i] = internal::ProjectClamped(
-          projection, ObjectPointInCamera(location_in_cam, cam_from_obj_rotation, dims_hwl,
-                                          kNormalisedBoxCorners[i]));
+          projection, internal::PlaceInCamera(location_in_cam, cos_yaw, sin_yaw,
+                                              ScaledPointInObject(dims_hwl,
+                                                                  kNormalisedBoxCorners[i])));
       for (int axis = 0; axis < 2; ++axis) {
         if ((*uv)[i](axis) < (*uv)[extreme[axis]](axis)) extreme[axis] = i;
         if ((*uv)[i](axis) > (*uv)[extreme[axis + 2]](axis)) extreme[axis + 2] = i;
@@ -391,12 +397,18 @@ void ApplyHuberInPlace(double delta, int n, T* residuals) {
 // The same rescaling with the Jacobian rows of the block (d r_i / d pose)
 // carried through: the template above evaluated on ceres::Jet<double, 4>, so
 // the formula exists once. n <= 4.
-inline void ApplyHuberInPlace(double delta, int n, double* residuals, PoseJacobianRow* jacobian) {
+EIGEN_ALWAYS_INLINE void ApplyHuberInPlace(double delta,
+                                           int n,
+                                           double* residuals,
+                                           PoseJacobianRow* jacobian) {
   if (jacobian == nullptr) {
     ApplyHuberInPlace(delta, n, residuals);
     return;
   }
   CHECK_LE(n, 4) << "ApplyHuberInPlace: a Jacobian block of " << n << " rows";
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += residuals[i] * residuals[i];
+  if (s <= delta * delta) return;  // the quadratic part: nothing to rescale
   using Jet4 = ceres::Jet<double, 4>;
   std::array<Jet4, 4> r;
   for (int i = 0; i < n; ++i) r[i] = Jet4(residuals[i], jacobian[i].transpose());

@@ -26,14 +26,30 @@ Eigen::Matrix<double, R, C> ScalarPart(const Eigen::Matrix<T, R, C>& m) {
 // cost instead of a sign flip (TinySolver ignores evaluation failures).
 constexpr double kMinProjectiveDepth = 1e-3;
 
+// The fast path calls these per keypoint and per box corner: EIGEN_ALWAYS_INLINE
+// keeps them inlined there (measured: 9 % of LiftAndRefine's instructions
+// otherwise, callgrind).
 template <typename T>
-Eigen::Matrix<T, 2, 1> ProjectClamped(const Eigen::Matrix<double, 3, 4>& projection,
+EIGEN_ALWAYS_INLINE Eigen::Matrix<T, 2, 1> ProjectClamped(const Eigen::Matrix<double, 3, 4>& projection,
                                       const Eigen::Matrix<T, 3, 1>& point_in_cam) {
   const Eigen::Matrix<T, 3, 1> h = projection.leftCols<3>() * point_in_cam +
                                    projection.col(3).cast<T>();
   T depth = h(2);
   if (depth < T(kMinProjectiveDepth)) depth = T(kMinProjectiveDepth);
   return Eigen::Matrix<T, 2, 1>(h(0) / depth, h(1) / depth);
+}
+
+// R_y(yaw) * point_in_obj + location_in_cam with the yaw's cosine and sine
+// given: the double-only fast path's ObjectPointInCamera (4 products instead
+// of a 3x3 one).
+EIGEN_ALWAYS_INLINE Eigen::Vector3d PlaceInCamera(const Eigen::Vector3d& location_in_cam,
+                                                  double cos_yaw,
+                                                  double sin_yaw,
+                                                  const Eigen::Vector3d& point_in_obj) {
+  return Eigen::Vector3d(cos_yaw * point_in_obj.x() + sin_yaw * point_in_obj.z(),
+                         point_in_obj.y(),
+                         -sin_yaw * point_in_obj.x() + cos_yaw * point_in_obj.z()) +
+         location_in_cam;
 }
 
 // d(something) / d[x, y, z, yaw]: one row of a residual block's Jacobian with
@@ -50,7 +66,7 @@ struct ProjectedPoint {
   PoseJacobianRow dv;
 };
 
-inline ProjectedPoint ProjectWithDerivative(const Eigen::Matrix<double, 3, 4>& projection,
+EIGEN_ALWAYS_INLINE ProjectedPoint ProjectWithDerivative(const Eigen::Matrix<double, 3, 4>& projection,
                                             const Eigen::Vector3d& location_in_cam,
                                             double cos_yaw,
                                             double sin_yaw,

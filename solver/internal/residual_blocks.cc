@@ -15,6 +15,7 @@ ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
                                    const Camera& camera,
                                    const RefineOptions& options) {
   ResidualBlocks blocks;
+  blocks.Reserve<KeypointReprojectionError>(kNumKeypoints);
   for (int i = 0; i < kNumKeypoints; ++i) {
     if (!observation.IsVisible(i)) continue;
     const double sigma =
@@ -72,27 +73,48 @@ TinyCost::TinyCost(const ResidualBlocks* blocks, const Eigen::Vector3d& dims_hwl
       << "TinyCost: the blocks do not fit TinySolver's fixed size (a dimension prior?)";
 }
 
-bool TinyCost::operator()(const double* pose, double* residuals, double* jacobian) const {
-  const PoseValue at(pose, dims_hwl);
-  std::array<PoseJacobianRow, kMaxResiduals> rows;
-  PoseJacobianRow* const rows_or_null = jacobian != nullptr ? rows.data() : nullptr;
+namespace {
+
+// Every block at `at`, with the Jacobian rows when kWithJacobian; one
+// instantiation per case so that each functor's value-only and Jacobian
+// paths inline without the other.
+template <bool kWithJacobian>
+int EvaluateAll(const ResidualBlocks& blocks,
+                const PoseValue& at,
+                double* residuals,
+                PoseJacobianRow* rows) {
   int k = 0;
-  blocks->ForEach([&](const auto& block) {
+  blocks.ForEach([&](const auto& block) {
     using Functor = std::decay_t<decltype(block.functor)>;
-    PoseJacobianRow* block_rows = rows_or_null != nullptr ? rows_or_null + k : nullptr;
+    PoseJacobianRow* block_rows = kWithJacobian ? rows + k : nullptr;
     block.functor.EvaluateWithJacobian(at, residuals + k, block_rows);
     if (block.huber > 0.0) {
-      ApplyHuberInPlace(block.huber, Functor::kNumResiduals, residuals + k, block_rows);
+      if constexpr (kWithJacobian) {
+        ApplyHuberInPlace(block.huber, Functor::kNumResiduals, residuals + k, block_rows);
+      } else {
+        ApplyHuberInPlace(block.huber, Functor::kNumResiduals, residuals + k);
+      }
     }
     k += Functor::kNumResiduals;
   });
-  const int used = k;
-  for (; k < kMaxResiduals; ++k) residuals[k] = 0.0;
-  if (jacobian != nullptr) {
-    Eigen::Map<Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
-    for (int r = 0; r < used; ++r) j.row(r) = rows[r];
-    j.bottomRows(kMaxResiduals - used).setZero();
+  return k;
+}
+
+}  // namespace
+
+bool TinyCost::operator()(const double* pose, double* residuals, double* jacobian) const {
+  const PoseValue at(pose, dims_hwl);
+  if (jacobian == nullptr) {
+    const int used = EvaluateAll<false>(*blocks, at, residuals, nullptr);
+    std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
+    return true;
   }
+  std::array<PoseJacobianRow, kMaxResiduals> rows;
+  const int used = EvaluateAll<true>(*blocks, at, residuals, rows.data());
+  std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
+  Eigen::Map<Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
+  for (int r = 0; r < used; ++r) j.row(r) = rows[r];
+  j.bottomRows(kMaxResiduals - used).setZero();
   return true;
 }
 

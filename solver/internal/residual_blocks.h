@@ -64,6 +64,11 @@ class ResidualBlocks {
   }
 
   template <typename Functor>
+  void Reserve(int n) {
+    std::get<std::vector<ResidualBlock<Functor>>>(lists_).reserve(n);
+  }
+
+  template <typename Functor>
   const std::vector<ResidualBlock<Functor>>& blocks() const {
     return std::get<std::vector<ResidualBlock<Functor>>>(lists_);
   }
