@@ -84,8 +84,8 @@ int RunSolverDemo(int argc, char** argv) {
   const double prior_sigma = 10.0 * kPi / 180.0;
 
   RefineOptions options;
-  options.keypoint_sigma_px = std::max(0.5, sigma_px);
-  options.compute_covariance = true;
+  options.noise.keypoint_sigma_px = std::max(0.5, sigma_px);
+  options.covariance.compute = true;
 
   std::printf("keylift demo: %d cars, seed %u, keypoint noise %.2f px, KITTI P2 (drive 0000)\n",
               num_cars, seed, sigma_px);

@@ -172,27 +172,27 @@ int RunDetect(int argc, char** argv) {
                  "detection score: class, geometric (1/(1+sigma_z)), class_geometric (both need --refine), or\n"
                  "auto: class_geometric with --refine, else class")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
-  app.add_option("--box-sigma", options.refine_options.box_sigma_px,
+  app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
                  "refinement: pixel sigma of the 2D-box fit term (0: no box term)")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
-  app.add_option("--covariance-box-sigma", options.refine_options.covariance_box_sigma_px,
+  app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only (0: --box-sigma)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
-  app.add_flag("--refine-dims", options.refine_options.refine_dimensions,
+  app.add_flag("--refine-dims", options.refine_options.priors.refine_dimensions,
                "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma (Ceres back end;\n"
                "its covariance keeps the box term)");
-  app.add_option("--dims-sigma", options.refine_options.dims_sigma_m, "refinement: dimension prior sigma, m")
+  app.add_option("--dims-sigma", options.refine_options.priors.dims_sigma_m, "refinement: dimension prior sigma, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
-  options.refine_options.compute_covariance = options.refine;
-  if (options.refine_options.refine_dimensions) options.refine_options.covariance_box_sigma_px = 0.0;
-  if (options.refine_options.box_sigma_px == 0.0) {
-    options.refine_options.use_box_fit = false;
-    options.refine_options.box_sigma_px = 1.0;  // unused
+  options.refine_options.covariance.compute = options.refine;
+  if (options.refine_options.priors.refine_dimensions) options.refine_options.covariance.box_sigma_px = 0.0;
+  if (options.refine_options.noise.box_sigma_px == 0.0) {
+    options.refine_options.noise.use_box_fit = false;
+    options.refine_options.noise.box_sigma_px = 1.0;  // unused
   }
   if (options.score_mode != "class" && options.score_mode != "auto" && !options.refine) {
     throw UsageError("--score " + options.score_mode + " needs --refine");

@@ -93,7 +93,7 @@ int RunDetectorDemo(int argc, char** argv) {
   options.threads = threads;
   const network::Detector lifter(model_path, options);
   options.refine = true;
-  options.refine_options.compute_covariance = true;
+  options.refine_options.covariance.compute = true;
   const network::Detector refiner(model_path, options);
   const auto t0 = std::chrono::steady_clock::now();
   const std::vector<network::Detection> lifted = lifter.Detect(image, camera);

@@ -38,37 +38,34 @@ int RunRefine(int argc, char** argv) {
   app.add_option("--out", out_path, "output poses as JSON (default: stdout)");
   app.add_option("--kitti-out", kitti_out_path, "also write KITTI result lines (16 columns)");
   app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
-  app.add_option("--keypoint-sigma", options.keypoint_sigma_px,
+  app.add_option("--keypoint-sigma", options.noise.keypoint_sigma_px,
                  "keypoint pixel sigma at confidence 1")
       ->capture_default_str();
-  app.add_option("--huber", options.keypoint_huber, "per-keypoint Huber threshold (sigmas)")
+  app.add_option("--huber", options.noise.keypoint_huber, "per-keypoint Huber threshold (sigmas)")
       ->capture_default_str();
-  app.add_flag("!--no-box-fit", options.use_box_fit, "ignore the 2D boxes");
-  app.add_flag("--refine-dims", options.refine_dimensions,
+  app.add_flag("!--no-box-fit", options.noise.use_box_fit, "ignore the 2D boxes");
+  app.add_flag("--refine-dims", options.priors.refine_dimensions,
                "also refine (h, w, l) around the given dims (prior --dims-sigma)");
-  app.add_option("--dims-sigma", options.dims_sigma_m, "dimension prior sigma (m)")
+  app.add_option("--dims-sigma", options.priors.dims_sigma_m, "dimension prior sigma (m)")
       ->capture_default_str();
-  app.add_flag("--ground", options.use_ground_prior, "ground-plane prior (camera height)");
-  app.add_option("--camera-height", options.ground_offset_m, "camera height above ground (m)")
+  app.add_flag("--ground", options.priors.use_ground_plane, "ground-plane prior (camera height)");
+  app.add_option("--camera-height", options.priors.ground_offset_m, "camera height above ground (m)")
       ->capture_default_str();
-  app.add_flag("--covariance", options.compute_covariance,
+  app.add_flag("--covariance", options.covariance.compute,
                "report the 4x4 covariance of [x, y, z, yaw]");
   app.add_option("--threads", threads, "threads for the batch")->capture_default_str();
   if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   if (threads < 0) throw UsageError("--threads must be >= 0 (0 = all cores)");
   // The reader refuses implausible P2s with file and line (solver/plausibility.h).
-  const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
+  const Camera calib_camera = kitti::ReadCalibFile(calib_path).camera2();
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
   const ObjectsFile input = ReadObjectsJson(objects_path, library);
-  options.image_width = input.image_width;
-  options.image_height = input.image_height;
+  // The objects file says the image size (default KITTI's 1242 x 375); the
+  // box fit needs it to know which sides the border cuts.
+  const Camera camera = calib_camera.WithImageSize(input.image_width, input.image_height);
   options.Check();
 
-  std::vector<const CadTemplate*> templates;
-  for (const ObjectRecord& record : input.objects) {
-    templates.push_back(&library[record.template_id].cad);
-  }
   // In chunks, for progress on large inputs (100,000 objects: ~9 s); each
   // object's result depends on that object alone.
   constexpr size_t kChunk = 2000;
@@ -78,12 +75,12 @@ int RunRefine(int argc, char** argv) {
     Progress progress("refine: objects", static_cast<int64_t>(input.objects.size()));
     for (size_t begin = 0; begin < input.objects.size(); begin += kChunk) {
       const size_t end = std::min(input.objects.size(), begin + kChunk);
-      std::vector<ObjectObservation> observations;
-      for (size_t i = begin; i < end; ++i) observations.push_back(input.objects[i].observation);
-      const std::vector<const CadTemplate*> chunk_templates(templates.begin() + begin,
-                                                            templates.begin() + end);
-      std::vector<RefineResult> chunk =
-          LiftAndRefineBatch(observations, chunk_templates, camera, options, threads);
+      std::vector<LiftAndRefineItem> items;
+      for (size_t i = begin; i < end; ++i) {
+        items.push_back({input.objects[i].observation,
+                         &library[input.objects[i].template_id].cad, &camera});
+      }
+      std::vector<RefineResult> chunk = LiftAndRefineBatch(items, options, threads);
       for (RefineResult& r : chunk) results.push_back(std::move(r));
       progress.Update(static_cast<int64_t>(end));
     }

@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
   keylift::network::DetectorOptions options;
   options.threads = threads;
   options.refine = true;
-  options.refine_options.compute_covariance = true;
+  options.refine_options.covariance.compute = true;
   const keylift::network::Detector detector(model_path, options);
 
   std::vector<double> decode, network, lift, refine, draw, total, pnp, cars;

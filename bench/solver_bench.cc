@@ -426,7 +426,8 @@ Estimate RunMethod(Method method,
   switch (method) {
     case Method::kLift: {
       LiftResult lifted;
-      const LiftStatus status = Lift(observation, tmpl, *solvers.camera, &lifted);
+      Lift(observation, tmpl, *solvers.camera, LiftOptions(), &lifted);
+      const LiftStatus status = lifted.status;
       estimate.no_pair = status == LiftStatus::kNoVisiblePair;
       if (status == LiftStatus::kOk) {
         estimate.ok = true;
@@ -660,7 +661,9 @@ int Main(int argc, char** argv) {
 
   const kitti::Dataset dataset(kitti_dir);
   if (calib_path.empty()) calib_path = dataset.CalibPath("000000");
-  const Camera camera = kitti::ReadCalibFile(calib_path).camera2();
+  // The calib file gives P2; the images are KITTI's 1242 x 375.
+  const Camera camera =
+      kitti::ReadCalibFile(calib_path).camera2().WithImageSize(kImageWidth, kImageHeight);
   const PosePool pool = ReadCarPoses(dataset, split);
   const TemplateSet templates{cad::LoadTemplates(templates_path), templates_path};
   const CarSet car_set =
@@ -697,9 +700,7 @@ int Main(int argc, char** argv) {
                                      camera, condition, &rng));
     }
     solvers.refine_options = RefineOptions();
-    solvers.refine_options.keypoint_sigma_px = condition.sigma_px;
-    solvers.refine_options.image_width = kImageWidth;
-    solvers.refine_options.image_height = kImageHeight;
+    solvers.refine_options.noise.keypoint_sigma_px = condition.sigma_px;
     solvers.refine_options.Check();
     // Methods take turns car by car, so that load from other processes on a
     // shared machine falls on all of them alike and their ratio holds.

@@ -5,6 +5,7 @@ find_package(assimp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 keylift_add_library(NAME cad
   SOURCES rasteriser.cc car_generator.cc mesh_io.cc template_library.cc json_file.cc
+  PUBLIC_HEADERS car_generator.h json_file.h mesh_io.h rasteriser.h template_library.h
   PUBLIC_LINK keylift::solver
   PRIVATE_LINK assimp::assimp $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> Threads::Threads)
 # Default templates.json location (KEYLIFT_TEMPLATES overrides it at run time).

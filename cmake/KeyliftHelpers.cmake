@@ -1,8 +1,15 @@
-# keylift_add_library(NAME <module> SOURCES ... [PUBLIC_LINK ...] [PRIVATE_LINK ...])
+# keylift_add_library(NAME <module> SOURCES ... PUBLIC_HEADERS ...
+#                     [PUBLIC_LINK ...] [PRIVATE_LINK ...])
 #   Builds keylift_<module>, aliases it keylift::<module>, installs and exports it
-#   into the keylift-<module> export set, and installs the module's headers.
+#   into the keylift-<module> export set, and installs the headers named in
+#   PUBLIC_HEADERS (paths relative to the module folder, kept: internal/x.h
+#   installs as keylift/<folder>/internal/x.h). Headers not listed are
+#   implementation detail and are not installed.
 function(keylift_add_library)
-  cmake_parse_arguments(ARG "" "NAME" "SOURCES;PUBLIC_LINK;PRIVATE_LINK" ${ARGN})
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;PUBLIC_HEADERS;PUBLIC_LINK;PRIVATE_LINK" ${ARGN})
+  if(NOT ARG_PUBLIC_HEADERS)
+    message(FATAL_ERROR "keylift_add_library(${ARG_NAME}): PUBLIC_HEADERS is empty")
+  endif()
   set(target keylift_${ARG_NAME})
   add_library(${target} ${ARG_SOURCES})
   add_library(keylift::${ARG_NAME} ALIAS ${target})
@@ -23,8 +30,13 @@ function(keylift_add_library)
   # Headers install under their folder name (keylift/cad_models/, not
   # keylift/cad/) because they include each other as "cad_models/x.h".
   get_filename_component(folder ${CMAKE_CURRENT_SOURCE_DIR} NAME)
-  file(GLOB headers ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
-  install(FILES ${headers} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/keylift/${folder})
+  foreach(header ${ARG_PUBLIC_HEADERS})
+    if(NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${header})
+      message(FATAL_ERROR "keylift_add_library(${ARG_NAME}): no header ${header}")
+    endif()
+    get_filename_component(subdir ${header} DIRECTORY)
+    install(FILES ${header} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/keylift/${folder}/${subdir})
+  endforeach()
 endfunction()
 
 # keylift_add_test(<source.cc> LINK <targets...>)

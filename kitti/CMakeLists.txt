@@ -14,5 +14,7 @@ keylift_add_library(NAME kitti
     evaluation_io.cc
     pose_errors.cc
     keypoint_label.cc
+  PUBLIC_HEADERS box_overlap.h calib.h dataset.h evaluation.h evaluation_io.h image_sets.h
+    keypoint_label.h label.h pose_errors.h  # not text_io.h (kitti::internal)
   PUBLIC_LINK keylift::solver keylift::cad
   PRIVATE_LINK Threads::Threads)

@@ -8,13 +8,13 @@
 #include <strings.h>
 
 #include "kitti/box_overlap.h"
-#include "kitti/parallel.h"
+#include "solver/internal/parallel.h"
 
 namespace keylift::kitti {
 
 namespace {
 
-using internal::ParallelFor;
+using keylift::internal::ParallelFor;
 
 // Ground-truth kinds beyond the three evaluated classes.
 constexpr int kKindOther = -1;

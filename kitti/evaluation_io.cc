@@ -8,7 +8,7 @@
 
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
-#include "kitti/parallel.h"
+#include "solver/internal/parallel.h"
 #include "kitti/text_io.h"
 
 namespace keylift::kitti {
@@ -78,7 +78,7 @@ EvalInput LoadEvalInput(const EvalInputOptions& options) {
 
   input.frames.resize(ids.size());
   std::vector<std::string> errors(ids.size());
-  internal::ParallelFor(static_cast<int>(ids.size()), options.num_threads, [&](int i) {
+  keylift::internal::ParallelFor(static_cast<int>(ids.size()), options.num_threads, [&](int i) {
     EvalFrame& frame = input.frames[i];
     frame.id = ids[i];
     const std::string result_path = input.results_dir + "/" + ids[i] + ".txt";

@@ -19,6 +19,8 @@ keylift_add_library(NAME network
     model_file.cc
     trainer.cc
     detector.cc
+  PUBLIC_HEADERS backbone.h config.h consistency_loss.h data.h detector.h keylift_net.h lift.h
+    model_file.h ops.h roi_heads.h rpn.h trainer.h
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)

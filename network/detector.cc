@@ -167,9 +167,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   const int64_t n = boxes.size(0);
   const int64_t classes = class_probs.size(1);
   const double scale = 0.5 * (1.0 / sx + 1.0 / sy);
-  RefineOptions refine_options = impl_->options.refine_options;
-  refine_options.image_width = bgr.cols;
-  refine_options.image_height = bgr.rows;
+  const RefineOptions& refine_options = impl_->options.refine_options;
+  // The box fit drops the sides that this image's border cuts.
+  const Camera image_camera = camera.WithImageSize(bgr.cols, bgr.rows);
   std::vector<Detection> detections;
   for (int64_t i = 0; i < n; ++i) {
     Detection d;
@@ -222,7 +222,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    if (Lift(observation, cad, camera, &d.lift) == LiftStatus::kOk) {
+    if (Lift(observation, cad, image_camera, refine_options.lift, &d.lift)) {
       d.has_box3d = true;
       d.box = d.lift.box;
     }
@@ -230,9 +230,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
-      o.keypoint_sigma_px = std::min(min_sigma, 1e3);
-      o.compute_covariance = o.compute_covariance || impl_->options.ResolvedScoreMode() != "class";
-      if (LiftAndRefine(observation, cad, camera, o, &d.refinement) &&
+      o.noise.keypoint_sigma_px = std::min(min_sigma, 1e3);
+      o.covariance.compute = o.covariance.compute || impl_->options.ResolvedScoreMode() != "class";
+      if (LiftAndRefine(observation, cad, image_camera, o, &d.refinement) &&
           !(d.refinement.quality_flags & kQualityBehindCamera)) {
         d.refined = true;
         d.box = d.refinement.box;

@@ -53,14 +53,14 @@ struct DetectorOptions {
   std::string score_mode = "auto";
   // score_mode with "auto" resolved.
   std::string ResolvedScoreMode() const;
-  // Image size is set per image. The covariance leaves the box term out
-  // (covariance_box_sigma_px = 1e6): on 100 synth_val frames that took the
+  // The camera takes each image's size in Detect(). The covariance leaves the box term out
+  // (covariance.box_sigma_px = 1e6): on 100 synth_val frames that took the
   // shipped model's mean NEES of [x, y, z, yaw] from 423 to 37 (median 16.1
   // to 4.0) and, through the geometric score, AP3D at IoU 0.5 (easy, R40)
   // from 10.7 to 11.6 (models/README.md).
   RefineOptions refine_options = [] {
     RefineOptions o;
-    o.covariance_box_sigma_px = 1e6;
+    o.covariance.box_sigma_px = 1e6;
     return o;
   }();
   // Network input size; 0 = the model's (config.input_width/height). The

@@ -1,6 +1,8 @@
 #include "solver/box3d.h"
 
 #include <cmath>
+#include <sstream>
+#include <stdexcept>
 
 namespace keylift {
 
@@ -14,6 +16,29 @@ const std::array<Eigen::Vector3d, 8> kNormalisedBoxCorners = {
     Eigen::Vector3d(-0.5, 0.0, -0.5), Eigen::Vector3d(-0.5, 0.0, 0.5),
     Eigen::Vector3d(0.5, -1.0, 0.5),  Eigen::Vector3d(0.5, -1.0, -0.5),
     Eigen::Vector3d(-0.5, -1.0, -0.5), Eigen::Vector3d(-0.5, -1.0, 0.5)};
+
+Eigen::Isometry3d Box3d::CamFromObj() const {
+  Eigen::Isometry3d cam_from_obj = Eigen::Isometry3d::Identity();
+  cam_from_obj.linear() = RotationY(yaw);
+  cam_from_obj.translation() = location_in_cam;
+  return cam_from_obj;
+}
+
+Box3d Box3d::FromCamFromObj(const Eigen::Isometry3d& cam_from_obj, const Dimensions& dims) {
+  const Eigen::Matrix3d& r = cam_from_obj.linear();
+  Box3d box;
+  box.location_in_cam = cam_from_obj.translation();
+  box.dims = dims;
+  box.yaw = std::atan2(r(0, 2), r(0, 0));
+  const double off_axis = (r - RotationY(box.yaw)).cwiseAbs().maxCoeff();
+  if (!(off_axis <= 1e-9) || !box.location_in_cam.allFinite()) {
+    std::ostringstream msg;
+    msg << "Box3d::FromCamFromObj: the rotation is not about camera y (largest entry off R_y("
+        << box.yaw << ") by " << off_axis << ")";
+    throw std::invalid_argument(msg.str());
+  }
+  return box;
+}
 
 double Box3d::Alpha() const {
   return AlphaFromYaw(yaw, location_in_cam.x(), location_in_cam.z());

@@ -18,6 +18,7 @@
 #include <string>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "solver/camera.h"
 #include "solver/geometry.h"
@@ -59,6 +60,15 @@ struct Box3d {
   Eigen::Vector3d CentreInCamera() const;
   // A normalised object point (k_hat) in camera 0.
   Eigen::Vector3d PointInCamera(const Eigen::Vector3d& normalised_in_obj) const;
+
+  // The pose as a rigid transform: point_in_cam = cam_from_obj * point_in_obj
+  // (metres in the object frame of DESIGN §2, not normalised), rotation
+  // R_y(yaw), translation location_in_cam.
+  Eigen::Isometry3d CamFromObj() const;
+  // The inverse of CamFromObj(): throws std::invalid_argument when the
+  // rotation is not one about camera y (within 1e-9) — a KITTI box cannot
+  // pitch or roll.
+  static Box3d FromCamFromObj(const Eigen::Isometry3d& cam_from_obj, const Dimensions& dims);
 };
 
 // The rectangle (u_min, v_min, u_max, v_max) around the 8 projected corners,

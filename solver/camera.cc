@@ -21,12 +21,24 @@ Camera::Camera(const Eigen::Matrix<double, 3, 4>& projection)
   translation_ = intrinsics_inverse_ * projection.col(3);
 }
 
+Camera::Camera(const Eigen::Matrix<double, 3, 4>& projection, int image_width, int image_height)
+    : Camera(projection) {
+  const std::string problem = limits::ImageSizeProblem(image_width, image_height);
+  if (!problem.empty()) throw std::invalid_argument("Camera: " + problem);
+  image_width_ = image_width;
+  image_height_ = image_height;
+}
+
+Camera Camera::WithImageSize(int image_width, int image_height) const {
+  return Camera(projection_, image_width, image_height);
+}
+
 Camera Camera::KittiDefault() {
   Eigen::Matrix<double, 3, 4> p2;
   p2 << 7.070493e+02, 0.0, 6.040814e+02, 4.575831e+01,  //
       0.0, 7.070493e+02, 1.805066e+02, -3.454157e-01,   //
       0.0, 0.0, 1.0, 4.981016e-03;
-  return Camera(p2);
+  return Camera(p2, 1242, 375);
 }
 
 Eigen::Vector2d Camera::Project(const Eigen::Vector3d& point_in_cam) const {

@@ -1,10 +1,16 @@
 // Camera: a KITTI rectified projection matrix P2 (3x4) with exact projection
-// and back-projection. P2 = K [I | t] carries a translation column (camera 2
-// sits ~6 cm left of camera 0); it is never dropped: every point here is in
-// camera-0 coordinates.
+// and back-projection, and the size of the images it takes (as COLMAP's
+// Camera carries width and height). P2 = K [I | t] carries a translation
+// column (camera 2 sits ~6 cm left of camera 0); it is never dropped: every
+// point here is in camera-0 coordinates.
+//
+// The image size decides which sides of a 2D box are cut by the image border
+// (Refine's box fit drops them). A camera built without one (a calib file
+// alone does not say it) projects as well, but Refine refuses a box fit with
+// it (kInvalidInput naming the missing size) instead of guessing KITTI's.
 //
 // Example:
-//   keylift::Camera camera(P2);
+//   keylift::Camera camera(P2, 1242, 375);
 //   Eigen::Vector2d uv_in_image = camera.Project(point_in_cam);
 //   Eigen::Vector3d back = camera.BackProject(uv_in_image, point_in_cam.z());
 #pragma once
@@ -23,9 +29,19 @@ class Camera {
   // image axis), principal point or t beyond the limits of
   // solver/plausibility.h (limits::ProjectionProblem).
   explicit Camera(const Eigen::Matrix<double, 3, 4>& projection);
+  // The same with the image size in pixels; throws std::invalid_argument
+  // naming the size unless it passes limits::ImageSizeProblem.
+  Camera(const Eigen::Matrix<double, 3, 4>& projection, int image_width, int image_height);
 
-  // KITTI's P2 of drive 0000 (training frame 000000), a sensible default.
+  // KITTI's P2 of drive 0000 (training frame 000000) and its 1242 x 375
+  // images, a sensible default.
   static Camera KittiDefault();
+
+  // This camera with another image size (the projection unchanged).
+  Camera WithImageSize(int image_width, int image_height) const;
+  bool has_image_size() const { return image_width_ > 0; }
+  int image_width() const { return image_width_; }    // px, 0 when unknown
+  int image_height() const { return image_height_; }  // px, 0 when unknown
 
   const Eigen::Matrix<double, 3, 4>& projection() const { return projection_; }
   const Eigen::Matrix3d& intrinsics() const { return intrinsics_; }
@@ -56,6 +72,8 @@ class Camera {
   Eigen::Matrix3d intrinsics_;
   Eigen::Matrix3d intrinsics_inverse_;
   Eigen::Vector3d translation_;
+  int image_width_ = 0;
+  int image_height_ = 0;
 };
 
 }  // namespace keylift

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "solver/geometry.h"
+#include "solver/internal/lifting_steps.h"
 
 namespace keylift {
 namespace {
@@ -37,50 +38,21 @@ void LiftOptions::Check() const {
   }
 }
 
-LiftStatus Lift(const ObjectObservation& observation,
-                const CadTemplate& cad_template,
-                const Camera& camera,
-                LiftResult* result,
-                const LiftOptions& options) {
+bool Lift(const ObjectObservation& observation,
+          const CadTemplate& cad_template,
+          const Camera& camera,
+          const LiftOptions& options,
+          LiftResult* result) {
   options.Check();
   *result = LiftResult();
-  const Dimensions& dims = observation.dims;
-  if (!dims.IsValid()) {
-    std::ostringstream msg;
-    msg << "dimensions (h, w, l) = (" << dims.h << ", " << dims.w << ", " << dims.l
-        << ") must be finite and > 0";
-    return Fail(result, LiftStatus::kInvalidInput, msg.str());
+  const std::string problem = ValidateObservation(observation, cad_template);
+  if (!problem.empty()) {
+    Fail(result, LiftStatus::kInvalidInput, problem);
+    return false;
   }
-  // CadTemplate is plain data: its vertical-pair indices index the
-  // observation's arrays below, so they are checked before any use.
-  try {
-    cad_template.Check();
-  } catch (const std::invalid_argument& e) {
-    return Fail(result, LiftStatus::kInvalidInput, e.what());
-  }
-  for (int i = 0; i < kNumKeypoints; ++i) {
-    const double confidence = observation.confidence[i];
-    if (!(confidence >= 0.0 && confidence <= 1.0)) {
-      std::ostringstream msg;
-      msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
-          << " (must be in [0, 1])";
-      return Fail(result, LiftStatus::kInvalidInput, msg.str());
-    }
-    if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
-      return Fail(result, LiftStatus::kInvalidInput,
-                  std::string("keypoint ") + kKeypointNames[i] +
-                      " is visible but not finite");
-    }
-  }
-  double alpha = 0.0;
-  if (observation.orientation) {
-    alpha = observation.orientation->alpha;
-    if (!std::isfinite(alpha) || !std::isfinite(observation.orientation->sigma)) {
-      return Fail(result, LiftStatus::kInvalidInput, "orientation prior is not finite");
-    }
-  }
+  const double alpha = observation.orientation ? observation.orientation->alpha : 0.0;
   return internal::LiftValidated(observation, cad_template, camera, alpha,
-                                 !observation.orientation, result, options);
+                                 !observation.orientation, options, result) == LiftStatus::kOk;
 }
 
 namespace internal {
@@ -90,8 +62,8 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
                          const Camera& camera,
                          double alpha,
                          bool alpha_guessed,
-                         LiftResult* result,
-                         const LiftOptions& options) {
+                         const LiftOptions& options,
+                         LiftResult* result) {
   *result = LiftResult();
   result->alpha_guessed = alpha_guessed;
   const Dimensions& dims = observation.dims;

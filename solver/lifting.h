@@ -16,8 +16,12 @@
 //
 // Example:
 //   keylift::LiftResult lifted;
-//   if (keylift::Lift(observation, cad_template, camera, &lifted) ==
-//       keylift::LiftStatus::kOk) { use(lifted.box); }
+//   if (keylift::Lift(observation, cad_template, camera, keylift::LiftOptions(),
+//                     &lifted)) {
+//     use(lifted.box);
+//   } else {
+//     std::cerr << keylift::LiftStatusName(lifted.status) << ": " << lifted.message;
+//   }
 #pragma once
 
 #include <string>
@@ -31,8 +35,9 @@ namespace keylift {
 
 enum class LiftStatus {
   kOk = 0,
-  kInvalidInput,     // non-finite keypoint/prior, confidence outside [0, 1],
-                     // dims <= 0 or not finite, template failing Check()
+  kInvalidInput,     // ValidateObservation() failed (non-finite keypoint, prior
+                     // or box, sigma <= 0, confidence outside [0, 1], dims <= 0,
+                     // template failing Check())
   kNoVisiblePair,    // needs >= 1 vertical pair with both keypoints visible
   kDegeneratePair,   // every visible pair has h_p below LiftOptions::min_pair_height_px
   kBehindCamera,     // the lifted point or box centre is not in front of the camera
@@ -41,9 +46,9 @@ enum class LiftStatus {
 const char* LiftStatusName(LiftStatus status);
 
 struct LiftOptions {
-  // Pairs shorter than this in the image are too noisy to give a depth.
+  // px: pairs shorter than this in the image are too noisy to give a depth.
   double min_pair_height_px = 1.0;
-  // Camera-0 depth below which a lifted point counts as behind the camera.
+  // m: camera-0 depth below which a lifted point counts as behind the camera.
   double min_depth_m = 0.1;
   void Check() const;  // throws std::invalid_argument
 };
@@ -59,28 +64,16 @@ struct LiftResult {
   bool alpha_guessed = false;
 };
 
-// Preconditions: observation has >= 1 visible vertical pair, dims > 0,
-// confidences in [0, 1], cad_template passes Check(); a violated one gives a
-// status and result->message, never a crash. Never returns a non-finite box
-// with kOk.
-LiftStatus Lift(const ObjectObservation& observation,
-                const CadTemplate& cad_template,
-                const Camera& camera,
-                LiftResult* result,
-                const LiftOptions& options = LiftOptions());
+// Inputs first, options, the result last; returns true when result->status
+// is kOk, as Refine() does. Preconditions: ValidateObservation() passes
+// (solver/object_observation.h) and >= 1 vertical pair of cad_template has both
+// keypoints visible; a violated one gives false with a status and
+// result->message, never a crash. Throws std::invalid_argument for bad options.
+// Never returns a non-finite box with true.
+bool Lift(const ObjectObservation& observation,
+          const CadTemplate& cad_template,
+          const Camera& camera,
+          const LiftOptions& options,
+          LiftResult* result);
 
-namespace internal {
-
-// Steps 2-5 of Lift() with alpha given, for callers that have validated the
-// observation and the template as Lift() does (LiftAndRefine, once for all
-// its yaw starts). Not public API.
-LiftStatus LiftValidated(const ObjectObservation& observation,
-                         const CadTemplate& cad_template,
-                         const Camera& camera,
-                         double alpha,
-                         bool alpha_guessed,
-                         LiftResult* result,
-                         const LiftOptions& options = LiftOptions());
-
-}  // namespace internal
 }  // namespace keylift

@@ -55,6 +55,51 @@ OrientationPrior OrientationPrior::FromBins(
   return prior;
 }
 
+std::string ValidateObservation(const ObjectObservation& observation,
+                                const CadTemplate& cad_template) {
+  std::ostringstream msg;
+  const Dimensions& dims = observation.dims;
+  if (!dims.IsValid()) {
+    msg << "dimensions (h, w, l) = (" << dims.h << ", " << dims.w << ", " << dims.l
+        << ") must be finite and > 0";
+    return msg.str();
+  }
+  if (observation.orientation && !(std::isfinite(observation.orientation->alpha) &&
+                                   observation.orientation->sigma > 0.0 &&
+                                   std::isfinite(observation.orientation->sigma))) {
+    msg << "orientation prior (alpha " << observation.orientation->alpha << ", sigma "
+        << observation.orientation->sigma << ") must be finite with sigma > 0";
+    return msg.str();
+  }
+  if (observation.box2d) {
+    const Eigen::Vector4d& box = *observation.box2d;
+    if (!(box.allFinite() && box(2) > box(0) && box(3) > box(1))) {
+      msg << "2D box (" << box.transpose() << ") must be finite with x2 > x1 and y2 > y1";
+      return msg.str();
+    }
+  }
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    const double confidence = observation.confidence[i];
+    if (!(confidence >= 0.0 && confidence <= 1.0)) {
+      msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
+          << " (must be in [0, 1])";
+      return msg.str();
+    }
+    if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
+      msg << "keypoint " << kKeypointNames[i] << " is visible but not finite";
+      return msg.str();
+    }
+  }
+  // CadTemplate is plain data: its vertical-pair indices index the
+  // observation's arrays, so they are checked before any use.
+  try {
+    cad_template.Check();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
 int ObjectObservation::NumVisible() const {
   return static_cast<int>(std::count_if(confidence.begin(), confidence.end(),
                                         [](double c) { return c > 0.0; }));

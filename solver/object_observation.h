@@ -4,6 +4,7 @@
 
 #include <array>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -53,5 +54,15 @@ struct ObjectObservation {
   bool IsVisible(int keypoint) const { return confidence[keypoint] > 0.0; }
   int NumVisible() const;
 };
+
+// Why Lift() and Refine() cannot use `observation` with `cad_template`, in
+// one line naming the value; "" when they can. The one rule both apply:
+// dims finite and > 0; every confidence in [0, 1]; visible keypoints finite;
+// an orientation prior finite with sigma > 0; a 2D box finite with x2 > x1
+// and y2 > y1; the template passing CadTemplate::Check(). What each needs
+// beyond that it checks itself (Lift: a visible vertical pair; Refine: >= 1
+// visible keypoint and a finite start in front of the camera).
+std::string ValidateObservation(const ObjectObservation& observation,
+                                const CadTemplate& cad_template);
 
 }  // namespace keylift

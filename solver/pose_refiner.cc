@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
+#include <limits>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -13,6 +14,8 @@
 #include <Eigen/Eigenvalues>
 
 #include "solver/geometry.h"
+#include "solver/internal/lifting_steps.h"
+#include "solver/internal/parallel.h"
 #include "solver/internal/residual_blocks.h"
 #include "solver/residuals.h"
 
@@ -38,24 +41,57 @@ struct Solution {
   bool ok = false;
 };
 
+// TinySolver applies its tolerances differently from ceres::Solver: the
+// function tolerance on the absolute change of |f|^2, the gradient tolerance
+// on the Jacobi-scaled J^T f. This wrapper re-arms them at every linearisation
+// (TinySolver evaluates the Jacobian only at accepted points, and reads its
+// options afresh at each test) so that they mean what ceres::Solver::Options
+// says: stop when |dcost| < function_tolerance * cost, or when the unscaled
+// max |J^T f| < gradient_tolerance.
+struct TinyCostWithCeresTolerances {
+  using Scalar = double;
+  enum { NUM_RESIDUALS = kMaxResiduals, NUM_PARAMETERS = 4 };
+
+  bool operator()(const double* pose, double* residuals, double* jacobian) const {
+    cost(pose, residuals, jacobian);
+    if (jacobian != nullptr) {
+      const Eigen::Map<const Eigen::Matrix<double, kMaxResiduals, 1>> f(residuals);
+      const Eigen::Map<const Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
+      // TinySolver compares |f_old|^2 - |f_new|^2 = 2 dcost with its value.
+      *tiny_function_tolerance = function_tolerance * f.squaredNorm();
+      const double gradient = (j.transpose() * f).lpNorm<Eigen::Infinity>();
+      *tiny_gradient_tolerance =
+          gradient < gradient_tolerance ? std::numeric_limits<double>::infinity() : 0.0;
+    }
+    return true;
+  }
+
+  const TinyCost& cost;
+  double function_tolerance;
+  double gradient_tolerance;
+  // solver.options.function_tolerance and .gradient_tolerance of the
+  // TinySolver that calls this.
+  double* tiny_function_tolerance;
+  double* tiny_gradient_tolerance;
+};
+
 Solution SolveTiny(const ResidualBlocks& blocks,
                    const Eigen::Vector4d& start,
                    const Eigen::Vector3d& dims_hwl,
                    const RefineOptions& options) {
-  const TinyCost function(&blocks, dims_hwl);
-  ceres::TinySolver<TinyCost> solver;
-  solver.options.max_num_iterations = options.max_iterations;
-  solver.options.gradient_tolerance = options.gradient_tolerance;
-  solver.options.parameter_tolerance = options.parameter_tolerance;
+  const TinyCost cost(&blocks, dims_hwl);
+  ceres::TinySolver<TinyCostWithCeresTolerances> solver;
+  const TinyCostWithCeresTolerances function{cost, options.solver.function_tolerance,
+                                             options.solver.gradient_tolerance,
+                                             &solver.options.function_tolerance,
+                                             &solver.options.gradient_tolerance};
+  // TinySolver counts the initial evaluation as an iteration: + 1 so that
+  // both back ends take at most max_iterations steps.
+  solver.options.max_num_iterations = options.solver.max_iterations + 1;
+  solver.options.parameter_tolerance = options.solver.parameter_tolerance;
   // A small initial damping: the Lift start is close, and heavy damping
   // slows the ill-conditioned depth direction to linear convergence.
   solver.options.initial_trust_region_radius = 1e8;
-  // TinySolver's function tolerance is absolute. Scale it by the cost the
-  // residuals have at their noise level (1/2 chi-square mean) so that it acts
-  // like ceres::Solver's relative one for noisy data; noise-free data converge
-  // quadratically and still end on the exact pose (tests/solver).
-  solver.options.function_tolerance =
-      options.function_tolerance * std::max(1.0, 0.5 * (blocks.num_residuals() - 4));
   Eigen::Vector4d pose = start;
   const auto& summary = solver.Solve(function, &pose);
   Solution solution;
@@ -65,7 +101,7 @@ Solution SolveTiny(const ResidualBlocks& blocks,
   solution.final_cost = summary.final_cost;
   solution.iterations = summary.iterations;
   solution.converged =
-      summary.status != ceres::TinySolver<TinyCost>::HIT_MAX_ITERATIONS;
+      summary.status != ceres::TinySolver<TinyCostWithCeresTolerances>::HIT_MAX_ITERATIONS;
   solution.ok = pose.allFinite() && std::isfinite(summary.final_cost);
   return solution;
 }
@@ -92,17 +128,17 @@ Solution SolveCeres(const ResidualBlocks& blocks,
   problem.AddParameterBlock(pose, 4);
   problem.AddParameterBlock(dims, 3);
   internal::AddToProblem(blocks, pose, dims, &problem);
-  if (options.refine_dimensions) {
+  if (options.priors.refine_dimensions) {
     for (int i = 0; i < 3; ++i) problem.SetParameterLowerBound(dims, i, 0.05);
   } else {
     problem.SetParameterBlockConstant(dims);
   }
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
-  solver_options.max_num_iterations = options.max_iterations;
-  solver_options.function_tolerance = options.function_tolerance;
-  solver_options.gradient_tolerance = options.gradient_tolerance;
-  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.max_num_iterations = options.solver.max_iterations;
+  solver_options.function_tolerance = options.solver.function_tolerance;
+  solver_options.gradient_tolerance = options.solver.gradient_tolerance;
+  solver_options.parameter_tolerance = options.solver.parameter_tolerance;
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
@@ -171,62 +207,40 @@ void TinyCovariance(const ResidualBlocks& blocks,
 }
 
 bool UseCeres(const RefineOptions& options) {
-  switch (options.backend) {
+  switch (options.solver.backend) {
     case RefineOptions::Backend::kTinySolver: return false;
     case RefineOptions::Backend::kCeresProblem: return true;
-    case RefineOptions::Backend::kAuto: return options.refine_dimensions;
+    case RefineOptions::Backend::kAuto: return options.priors.refine_dimensions;
   }
   return true;
 }
 
 bool WeakOrientation(const ObjectObservation& observation, const RefineOptions& options) {
-  return !options.use_orientation_prior || !observation.orientation ||
-         observation.orientation->sigma > options.weak_orientation_sigma;
+  return !options.priors.use_orientation || !observation.orientation ||
+         observation.orientation->sigma > options.solver.weak_orientation_sigma;
 }
 
+// ValidateObservation plus what the refinement needs beyond Lift: a visible
+// keypoint, and an image size on the camera when the box fit will run.
 bool CheckInputs(const ObjectObservation& observation,
                  const CadTemplate& cad_template,
+                 const Camera& camera,
+                 const RefineOptions& options,
                  RefineResult* result) {
-  std::ostringstream msg;
-  if (!observation.dims.IsValid()) {
-    msg << "dimensions (h, w, l) = (" << observation.dims.h << ", " << observation.dims.w
-        << ", " << observation.dims.l << ") must be finite and > 0";
-  } else if (observation.NumVisible() == 0) {
-    msg << "needs >= 1 visible keypoint, got none";
-  } else if (observation.orientation && !(std::isfinite(observation.orientation->alpha) &&
-                                          observation.orientation->sigma > 0.0 &&
-                                          std::isfinite(observation.orientation->sigma))) {
-    msg << "orientation prior (alpha " << observation.orientation->alpha << ", sigma "
-        << observation.orientation->sigma << ") must be finite with sigma > 0";
-  } else if (observation.box2d &&
-             !(observation.box2d->allFinite() && (*observation.box2d)(2) > (*observation.box2d)(0) &&
-               (*observation.box2d)(3) > (*observation.box2d)(1))) {
-    msg << "2D box (" << observation.box2d->transpose()
-        << ") must be finite with x2 > x1 and y2 > y1";
-  } else {
-    for (int i = 0; i < kNumKeypoints; ++i) {
-      const double confidence = observation.confidence[i];
-      if (!(confidence >= 0.0 && confidence <= 1.0)) {
-        msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
-            << " (must be in [0, 1])";
-        break;
-      }
-      if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
-        msg << "keypoint " << kKeypointNames[i] << " is visible but not finite";
-        break;
-      }
-    }
-    if (msg.str().empty()) {
-      try {
-        cad_template.Check();
-      } catch (const std::invalid_argument& e) {
-        msg << e.what();
-      }
-    }
+  std::string problem = ValidateObservation(observation, cad_template);
+  if (problem.empty() && observation.NumVisible() == 0) {
+    problem = "needs >= 1 visible keypoint, got none";
   }
-  if (msg.str().empty()) return true;
+  if (problem.empty() && options.noise.use_box_fit && observation.box2d &&
+      !camera.has_image_size()) {
+    problem =
+        "the box fit needs the camera's image size to drop box sides cut by the border; "
+        "build the Camera with (projection, image_width, image_height) or set "
+        "noise.use_box_fit = false";
+  }
+  if (problem.empty()) return true;
   result->status = RefineStatus::kInvalidInput;
-  result->summary.message = msg.str();
+  result->summary.message = problem;
   return false;
 }
 
@@ -238,7 +252,7 @@ bool RefineFromStarts(const ObjectObservation& observation,
                       RefineResult* result) {
   const ResidualBlocks blocks = BuildResidualBlocks(observation, cad_template, camera, options);
   const bool use_ceres = UseCeres(options);
-  const bool keep_runs = use_ceres && options.compute_covariance;
+  const bool keep_runs = use_ceres && options.covariance.compute;
   std::vector<Solution> solutions;
   std::vector<std::unique_ptr<CeresRun>> runs(keep_runs ? starts.size() : 0);
   solutions.reserve(starts.size());
@@ -269,7 +283,9 @@ bool RefineFromStarts(const ObjectObservation& observation,
   for (int i = 0; i < static_cast<int>(solutions.size()); ++i) {
     if (i == best || !solutions[i].ok) continue;
     const double yaw_gap = std::abs(WrapAngle(solutions[i].pose(3) - solution.pose(3)));
-    if (yaw_gap > kPi / 6.0 && solutions[i].final_cost <= 1.1 * solution.final_cost + 1e-9) {
+    if (yaw_gap > options.quality.ambiguous_yaw_gap_rad &&
+        solutions[i].final_cost <=
+            options.quality.ambiguous_cost_ratio * solution.final_cost + 1e-9) {
       result->quality_flags |= kQualityYawAmbiguous;
     }
   }
@@ -296,26 +312,26 @@ bool RefineFromStarts(const ObjectObservation& observation,
     max_residual = std::max(max_residual, residual);
   }
   if (!summary.converged) result->quality_flags |= kQualityNotConverged;
-  if (summary.num_visible_keypoints < options.min_visible_keypoints) {
+  if (summary.num_visible_keypoints < options.quality.min_visible_keypoints) {
     result->quality_flags |= kQualityFewKeypoints;
   }
-  if (max_residual > options.max_keypoint_residual_px) {
+  if (max_residual > options.quality.max_keypoint_residual_px) {
     result->quality_flags |= kQualityHighResidual;
   }
   if (!(camera.ProjectiveDepth(box.CentreInCamera()) > 0.0)) {
     result->quality_flags |= kQualityBehindCamera;
   }
 
-  if (options.compute_covariance) {
+  if (options.covariance.compute) {
     bool failed = false;
     if (use_ceres) {
       CeresCovariance(runs[best].get(), &result->covariance, &failed);
     } else {
       Solution at_optimum = solution;
       at_optimum.pose(3) = box.yaw;
-      if (options.covariance_box_sigma_px > 0.0 && !blocks.blocks<BoxFitError>().empty()) {
+      if (options.covariance.box_sigma_px > 0.0 && !blocks.blocks<BoxFitError>().empty()) {
         RefineOptions covariance_options = options;
-        covariance_options.box_sigma_px = options.covariance_box_sigma_px;
+        covariance_options.noise.box_sigma_px = options.covariance.box_sigma_px;
         const ResidualBlocks covariance_blocks =
             BuildResidualBlocks(observation, cad_template, camera, covariance_options);
         TinyCovariance(covariance_blocks, at_optimum, &result->covariance, &failed);
@@ -335,8 +351,8 @@ std::vector<double> YawOffsets(const ObjectObservation& observation,
                                const RefineOptions& options) {
   std::vector<double> offsets = {0.0};
   if (WeakOrientation(observation, options)) {
-    for (int k = 1; k < options.num_yaw_starts; ++k) {
-      offsets.push_back(2.0 * kPi * k / options.num_yaw_starts);
+    for (int k = 1; k < options.solver.num_yaw_starts; ++k) {
+      offsets.push_back(2.0 * kPi * k / options.solver.num_yaw_starts);
     }
   }
   return offsets;
@@ -355,37 +371,51 @@ void RefineOptions::Check() const {
   auto positive = [&](double v, const char* field) {
     require(std::isfinite(v) && v > 0.0, field, v);
   };
-  positive(keypoint_sigma_px, "keypoint_sigma_px");
-  positive(keypoint_huber, "keypoint_huber");
-  positive(box_sigma_px, "box_sigma_px");
-  positive(box_huber, "box_huber");
-  require(std::isfinite(covariance_box_sigma_px) && covariance_box_sigma_px >= 0.0, "covariance_box_sigma_px",
-          covariance_box_sigma_px);
-  if (covariance_box_sigma_px > 0.0 && (refine_dimensions || backend == Backend::kCeresProblem)) {
+  positive(noise.keypoint_sigma_px, "noise.keypoint_sigma_px");
+  positive(noise.keypoint_huber, "noise.keypoint_huber");
+  positive(noise.box_sigma_px, "noise.box_sigma_px");
+  positive(noise.box_huber, "noise.box_huber");
+  require(std::isfinite(noise.border_margin_px) && noise.border_margin_px >= 0.0,
+          "noise.border_margin_px", noise.border_margin_px);
+  positive(priors.dims_sigma_m, "priors.dims_sigma_m");
+  positive(priors.ground_sigma_m, "priors.ground_sigma_m");
+  require(std::isfinite(priors.ground_offset_m), "priors.ground_offset_m", priors.ground_offset_m);
+  require(priors.ground_normal.allFinite() && priors.ground_normal.norm() > 1e-9,
+          "priors.ground_normal.norm()", priors.ground_normal.norm());
+  positive(quality.max_keypoint_residual_px, "quality.max_keypoint_residual_px");
+  require(quality.min_visible_keypoints >= 0, "quality.min_visible_keypoints",
+          quality.min_visible_keypoints);
+  require(std::isfinite(quality.ambiguous_yaw_gap_rad) && quality.ambiguous_yaw_gap_rad >= 0.0 &&
+              quality.ambiguous_yaw_gap_rad <= kPi,
+          "quality.ambiguous_yaw_gap_rad", quality.ambiguous_yaw_gap_rad);
+  require(std::isfinite(quality.ambiguous_cost_ratio) && quality.ambiguous_cost_ratio >= 1.0,
+          "quality.ambiguous_cost_ratio", quality.ambiguous_cost_ratio);
+  positive(solver.weak_orientation_sigma, "solver.weak_orientation_sigma");
+  require(solver.num_yaw_starts >= 1 && solver.num_yaw_starts <= 72, "solver.num_yaw_starts",
+          solver.num_yaw_starts);
+  require(solver.max_iterations >= 1, "solver.max_iterations", solver.max_iterations);
+  require(std::isfinite(solver.function_tolerance) && solver.function_tolerance >= 0.0,
+          "solver.function_tolerance", solver.function_tolerance);
+  require(std::isfinite(solver.gradient_tolerance) && solver.gradient_tolerance >= 0.0,
+          "solver.gradient_tolerance", solver.gradient_tolerance);
+  require(std::isfinite(solver.parameter_tolerance) && solver.parameter_tolerance >= 0.0,
+          "solver.parameter_tolerance", solver.parameter_tolerance);
+  if (priors.refine_dimensions && solver.backend == Backend::kTinySolver) {
     throw std::invalid_argument(
-        "RefineOptions.covariance_box_sigma_px needs the TinySolver back end (refine_dimensions = false, "
-        "backend kAuto or kTinySolver)");
+        "RefineOptions.priors.refine_dimensions needs solver.backend kCeresProblem or kAuto");
   }
-  positive(weak_orientation_sigma, "weak_orientation_sigma");
-  positive(dims_sigma_m, "dims_sigma_m");
-  positive(ground_sigma_m, "ground_sigma_m");
-  positive(max_keypoint_residual_px, "max_keypoint_residual_px");
-  require(image_width > 0, "image_width", image_width);
-  require(image_height > 0, "image_height", image_height);
-  require(std::isfinite(border_margin_px) && border_margin_px >= 0.0, "border_margin_px",
-          border_margin_px);
-  require(num_yaw_starts >= 1 && num_yaw_starts <= 72, "num_yaw_starts", num_yaw_starts);
-  require(max_iterations >= 1, "max_iterations", max_iterations);
-  require(min_visible_keypoints >= 0, "min_visible_keypoints", min_visible_keypoints);
-  require(std::isfinite(ground_offset_m), "ground_offset_m", ground_offset_m);
-  require(ground_normal.allFinite() && ground_normal.norm() > 1e-9, "ground_normal.norm()",
-          ground_normal.norm());
-  for (double tolerance : {function_tolerance, gradient_tolerance, parameter_tolerance}) {
-    require(std::isfinite(tolerance) && tolerance >= 0.0, "tolerance", tolerance);
-  }
-  if (refine_dimensions && backend == Backend::kTinySolver) {
+  require(std::isfinite(covariance.box_sigma_px) && covariance.box_sigma_px >= 0.0,
+          "covariance.box_sigma_px", covariance.box_sigma_px);
+  if (covariance.box_sigma_px > 0.0 &&
+      (priors.refine_dimensions || solver.backend == Backend::kCeresProblem)) {
     throw std::invalid_argument(
-        "RefineOptions.refine_dimensions needs backend kCeresProblem or kAuto");
+        "RefineOptions.covariance.box_sigma_px needs the TinySolver back end "
+        "(priors.refine_dimensions = false, solver.backend kAuto or kTinySolver)");
+  }
+  try {
+    lift.Check();
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("RefineOptions.lift: ") + e.what());
   }
 }
 
@@ -435,7 +465,7 @@ bool Refine(const ObjectObservation& observation,
             RefineResult* result) {
   options.Check();
   *result = RefineResult();
-  if (!CheckInputs(observation, cad_template, result)) return false;
+  if (!CheckInputs(observation, cad_template, camera, options, result)) return false;
   if (!initial.location_in_cam.allFinite() || !std::isfinite(initial.yaw)) {
     result->status = RefineStatus::kInvalidInput;
     result->summary.message = "initial box is not finite";
@@ -468,14 +498,14 @@ bool LiftAndRefine(const ObjectObservation& observation,
                    RefineResult* result) {
   options.Check();
   *result = RefineResult();
-  if (!CheckInputs(observation, cad_template, result)) return false;
-  // CheckInputs has validated what Lift() would (and more strictly), so the
-  // lifts below skip Lift()'s own validation.
+  if (!CheckInputs(observation, cad_template, camera, options, result)) return false;
+  // CheckInputs has run Lift()'s ValidateObservation, so the lifts below skip
+  // it.
   const double alpha = observation.orientation ? observation.orientation->alpha : 0.0;
   const bool alpha_guessed = !observation.orientation;
   LiftResult lifted;
   if (internal::LiftValidated(observation, cad_template, camera, alpha, alpha_guessed,
-                              &lifted) != LiftStatus::kOk) {
+                              options.lift, &lifted) != LiftStatus::kOk) {
     result->status = RefineStatus::kLiftFailed;
     result->quality_flags |= kQualityLiftFailed;
     result->summary.message = "lift failed: " + lifted.message;
@@ -489,7 +519,7 @@ bool LiftAndRefine(const ObjectObservation& observation,
   for (size_t k = 1; k < offsets.size(); ++k) {
     LiftResult other;
     if (internal::LiftValidated(observation, cad_template, camera,
-                                WrapAngle(alpha + offsets[k]), alpha_guessed,
+                                WrapAngle(alpha + offsets[k]), alpha_guessed, options.lift,
                                 &other) == LiftStatus::kOk) {
       starts.push_back(other.box);
     }
@@ -500,43 +530,22 @@ bool LiftAndRefine(const ObjectObservation& observation,
   return ok;
 }
 
-std::vector<RefineResult> LiftAndRefineBatch(
-    const std::vector<ObjectObservation>& observations,
-    const std::vector<const CadTemplate*>& templates,
-    const Camera& camera,
-    const RefineOptions& options,
-    int num_threads) {
+std::vector<RefineResult> LiftAndRefineBatch(const std::vector<LiftAndRefineItem>& items,
+                                             const RefineOptions& options,
+                                             int num_threads) {
   options.Check();
-  if (templates.size() != observations.size()) {
-    std::ostringstream msg;
-    msg << "LiftAndRefineBatch: " << observations.size() << " observations but "
-        << templates.size() << " templates";
-    throw std::invalid_argument(msg.str());
-  }
-  for (size_t i = 0; i < templates.size(); ++i) {
-    if (templates[i] == nullptr) {
-      throw std::invalid_argument("LiftAndRefineBatch: template " + std::to_string(i) +
-                                  " is null");
+  for (size_t i = 0; i < items.size(); ++i) {
+    if (items[i].cad_template == nullptr || items[i].camera == nullptr) {
+      throw std::invalid_argument("LiftAndRefineBatch: item " + std::to_string(i) + " has a null " +
+                                  (items[i].cad_template == nullptr ? "template" : "camera"));
     }
   }
-  std::vector<RefineResult> results(observations.size());
+  std::vector<RefineResult> results(items.size());
   if (num_threads <= 0) num_threads = std::max(1u, std::thread::hardware_concurrency());
-  const int n = static_cast<int>(observations.size());
-  num_threads = std::max(1, std::min(num_threads, n));
-  auto work = [&](int begin, int end) {
-    for (int i = begin; i < end; ++i) {
-      LiftAndRefine(observations[i], *templates[i], camera, options, &results[i]);
-    }
-  };
-  if (num_threads == 1) {
-    work(0, n);
-    return results;
-  }
-  std::vector<std::thread> threads;
-  for (int t = 0; t < num_threads; ++t) {
-    threads.emplace_back(work, n * t / num_threads, n * (t + 1) / num_threads);
-  }
-  for (std::thread& thread : threads) thread.join();
+  internal::ParallelFor(static_cast<int>(items.size()), num_threads, [&](int i) {
+    const LiftAndRefineItem& item = items[i];
+    LiftAndRefine(item.observation, *item.cad_template, *item.camera, options, &results[i]);
+  });
   return results;
 }
 

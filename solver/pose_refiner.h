@@ -10,17 +10,22 @@
 // Cost = 1/2 sum_i rho(|r_i|^2) over one block per visible keypoint (each with
 // its own Huber loss), one box-fit block and the prior blocks.
 //
-// Two back ends give the same minimum (tests/solver/pose_refiner_test.cc):
+// Two back ends minimise the same list of residual blocks
+// (solver/internal/residual_blocks.h) and give the same minimum
+// (tests/solver/pose_refiner_test.cc):
 //   kTinySolver    ceres::TinySolver over 4 parameters, the fast path; robust
 //                  losses enter as rescaled residuals sqrt(rho(s)) r / |r|, and
-//                  the Jacobian is hand-derived (solver/pose_cost.h, checked
-//                  against autodiff of the same functors).
+//                  each functor's analytic Jacobian is used (checked against
+//                  autodiff of the same functors).
 //   kCeresProblem  a ceres::Problem with per-keypoint HuberLoss blocks; needed
 //                  for refine_dimensions and used for ceres::Covariance.
+// The tolerances of RefineOptions::Solver mean the same for both (Ceres'
+// definitions; TinySolver is driven to apply them).
 //
 // Example:
+//   keylift::Camera camera(P2, image_width, image_height);
 //   keylift::RefineOptions options;
-//   options.compute_covariance = true;
+//   options.covariance.compute = true;
 //   keylift::RefineResult result;
 //   if (keylift::LiftAndRefine(observation, cad_template, camera, options,
 //                              &result)) {
@@ -46,67 +51,87 @@ namespace keylift {
 
 struct RefineOptions {
   enum class Backend { kAuto, kTinySolver, kCeresProblem };
-  // kAuto: kCeresProblem when refine_dimensions, else kTinySolver (the
-  // covariance is then (J^T J)^-1 of the same whitened residuals).
-  Backend backend = Backend::kAuto;
 
-  // Keypoints: pixel sigma at confidence 1; Huber threshold in sigmas.
-  double keypoint_sigma_px = 1.0;
-  double keypoint_huber = 2.0;
+  // How the observation is weighted: residuals are whitened by these sigmas
+  // and robust (Huber) beyond their thresholds.
+  struct NoiseModel {
+    // px: a keypoint's sigma at confidence 1 (keypoint_sigma_px / sqrt(c)
+    // at confidence c).
+    double keypoint_sigma_px = 1.0;
+    // sigmas (whitened units): each keypoint block's own Huber threshold.
+    double keypoint_huber = 2.0;
+    // The 8 projected corners' bounding rectangle against the 2D box.
+    bool use_box_fit = true;
+    double box_sigma_px = 3.0;  // px
+    double box_huber = 2.0;     // sigmas
+    // px: a box side within this distance of the border of the camera's image
+    // (Camera::image_width/height) is cut by it and dropped.
+    double border_margin_px = 2.0;
+  };
 
-  // Box fit: the 8 projected corners' bounding rectangle against the 2D box.
-  // Sides within border_margin_px of the image border are cut by it and
-  // dropped.
-  bool use_box_fit = true;
-  double box_sigma_px = 3.0;
-  double box_huber = 2.0;
-  int image_width = 1242;
-  int image_height = 375;
-  double border_margin_px = 2.0;
+  struct Priors {
+    // The observation's orientation prior (when it has one).
+    bool use_orientation = true;
+    // Refine [h, w, l] around the observation's dims. One image fixes the
+    // car's shape but not its scale ((dims, location) and (s dims, s
+    // location) project alike), so the prior sets the scale.
+    bool refine_dimensions = false;
+    double dims_sigma_m = 0.15;  // m, each of h, w, l
+    // Ground plane: normal . location = offset (KITTI: (0, 1, 0) . p = 1.65).
+    bool use_ground_plane = false;
+    Eigen::Vector3d ground_normal = Eigen::Vector3d(0.0, 1.0, 0.0);  // camera-0 axes, normalised
+    double ground_offset_m = 1.65;  // m
+    double ground_sigma_m = 0.15;   // m
+  };
 
-  // Orientation prior from the observation (if present). When it is absent
-  // or its sigma exceeds weak_orientation_sigma, num_yaw_starts starts spread
-  // evenly over 2 pi are tried and the lowest cost kept.
-  bool use_orientation_prior = true;
-  double weak_orientation_sigma = 0.6;  // rad (~35 deg)
-  int num_yaw_starts = 4;
+  // When RefineResult::quality_flags raise a warning.
+  struct QualityThresholds {
+    double max_keypoint_residual_px = 8.0;  // px: kQualityHighResidual above
+    int min_visible_keypoints = 4;          // count: kQualityFewKeypoints below
+    // kQualityYawAmbiguous: another start whose yaw is more than
+    // ambiguous_yaw_gap_rad from the winner's reached a cost within
+    // ambiguous_cost_ratio of it (cost <= ratio * best + 1e-9).
+    double ambiguous_yaw_gap_rad = 0.5235987755982988;  // rad (30 deg)
+    double ambiguous_cost_ratio = 1.1;                  // unitless (10 %)
+  };
 
-  // Dimensions: refine [h, w, l] around the observation's dims. One image
-  // fixes the car's shape but not its scale ((dims, location) and
-  // (s dims, s location) project alike), so the prior sets the scale.
-  bool refine_dimensions = false;
-  double dims_sigma_m = 0.15;
+  struct Solver {
+    // kAuto: kCeresProblem when priors.refine_dimensions, else kTinySolver.
+    Backend backend = Backend::kAuto;
+    // Without an orientation prior, or with one whose sigma exceeds
+    // weak_orientation_sigma, num_yaw_starts starts spread evenly over 2 pi
+    // are tried and the lowest cost kept.
+    double weak_orientation_sigma = 0.6;  // rad (~35 deg)
+    int num_yaw_starts = 4;               // count, 1..72
+    // Both back ends, Ceres' definitions (ceres::Solver::Options):
+    int max_iterations = 50;            // solver iterations per start
+    double function_tolerance = 1e-6;   // unitless: stop when |dcost| < tol * cost
+    double gradient_tolerance = 1e-10;  // cost per parameter unit: stop when max |J^T r| < tol
+    double parameter_tolerance = 1e-8;  // unitless: stop when |dx| < tol * (|x| + tol)
+  };
 
-  // Ground plane: normal . location = offset, KITTI: (0, 1, 0) . p = 1.65.
-  bool use_ground_prior = false;
-  Eigen::Vector3d ground_normal = Eigen::Vector3d(0.0, 1.0, 0.0);
-  double ground_offset_m = 1.65;
-  double ground_sigma_m = 0.15;
+  struct Covariance {
+    // 4x4 covariance of [x, y, z, yaw] (m^2, m rad, rad^2) at the solution.
+    bool compute = false;
+    // px: the box-fit term's sigma in the covariance only (0:
+    // noise.box_sigma_px). The box term fits the min/max of the 8 projected
+    // corners, so a few pixels of error in the 2D box or in the box's shape
+    // move the pose more than its sigma says, and the covariance with it
+    // comes out overconfident; a larger value here lets the covariance lean
+    // on the keypoints while the pose still uses the box. Needs the
+    // TinySolver back end (refine_dimensions = false).
+    double box_sigma_px = 0.0;
+  };
 
-  // Stop when a step lowers the cost by less than function_tolerance times
-  // the cost the residuals have at their noise level ((m - 4) / 2 for m
-  // residuals): relative, as in ceres::Solver::Options, for noisy data, while
-  // noise-free data still converge to the exact pose.
-  int max_iterations = 50;
-  double function_tolerance = 1e-6;
-  double gradient_tolerance = 1e-10;
-  double parameter_tolerance = 1e-8;
+  NoiseModel noise;
+  Priors priors;
+  QualityThresholds quality;
+  Solver solver;
+  Covariance covariance;
+  // LiftAndRefine's closed-form lifts (one per yaw start).
+  LiftOptions lift;
 
-  // 4x4 covariance of [x, y, z, yaw] at the solution.
-  bool compute_covariance = false;
-  // The box-fit term's sigma in the covariance only (0: box_sigma_px). The
-  // box term fits the min/max of the 8 projected corners, so a few pixels of
-  // error in the 2D box or in the box's shape move the pose more than its
-  // sigma says, and the covariance with it comes out overconfident; a larger
-  // value here lets the covariance lean on the keypoints while the pose still
-  // uses the box. Needs the TinySolver back end (refine_dimensions = false).
-  double covariance_box_sigma_px = 0.0;
-
-  // Quality flag thresholds.
-  double max_keypoint_residual_px = 8.0;
-  int min_visible_keypoints = 4;
-
-  void Check() const;  // throws std::invalid_argument naming the field
+  void Check() const;  // throws std::invalid_argument naming the field and value
 };
 
 // Bits of RefineResult::quality_flags.
@@ -114,9 +139,9 @@ enum QualityFlag : uint32_t {
   kQualityOk = 0,
   kQualityLiftFailed = 1u << 0,        // LiftAndRefine: Lift() failed, nothing refined
   kQualityNotConverged = 1u << 1,
-  kQualityFewKeypoints = 1u << 2,      // < min_visible_keypoints visible
-  kQualityHighResidual = 1u << 3,      // a keypoint residual > max_keypoint_residual_px
-  kQualityYawAmbiguous = 1u << 4,      // a start > 30 deg of yaw away reached a cost within 10%
+  kQualityFewKeypoints = 1u << 2,      // < quality.min_visible_keypoints visible
+  kQualityHighResidual = 1u << 3,      // a keypoint residual > quality.max_keypoint_residual_px
+  kQualityYawAmbiguous = 1u << 4,      // another start far in yaw tied (QualityThresholds)
   kQualityCovarianceFailed = 1u << 5,  // requested but rank deficient
   kQualityBehindCamera = 1u << 6,      // the refined box centre is not in front
 };
@@ -125,9 +150,10 @@ std::string QualityFlagsToString(uint32_t flags);
 
 enum class RefineStatus {
   kOk = 0,
-  kInvalidInput,   // non-finite input, dims <= 0, no visible keypoint, confidence
-                   // outside [0, 1], 2D box with x2 <= x1 or y2 <= y1, template
-                   // failing CadTemplate::Check() (bad options throw instead)
+  kInvalidInput,   // ValidateObservation() failed (solver/object_observation.h),
+                   // no visible keypoint, a start not finite or behind the
+                   // camera, or a box fit with a camera that has no image size
+                   // (bad options throw instead)
   kLiftFailed,     // LiftAndRefine only: Lift() failed (see RefineResult::lift)
   kSolverFailed,   // the solver returned a non-finite or no solution
 };
@@ -160,11 +186,12 @@ struct RefineResult {
 };
 
 // Refines from `initial` (usually Lift()'s box): its location and yaw are the
-// start, its dims are ignored (observation.dims are the dims used). Needs >= 1
-// visible keypoint, valid dims and an initial box centre in front of the
-// camera; returns false and fills result->status/summary.message otherwise.
-// Throws std::invalid_argument for bad options. Never returns a non-finite box
-// with true.
+// start, its dims are ignored (observation.dims are the dims used). Needs
+// ValidateObservation() to pass, >= 1 visible keypoint, a finite initial box
+// whose centre is in front of the camera, and, for the box fit, a camera with
+// an image size; returns false and fills result->status/summary.message
+// otherwise. Throws std::invalid_argument for bad options. Never returns a
+// non-finite box with true.
 bool Refine(const ObjectObservation& observation,
             const CadTemplate& cad_template,
             const Camera& camera,
@@ -172,22 +199,30 @@ bool Refine(const ObjectObservation& observation,
             const RefineOptions& options,
             RefineResult* result);
 
-// Lift() then Refine(). When Lift fails (e.g. no visible vertical pair) the
-// result has status kLiftFailed and result->lift says why.
+// Lift() (with options.lift) then Refine(). When Lift fails (e.g. no visible
+// vertical pair) the result has status kLiftFailed and result->lift says why.
 bool LiftAndRefine(const ObjectObservation& observation,
                    const CadTemplate& cad_template,
                    const Camera& camera,
                    const RefineOptions& options,
                    RefineResult* result);
 
-// LiftAndRefine over many objects on num_threads threads (0 = hardware
-// concurrency). templates[i] is the template of observations[i]. The output
-// is the same whatever the thread count.
-std::vector<RefineResult> LiftAndRefineBatch(
-    const std::vector<ObjectObservation>& observations,
-    const std::vector<const CadTemplate*>& templates,
-    const Camera& camera,
-    const RefineOptions& options,
-    int num_threads);
+// One object of a batch: its observation, its template and the camera of its
+// frame (objects of many frames, with their own cameras, share one batch).
+// The template and camera must outlive the call.
+struct LiftAndRefineItem {
+  ObjectObservation observation;
+  const CadTemplate* cad_template = nullptr;
+  const Camera* camera = nullptr;
+};
+
+// LiftAndRefine of every item on num_threads threads (0 = hardware
+// concurrency) that take the next item as they finish one, so objects that
+// need 4 yaw starts do not hold up a fixed share. results[i] is item i's; the
+// output is the same whatever the thread count. Throws std::invalid_argument
+// for a null template or camera (naming the item) and for bad options.
+std::vector<RefineResult> LiftAndRefineBatch(const std::vector<LiftAndRefineItem>& items,
+                                             const RefineOptions& options,
+                                             int num_threads);
 
 }  // namespace keylift

@@ -10,5 +10,6 @@ keylift_add_library(NAME synth
     scene.cc
     scene_labels.cc
     scene_renderer.cc
+  PUBLIC_HEADERS car_distribution.h dataset_generator.h random.h scene.h scene_labels.h scene_renderer.h
   PUBLIC_LINK keylift::cad keylift::kitti opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK Threads::Threads)

@@ -54,8 +54,8 @@ int main() {
   observation.orientation = keylift::OrientationPrior{truth.Alpha() + 0.05, 0.15};
 
   keylift::RefineOptions options;
-  options.keypoint_sigma_px = 0.3;
-  options.compute_covariance = true;
+  options.noise.keypoint_sigma_px = 0.3;
+  options.covariance.compute = true;
   keylift::RefineResult result;
   if (!keylift::LiftAndRefine(observation, cad, camera, options, &result)) {
     std::cerr << "solver_consumer: " << keylift::RefineStatusName(result.status) << ": "

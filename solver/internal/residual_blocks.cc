@@ -19,31 +19,33 @@ ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
   for (int i = 0; i < kNumKeypoints; ++i) {
     if (!observation.IsVisible(i)) continue;
     const double sigma =
-        options.keypoint_sigma_px / std::sqrt(std::min(1.0, observation.confidence[i]));
+        options.noise.keypoint_sigma_px / std::sqrt(std::min(1.0, observation.confidence[i]));
     blocks.Add(KeypointReprojectionError(camera.projection(), cad_template.keypoints[i],
                                          observation.uv_in_image[i], sigma),
-               options.keypoint_huber);
+               options.noise.keypoint_huber);
   }
-  if (options.use_box_fit && observation.box2d) {
+  if (options.noise.use_box_fit && observation.box2d) {
+    // Refine() refuses a box fit with a camera that has no image size.
+    CHECK(camera.has_image_size()) << "BuildResidualBlocks: box fit without an image size";
     const std::array<bool, 4> sides = BoxFitError::SidesInsideImage(
-        *observation.box2d, options.image_width, options.image_height,
-        options.border_margin_px);
+        *observation.box2d, camera.image_width(), camera.image_height(),
+        options.noise.border_margin_px);
     if (std::any_of(sides.begin(), sides.end(), [](bool b) { return b; })) {
       blocks.Add(BoxFitError(camera.projection(), *observation.box2d, sides,
-                             options.box_sigma_px),
-                 options.box_huber);
+                             options.noise.box_sigma_px),
+                 options.noise.box_huber);
     }
   }
-  if (options.use_orientation_prior && observation.orientation) {
+  if (options.priors.use_orientation && observation.orientation) {
     blocks.Add(OrientationPriorError(observation.orientation->alpha,
                                      observation.orientation->sigma));
   }
-  if (options.use_ground_prior) {
-    blocks.Add(GroundPlaneError(options.ground_normal, options.ground_offset_m,
-                                options.ground_sigma_m));
+  if (options.priors.use_ground_plane) {
+    blocks.Add(GroundPlaneError(options.priors.ground_normal, options.priors.ground_offset_m,
+                                options.priors.ground_sigma_m));
   }
-  if (options.refine_dimensions) {
-    blocks.Add(DimensionPriorError(observation.dims.AsHwl(), options.dims_sigma_m));
+  if (options.priors.refine_dimensions) {
+    blocks.Add(DimensionPriorError(observation.dims.AsHwl(), options.priors.dims_sigma_m));
   }
   return blocks;
 }

@@ -84,9 +84,10 @@ class ResidualBlocks {
   int num_residuals_ = 0;
 };
 
-// Keypoints (one block each, sigma keypoint_sigma_px / sqrt(confidence),
-// Huber), the box fit (sides cut by the image border dropped, Huber), the
-// orientation, ground-plane and (refine_dimensions) dimension priors.
+// Keypoints (one block each, sigma noise.keypoint_sigma_px / sqrt(confidence),
+// Huber), the box fit (sides cut by the border of the camera's image dropped,
+// Huber; CHECKs that the camera has an image size), the orientation,
+// ground-plane and (priors.refine_dimensions) dimension priors.
 ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
                                    const CadTemplate& cad_template,
                                    const Camera& camera,

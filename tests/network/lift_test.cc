@@ -140,9 +140,8 @@ TEST(DifferentiableLift, EqualsTheSolversLift) {
   for (size_t i = 0; i < cars.size(); ++i) {
     SCOPED_TRACE(::testing::Message() << "car " << i);
     LiftResult result;
-    ASSERT_EQ(Lift(cars[i].observation, Templates()[cars[i].template_id].cad,
-                   camera, &result),
-              LiftStatus::kOk)
+    ASSERT_TRUE(Lift(cars[i].observation, Templates()[cars[i].template_id].cad, camera,
+                     LiftOptions(), &result))
         << result.message;
     EXPECT_TRUE(lifted.valid[i].item<bool>());
     EXPECT_EQ(lifted.pair[i].item<int64_t>(), result.vertical_pair);
@@ -182,9 +181,9 @@ TEST(DifferentiableLift, InvalidWithoutAUsableVerticalPair) {
   for (size_t i = 0; i < cars.size(); ++i) {
     SCOPED_TRACE(::testing::Message() << "car " << i);
     LiftResult result;
-    const LiftStatus status =
-        Lift(cars[i].observation, Templates()[cars[i].template_id].cad, camera,
-             &result);
+    Lift(cars[i].observation, Templates()[cars[i].template_id].cad, camera, LiftOptions(),
+         &result);
+    const LiftStatus status = result.status;
     if (i < 4) {
       EXPECT_EQ(status, LiftStatus::kNoVisiblePair);
       EXPECT_FALSE(lifted.valid[i].item<bool>());

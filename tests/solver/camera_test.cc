@@ -59,5 +59,26 @@ TEST(Camera, RefusesImplausibleProjectionsInOneLine) {
   EXPECT_DOUBLE_EQ(Camera(2.0 * kitti).translation().x(), Camera(kitti).translation().x());
 }
 
+TEST(Camera, CarriesItsImageSize) {
+  const Camera kitti = Camera::KittiDefault();
+  EXPECT_TRUE(kitti.has_image_size());
+  EXPECT_EQ(kitti.image_width(), 1242);
+  EXPECT_EQ(kitti.image_height(), 375);
+  const Camera bare(kitti.projection());
+  EXPECT_FALSE(bare.has_image_size());
+  EXPECT_EQ(bare.image_width(), 0);
+  const Camera other = bare.WithImageSize(1920, 1080);
+  EXPECT_EQ(other.image_width(), 1920);
+  EXPECT_EQ(other.image_height(), 1080);
+  EXPECT_EQ(other.projection(), kitti.projection());
+  try {
+    Camera(kitti.projection(), 0, 375);
+    ADD_FAILURE() << "no error for width 0";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("0x375"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(bare.WithImageSize(100000, 100000), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace keylift

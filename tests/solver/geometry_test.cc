@@ -77,6 +77,24 @@ TEST(Geometry, TemplatesInstantiateWithJetAndDifferentiateCorrectly) {
   }
 }
 
+TEST(Box3d, ConvertsToAndFromAnIsometry) {
+  Box3d box;
+  box.location_in_cam = Eigen::Vector3d(1.0, 1.6, 12.0);
+  box.dims = Dimensions{1.5, 1.6, 4.0};
+  box.yaw = 2.5;
+  const Eigen::Isometry3d cam_from_obj = box.CamFromObj();
+  // The same point as PointInCamera (which takes a normalised point).
+  const Eigen::Vector3d k_hat(0.3, -0.4, 0.2);
+  const Eigen::Vector3d in_obj(box.dims.l * k_hat.x(), box.dims.h * k_hat.y(), box.dims.w * k_hat.z());
+  EXPECT_LT((cam_from_obj * in_obj - box.PointInCamera(k_hat)).norm(), 1e-12);
+  const Box3d back = Box3d::FromCamFromObj(cam_from_obj, box.dims);
+  EXPECT_LT((back.location_in_cam - box.location_in_cam).norm(), 1e-15);
+  EXPECT_NEAR(back.yaw, box.yaw, 1e-15);
+  Eigen::Isometry3d pitched = cam_from_obj;
+  pitched.linear() = pitched.linear() * Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  EXPECT_THROW(Box3d::FromCamFromObj(pitched, box.dims), std::invalid_argument);
+}
+
 TEST(Box3d, CornersFollowTheDocumentedOrder) {
   Box3d box;
   box.location_in_cam = Eigen::Vector3d(1.0, 1.65, 10.0);

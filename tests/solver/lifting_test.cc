@@ -73,7 +73,8 @@ TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
     ObjectObservation obs = Observe(truth, t, camera, NearestKeypoints(truth, t, 8));
     obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
     LiftResult lifted;
-    if (Lift(obs, t, camera, &lifted) == LiftStatus::kNoVisiblePair) {
+    if (!Lift(obs, t, camera, LiftOptions(), &lifted) &&
+        lifted.status == LiftStatus::kNoVisiblePair) {
       ++without_pair;
       continue;
     }
@@ -99,7 +100,7 @@ TEST(Lift, PicksTheTallestVisiblePair) {
   ObjectObservation obs = Observe(truth, t, camera, all);
   obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
   LiftResult lifted;
-  ASSERT_EQ(Lift(obs, t, camera, &lifted), LiftStatus::kOk);
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &lifted));
   double best = 0;
   int best_pair = -1;
   for (int p = 0; p < kNumVerticalPairs; ++p) {
@@ -124,33 +125,39 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
 
   ObjectObservation none = good;
   none.confidence.fill(0.0);
-  EXPECT_EQ(Lift(none, t, camera, &r), LiftStatus::kNoVisiblePair);
+  EXPECT_FALSE(Lift(none, t, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
   EXPECT_FALSE(r.message.empty());
 
   ObjectObservation one = none;
   one.confidence[kWindshieldTopL] = 1.0;
-  EXPECT_EQ(Lift(one, t, camera, &r), LiftStatus::kNoVisiblePair);
+  EXPECT_FALSE(Lift(one, t, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
 
   ObjectObservation row = good;  // every keypoint on one image row
   for (auto& uv : row.uv_in_image) uv.y() = 180.0;
-  EXPECT_EQ(Lift(row, t, camera, &r), LiftStatus::kDegeneratePair);
+  EXPECT_FALSE(Lift(row, t, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kDegeneratePair);
 
   ObjectObservation nan = good;
   nan.uv_in_image[kWindshieldBottomL].x() = std::nan("");
-  EXPECT_EQ(Lift(nan, t, camera, &r), LiftStatus::kInvalidInput);
+  EXPECT_FALSE(Lift(nan, t, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
 
   for (Dimensions dims : {Dimensions{0, 1.6, 3.9}, Dimensions{1.5, -1.6, 3.9},
                           Dimensions{1.5, 1.6, std::nan("")}}) {
     ObjectObservation bad_dims = good;
     bad_dims.dims = dims;
-    EXPECT_EQ(Lift(bad_dims, t, camera, &r), LiftStatus::kInvalidInput);
+    EXPECT_FALSE(Lift(bad_dims, t, camera, LiftOptions(), &r));
+    EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
   }
 
   // Confidence outside [0, 1] is a caller error, not "more visible".
   for (double confidence : {1.5, -0.5}) {
     ObjectObservation bad = good;
     bad.confidence[kWheelRr] = confidence;
-    EXPECT_EQ(Lift(bad, t, camera, &r), LiftStatus::kInvalidInput);
+    EXPECT_FALSE(Lift(bad, t, camera, LiftOptions(), &r));
+    EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
     EXPECT_NE(r.message.find("wheel_rr"), std::string::npos) << r.message;
   }
 
@@ -158,19 +165,39 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
   // or a keypoint outside the normalised box is refused (no out-of-bounds read).
   CadTemplate bad_pair = t;
   bad_pair.vertical_pairs[2].top = 1000000;
-  EXPECT_EQ(Lift(good, bad_pair, camera, &r), LiftStatus::kInvalidInput);
+  EXPECT_FALSE(Lift(good, bad_pair, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
   EXPECT_NE(r.message.find("vertical pair"), std::string::npos) << r.message;
   CadTemplate outside = t;
   outside.keypoints[kHeadlightL].x() = 0.9;
-  EXPECT_EQ(Lift(good, outside, camera, &r), LiftStatus::kInvalidInput);
+  EXPECT_FALSE(Lift(good, outside, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
   EXPECT_NE(r.message.find("headlight_l"), std::string::npos) << r.message;
 
   // A metric pair height so small that the lifted depth lands behind the
   // camera's minimum depth is refused, with a finite depth reported.
   ObjectObservation behind = good;
   behind.dims.h = 1e-4;  // tiny metric height -> depth below min_depth_m
-  EXPECT_EQ(Lift(behind, t, camera, &r), LiftStatus::kBehindCamera);
+  EXPECT_FALSE(Lift(behind, t, camera, LiftOptions(), &r));
+  EXPECT_EQ(r.status, LiftStatus::kBehindCamera);
   EXPECT_TRUE(std::isfinite(r.pair_depth_m));
+
+  // The one ValidateObservation rule of Lift and Refine: an orientation prior
+  // with sigma <= 0 and a 2D box with x2 <= x1 are refused by both, with the
+  // same message.
+  ObjectObservation zero_sigma = good;
+  zero_sigma.orientation = OrientationPrior{0.3, 0.0};
+  ObjectObservation flat_box = good;
+  flat_box.box2d = Eigen::Vector4d(500, 150, 400, 200);
+  for (const ObjectObservation& bad : {zero_sigma, flat_box}) {
+    EXPECT_FALSE(Lift(bad, t, camera, LiftOptions(), &r));
+    EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
+    EXPECT_EQ(r.message, ValidateObservation(bad, t));
+    EXPECT_FALSE(r.message.empty());
+  }
+  EXPECT_NE(ValidateObservation(zero_sigma, t).find("sigma 0"), std::string::npos)
+      << ValidateObservation(zero_sigma, t);
+  EXPECT_EQ(ValidateObservation(good, t), "");
 }
 
 }  // namespace
@@ -190,7 +217,7 @@ TEST(Lift, ExactWithAnUpwardImageAxis) {
   ObjectObservation obs = Observe(truth, t, camera, NearestKeypoints(truth, t, 8));
   obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
   LiftResult lifted;
-  ASSERT_EQ(Lift(obs, t, camera, &lifted), LiftStatus::kOk) << lifted.message;
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &lifted)) << lifted.message;
   EXPECT_LT((lifted.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
 }
 

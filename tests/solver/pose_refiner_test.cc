@@ -41,7 +41,7 @@ TEST_F(PoseRefinerTest, NoiseFreeRoundTripRecoversThePose) {
     obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
     for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
       RefineOptions options;
-      options.backend = backend;
+      options.solver.backend = backend;
       RefineResult result;
       if (!LiftAndRefine(obs, template_, camera_, options, &result)) {
         ASSERT_EQ(result.status, RefineStatus::kLiftFailed) << result.summary.message;
@@ -69,11 +69,11 @@ TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
     obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
     obs.uv_in_image[obs.confidence[0] > 0 ? 0 : 13] += Eigen::Vector2d(30, -20);  // an outlier
     RefineOptions tiny, ceres_problem;
-    tiny.backend = RefineOptions::Backend::kTinySolver;
-    tiny.keypoint_sigma_px = ceres_problem.keypoint_sigma_px = 2.0;
+    tiny.solver.backend = RefineOptions::Backend::kTinySolver;
+    tiny.noise.keypoint_sigma_px = ceres_problem.noise.keypoint_sigma_px = 2.0;
     // Tight tolerances: the question is whether both minimise the same cost.
-    tiny.function_tolerance = ceres_problem.function_tolerance = 1e-14;
-    ceres_problem.backend = RefineOptions::Backend::kCeresProblem;
+    tiny.solver.function_tolerance = ceres_problem.solver.function_tolerance = 1e-14;
+    ceres_problem.solver.backend = RefineOptions::Backend::kCeresProblem;
     RefineResult a, b;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tiny, &a)) << a.summary.message;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, ceres_problem, &b)) << b.summary.message;
@@ -94,10 +94,10 @@ TEST_F(PoseRefinerTest, DefaultTolerancesStopWithinNoiseOfTheOptimum) {
         Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 0.5, &rng_);
     obs.orientation = OrientationPrior{truth.Alpha() + 0.1, 0.17};
     RefineOptions fast, tight;
-    fast.keypoint_sigma_px = tight.keypoint_sigma_px = 0.5;
-    fast.compute_covariance = true;
-    tight.function_tolerance = 1e-15;
-    tight.parameter_tolerance = 1e-14;
+    fast.noise.keypoint_sigma_px = tight.noise.keypoint_sigma_px = 0.5;
+    fast.covariance.compute = true;
+    tight.solver.function_tolerance = 1e-15;
+    tight.solver.parameter_tolerance = 1e-14;
     RefineResult a, b;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, fast, &a));
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tight, &b));
@@ -164,8 +164,8 @@ TEST_F(PoseRefinerTest, RefinesDimensionsWithPrior) {
   obs.dims = {1.52, 1.63, 3.88};  // the class mean, not the truth
   obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
   RefineOptions options;
-  options.refine_dimensions = true;
-  options.dims_sigma_m = 10.0;  // weak prior: the keypoints decide
+  options.priors.refine_dimensions = true;
+  options.priors.dims_sigma_m = 10.0;  // weak prior: the keypoints decide
   RefineResult result;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result)) << result.summary.message;
   // One image fixes the car's shape, not its scale: (dims, location) and
@@ -179,7 +179,7 @@ TEST_F(PoseRefinerTest, RefinesDimensionsWithPrior) {
   for (double r : result.summary.keypoint_residual_px) EXPECT_LT(r, 1e-3);
   // Shape moved away from the class mean (l/h 2.55) towards the truth (2.97).
   EXPECT_GT(d.l / d.h, 2.9);
-  options.backend = RefineOptions::Backend::kTinySolver;
+  options.solver.backend = RefineOptions::Backend::kTinySolver;
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
@@ -258,8 +258,8 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
   EXPECT_FALSE(Refine(good, bad_template, camera_, truth, options, &r));
   EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
-  const std::vector<RefineResult> batch =
-      LiftAndRefineBatch({good, good}, {&template_, &bad_template}, camera_, options, 2);
+  const std::vector<RefineResult> batch = LiftAndRefineBatch(
+      {{good, &template_, &camera_}, {good, &bad_template, &camera_}}, options, 2);
   EXPECT_EQ(batch[0].status, RefineStatus::kOk);
   EXPECT_EQ(batch[1].status, RefineStatus::kInvalidInput);
 
@@ -279,7 +279,7 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
       far.orientation = OrientationPrior{truth.Alpha(), 0.2};
       far.uv_in_image[kWheelFl] = Eigen::Vector2d(big, -big);
       RefineOptions far_options;
-      far_options.backend = backend;
+      far_options.solver.backend = backend;
       if (LiftAndRefine(far, template_, camera_, far_options, &r)) {
         EXPECT_TRUE(std::isfinite(r.summary.final_cost)) << big << " " << r.summary.BriefReport();
         for (double px : r.summary.keypoint_residual_px) EXPECT_TRUE(std::isfinite(px)) << big;
@@ -290,7 +290,7 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   }
 
   RefineOptions bad_options;
-  bad_options.keypoint_sigma_px = -1.0;
+  bad_options.noise.keypoint_sigma_px = -1.0;
   EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
 }
 
@@ -312,9 +312,9 @@ TEST_F(PoseRefinerTest, CovarianceIsCalibrated) {
       obs.box2d.reset();
       obs.orientation = OrientationPrior{truth.Alpha() + prior_noise(rng), 0.15};
       RefineOptions options;
-      options.backend = backend;
-      options.keypoint_huber = 1e3;  // pure least squares: Gaussian noise here
-      options.compute_covariance = true;
+      options.solver.backend = backend;
+      options.noise.keypoint_huber = 1e3;  // pure least squares: Gaussian noise here
+      options.covariance.compute = true;
       RefineResult result;
       if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
       ASSERT_TRUE(result.covariance.has_value());
@@ -342,14 +342,14 @@ TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
       Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_);
   ASSERT_TRUE(obs.box2d.has_value());
   RefineOptions options;
-  options.compute_covariance = true;
-  options.keypoint_huber = 1e3;
-  options.box_huber = 1e3;
+  options.covariance.compute = true;
+  options.noise.keypoint_huber = 1e3;
+  options.noise.box_huber = 1e3;
   RefineResult plain, loose, huge;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &plain));
-  options.covariance_box_sigma_px = 4.0 * options.box_sigma_px;
+  options.covariance.box_sigma_px = 4.0 * options.noise.box_sigma_px;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &loose));
-  options.covariance_box_sigma_px = 1e6;
+  options.covariance.box_sigma_px = 1e6;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &huge));
   EXPECT_EQ(plain.box.location_in_cam, loose.box.location_in_cam);
   EXPECT_EQ(plain.box.yaw, loose.box.yaw);
@@ -361,47 +361,119 @@ TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
   ObjectObservation no_box = obs;
   no_box.box2d.reset();
   RefineOptions keypoints_only;
-  keypoints_only.compute_covariance = true;
-  keypoints_only.keypoint_huber = 1e3;
-  keypoints_only.max_iterations = 1;
+  keypoints_only.covariance.compute = true;
+  keypoints_only.noise.keypoint_huber = 1e3;
+  keypoints_only.solver.max_iterations = 1;
   RefineResult reference;
   ASSERT_TRUE(Refine(no_box, template_, camera_, plain.box, keypoints_only, &reference));
   ASSERT_TRUE(reference.covariance.has_value());
   EXPECT_TRUE(huge.covariance->isApprox(*reference.covariance, 2e-2))
       << *huge.covariance << "\n vs\n" << *reference.covariance;
   RefineOptions bad;
-  bad.covariance_box_sigma_px = 3.0;
-  bad.refine_dimensions = true;
+  bad.covariance.box_sigma_px = 3.0;
+  bad.priors.refine_dimensions = true;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
-  bad.refine_dimensions = false;
-  bad.covariance_box_sigma_px = -1.0;
+  bad.priors.refine_dimensions = false;
+  bad.covariance.box_sigma_px = -1.0;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
 }
 
+// Items of several frames, each with its own camera (a second camera with a
+// different focal length and image size), and uneven work (a third of the
+// objects without an orientation prior take 4 yaw starts): every thread count
+// gives the serial results, in order.
 TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
-  std::vector<ObjectObservation> observations;
-  std::vector<const CadTemplate*> templates;
+  Eigen::Matrix<double, 3, 4> other_p = camera_.projection();
+  other_p.topLeftCorner<2, 2>() *= 1.3;
+  const Camera other_camera(other_p, 1600, 500);
+  std::vector<LiftAndRefineItem> items;
   for (int i = 0; i < 60; ++i) {
+    const Camera& camera = i % 2 == 0 ? camera_ : other_camera;
     const Box3d truth = MakeBox(-5 + 0.15 * i, 8 + 0.5 * i, -3 + 0.1 * i);
-    observations.push_back(
-        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_));
-    templates.push_back(&template_);
+    ObjectObservation obs =
+        Observe(truth, template_, camera, NearestKeypoints(truth, template_, 8), 1.0, &rng_);
+    if (i % 3 != 0) obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+    items.push_back({obs, &template_, &camera});
   }
   const RefineOptions options;
-  const auto one = LiftAndRefineBatch(observations, templates, camera_, options, 1);
-  const auto three = LiftAndRefineBatch(observations, templates, camera_, options, 3);
-  ASSERT_EQ(one.size(), observations.size());
-  for (size_t i = 0; i < one.size(); ++i) {
-    RefineResult serial;
-    LiftAndRefine(observations[i], template_, camera_, options, &serial);
-    EXPECT_EQ(one[i].status, serial.status);
-    EXPECT_EQ(one[i].box.location_in_cam, serial.box.location_in_cam);
-    EXPECT_EQ(three[i].box.location_in_cam, serial.box.location_in_cam);
-    EXPECT_EQ(three[i].box.yaw, serial.box.yaw);
+  for (int threads : {1, 2, 3, 0}) {
+    const std::vector<RefineResult> batch = LiftAndRefineBatch(items, options, threads);
+    ASSERT_EQ(batch.size(), items.size());
+    for (size_t i = 0; i < items.size(); ++i) {
+      RefineResult serial;
+      LiftAndRefine(items[i].observation, template_, *items[i].camera, options, &serial);
+      EXPECT_EQ(batch[i].status, serial.status) << i;
+      EXPECT_EQ(batch[i].box.location_in_cam, serial.box.location_in_cam) << i;
+      EXPECT_EQ(batch[i].box.yaw, serial.box.yaw) << i;
+      EXPECT_EQ(batch[i].summary.num_starts, i % 3 == 0 ? 4 : 1) << i;
+    }
   }
-  templates.pop_back();
-  EXPECT_THROW(LiftAndRefineBatch(observations, templates, camera_, options, 2),
-               std::invalid_argument);
+  items[7].camera = nullptr;
+  try {
+    LiftAndRefineBatch(items, options, 2);
+    ADD_FAILURE() << "no error for a null camera";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("item 7 has a null camera"), std::string::npos)
+        << e.what();
+  }
+}
+
+// The image size comes from the camera: without one the box fit is refused
+// with a message that says so; with another camera's size the sides its
+// border cuts are the ones dropped.
+TEST_F(PoseRefinerTest, BoxFitTakesTheImageSizeFromTheCamera) {
+  const Box3d truth = MakeBox(1.5, 16.0, 0.4);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  const Camera bare(camera_.projection());
+  RefineResult result;
+  EXPECT_FALSE(LiftAndRefine(obs, template_, bare, RefineOptions(), &result));
+  EXPECT_EQ(result.status, RefineStatus::kInvalidInput);
+  EXPECT_NE(result.summary.message.find("image size"), std::string::npos) << result.summary.message;
+  RefineOptions no_box;
+  no_box.noise.use_box_fit = false;
+  EXPECT_TRUE(LiftAndRefine(obs, template_, bare, no_box, &result)) << result.summary.message;
+  // The box's right side, 30 px too far right, sits 2.5 px inside an image
+  // as wide as it: cut by that border it is dropped (the pose stays exact);
+  // inside KITTI's wider image it counts and pulls the pose.
+  ObjectObservation wide = obs;
+  (*wide.box2d)(2) += 30.0;
+  const int width = static_cast<int>(std::ceil((*wide.box2d)(2))) + 1;
+  const Camera narrow = camera_.WithImageSize(width, camera_.image_height());
+  ASSERT_TRUE(LiftAndRefine(wide, template_, narrow, RefineOptions(), &result));
+  EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
+  ASSERT_GT(camera_.image_width(), width + 10);
+  ASSERT_TRUE(LiftAndRefine(wide, template_, camera_, RefineOptions(), &result));
+  EXPECT_GT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
+}
+
+// RefineOptions::lift reaches the lifts of LiftAndRefine, and the yaw
+// ambiguity thresholds are the options' (a gap of pi can never be exceeded).
+TEST_F(PoseRefinerTest, LiftOptionsAndYawThresholdsAreHonoured) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  RefineOptions options;
+  options.lift.min_pair_height_px = 1e4;  // no pair is that tall
+  RefineResult result;
+  EXPECT_FALSE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.status, RefineStatus::kLiftFailed);
+  EXPECT_EQ(result.lift.status, LiftStatus::kDegeneratePair);
+  options.lift.min_depth_m = -1.0;
+  EXPECT_THROW(LiftAndRefine(obs, template_, camera_, options, &result), std::invalid_argument);
+
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  RefineOptions strict;
+  strict.noise.use_box_fit = false;
+  strict.quality.ambiguous_yaw_gap_rad = kPi;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, strict, &result));
+  EXPECT_EQ(result.quality_flags & kQualityYawAmbiguous, 0u);
+  strict.quality.ambiguous_yaw_gap_rad = 0.1;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, strict, &result));
+  EXPECT_NE(result.quality_flags & kQualityYawAmbiguous, 0u);
+  strict.quality.ambiguous_cost_ratio = 0.5;
+  EXPECT_THROW(Refine(one, template_, camera_, truth, strict, &result), std::invalid_argument);
 }
 
 // Each prior and the box fit are wired into both back ends: a ground prior
@@ -413,10 +485,10 @@ TEST_F(PoseRefinerTest, GroundPriorAndBorderSidesReachBothBackends) {
   obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
-    options.use_ground_prior = true;
-    options.ground_offset_m = 1.80;  // truth: 1.65
-    options.ground_sigma_m = 1e-5;
+    options.solver.backend = backend;
+    options.priors.use_ground_plane = true;
+    options.priors.ground_offset_m = 1.80;  // truth: 1.65
+    options.priors.ground_sigma_m = 1e-5;
     RefineResult result;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
     EXPECT_NEAR(result.box.location_in_cam.y(), 1.80, 1e-4);
@@ -424,10 +496,10 @@ TEST_F(PoseRefinerTest, GroundPriorAndBorderSidesReachBothBackends) {
     ObjectObservation cut = obs;
     ASSERT_GT((*cut.box2d)(0), 30.0);
     (*cut.box2d)(0) = 0.0;  // left side on the border: no information
-    options.use_ground_prior = false;
+    options.priors.use_ground_plane = false;
     ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
     EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
-    (*cut.box2d)(0) = 3.0 + options.border_margin_px;  // inside: it counts
+    (*cut.box2d)(0) = 3.0 + options.noise.border_margin_px;  // inside: it counts
     ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
     EXPECT_GT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
   }
@@ -448,7 +520,7 @@ TEST_F(PoseRefinerTest, BriefReportAndFlagsAreReadable) {
   EXPECT_EQ(QualityFlagsToString(kQualityFewKeypoints | kQualityYawAmbiguous),
             "few_keypoints,yaw_ambiguous");
   RefineOptions one_step;
-  one_step.max_iterations = 1;
+  one_step.solver.max_iterations = 1;
   Box3d far_start = truth;
   far_start.location_in_cam += Eigen::Vector3d(1.0, 0.0, 3.0);
   far_start.yaw += 0.3;
@@ -468,14 +540,14 @@ TEST_F(PoseRefinerTest, NotConvergedFlagFollowsTheSolver) {
   far_start.yaw += 0.3;
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
-    options.max_iterations = 1;
+    options.solver.backend = backend;
+    options.solver.max_iterations = 1;
     RefineResult result;
     ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
     EXPECT_FALSE(result.summary.converged);
     EXPECT_NE(result.quality_flags & kQualityNotConverged, 0u)
         << QualityFlagsToString(result.quality_flags);
-    options.max_iterations = 50;
+    options.solver.max_iterations = 50;
     ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
     EXPECT_TRUE(result.summary.converged) << result.summary.BriefReport();
     EXPECT_EQ(result.quality_flags & kQualityNotConverged, 0u)
@@ -492,7 +564,7 @@ TEST_F(PoseRefinerTest, YawAmbiguousFlagsTiedStartsOnly) {
   ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
   one.box2d.reset();
   RefineOptions options;
-  options.use_box_fit = false;
+  options.noise.use_box_fit = false;
   RefineResult result;
   ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result)) << result.summary.message;
   EXPECT_EQ(result.summary.num_starts, 4);
@@ -501,7 +573,7 @@ TEST_F(PoseRefinerTest, YawAmbiguousFlagsTiedStartsOnly) {
 
   ObjectObservation many = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10));
   RefineOptions no_prior;
-  no_prior.use_orientation_prior = false;  // 4 starts, but the keypoints decide
+  no_prior.priors.use_orientation = false;  // 4 starts, but the keypoints decide
   ASSERT_TRUE(Refine(many, template_, camera_, truth, no_prior, &result));
   EXPECT_EQ(result.summary.num_starts, 4);
   EXPECT_EQ(result.quality_flags & kQualityYawAmbiguous, 0u)
@@ -526,7 +598,7 @@ TEST_F(PoseRefinerTest, BehindCameraFlagsACentreBehindTheCamera) {
   start.location_in_cam.z() = 0.3;
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
+    options.solver.backend = backend;
     RefineResult result;
     ASSERT_TRUE(Refine(obs, template_, camera_, start, options, &result)) << result.summary.message;
     EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6)
@@ -553,17 +625,17 @@ TEST_F(PoseRefinerTest, CovarianceFailedOnARankDeficientProblem) {
   many.orientation = OrientationPrior{truth.Alpha(), 0.2};
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
-    options.compute_covariance = true;
-    options.use_orientation_prior = false;
-    options.num_yaw_starts = 1;
+    options.solver.backend = backend;
+    options.covariance.compute = true;
+    options.priors.use_orientation = false;
+    options.solver.num_yaw_starts = 1;
     SCOPED_TRACE(static_cast<int>(backend));
     RefineResult result;
     ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result));
     EXPECT_NE(result.quality_flags & kQualityCovarianceFailed, 0u)
         << (result.covariance ? *result.covariance : Eigen::Matrix4d::Zero());
     EXPECT_FALSE(result.covariance.has_value());
-    options.use_orientation_prior = true;
+    options.priors.use_orientation = true;
     ASSERT_TRUE(Refine(many, template_, camera_, truth, options, &result));
     EXPECT_EQ(result.quality_flags & kQualityCovarianceFailed, 0u);
     ASSERT_TRUE(result.covariance.has_value());
@@ -581,12 +653,12 @@ TEST_F(PoseRefinerTest, AutoBackendPicksCeresOnlyForDimensions) {
   obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
   obs.dims.l *= 1.1;  // a wrong length that only a dimension block can fix
   RefineOptions options;
-  ASSERT_EQ(options.backend, RefineOptions::Backend::kAuto);
+  ASSERT_EQ(options.solver.backend, RefineOptions::Backend::kAuto);
   RefineResult result;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
   EXPECT_EQ(result.summary.message.rfind("ceres::TinySolver", 0), 0u) << result.summary.message;
   EXPECT_EQ(result.box.dims.l, obs.dims.l);
-  options.refine_dimensions = true;
+  options.priors.refine_dimensions = true;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
   EXPECT_EQ(result.summary.message.rfind("ceres::Problem", 0), 0u) << result.summary.message;
   EXPECT_LT(std::abs(result.box.dims.l - truth.dims.l), std::abs(obs.dims.l - truth.dims.l));
@@ -612,9 +684,9 @@ TEST_F(PoseRefinerTest, CovarianceWithActiveHuberTerms) {
   const double huber = 2.0;
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
-    options.compute_covariance = true;
-    options.keypoint_huber = huber;
+    options.solver.backend = backend;
+    options.covariance.compute = true;
+    options.noise.keypoint_huber = huber;
     RefineResult result;
     ASSERT_TRUE(Refine(obs, template_, camera_, truth, options, &result));
     ASSERT_TRUE(result.covariance.has_value());

@@ -35,8 +35,8 @@ TEST(TinyCost, MatchesAutodiffOfTheResidualFunctors) {
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> x(-10, 10), z(5, 50), yaw(-kPi, kPi), jitter(-0.3, 0.3);
   RefineOptions options;
-  options.use_ground_prior = true;
-  options.ground_normal = Eigen::Vector3d(0.02, 1.0, -0.01);
+  options.priors.use_ground_plane = true;
+  options.priors.ground_normal = Eigen::Vector3d(0.02, 1.0, -0.01);
   int huber_active = 0;
   for (int trial = 0; trial < 200; ++trial) {
     const Box3d truth = testing::MakeBox(x(rng), z(rng), yaw(rng));
@@ -69,7 +69,7 @@ TEST(TinyCost, MatchesAutodiffOfTheResidualFunctors) {
         << "\nanalytic\n" << j_analytic.topRows(blocks.num_residuals());
     for (int i = 0; i < 2 * static_cast<int>(blocks.blocks<KeypointReprojectionError>().size());
          i += 2) {
-      if (std::hypot(r_auto(i), r_auto(i + 1)) > 0.99 * options.keypoint_huber) ++huber_active;
+      if (std::hypot(r_auto(i), r_auto(i + 1)) > 0.99 * options.noise.keypoint_huber) ++huber_active;
     }
   }
   EXPECT_GT(huber_active, 100);  // the robust branch was exercised
@@ -84,7 +84,7 @@ TEST(ResidualBlocks, CeresProblemAndTinyCostAgreeOnTheCost) {
   std::mt19937 rng(9);
   std::uniform_real_distribution<double> jitter(-0.5, 0.5);
   RefineOptions options;
-  options.use_ground_prior = true;
+  options.priors.use_ground_plane = true;
   for (int trial = 0; trial < 20; ++trial) {
     const Box3d truth = testing::MakeBox(1.0 + trial * 0.3, 10.0 + trial, 0.2 * trial);
     ObjectObservation obs = testing::Observe(truth, cad, camera,
@@ -106,7 +106,7 @@ TEST(ResidualBlocks, CeresProblemAndTinyCostAgreeOnTheCost) {
     EXPECT_NEAR(ceres_cost, 0.5 * r.squaredNorm(), 1e-9 * (1.0 + ceres_cost));
   }
   RefineOptions with_dims;
-  with_dims.refine_dimensions = true;
+  with_dims.priors.refine_dimensions = true;
   const Box3d truth = testing::MakeBox(1.0, 12.0, 0.3);
   const ObjectObservation obs =
       testing::Observe(truth, cad, camera, testing::NearestKeypoints(truth, cad, 9));

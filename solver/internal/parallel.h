@@ -1,5 +1,7 @@
-// ParallelFor for the kitti module (not public API): jobs 0..n-1 on up to
-// num_threads std::threads, the caller's thread included.
+// ParallelFor (not public API, not installed): jobs 0..n-1 on up to
+// num_threads std::threads, the caller's thread included; each thread takes
+// the next job as it finishes one, so uneven jobs balance. The one thread pool
+// of the solver (LiftAndRefineBatch) and of kitti (loading, evaluation).
 #pragma once
 
 #include <algorithm>
@@ -8,7 +10,7 @@
 #include <thread>
 #include <vector>
 
-namespace keylift::kitti::internal {
+namespace keylift::internal {
 
 inline void ParallelFor(int n, int num_threads, const std::function<void(int)>& job) {
   std::atomic<int> next{0};
@@ -23,4 +25,4 @@ inline void ParallelFor(int n, int num_threads, const std::function<void(int)>& 
   for (std::thread& t : threads) t.join();
 }
 
-}  // namespace keylift::kitti::internal
+}  // namespace keylift::internal
