@@ -4,4 +4,5 @@
 # labelling/keypoint_labels.h.
 keylift_add_library(NAME labelling
   SOURCES keypoint_labels.cc
+  PUBLIC_HEADERS keypoint_labels.h
   PUBLIC_LINK keylift::kitti keylift::cad)

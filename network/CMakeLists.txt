@@ -21,6 +21,8 @@ keylift_add_library(NAME network
     detector.cc
     distributed.cc
     process_group.cc
+  PUBLIC_HEADERS backbone.h config.h consistency_loss.h data.h detector.h distributed.h keylift_net.h lift.h
+    model_file.h ops.h roi_heads.h rpn.h trainer.h  # not process_group.h (the trainer's)
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)

@@ -2,10 +2,15 @@
 
 #include <cmath>
 #include <iostream>
+#include <memory>
+#include <numeric>
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <gtest/gtest.h>
+
+#include "solver/residuals.h"
 
 #include "solver_test_util.h"
 
@@ -36,7 +41,7 @@ TEST_F(PoseRefinerTest, NoiseFreeRoundTripRecoversThePose) {
     obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
     for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
       RefineOptions options;
-      options.backend = backend;
+      options.solver.backend = backend;
       RefineResult result;
       if (!LiftAndRefine(obs, template_, camera_, options, &result)) {
         ASSERT_EQ(result.status, RefineStatus::kLiftFailed) << result.summary.message;
@@ -64,11 +69,11 @@ TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
     obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
     obs.uv_in_image[obs.confidence[0] > 0 ? 0 : 13] += Eigen::Vector2d(30, -20);  // an outlier
     RefineOptions tiny, ceres_problem;
-    tiny.backend = RefineOptions::Backend::kTinySolver;
-    tiny.keypoint_sigma_px = ceres_problem.keypoint_sigma_px = 2.0;
+    tiny.solver.backend = RefineOptions::Backend::kTinySolver;
+    tiny.noise.keypoint_sigma_px = ceres_problem.noise.keypoint_sigma_px = 2.0;
     // Tight tolerances: the question is whether both minimise the same cost.
-    tiny.function_tolerance = ceres_problem.function_tolerance = 1e-14;
-    ceres_problem.backend = RefineOptions::Backend::kCeresProblem;
+    tiny.solver.function_tolerance = ceres_problem.solver.function_tolerance = 1e-14;
+    ceres_problem.solver.backend = RefineOptions::Backend::kCeresProblem;
     RefineResult a, b;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tiny, &a)) << a.summary.message;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, ceres_problem, &b)) << b.summary.message;
@@ -89,10 +94,10 @@ TEST_F(PoseRefinerTest, DefaultTolerancesStopWithinNoiseOfTheOptimum) {
         Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 0.5, &rng_);
     obs.orientation = OrientationPrior{truth.Alpha() + 0.1, 0.17};
     RefineOptions fast, tight;
-    fast.keypoint_sigma_px = tight.keypoint_sigma_px = 0.5;
-    fast.compute_covariance = true;
-    tight.function_tolerance = 1e-15;
-    tight.parameter_tolerance = 1e-14;
+    fast.noise.keypoint_sigma_px = tight.noise.keypoint_sigma_px = 0.5;
+    fast.covariance.compute = true;
+    tight.solver.function_tolerance = 1e-15;
+    tight.solver.parameter_tolerance = 1e-14;
     RefineResult a, b;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, fast, &a));
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tight, &b));
@@ -159,8 +164,8 @@ TEST_F(PoseRefinerTest, RefinesDimensionsWithPrior) {
   obs.dims = {1.52, 1.63, 3.88};  // the class mean, not the truth
   obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
   RefineOptions options;
-  options.refine_dimensions = true;
-  options.dims_sigma_m = 10.0;  // weak prior: the keypoints decide
+  options.priors.refine_dimensions = true;
+  options.priors.dims_sigma_m = 10.0;  // weak prior: the keypoints decide
   RefineResult result;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result)) << result.summary.message;
   // One image fixes the car's shape, not its scale: (dims, location) and
@@ -174,7 +179,7 @@ TEST_F(PoseRefinerTest, RefinesDimensionsWithPrior) {
   for (double r : result.summary.keypoint_residual_px) EXPECT_LT(r, 1e-3);
   // Shape moved away from the class mean (l/h 2.55) towards the truth (2.97).
   EXPECT_GT(d.l / d.h, 2.9);
-  options.backend = RefineOptions::Backend::kTinySolver;
+  options.solver.backend = RefineOptions::Backend::kTinySolver;
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
@@ -253,8 +258,8 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
   EXPECT_FALSE(Refine(good, bad_template, camera_, truth, options, &r));
   EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
-  const std::vector<RefineResult> batch =
-      LiftAndRefineBatch({good, good}, {&template_, &bad_template}, camera_, options, 2);
+  const std::vector<RefineResult> batch = LiftAndRefineBatch(
+      {{good, &template_, &camera_}, {good, &bad_template, &camera_}}, options, 2);
   EXPECT_EQ(batch[0].status, RefineStatus::kOk);
   EXPECT_EQ(batch[1].status, RefineStatus::kInvalidInput);
 
@@ -274,7 +279,7 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
       far.orientation = OrientationPrior{truth.Alpha(), 0.2};
       far.uv_in_image[kWheelFl] = Eigen::Vector2d(big, -big);
       RefineOptions far_options;
-      far_options.backend = backend;
+      far_options.solver.backend = backend;
       if (LiftAndRefine(far, template_, camera_, far_options, &r)) {
         EXPECT_TRUE(std::isfinite(r.summary.final_cost)) << big << " " << r.summary.BriefReport();
         for (double px : r.summary.keypoint_residual_px) EXPECT_TRUE(std::isfinite(px)) << big;
@@ -285,7 +290,7 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   }
 
   RefineOptions bad_options;
-  bad_options.keypoint_sigma_px = -1.0;
+  bad_options.noise.keypoint_sigma_px = -1.0;
   EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
 }
 
@@ -307,9 +312,9 @@ TEST_F(PoseRefinerTest, CovarianceIsCalibrated) {
       obs.box2d.reset();
       obs.orientation = OrientationPrior{truth.Alpha() + prior_noise(rng), 0.15};
       RefineOptions options;
-      options.backend = backend;
-      options.keypoint_huber = 1e3;  // pure least squares: Gaussian noise here
-      options.compute_covariance = true;
+      options.solver.backend = backend;
+      options.noise.keypoint_huber = 1e3;  // pure least squares: Gaussian noise here
+      options.covariance.compute = true;
       RefineResult result;
       if (!LiftAndRefine(obs, template_, camera_, options, &result)) continue;
       ASSERT_TRUE(result.covariance.has_value());
@@ -337,14 +342,14 @@ TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
       Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_);
   ASSERT_TRUE(obs.box2d.has_value());
   RefineOptions options;
-  options.compute_covariance = true;
-  options.keypoint_huber = 1e3;
-  options.box_huber = 1e3;
+  options.covariance.compute = true;
+  options.noise.keypoint_huber = 1e3;
+  options.noise.box_huber = 1e3;
   RefineResult plain, loose, huge;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &plain));
-  options.covariance_box_sigma_px = 4.0 * options.box_sigma_px;
+  options.covariance.box_sigma_px = 4.0 * options.noise.box_sigma_px;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &loose));
-  options.covariance_box_sigma_px = 1e6;
+  options.covariance.box_sigma_px = 1e6;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &huge));
   EXPECT_EQ(plain.box.location_in_cam, loose.box.location_in_cam);
   EXPECT_EQ(plain.box.yaw, loose.box.yaw);
@@ -356,47 +361,119 @@ TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
   ObjectObservation no_box = obs;
   no_box.box2d.reset();
   RefineOptions keypoints_only;
-  keypoints_only.compute_covariance = true;
-  keypoints_only.keypoint_huber = 1e3;
-  keypoints_only.max_iterations = 1;
+  keypoints_only.covariance.compute = true;
+  keypoints_only.noise.keypoint_huber = 1e3;
+  keypoints_only.solver.max_iterations = 1;
   RefineResult reference;
   ASSERT_TRUE(Refine(no_box, template_, camera_, plain.box, keypoints_only, &reference));
   ASSERT_TRUE(reference.covariance.has_value());
   EXPECT_TRUE(huge.covariance->isApprox(*reference.covariance, 2e-2))
       << *huge.covariance << "\n vs\n" << *reference.covariance;
   RefineOptions bad;
-  bad.covariance_box_sigma_px = 3.0;
-  bad.refine_dimensions = true;
+  bad.covariance.box_sigma_px = 3.0;
+  bad.priors.refine_dimensions = true;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
-  bad.refine_dimensions = false;
-  bad.covariance_box_sigma_px = -1.0;
+  bad.priors.refine_dimensions = false;
+  bad.covariance.box_sigma_px = -1.0;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
 }
 
+// Items of several frames, each with its own camera (a second camera with a
+// different focal length and image size), and uneven work (a third of the
+// objects without an orientation prior take 4 yaw starts): every thread count
+// gives the serial results, in order.
 TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
-  std::vector<ObjectObservation> observations;
-  std::vector<const CadTemplate*> templates;
+  Eigen::Matrix<double, 3, 4> other_p = camera_.projection();
+  other_p.topLeftCorner<2, 2>() *= 1.3;
+  const Camera other_camera(other_p, 1600, 500);
+  std::vector<LiftAndRefineItem> items;
   for (int i = 0; i < 60; ++i) {
+    const Camera& camera = i % 2 == 0 ? camera_ : other_camera;
     const Box3d truth = MakeBox(-5 + 0.15 * i, 8 + 0.5 * i, -3 + 0.1 * i);
-    observations.push_back(
-        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8), 1.0, &rng_));
-    templates.push_back(&template_);
+    ObjectObservation obs =
+        Observe(truth, template_, camera, NearestKeypoints(truth, template_, 8), 1.0, &rng_);
+    if (i % 3 != 0) obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+    items.push_back({obs, &template_, &camera});
   }
   const RefineOptions options;
-  const auto one = LiftAndRefineBatch(observations, templates, camera_, options, 1);
-  const auto three = LiftAndRefineBatch(observations, templates, camera_, options, 3);
-  ASSERT_EQ(one.size(), observations.size());
-  for (size_t i = 0; i < one.size(); ++i) {
-    RefineResult serial;
-    LiftAndRefine(observations[i], template_, camera_, options, &serial);
-    EXPECT_EQ(one[i].status, serial.status);
-    EXPECT_EQ(one[i].box.location_in_cam, serial.box.location_in_cam);
-    EXPECT_EQ(three[i].box.location_in_cam, serial.box.location_in_cam);
-    EXPECT_EQ(three[i].box.yaw, serial.box.yaw);
+  for (int threads : {1, 2, 3, 0}) {
+    const std::vector<RefineResult> batch = LiftAndRefineBatch(items, options, threads);
+    ASSERT_EQ(batch.size(), items.size());
+    for (size_t i = 0; i < items.size(); ++i) {
+      RefineResult serial;
+      LiftAndRefine(items[i].observation, template_, *items[i].camera, options, &serial);
+      EXPECT_EQ(batch[i].status, serial.status) << i;
+      EXPECT_EQ(batch[i].box.location_in_cam, serial.box.location_in_cam) << i;
+      EXPECT_EQ(batch[i].box.yaw, serial.box.yaw) << i;
+      EXPECT_EQ(batch[i].summary.num_starts, i % 3 == 0 ? 4 : 1) << i;
+    }
   }
-  templates.pop_back();
-  EXPECT_THROW(LiftAndRefineBatch(observations, templates, camera_, options, 2),
-               std::invalid_argument);
+  items[7].camera = nullptr;
+  try {
+    LiftAndRefineBatch(items, options, 2);
+    ADD_FAILURE() << "no error for a null camera";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("item 7 has a null camera"), std::string::npos)
+        << e.what();
+  }
+}
+
+// The image size comes from the camera: without one the box fit is refused
+// with a message that says so; with another camera's size the sides its
+// border cuts are the ones dropped.
+TEST_F(PoseRefinerTest, BoxFitTakesTheImageSizeFromTheCamera) {
+  const Box3d truth = MakeBox(1.5, 16.0, 0.4);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  const Camera bare(camera_.projection());
+  RefineResult result;
+  EXPECT_FALSE(LiftAndRefine(obs, template_, bare, RefineOptions(), &result));
+  EXPECT_EQ(result.status, RefineStatus::kInvalidInput);
+  EXPECT_NE(result.summary.message.find("image size"), std::string::npos) << result.summary.message;
+  RefineOptions no_box;
+  no_box.noise.use_box_fit = false;
+  EXPECT_TRUE(LiftAndRefine(obs, template_, bare, no_box, &result)) << result.summary.message;
+  // The box's right side, 30 px too far right, sits 2.5 px inside an image
+  // as wide as it: cut by that border it is dropped (the pose stays exact);
+  // inside KITTI's wider image it counts and pulls the pose.
+  ObjectObservation wide = obs;
+  (*wide.box2d)(2) += 30.0;
+  const int width = static_cast<int>(std::ceil((*wide.box2d)(2))) + 1;
+  const Camera narrow = camera_.WithImageSize(width, camera_.image_height());
+  ASSERT_TRUE(LiftAndRefine(wide, template_, narrow, RefineOptions(), &result));
+  EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
+  ASSERT_GT(camera_.image_width(), width + 10);
+  ASSERT_TRUE(LiftAndRefine(wide, template_, camera_, RefineOptions(), &result));
+  EXPECT_GT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
+}
+
+// RefineOptions::lift reaches the lifts of LiftAndRefine, and the yaw
+// ambiguity thresholds are the options' (a gap of pi can never be exceeded).
+TEST_F(PoseRefinerTest, LiftOptionsAndYawThresholdsAreHonoured) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  RefineOptions options;
+  options.lift.min_pair_height_px = 1e4;  // no pair is that tall
+  RefineResult result;
+  EXPECT_FALSE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.status, RefineStatus::kLiftFailed);
+  EXPECT_EQ(result.lift.status, LiftStatus::kDegeneratePair);
+  options.lift.min_depth_m = -1.0;
+  EXPECT_THROW(LiftAndRefine(obs, template_, camera_, options, &result), std::invalid_argument);
+
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  RefineOptions strict;
+  strict.noise.use_box_fit = false;
+  strict.quality.ambiguous_yaw_gap_rad = kPi;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, strict, &result));
+  EXPECT_EQ(result.quality_flags & kQualityYawAmbiguous, 0u);
+  strict.quality.ambiguous_yaw_gap_rad = 0.1;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, strict, &result));
+  EXPECT_NE(result.quality_flags & kQualityYawAmbiguous, 0u);
+  strict.quality.ambiguous_cost_ratio = 0.5;
+  EXPECT_THROW(Refine(one, template_, camera_, truth, strict, &result), std::invalid_argument);
 }
 
 // Each prior and the box fit are wired into both back ends: a ground prior
@@ -408,10 +485,10 @@ TEST_F(PoseRefinerTest, GroundPriorAndBorderSidesReachBothBackends) {
   obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
   for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
     RefineOptions options;
-    options.backend = backend;
-    options.use_ground_prior = true;
-    options.ground_offset_m = 1.80;  // truth: 1.65
-    options.ground_sigma_m = 1e-5;
+    options.solver.backend = backend;
+    options.priors.use_ground_plane = true;
+    options.priors.ground_offset_m = 1.80;  // truth: 1.65
+    options.priors.ground_sigma_m = 1e-5;
     RefineResult result;
     ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
     EXPECT_NEAR(result.box.location_in_cam.y(), 1.80, 1e-4);
@@ -419,10 +496,10 @@ TEST_F(PoseRefinerTest, GroundPriorAndBorderSidesReachBothBackends) {
     ObjectObservation cut = obs;
     ASSERT_GT((*cut.box2d)(0), 30.0);
     (*cut.box2d)(0) = 0.0;  // left side on the border: no information
-    options.use_ground_prior = false;
+    options.priors.use_ground_plane = false;
     ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
     EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6);
-    (*cut.box2d)(0) = 3.0 + options.border_margin_px;  // inside: it counts
+    (*cut.box2d)(0) = 3.0 + options.noise.border_margin_px;  // inside: it counts
     ASSERT_TRUE(LiftAndRefine(cut, template_, camera_, options, &result));
     EXPECT_GT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
   }
@@ -435,11 +512,236 @@ TEST_F(PoseRefinerTest, BriefReportAndFlagsAreReadable) {
   RefineResult result;
   ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, RefineOptions(), &result));
   const std::string report = result.summary.BriefReport();
-  EXPECT_NE(report.find("converged"), std::string::npos) << report;
-  EXPECT_NE(report.find("8 keypoints"), std::string::npos) << report;
+  // The report opens with the back end and its verdict ("not converged" also
+  // contains "converged", so the whole prefix is compared).
+  EXPECT_EQ(report.rfind("ceres::TinySolver, converged: cost ", 0), 0u) << report;
+  EXPECT_NE(report.find(" 8 keypoints"), std::string::npos) << report;
   EXPECT_EQ(QualityFlagsToString(kQualityOk), "ok");
   EXPECT_EQ(QualityFlagsToString(kQualityFewKeypoints | kQualityYawAmbiguous),
             "few_keypoints,yaw_ambiguous");
+  RefineOptions one_step;
+  one_step.solver.max_iterations = 1;
+  Box3d far_start = truth;
+  far_start.location_in_cam += Eigen::Vector3d(1.0, 0.0, 3.0);
+  far_start.yaw += 0.3;
+  ASSERT_TRUE(Refine(obs, template_, camera_, far_start, one_step, &result));
+  EXPECT_EQ(result.summary.BriefReport().rfind("ceres::TinySolver, not converged: cost ", 0), 0u)
+      << result.summary.BriefReport();
+}
+
+// One iteration from a start 3 m and 0.3 rad away cannot converge; the default
+// budget does. Both back ends flag the first and not the second.
+TEST_F(PoseRefinerTest, NotConvergedFlagFollowsTheSolver) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  Box3d far_start = truth;
+  far_start.location_in_cam += Eigen::Vector3d(1.0, 0.0, 3.0);
+  far_start.yaw += 0.3;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.solver.backend = backend;
+    options.solver.max_iterations = 1;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
+    EXPECT_FALSE(result.summary.converged);
+    EXPECT_NE(result.quality_flags & kQualityNotConverged, 0u)
+        << QualityFlagsToString(result.quality_flags);
+    options.solver.max_iterations = 50;
+    ASSERT_TRUE(Refine(obs, template_, camera_, far_start, options, &result));
+    EXPECT_TRUE(result.summary.converged) << result.summary.BriefReport();
+    EXPECT_EQ(result.quality_flags & kQualityNotConverged, 0u)
+        << QualityFlagsToString(result.quality_flags);
+    EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-3);
+  }
+}
+
+// One visible keypoint and no orientation prior: every yaw start fits it
+// exactly (cost 0), so a start > 30 deg from the winner ties with it.
+// Ten keypoints and a good prior leave no such tie.
+TEST_F(PoseRefinerTest, YawAmbiguousFlagsTiedStartsOnly) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  RefineOptions options;
+  options.noise.use_box_fit = false;
+  RefineResult result;
+  ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result)) << result.summary.message;
+  EXPECT_EQ(result.summary.num_starts, 4);
+  EXPECT_NE(result.quality_flags & kQualityYawAmbiguous, 0u)
+      << QualityFlagsToString(result.quality_flags);
+
+  ObjectObservation many = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10));
+  RefineOptions no_prior;
+  no_prior.priors.use_orientation = false;  // 4 starts, but the keypoints decide
+  ASSERT_TRUE(Refine(many, template_, camera_, truth, no_prior, &result));
+  EXPECT_EQ(result.summary.num_starts, 4);
+  EXPECT_EQ(result.quality_flags & kQualityYawAmbiguous, 0u)
+      << QualityFlagsToString(result.quality_flags);
+  EXPECT_LT(YawError(result.box.yaw, truth.yaw), 1e-6);
+}
+
+// A car straddling the camera plane: its bumper and front wheels are in front,
+// its centre 0.6 m behind. Refine starts in front (it must) and ends on the
+// true pose, whose centre is behind the camera.
+TEST_F(PoseRefinerTest, BehindCameraFlagsACentreBehindTheCamera) {
+  Box3d truth = MakeBox(0.3, -0.6, -kPi / 2);  // front (+x in the object) along +z
+  std::vector<int> in_front;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    if (truth.PointInCamera(template_.keypoints[k]).z() > 0.5) in_front.push_back(k);
+  }
+  ASSERT_EQ(in_front.size(), 4u);  // headlights and front wheels
+  ObjectObservation obs = Observe(truth, template_, camera_, in_front);
+  obs.box2d.reset();
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.05};
+  Box3d start = truth;
+  start.location_in_cam.z() = 0.3;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.solver.backend = backend;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, start, options, &result)) << result.summary.message;
+    EXPECT_LT((result.box.location_in_cam - truth.location_in_cam).norm(), 1e-6)
+        << result.summary.BriefReport();
+    EXPECT_NE(result.quality_flags & kQualityBehindCamera, 0u)
+        << QualityFlagsToString(result.quality_flags);
+  }
+  // The same car 4 m further away is in front: no flag.
+  truth.location_in_cam.z() += 4.0;
+  ObjectObservation in_view = Observe(truth, template_, camera_, in_front);
+  in_view.box2d.reset();
+  in_view.orientation = OrientationPrior{truth.Alpha(), 0.05};
+  RefineResult result;
+  ASSERT_TRUE(Refine(in_view, template_, camera_, truth, RefineOptions(), &result));
+  EXPECT_EQ(result.quality_flags & kQualityBehindCamera, 0u);
+}
+
+// Two residuals for four unknowns: J^T J has rank 2 and no covariance exists.
+TEST_F(PoseRefinerTest, CovarianceFailedOnARankDeficientProblem) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  ObjectObservation one = Observe(truth, template_, camera_, {kHeadlightL});
+  one.box2d.reset();
+  ObjectObservation many = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 8));
+  many.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.solver.backend = backend;
+    options.covariance.compute = true;
+    options.priors.use_orientation = false;
+    options.solver.num_yaw_starts = 1;
+    SCOPED_TRACE(static_cast<int>(backend));
+    RefineResult result;
+    ASSERT_TRUE(Refine(one, template_, camera_, truth, options, &result));
+    EXPECT_NE(result.quality_flags & kQualityCovarianceFailed, 0u)
+        << (result.covariance ? *result.covariance : Eigen::Matrix4d::Zero());
+    EXPECT_FALSE(result.covariance.has_value());
+    options.priors.use_orientation = true;
+    ASSERT_TRUE(Refine(many, template_, camera_, truth, options, &result));
+    EXPECT_EQ(result.quality_flags & kQualityCovarianceFailed, 0u);
+    ASSERT_TRUE(result.covariance.has_value());
+    EXPECT_TRUE(result.covariance->allFinite());
+  }
+}
+
+// kAuto: ceres::Problem when dimensions are refined (TinySolver has no
+// dimension block), TinySolver otherwise; the summary names the one used.
+TEST_F(PoseRefinerTest, AutoBackendPicksCeresOnlyForDimensions) {
+  const Box3d truth = MakeBox(0.5, 12.0, 1.0);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, template_, camera_, all);
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.2};
+  obs.dims.l *= 1.1;  // a wrong length that only a dimension block can fix
+  RefineOptions options;
+  ASSERT_EQ(options.solver.backend, RefineOptions::Backend::kAuto);
+  RefineResult result;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.summary.message.rfind("ceres::TinySolver", 0), 0u) << result.summary.message;
+  EXPECT_EQ(result.box.dims.l, obs.dims.l);
+  options.priors.refine_dimensions = true;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &result));
+  EXPECT_EQ(result.summary.message.rfind("ceres::Problem", 0), 0u) << result.summary.message;
+  EXPECT_LT(std::abs(result.box.dims.l - truth.dims.l), std::abs(obs.dims.l - truth.dims.l));
+}
+
+// With an outlier keypoint whose Huber term is active, the covariance is the
+// inverse Gauss-Newton information of the robust cost each back end
+// minimises, recomputed here from the public functors alone:
+//   ceres::Problem: ceres::Covariance scales a block's Jacobian by
+//                   sqrt(rho'(s)) (rho'' < 0 on Huber's linear part, so
+//                   Ceres' corrector applies no second-order term);
+//   TinySolver:     the Jacobian of the rescaled residual
+//                   sqrt(rho(s)) r / |r| (ApplyHuberInPlace).
+// Both carry less information from the outlier than a plain least-squares
+// term would, so the covariance without Huber is smaller.
+TEST_F(PoseRefinerTest, CovarianceWithActiveHuberTerms) {
+  const Box3d truth = MakeBox(1.0, 15.0, 0.7);
+  const std::vector<int> visible = NearestKeypoints(truth, template_, 9);
+  ObjectObservation obs = Observe(truth, template_, camera_, visible);
+  obs.box2d.reset();
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  obs.uv_in_image[visible[0]] += Eigen::Vector2d(25.0, -15.0);
+  const double huber = 2.0;
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions options;
+    options.solver.backend = backend;
+    options.covariance.compute = true;
+    options.noise.keypoint_huber = huber;
+    RefineResult result;
+    ASSERT_TRUE(Refine(obs, template_, camera_, truth, options, &result));
+    ASSERT_TRUE(result.covariance.has_value());
+    const double pose[4] = {result.box.location_in_cam.x(), result.box.location_in_cam.y(),
+                            result.box.location_in_cam.z(), result.box.yaw};
+    const Eigen::Vector3d dims = obs.dims.AsHwl();
+    const double* parameters[2] = {pose, dims.data()};
+    Eigen::Matrix4d information = Eigen::Matrix4d::Zero();
+    Eigen::Matrix4d plain_information = Eigen::Matrix4d::Zero();
+    int active = 0;
+    for (int id : visible) {
+      std::unique_ptr<ceres::CostFunction> cost(KeypointReprojectionError::Create(
+          camera_.projection(), template_.keypoints[id], obs.uv_in_image[id], 1.0));
+      Eigen::Vector2d r;
+      Eigen::Matrix<double, 2, 4, Eigen::RowMajor> j;
+      Eigen::Matrix<double, 2, 3, Eigen::RowMajor> j_dims;
+      double* jacobians[2] = {j.data(), j_dims.data()};
+      ASSERT_TRUE(cost->Evaluate(parameters, r.data(), jacobians));
+      const Eigen::Matrix<double, 2, 4> jacobian = j;
+      plain_information += jacobian.transpose() * jacobian;
+      const double norm = r.norm();
+      if (norm <= huber) {
+        information += jacobian.transpose() * jacobian;
+        continue;
+      }
+      ++active;
+      Eigen::Matrix<double, 2, 4> robust;
+      if (backend == RefineOptions::Backend::kCeresProblem) {
+        robust = std::sqrt(huber / norm) * jacobian;  // sqrt(rho'), rho' = delta / |r|
+      } else {
+        const double g = std::sqrt(2.0 * huber * norm - huber * huber);
+        const Eigen::Matrix2d d_rescaled =
+            (g / norm) * Eigen::Matrix2d::Identity() +
+            (huber * (huber - norm) / (g * norm * norm * norm)) * r * r.transpose();
+        robust = d_rescaled * jacobian;
+      }
+      information += robust.transpose() * robust;
+    }
+    ASSERT_EQ(active, 1);
+    std::unique_ptr<ceres::CostFunction> prior(
+        OrientationPriorError::Create(obs.orientation->alpha, obs.orientation->sigma));
+    double r_prior;
+    Eigen::Matrix<double, 1, 4> j_prior;
+    double* prior_jacobians[1] = {j_prior.data()};
+    ASSERT_TRUE(prior->Evaluate(parameters, &r_prior, prior_jacobians));
+    information += j_prior.transpose() * j_prior;
+    plain_information += j_prior.transpose() * j_prior;
+    const Eigen::Matrix4d expected = information.inverse();
+    EXPECT_LT((*result.covariance - expected).norm(), 1e-6 * expected.norm())
+        << "got\n" << *result.covariance << "\nexpected\n" << expected;
+    // Huber discounts the outlier: the pose is less certain than a plain
+    // least-squares covariance at the same point says.
+    const Eigen::Matrix4d plain = plain_information.inverse();
+    EXPECT_GT((*result.covariance)(2, 2), plain(2, 2));
+  }
 }
 
 }  // namespace
