@@ -125,8 +125,8 @@ int main(int argc, char** argv) {
     std::vector<std::string> ids = kitti::ReadImageSet(split);
     if (max_frames >= 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
     RefineOptions refine;
-    refine.use_box_fit = false;
-    refine.keypoint_sigma_px = std::max(sigma, 0.5);
+    refine.noise.use_box_fit = false;
+    refine.noise.keypoint_sigma_px = std::max(sigma, 0.5);
     const labelling::KeypointLabelOptions label_options;
 
     if (class_stability) {
@@ -257,7 +257,7 @@ int main(int argc, char** argv) {
           const double z = objects[i].box.location_in_cam.z();
           for (size_t s = 0; s < ns; ++s) {
             LiftResult lifted;
-            if (Lift(obs, solving[s].cad, camera, &lifted) == LiftStatus::kOk)
+            if (Lift(obs, solving[s].cad, camera, LiftOptions(), &lifted))
               lift[t][s].push_back((lifted.box.location_in_cam.z() - z) / z);
             RefineResult result;
             if (LiftAndRefine(obs, solving[s].cad, camera, refine, &result))

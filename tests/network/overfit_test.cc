@@ -135,14 +135,19 @@ TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   const std::string data = dir.path() + "/data";
   WriteFrames(data, 4, width, height, 3);
   NetworkConfig config = TinyConfig(width, height);
-  config.train.stages = {{"all", 700, {"rpn", "box", "keypoint", "orientation", "dims"}}};
+  // 600 iterations at 1e-3, then 150 at 1e-4: the decay (what made the shipped
+  // model, models/README.md) is what takes the keypoints below 2 px on the
+  // real-proportion templates, whose window corners sit inset from the
+  // rendered glass (docs/CAD_TEMPLATES.md); 700 at 1e-3 reached 2.72 px.
+  const std::vector<std::string> losses = {"rpn", "box", "keypoint", "orientation", "dims"};
+  config.train.stages = {{"all", 600, losses}, {"fine", 150, losses, 1e-4}};
   TrainOptions options;
   options.out_dir = dir.path() + "/run";
   options.data_dirs = {data};
   options.threads = 2;
   options.quiet = true;
   const TrainSummary summary = Train(config, options);
-  ASSERT_EQ(summary.iterations, 700);
+  ASSERT_EQ(summary.iterations, 750);
   ASSERT_TRUE(std::filesystem::exists(summary.model_path));
   DetectorOptions detector_options;
   const ValidationResult v = Validate(summary.model_path, data, "", 0, detector_options);
