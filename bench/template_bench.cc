@@ -119,6 +119,10 @@ int main(int argc, char** argv) {
     const kitti::Dataset dataset(kitti_root);
     if (calib_path.empty()) calib_path = dataset.CalibPath("000000");
     const Camera fallback = kitti::ReadCalibFile(calib_path).camera2();
+    // A frame's own calib when it has one (the five shared frames), else the fallback's.
+    auto CameraOf = [&](const std::string& id) {
+      return dataset.HasCalib(id) ? kitti::ReadCalibFile(dataset.CalibPath(id)).camera2() : fallback;
+    };
     const auto solving = cad::LoadTemplates(templates_path);
     const auto truth =
         true_templates_path.empty() ? solving : cad::LoadTemplates(true_templates_path);
@@ -193,9 +197,7 @@ int main(int argc, char** argv) {
       for (size_t f = 0; f < ids.size(); ++f) {
         const std::string& id = ids[f];
         const auto objects = kitti::ReadLabelFile(dataset.LabelPath(id));
-        const Camera camera = dataset.HasCalib(id)
-                                  ? kitti::ReadCalibFile(dataset.CalibPath(id)).camera2()
-                                  : fallback;
+        const Camera camera = CameraOf(id);
         const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
                                                              solving, label_options);
         synth::Rng rng(synth::FrameSeed(seed, f));
@@ -240,9 +242,7 @@ int main(int argc, char** argv) {
     for (size_t f = 0; f < ids.size(); ++f) {
       const std::string& id = ids[f];
       const auto objects = kitti::ReadLabelFile(dataset.LabelPath(id));
-      const Camera camera = dataset.HasCalib(id)
-                                ? kitti::ReadCalibFile(dataset.CalibPath(id)).camera2()
-                                : fallback;
+      const Camera camera = CameraOf(id);
       for (size_t t = 0; t < nt; ++t) {
         // Every car of the frame has the true shape t.
         const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
