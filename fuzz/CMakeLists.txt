@@ -24,3 +24,8 @@ keylift_add_fuzzer(fuzz_refine_json SOURCES ${PROJECT_SOURCE_DIR}/apps/object_js
                    LINK keylift::kitti keylift::cad nlohmann_json::nlohmann_json)
 keylift_add_fuzzer(fuzz_templates_json LINK keylift::cad)
 keylift_add_fuzzer(fuzz_mesh LINK keylift::cad)
+# The model file: only in a tree configured with the network (fuzz/run.sh does
+# that when fuzz_model_file is asked for; libtorch itself is not instrumented).
+if(TARGET keylift::network)
+  keylift_add_fuzzer(fuzz_model_file LINK keylift::network)
+endif()

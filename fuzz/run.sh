@@ -8,7 +8,9 @@
 # SECONDS, and prints executions, seconds and crashes per harness. Corpora
 # persist in build-fuzz/fuzz/corpus/<harness>; crashing inputs land in
 # build-fuzz/fuzz/artifacts/. Exit 1 when any harness crashed, timed out or ran
-# out of memory. JOBS (default 1) sets the build parallelism.
+# out of memory. JOBS (default 1) sets the build parallelism. fuzz_model_file
+# (the model file) builds the network too (libtorch, about 10 more minutes);
+# name the others to leave it out.
 set -uo pipefail
 seconds="${1:?usage: fuzz/run.sh SECONDS [HARNESS ...]}"
 shift
@@ -16,15 +18,18 @@ src="$(cd "$(dirname "$0")/.." && pwd)"
 build="${KEYLIFT_FUZZ_BUILD:-$src/build-fuzz}"
 data="${KEYLIFT_DATA:-$src/../shared/data}"
 all=(fuzz_label fuzz_calib fuzz_image_sets fuzz_keypoints fuzz_png_header fuzz_refine_json
-     fuzz_templates_json fuzz_mesh)
+     fuzz_templates_json fuzz_mesh fuzz_model_file)
 harnesses=("${@:-${all[@]}}")
 [ $# -gt 0 ] || harnesses=("${all[@]}")
 
 command -v clang++ >/dev/null || { echo "fuzz/run.sh: needs clang++ (apt-get install clang)" >&2; exit 1; }
 flags="-fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
+# The model-file harness needs the network (libtorch): configured only when asked for.
+network=OFF
+for h in "${harnesses[@]}"; do [ "$h" = fuzz_model_file ] && network=ON; done
 cmake -S "$src" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_CXX_FLAGS="$flags" \
-  -DKEYLIFT_WITH_NETWORK=OFF -DBUILD_TESTING=OFF -DKEYLIFT_BUILD_APPS=OFF \
+  -DKEYLIFT_WITH_NETWORK=$network -DBUILD_TESTING=OFF -DKEYLIFT_BUILD_APPS=OFF \
   -DKEYLIFT_BUILD_BENCH=OFF -DKEYLIFT_BUILD_FUZZERS=ON >/dev/null || exit 1
 cmake --build "$build" -j"${JOBS:-1}" --target "${harnesses[@]}" >/dev/null || exit 1
 
@@ -57,6 +62,8 @@ for f in "$src"/cad_models/templates/*.obj "$bad"/mesh_*; do
   case "$f" in *.ply) ext='\001' ;; *) ext='\000' ;; esac  # first byte: the extension
   { printf "$ext"; head -c 65536 "$f"; } >"$mesh_seeds/$(basename "$f")"
 done
+[ "$network" = ON ] && "$build/fuzz/fuzz_model_file" -write_seeds="$build/fuzz/seeds/fuzz_model_file" \
+  >/dev/null 2>&1
 
 status=0
 printf '%-20s %12s %9s %10s %8s\n' harness executions seconds exec/s crashes
@@ -66,7 +73,7 @@ for h in "${harnesses[@]}"; do
   log="$build/fuzz/$h.log"
   before=$(ls "$artifacts" | wc -l)
   LSAN_OPTIONS="suppressions=$src/fuzz/lsan.supp${LSAN_OPTIONS:+:$LSAN_OPTIONS}" \
-  "$build/fuzz/$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+  "$build/fuzz/$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="$([ "$h" = fuzz_model_file ] && echo 4096 || echo 2048)" -max_len=65536 \
     -print_final_stats=1 -artifact_prefix="$artifacts/" "$corpus" "$build/fuzz/seeds/$h" \
     >"$log" 2>&1
   rc=$?

@@ -75,6 +75,7 @@ void VisitFields(LossConfig& c, V&& visit) {
   visit("geo_class", c.geo_class);
   visit("consistency", c.consistency);
   visit("consistency_beta", c.consistency_beta);
+  visit("consistency_dims_grad", c.consistency_dims_grad);
 }
 template <typename V>
 void VisitFields(StageConfig& c, V&& visit) {
@@ -82,6 +83,7 @@ void VisitFields(StageConfig& c, V&& visit) {
   visit("iterations", c.iterations);
   visit("losses", c.losses);
   visit("learning_rate", c.learning_rate);
+  visit("consistency_dims_grad", c.consistency_dims_grad);
 }
 template <typename V>
 void VisitFields(TrainConfig& c, V&& visit) {
@@ -296,6 +298,8 @@ void NetworkConfig::Check() const {
   for (double w : weights) Require(w >= 0 && std::isfinite(w), "loss.<weight>", w, ">= 0");
   Require(loss.keypoint_beta > 0, "loss.keypoint_beta", loss.keypoint_beta, "> 0");
   Require(loss.consistency_beta > 0, "loss.consistency_beta", loss.consistency_beta, "> 0");
+  Require(loss.consistency_dims_grad >= 0 && loss.consistency_dims_grad <= 1, "loss.consistency_dims_grad",
+          loss.consistency_dims_grad, "in [0, 1]");
   Require(train.images_per_batch >= 1, "train.images_per_batch", train.images_per_batch, ">= 1");
   Require(train.micro_batches >= 1 && train.micro_batches <= 1024, "train.micro_batches", train.micro_batches,
           "in [1, 1024]");
@@ -310,6 +314,10 @@ void NetworkConfig::Check() const {
             stage.iterations, ">= 0");
     Require(stage.learning_rate >= 0 && std::isfinite(stage.learning_rate),
             "train.stages[" + stage.name + "].learning_rate", stage.learning_rate, ">= 0 (0: train.learning_rate)");
+    Require(stage.consistency_dims_grad == -1.0 ||
+                (stage.consistency_dims_grad >= 0 && stage.consistency_dims_grad <= 1),
+            "train.stages[" + stage.name + "].consistency_dims_grad", stage.consistency_dims_grad,
+            "in [0, 1] (-1: loss.consistency_dims_grad)");
     for (const std::string& l : stage.losses) {
       if (!kLosses.count(l)) {
         throw std::invalid_argument("network config: train.stages[" + stage.name +

@@ -84,6 +84,11 @@ struct LossConfig {
   double geo_class = 1.0;
   double consistency = 1.0;       // reprojection consistency (solver residuals), smooth L1
   double consistency_beta = 1.0;  // px
+  // Scale on the gradient the consistency loss sends into the dimension head
+  // (1: the paper, every head; 0: dims learn from their own loss only). The
+  // loss value is unchanged. With 1, the pixel-sized consistency gradient
+  // outweighs the dims loss and pulls dims off their targets (models/README.md).
+  double consistency_dims_grad = 1.0;
 };
 
 // A training stage: `iterations` steps with the losses named (the rest off).
@@ -93,6 +98,7 @@ struct StageConfig {
   int iterations = 0;
   std::vector<std::string> losses;
   double learning_rate = 0.0;  // Adam's learning rate in this stage; 0: train.learning_rate
+  double consistency_dims_grad = -1.0;  // loss.consistency_dims_grad in this stage; -1: the loss's
 };
 
 struct TrainConfig {

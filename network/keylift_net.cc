@@ -101,11 +101,11 @@ torch::Tensor KeyliftNetImpl::DimsFromOffsets(const torch::Tensor& offsets,
 
 std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor& images,
                                                             const std::vector<ImageTargets>& targets,
-                                                            const std::set<std::string>& enabled) {
+                                                            const std::set<std::string>& enabled,
+                                                            const LossConfig& w) {
   const int64_t batch = images.size(0);
   TORCH_CHECK(static_cast<int64_t>(targets.size()) == batch, "Losses: one target per image");
   const int64_t height = images.size(2), width = images.size(3);
-  const LossConfig& w = config_.loss;
   const std::vector<torch::Tensor> features = backbone_->forward(images);
   std::vector<torch::Tensor> gt_boxes;
   for (const ImageTargets& t : targets) gt_boxes.push_back(t.boxes);
@@ -243,7 +243,9 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
     // with the solver's residuals against the ground truth.
     const torch::Tensor kp_px = origin + kp.keypoints * size;
     const torch::Tensor predicted_visible = kp.visibility_logits.detach() > 0.0;
-    const torch::Tensor dims = DimsFromOffsets(offsets, classes);
+    // Same values; the gradient into the dims head scaled by consistency_dims_grad.
+    const torch::Tensor full_dims = DimsFromOffsets(offsets, classes);
+    const torch::Tensor dims = full_dims.detach() + w.consistency_dims_grad * (full_dims - full_dims.detach());
     const torch::Tensor alpha = CircularMeanAlpha(torch::softmax(kp.orientation_logits, 1));
     std::vector<torch::Tensor> projections;
     for (int64_t b = 0; b < batch; ++b) {

@@ -60,9 +60,17 @@ class KeyliftNetImpl : public torch::nn::Module {
   // orientation, dims, consistency). Returns weighted loss terms by name
   // (rpn_class, rpn_box, box_class, box_regression, keypoint, visibility,
   // keypoint_nll, orientation, dims, geo_class, consistency).
+  // `weights` are the loss weights to use (the trainer's, which may differ
+  // from those stored with the network); the 3-argument form uses config().loss.
   std::map<std::string, torch::Tensor> Losses(const torch::Tensor& images,
                                               const std::vector<ImageTargets>& targets,
-                                              const std::set<std::string>& enabled);
+                                              const std::set<std::string>& enabled,
+                                              const LossConfig& weights);
+  std::map<std::string, torch::Tensor> Losses(const torch::Tensor& images,
+                                              const std::vector<ImageTargets>& targets,
+                                              const std::set<std::string>& enabled) {
+    return Losses(images, targets, enabled, config_.loss);
+  }
 
   // Inference (call eval() first). One entry per image. With `stage_ms`, the
   // wall time of {backbone + FPN, RPN + NMS, RoIAlign + heads} is written to

@@ -296,9 +296,10 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     // copy per machine); the iteration check below catches a stale copy.
     LoadedModel loaded = LoadModelFile(checkpoint);
     // The network must be the checkpoint's; the training settings (stage
-    // lengths, learning rate, ...) may change between runs.
+    // lengths, learning rate, loss weights, ...) may change between runs.
     NetworkConfig architecture = config, stored = loaded.config;
     architecture.train = stored.train = TrainConfig();
+    architecture.loss = stored.loss = LossConfig();
     if (ConfigToJson(architecture) != ConfigToJson(stored)) {
       throw std::runtime_error("train: --resume: " + checkpoint +
                                " holds a network with another config than --config (compare " +
@@ -408,6 +409,9 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         }
       }
       const std::set<std::string> enabled(stage->losses.begin(), stage->losses.end());
+      // The weights of --config (a resumed network carries its checkpoint's).
+      LossConfig weights = run_config.loss;
+      if (stage->consistency_dims_grad >= 0) weights.consistency_dims_grad = stage->consistency_dims_grad;
       const double learning_rate = stage->learning_rate > 0 ? stage->learning_rate : train.learning_rate;
       for (auto& group : optimizer.param_groups()) {
         auto& adam = static_cast<torch::optim::AdamOptions&>(group.options());
@@ -426,7 +430,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         std::vector<ImageTargets> targets;
         for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, device));
         const torch::Tensor images = MakeImageBatch(samples, device);
-        const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled);
+        const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled, weights);
         torch::Tensor loss = torch::zeros({}, images.options());
         for (const auto& [name, value] : losses) loss = loss + value;
         if (loss.requires_grad()) {

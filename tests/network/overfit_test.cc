@@ -4,6 +4,7 @@
 // checkpoint, Detector, evaluation) must work for that to pass. Also the
 // determinism and resume contract of keylift train.
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 
@@ -19,6 +20,8 @@
 #include "network/config.h"
 #include "network/data.h"
 #include "network/detector.h"
+#include "network/keylift_net.h"
+#include "network/model_file.h"
 #include "network/trainer.h"
 #include "synth/dataset_generator.h"
 #include "tests/synth/synth_test_util.h"
@@ -127,6 +130,68 @@ NetworkConfig TinyConfig(int width, int height) {
   config.train.log_every = 50;
   config.train.checkpoint_every = 100000;
   return config;
+}
+
+// loss.consistency_dims_grad scales only what the consistency loss sends into
+// the dimension head: same loss value, same keypoint-head gradient, and a
+// dims-head gradient of exactly zero at 0 and non-zero at 1.
+TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
+  // The shipped model: its keypoints lift (a random network's do not).
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr);
+  const LoadedModel shipped = LoadModelFile(std::string(source_dir) + "/models/keylift_small.pt");
+  const int width = shipped.config.input_width, height = shipped.config.input_height;
+  const std::unique_ptr<SampleSource> source = MakeSynthSource(Templates(), 5, 6, width, height);
+  std::vector<TrainingSample> samples;
+  for (int64_t i = 0; i < source->size() && samples.size() < 2; ++i) {
+    TrainingSample s = source->Get(i);
+    if (!s.cars.empty()) samples.push_back(std::move(s));
+  }
+  ASSERT_EQ(samples.size(), 2u);
+  const torch::Device cpu(torch::kCPU);
+  const torch::Tensor images = MakeImageBatch(samples, cpu);
+  std::vector<ImageTargets> targets;
+  for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, cpu));
+
+  struct Outcome {
+    double loss = 0.0, dims_grad = 0.0;
+    std::vector<torch::Tensor> keypoint_grads;
+  };
+  auto run = [&](double scale) {
+    NetworkConfig config = shipped.config;
+    config.loss.consistency_dims_grad = scale;
+    KeyliftNet net(config, shipped.templates);
+    {
+      torch::NoGradGuard no_grad;
+      const auto from = shipped.net->named_parameters();
+      for (auto& p : net->named_parameters()) p.value().copy_(from[p.key()]);
+      const auto buffers = shipped.net->named_buffers();
+      for (auto& b : net->named_buffers()) b.value().copy_(buffers[b.key()]);
+    }
+    net->train();
+    torch::manual_seed(11);  // the same RoI sampling in every run
+    const torch::Tensor loss = net->Losses(images, targets, {"consistency"}).at("consistency");
+    loss.backward();
+    Outcome out;
+    out.loss = loss.item<double>();
+    for (const auto& p : net->named_parameters()) {
+      if (!p.value().grad().defined()) continue;
+      if (p.key().rfind("dims_head.", 0) == 0) out.dims_grad += p.value().grad().abs().sum().item<double>();
+      if (p.key().rfind("keypoint_head.", 0) == 0) out.keypoint_grads.push_back(p.value().grad().clone());
+    }
+    return out;
+  };
+  const Outcome paper = run(1.0), detached = run(0.0), half = run(0.5);
+  ASSERT_GT(paper.loss, 0.0) << "no lifted instance: the test compares nothing";
+  EXPECT_EQ(detached.loss, paper.loss);
+  EXPECT_GT(paper.dims_grad, 0.0);
+  EXPECT_EQ(detached.dims_grad, 0.0);
+  EXPECT_NEAR(half.dims_grad, 0.5 * paper.dims_grad, 1e-4 * paper.dims_grad);
+  ASSERT_EQ(detached.keypoint_grads.size(), paper.keypoint_grads.size());
+  ASSERT_FALSE(paper.keypoint_grads.empty());
+  for (size_t i = 0; i < paper.keypoint_grads.size(); ++i) {
+    EXPECT_TRUE(torch::allclose(detached.keypoint_grads[i], paper.keypoint_grads[i], 1e-5, 1e-8)) << i;
+  }
 }
 
 TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
