@@ -274,8 +274,8 @@ int RunEval(int argc, char** argv) {
   }
   std::printf(
       "\nPose errors (Car; detections matched greedily by score to ground truth with 2D IoU >= "
-      "%.2f): %d matched of %d detections, %d ground truth\n",
-      pose_iou, pose.num_matched, pose.num_detections, pose.num_ground_truth);
+      "%.2f): %d matched of %d detections (%d of them 2D-only, not matched), %d ground truth\n",
+      pose_iou, pose.num_matched, pose.num_detections, pose.num_without_3d, pose.num_ground_truth);
   std::printf("  height %.3f m   width %.3f m   length %.3f m   orientation %.3f rad"
               "   (orientation modulo pi %.3f rad)\n",
               pose.mean_abs_h, pose.mean_abs_w, pose.mean_abs_l, pose.mean_abs_orientation,
@@ -324,6 +324,7 @@ int RunEval(int argc, char** argv) {
                         {"min_iou", pose_iou},
                         {"num_matched", pose.num_matched},
                         {"num_detections", pose.num_detections},
+                        {"num_without_3d", pose.num_without_3d},
                         {"num_ground_truth", pose.num_ground_truth},
                         {"mean_abs_h_m", pose.mean_abs_h},
                         {"mean_abs_w_m", pose.mean_abs_w},

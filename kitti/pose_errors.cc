@@ -18,6 +18,12 @@ void PoseErrorOptions::Check() const {
   }
 }
 
+bool HasBox3d(const Object& d) {
+  const Box3d& b = d.box;
+  return b.dims.h > 0 && b.dims.w > 0 && b.dims.l > 0 && b.location_in_cam.x() != -1000 &&
+         b.location_in_cam.y() != -1000 && b.location_in_cam.z() != -1000;
+}
+
 PoseErrors ComputePoseErrors(const std::vector<EvalFrame>& frames,
                              const PoseErrorOptions& options) {
   options.Check();
@@ -33,10 +39,15 @@ PoseErrors ComputePoseErrors(const std::vector<EvalFrame>& frames,
       if (::strcasecmp(frame.ground_truth[i].type.c_str(), name) == 0) gts.push_back(i);
     }
     for (int j = 0; j < static_cast<int>(frame.detections.size()); ++j) {
-      if (::strcasecmp(frame.detections[j].type.c_str(), name) == 0) dets.push_back(j);
+      if (::strcasecmp(frame.detections[j].type.c_str(), name) != 0) continue;
+      ++e.num_detections;
+      if (HasBox3d(frame.detections[j])) {
+        dets.push_back(j);
+      } else {
+        ++e.num_without_3d;
+      }
     }
     e.num_ground_truth += static_cast<int>(gts.size());
-    e.num_detections += static_cast<int>(dets.size());
     std::stable_sort(dets.begin(), dets.end(), [&](int a, int b) {
       return frame.detections[a].score.value_or(0.0) > frame.detections[b].score.value_or(0.0);
     });

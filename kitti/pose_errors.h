@@ -8,6 +8,9 @@
 // file order) each take the still unmatched ground truth with the largest 2D
 // box IoU, when that IoU >= min_iou. 2D matching does not depend on the 3D
 // quality being measured, so poorly sized detections are not filtered out.
+// Detections without a 3D box (KITTI's 2D-only rows: a dimension <= 0, e.g.
+// the -1 of a failed lift, or a location of -1000) are not candidates: their
+// -1 sizes and -10 yaw are markers, not estimates.
 #pragma once
 
 #include <vector>
@@ -24,6 +27,7 @@ struct PoseErrorOptions {
 
 struct PoseErrors {
   int num_detections = 0;    // of the class
+  int num_without_3d = 0;    // of those, 2D-only rows (not matched)
   int num_ground_truth = 0;  // of the class
   int num_matched = 0;
   // Means over matched pairs; 0 when nothing matched.
@@ -35,6 +39,9 @@ struct PoseErrors {
   // detector that confuses front and back from one that misjudges the axis.
   double mean_abs_orientation_mod_pi = 0.0;
 };
+
+// True for a detection row that carries a 3D box (see above).
+bool HasBox3d(const Object& detection);
 
 PoseErrors ComputePoseErrors(const std::vector<EvalFrame>& frames,
                              const PoseErrorOptions& options);

@@ -76,6 +76,7 @@ void VisitFields(LossConfig& c, V&& visit) {
   visit("consistency", c.consistency);
   visit("consistency_beta", c.consistency_beta);
   visit("consistency_dims_grad", c.consistency_dims_grad);
+  visit("consistency_box_weight", c.consistency_box_weight);
 }
 template <typename V>
 void VisitFields(StageConfig& c, V&& visit) {
@@ -84,6 +85,7 @@ void VisitFields(StageConfig& c, V&& visit) {
   visit("losses", c.losses);
   visit("learning_rate", c.learning_rate);
   visit("consistency_dims_grad", c.consistency_dims_grad);
+  visit("consistency_box_weight", c.consistency_box_weight);
 }
 template <typename V>
 void VisitFields(TrainConfig& c, V&& visit) {
@@ -300,6 +302,8 @@ void NetworkConfig::Check() const {
   Require(loss.consistency_beta > 0, "loss.consistency_beta", loss.consistency_beta, "> 0");
   Require(loss.consistency_dims_grad >= 0 && loss.consistency_dims_grad <= 1, "loss.consistency_dims_grad",
           loss.consistency_dims_grad, "in [0, 1]");
+  Require(loss.consistency_box_weight >= 0 && loss.consistency_box_weight <= 1, "loss.consistency_box_weight",
+          loss.consistency_box_weight, "in [0, 1]");
   Require(train.images_per_batch >= 1, "train.images_per_batch", train.images_per_batch, ">= 1");
   Require(train.micro_batches >= 1 && train.micro_batches <= 1024, "train.micro_batches", train.micro_batches,
           "in [1, 1024]");
@@ -318,6 +322,10 @@ void NetworkConfig::Check() const {
                 (stage.consistency_dims_grad >= 0 && stage.consistency_dims_grad <= 1),
             "train.stages[" + stage.name + "].consistency_dims_grad", stage.consistency_dims_grad,
             "in [0, 1] (-1: loss.consistency_dims_grad)");
+    Require(stage.consistency_box_weight == -1.0 ||
+                (stage.consistency_box_weight >= 0 && stage.consistency_box_weight <= 1),
+            "train.stages[" + stage.name + "].consistency_box_weight", stage.consistency_box_weight,
+            "in [0, 1] (-1: loss.consistency_box_weight)");
     for (const std::string& l : stage.losses) {
       if (!kLosses.count(l)) {
         throw std::invalid_argument("network config: train.stages[" + stage.name +

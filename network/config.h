@@ -89,6 +89,13 @@ struct LossConfig {
   // loss value is unchanged. With 1, the pixel-sized consistency gradient
   // outweighs the dims loss and pulls dims off their targets (models/README.md).
   double consistency_dims_grad = 1.0;
+  // Weight of the 2D-box residuals inside the consistency loss (1: the paper;
+  // 0: keypoints only; in between, the box residuals are whitened by
+  // 1 / sqrt(weight) px, so the weight scales their quadratic part). The box term compares the tight 2D box with the
+  // projected 3D box corners, which stick out of a car's silhouette: at the
+  // true pose it is not zero, and it teaches the keypoint head to shorten the
+  // vertical pairs so that the lift lands farther away (models/README.md).
+  double consistency_box_weight = 1.0;
 };
 
 // A training stage: `iterations` steps with the losses named (the rest off).
@@ -98,7 +105,8 @@ struct StageConfig {
   int iterations = 0;
   std::vector<std::string> losses;
   double learning_rate = 0.0;  // Adam's learning rate in this stage; 0: train.learning_rate
-  double consistency_dims_grad = -1.0;  // loss.consistency_dims_grad in this stage; -1: the loss's
+  double consistency_dims_grad = -1.0;   // loss.consistency_dims_grad in this stage; -1: the loss's
+  double consistency_box_weight = -1.0;  // loss.consistency_box_weight in this stage; -1: the loss's
 };
 
 struct TrainConfig {

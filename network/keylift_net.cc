@@ -279,12 +279,15 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
         for (int s = 0; s < 4; ++s) t.box2d(s) = boxes_cpu[i][s].item<double>();
         t.use_side = BoxFitError::SidesInsideImage(t.box2d, static_cast<int>(width),
                                                    static_cast<int>(height), 2.0);
+        if (w.consistency_box_weight == 0.0) t.use_side = {false, false, false, false};
         consistency_targets.push_back(t);
       }
       const torch::Tensor pose =
           torch::cat({lifted.location.index_select(0, valid), lifted.yaw.index_select(0, valid).unsqueeze(1)}, 1);
       ConsistencyOptions options;
       options.beta = w.consistency_beta;
+      // Weight 1 / sigma^2 on the squared box residuals (0: no box term, above).
+      if (w.consistency_box_weight > 0.0) options.box_sigma_px = 1.0 / std::sqrt(w.consistency_box_weight);
       const torch::Tensor per = ConsistencyLoss(pose, dims.to(torch::kDouble).index_select(0, valid),
                                                 consistency_targets, options);
       losses["consistency"] = (w.consistency * per.mean()).to(torch::kFloat);

@@ -412,6 +412,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       // The weights of --config (a resumed network carries its checkpoint's).
       LossConfig weights = run_config.loss;
       if (stage->consistency_dims_grad >= 0) weights.consistency_dims_grad = stage->consistency_dims_grad;
+      if (stage->consistency_box_weight >= 0) weights.consistency_box_weight = stage->consistency_box_weight;
       const double learning_rate = stage->learning_rate > 0 ? stage->learning_rate : train.learning_rate;
       for (auto& group : optimizer.param_groups()) {
         auto& adam = static_cast<torch::optim::AdamOptions&>(group.options());

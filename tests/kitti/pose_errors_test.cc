@@ -1,5 +1,7 @@
 #include "kitti/pose_errors.h"
 
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 #include "tests/kitti/eval_test_util.h"
@@ -62,6 +64,33 @@ TEST(PoseErrorsTest, GreedyByScoreAndWrappedOrientation) {
   PoseErrorOptions bad;
   bad.min_iou = 0.0;
   EXPECT_THROW(ComputePoseErrors({f}, bad), std::invalid_argument);
+}
+
+// A 2D-only row (dims -1, location -1000, yaw -10: a detection whose lift
+// failed) is no estimate of size or yaw: it is counted, never matched, and
+// the 3D detection under it is matched instead.
+TEST(PoseErrorsTest, TwoDOnlyRowsAreNotMatched) {
+  EvalFrame f;
+  f.ground_truth.push_back(MakeObject("Car", 100, 100, 50, 0, 20));
+  Object flat = MakeObject("Car", 100, 100, 50, 0, 20, 0.9);
+  flat.box.dims = Dimensions{-1, -1, -1};
+  flat.box.location_in_cam = Eigen::Vector3d(-1000, -1000, -1000);
+  flat.box.yaw = -10;
+  Object real = MakeObject("Car", 102, 100, 50, 0, 20, 0.5);
+  real.box.dims = Dimensions{1.7, 1.5, 4.5};
+  f.detections = {flat, real};
+  const PoseErrors e = ComputePoseErrors({f}, {});
+  EXPECT_EQ(e.num_detections, 2);
+  EXPECT_EQ(e.num_without_3d, 1);
+  EXPECT_EQ(e.num_matched, 1);
+  const Dimensions gt = f.ground_truth[0].box.dims;
+  EXPECT_NEAR(e.mean_abs_h, std::fabs(1.7 - gt.h), 1e-12);
+  EXPECT_NEAR(e.mean_abs_l, std::fabs(4.5 - gt.l), 1e-12);
+  EXPECT_FALSE(HasBox3d(flat));
+  EXPECT_TRUE(HasBox3d(real));
+  Object far = real;
+  far.box.location_in_cam.x() = -1000;  // the devkit's "no BEV" marker alone
+  EXPECT_FALSE(HasBox3d(far));
 }
 
 }  // namespace

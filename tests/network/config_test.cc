@@ -76,13 +76,13 @@ NetworkConfig NonDefaultConfig() {
   c.roi.score_threshold = 0.2;
   c.roi.nms_threshold = 0.45;
   c.roi.detections_per_image = 21;
-  c.loss = {0.1, 0.2, 0.3, 0.4, 0.5, 0.011, 0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 0.25};
+  c.loss = {0.1, 0.2, 0.3, 0.4, 0.5, 0.011, 0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 0.25, 0.75};
   c.train.images_per_batch = 3;
   c.train.learning_rate = 3e-4;
   c.train.weight_decay = 0.0;
   c.train.grad_clip_norm = 5.5;
   c.train.seed = 12345678901234ull;
-  c.train.stages = {{"only", 17, {"rpn", "consistency"}, 2.5e-5, 0.5}, {"empty", 0, {}}};
+  c.train.stages = {{"only", 17, {"rpn", "consistency"}, 2.5e-5, 0.5, 0.0}, {"empty", 0, {}}};
   c.train.micro_batches = 3;
   c.train.log_every = 3;
   c.train.checkpoint_every = 4;
@@ -109,6 +109,9 @@ TEST(NetworkConfig, JsonRoundTrip) {
   EXPECT_EQ(parsed.loss.consistency_dims_grad, 0.25);
   EXPECT_EQ(parsed.train.stages.at(0).consistency_dims_grad, 0.5);
   EXPECT_EQ(parsed.train.stages.at(1).consistency_dims_grad, -1.0);
+  EXPECT_EQ(parsed.loss.consistency_box_weight, 0.75);
+  EXPECT_EQ(parsed.train.stages.at(0).consistency_box_weight, 0.0);
+  EXPECT_EQ(parsed.train.stages.at(1).consistency_box_weight, -1.0);
   EXPECT_EQ(parsed.train.seed, 12345678901234ull);
   ASSERT_EQ(parsed.train.stages.size(), 2u);
   EXPECT_EQ(parsed.train.stages[0].name, "only");
@@ -189,6 +192,7 @@ TEST(NetworkConfig, BadInputNamesTheKey) {
   ExpectError(R"({"train": {"micro_batches": 0}})", {"tiny.json", "train.micro_batches", "0"});
   ExpectError(R"({"train": {"stages": [{"name": "dims", "iterations": 5, "losses": [], "consistency_dims_grad": 2}]}})",
               {"tiny.json", "train.stages[dims].consistency_dims_grad", "2"});
+  ExpectError(R"({"loss": {"consistency_box_weight": -0.5}})", {"tiny.json", "loss.consistency_box_weight", "-0.5"});
   ExpectError(R"({"loss": {"consistency_dims_grad": 1.5}})", {"tiny.json", "loss.consistency_dims_grad", "1.5"});
   ExpectError(R"({"input_width": 640,)", {"tiny.json", "JSON"});
   ExpectError("[1, 2]", {"tiny.json"});

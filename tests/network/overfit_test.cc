@@ -135,23 +135,74 @@ NetworkConfig TinyConfig(int width, int height) {
 // loss.consistency_dims_grad scales only what the consistency loss sends into
 // the dimension head: same loss value, same keypoint-head gradient, and a
 // dims-head gradient of exactly zero at 0 and non-zero at 1.
-TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
-  // The shipped model: its keypoints lift (a random network's do not).
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr);
-  const LoadedModel shipped = LoadModelFile(std::string(source_dir) + "/models/keylift_small.pt");
-  const int width = shipped.config.input_width, height = shipped.config.input_height;
-  const std::unique_ptr<SampleSource> source = MakeSynthSource(Templates(), 5, 6, width, height);
-  std::vector<TrainingSample> samples;
-  for (int64_t i = 0; i < source->size() && samples.size() < 2; ++i) {
-    TrainingSample s = source->Get(i);
-    if (!s.cars.empty()) samples.push_back(std::move(s));
-  }
-  ASSERT_EQ(samples.size(), 2u);
-  const torch::Device cpu(torch::kCPU);
-  const torch::Tensor images = MakeImageBatch(samples, cpu);
+// The shipped model (its keypoints lift, a random network's do not) and two
+// synthetic frames at its input size.
+struct ShippedSetup {
+  LoadedModel shipped;
+  torch::Tensor images;
   std::vector<ImageTargets> targets;
-  for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, cpu));
+  ShippedSetup() {
+    const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+    if (source_dir == nullptr) throw std::runtime_error("KEYLIFT_SOURCE_DIR is not set");
+    shipped = LoadModelFile(std::string(source_dir) + "/models/keylift_small.pt");
+    const int width = shipped.config.input_width, height = shipped.config.input_height;
+    const std::unique_ptr<SampleSource> source = MakeSynthSource(Templates(), 5, 6, width, height);
+    std::vector<TrainingSample> samples;
+    for (int64_t i = 0; i < source->size() && samples.size() < 2; ++i) {
+      TrainingSample s = source->Get(i);
+      if (!s.cars.empty()) samples.push_back(std::move(s));
+    }
+    if (samples.size() != 2) throw std::runtime_error("no two frames with cars");
+    const torch::Device cpu(torch::kCPU);
+    images = MakeImageBatch(samples, cpu);
+    for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, cpu));
+  }
+  // A network with the shipped weights and `config`'s loss settings.
+  KeyliftNet Net(const NetworkConfig& config) const {
+    KeyliftNet net(config, shipped.templates);
+    torch::NoGradGuard no_grad;
+    const auto from = shipped.net->named_parameters();
+    for (auto& p : net->named_parameters()) p.value().copy_(from[p.key()]);
+    const auto buffers = shipped.net->named_buffers();
+    for (auto& b : net->named_buffers()) b.value().copy_(buffers[b.key()]);
+    net->train();
+    return net;
+  }
+};
+
+// loss.consistency_box_weight scales the box residuals inside the consistency
+// loss: a smaller weight gives a smaller loss (same keypoint terms, smaller
+// box terms), 0 leaves the box out (the mean is then over the keypoint terms
+// alone, another value again), and an explicit LossConfig passed to Losses
+// overrides the network's own (the trainer's path).
+TEST(KeyliftNetTest, ConsistencyBoxWeightScalesTheBoxTerm) {
+  const ShippedSetup setup;
+  auto loss = [&](double box_weight) {
+    NetworkConfig config = setup.shipped.config;
+    config.loss.consistency_box_weight = box_weight;
+    KeyliftNet net = setup.Net(config);
+    torch::manual_seed(11);
+    return net->Losses(setup.images, setup.targets, {"consistency"}).at("consistency").item<double>();
+  };
+  const double with_box = loss(1.0), half = loss(0.5), without_box = loss(0.0);
+  ASSERT_GT(without_box, 0.0);
+  EXPECT_LT(half, with_box);
+  EXPECT_NE(without_box, with_box);
+  EXPECT_NE(without_box, half);
+  // An explicit weight overrides the network's own (the trainer's path).
+  LossConfig weights = setup.shipped.config.loss;
+  weights.consistency_box_weight = 0.0;
+  KeyliftNet net = setup.Net(setup.shipped.config);
+  torch::manual_seed(11);
+  EXPECT_EQ(net->Losses(setup.images, setup.targets, {"consistency"}, weights).at("consistency").item<double>(),
+            without_box);
+}
+
+TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
+  const ShippedSetup setup;
+  const LoadedModel& shipped = setup.shipped;
+  const torch::Tensor& images = setup.images;
+  const std::vector<ImageTargets>& targets = setup.targets;
 
   struct Outcome {
     double loss = 0.0, dims_grad = 0.0;
@@ -160,15 +211,7 @@ TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
   auto run = [&](double scale) {
     NetworkConfig config = shipped.config;
     config.loss.consistency_dims_grad = scale;
-    KeyliftNet net(config, shipped.templates);
-    {
-      torch::NoGradGuard no_grad;
-      const auto from = shipped.net->named_parameters();
-      for (auto& p : net->named_parameters()) p.value().copy_(from[p.key()]);
-      const auto buffers = shipped.net->named_buffers();
-      for (auto& b : net->named_buffers()) b.value().copy_(buffers[b.key()]);
-    }
-    net->train();
+    KeyliftNet net = setup.Net(config);
     torch::manual_seed(11);  // the same RoI sampling in every run
     const torch::Tensor loss = net->Losses(images, targets, {"consistency"}).at("consistency");
     loss.backward();

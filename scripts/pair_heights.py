@@ -1,0 +1,80 @@
+#!/usr/bin/env python3
+"""Predicted vs true pixel height of the vertical keypoint pairs (python3, stdlib only).
+
+    python3 scripts/pair_heights.py --root KITTI_ROOT --json OUT/json
+
+Reads `keylift detect` JSON and the ground truth's label_2 and keypoints_2 (a
+`keylift synth` folder has both). It matches each frame's detections to the
+ground-truth Cars greedily by score, with 2D IoU >= 0.5, as keylift eval's pose
+errors do. For each vertical pair (windshield and rear-window top/bottom, left
+and right) that is visible in the ground truth, predicted visible (>= 0.5) and
+at least 4 px tall, it takes the ratio of the predicted pixel height to the
+true one. It prints the median and mean ratio, overall and by true height.
+The lift's depth is inversely proportional to the pair height, so a median
+of 0.87 means lifted cars land about 15 % too far.
+"""
+import argparse, glob, json, os, statistics as st
+
+PAIRS = [("windshield_top_l", "windshield_bottom_l"), ("windshield_top_r", "windshield_bottom_r"),
+         ("rearwindow_top_l", "rearwindow_bottom_l"), ("rearwindow_top_r", "rearwindow_bottom_r")]
+
+
+def iou(a, b):
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix * iy
+    return ix * iy / union if union > 0 else 0.0
+
+
+def ground_truth(root, frame):
+    labels = open(os.path.join(root, "training/label_2", frame + ".txt")).read().splitlines()
+    keypoints = open(os.path.join(root, "training/keypoints_2", frame + ".txt")).read().splitlines()
+    if len(labels) != len(keypoints):
+        raise SystemExit(f"{frame}: label_2 has {len(labels)} lines, keypoints_2 {len(keypoints)}")
+    cars = []
+    for label, kp in zip(labels, keypoints):
+        t, k = label.split(), kp.split()[2:]
+        if t and t[0] == "Car":
+            cars.append(([float(x) for x in t[4:8]],
+                         [(float(k[3 * i]), float(k[3 * i + 1]), int(k[3 * i + 2])) for i in range(14)]))
+    return cars
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--root", required=True, help="KITTI-layout folder with training/keypoints_2")
+    parser.add_argument("--json", required=True, help="keylift detect's json/ folder")
+    args = parser.parse_args()
+    rows = []  # (true height px, ratio)
+    for path in sorted(glob.glob(os.path.join(args.json, "*.json"))):
+        d = json.load(open(path))
+        gts, used = ground_truth(args.root, d["id"]), set()
+        for o in sorted(d["objects"], key=lambda o: -o["score"]):
+            best, match = 0.5, -1
+            for i, g in enumerate(gts):
+                if i not in used and iou(o["box2d"], g[0]) >= best:
+                    best, match = iou(o["box2d"], g[0]), i
+            if match < 0:
+                continue
+            used.add(match)
+            names = [k["name"] for k in o["keypoints"]]
+            for top, bottom in PAIRS:
+                it, ib = names.index(top), names.index(bottom)
+                t, b = gts[match][1][it], gts[match][1][ib]
+                pt, pb = o["keypoints"][it], o["keypoints"][ib]
+                true_height = abs(b[1] - t[1])
+                if t[2] and b[2] and pt["visibility"] >= 0.5 and pb["visibility"] >= 0.5 and true_height >= 4:
+                    rows.append((true_height, abs(pb["uv"][1] - pt["uv"][1]) / true_height))
+    if not rows:
+        raise SystemExit("no visible vertical pair matched")
+    ratios = [r for _, r in rows]
+    print(f"vertical pairs {len(rows)}: predicted / true pixel height median {st.median(ratios):.3f}, "
+          f"mean {st.mean(ratios):.3f}")
+    for lo, hi in [(4, 8), (8, 12), (12, 20), (20, 40), (40, 1e9)]:
+        m = [r for h, r in rows if lo <= h < hi]
+        if m:
+            print(f"  true height {lo}-{hi if hi < 1e9 else 'up'} px: {len(m)} pairs, median {st.median(m):.3f}")
+
+
+if __name__ == "__main__":
+    main()
