@@ -2,6 +2,7 @@
 #include "synth/scene_labels.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 #include <gtest/gtest.h>
@@ -171,14 +172,132 @@ std::vector<int> NeighbourPixels(const cad::RenderBuffers& buffers, const Eigen:
           buffers.index(x1, y1)};
 }
 
-TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
+// Where keypoint k_hat of a box lands, from first principles (DESIGN §2):
+// keypoint_in_obj = diag(l, h, w) k_hat, point_in_cam = R_y(yaw)
+// keypoint_in_obj + location, uv = the dehomogenised P2 [point_in_cam; 1].
+Eigen::Vector2d ExpectedUv(const Box3d& box,
+                           const Eigen::Vector3d& k_hat,
+                           const Eigen::Matrix<double, 3, 4>& projection) {
+  const double x = box.dims.l * k_hat.x(), y = box.dims.h * k_hat.y(), z = box.dims.w * k_hat.z();
+  const double c = std::cos(box.yaw), s = std::sin(box.yaw);
+  const Eigen::Vector4d point_in_cam(c * x + s * z + box.location_in_cam.x(),
+                                     y + box.location_in_cam.y(),
+                                     -s * x + c * z + box.location_in_cam.z(), 1.0);
+  const Eigen::Vector3d h = projection * point_in_cam;
+  return Eigen::Vector2d(h.x() / h.z(), h.y() / h.z());
+}
+
+// The labels of a hand-built scene, one per car with pixels.
+std::vector<kitti::KeypointLabel> KeypointsOf(const Scene& scene, std::vector<CarLabel>* cars) {
+  const SceneRenderer renderer(Templates());
+  const RenderedScene render = renderer.Render(scene);
+  *cars = ComputeCarLabels(scene, renderer, render.buffers);
+  return ComputeCarKeypoints(scene, *cars, Templates(), render.buffers);
+}
+
+TEST(SceneKeypoints, ProjectionsFollowFromThePoseAndTheTemplate) {
+  for (int t = 0; t < static_cast<int>(Templates().size()); ++t) {
+    Scene scene = EmptyScene();
+    SceneCar car = CarAt(1.3 - 0.4 * t, 11.0 + t, 0.4 + 0.7 * t);
+    car.template_id = t;
+    car.box.dims = Templates()[t].cad.mean_dims;
+    ASSERT_EQ(cad::AssignTemplate(car.box.dims, Templates()), t);
+    scene.cars.push_back(car);
+    std::vector<CarLabel> cars;
+    const std::vector<kitti::KeypointLabel> labels = KeypointsOf(scene, &cars);
+    ASSERT_EQ(labels.size(), 1u);
+    EXPECT_EQ(labels[0].template_id, t);
+    int visible = 0;
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      const Eigen::Vector2d expected =
+          ExpectedUv(car.box, Templates()[t].cad.keypoints[k], scene.projection);
+      EXPECT_NEAR(labels[0].uv_in_image[k].x(), expected.x(), 1e-9) << t << " " << k;
+      EXPECT_NEAR(labels[0].uv_in_image[k].y(), expected.y(), 1e-9) << t << " " << k;
+      visible += labels[0].visible[k];
+    }
+    // A car alone in the middle of the image shows some of its keypoints and
+    // hides others behind its own body.
+    EXPECT_GT(visible, 3) << t;
+    EXPECT_LT(visible, kNumKeypoints) << t;
+  }
+}
+
+// Seen from the side (yaw 0: the car's left, +z, faces away), the far-side
+// wheel hubs and belt-line corners lie behind the car's own body.
+TEST(SceneKeypoints, FarSideKeypointsAreHiddenByTheCarsOwnBody) {
+  Scene scene = EmptyScene();
+  scene.cars.push_back(CarAt(0.0, 10.0, 0.0));
+  std::vector<CarLabel> cars;
+  const kitti::KeypointLabel label = KeypointsOf(scene, &cars).at(0);
+  for (int k : {kWheelFr, kWheelRr, kWindshieldBottomR, kRearwindowBottomR}) {
+    EXPECT_TRUE(label.visible[k]) << kKeypointNames[k] << " faces the camera";
+  }
+  for (int k : {kWheelFl, kWheelRl, kWindshieldBottomL, kRearwindowBottomL}) {
+    EXPECT_FALSE(label.visible[k]) << kKeypointNames[k] << " is behind the body";
+  }
+  // The same car turned round (yaw pi): the sides swap.
+  scene.cars[0].box.yaw = kPi;
+  const kitti::KeypointLabel turned = KeypointsOf(scene, &cars).at(0);
+  EXPECT_TRUE(turned.visible[kWheelFl]);
+  EXPECT_TRUE(turned.visible[kWheelRl]);
+  EXPECT_FALSE(turned.visible[kWheelFr]);
+  EXPECT_FALSE(turned.visible[kWheelRr]);
+}
+
+// A car 6 m away whose front ends on the line of sight to the centre of a car
+// 24 m away, both side-on (yaw 0: front = +x = image right), with the camera
+// 0.6 m above the ground: every ray to the far car's image-left half (its
+// rear, k_hat x < 0) meets the near car's body 0.5-0.8 m above the ground,
+// where it is solid from bumper to bumper; rays to its right half pass in
+// front of the near car's nose.
+TEST(SceneKeypoints, NearCarHidesTheLeftHalfOfAFarCar) {
+  constexpr double kGround = 0.6;  // camera height above the ground, m
+  Scene scene = EmptyScene();
+  SceneCar far_car = CarAt(0.0, 24.0, 0.0);
+  far_car.box.location_in_cam.y() = kGround;
+  scene.cars.push_back(far_car);
+  std::vector<CarLabel> cars;
+  const kitti::KeypointLabel alone = KeypointsOf(scene, &cars).at(0);
+  SceneCar near_car = CarAt(0.0, 6.0, 0.0);
+  near_car.box.location_in_cam.x() = -0.5 * near_car.box.dims.l;  // its nose at x = 0
+  near_car.box.location_in_cam.y() = kGround;
+  scene.cars.push_back(near_car);
+  const std::vector<kitti::KeypointLabel> both = KeypointsOf(scene, &cars);
+  ASSERT_EQ(cars.size(), 2u);
+  ASSERT_EQ(cars[0].car_index, 0);
+  const kitti::KeypointLabel& far_label = both[0];
+  const CadTemplate& cad = Templates()[far_car.template_id].cad;
+  int left = 0, right = 0;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    const double x_hat = cad.keypoints[k].x();
+    if (x_hat < -0.1) {
+      EXPECT_FALSE(far_label.visible[k]) << kKeypointNames[k] << " is behind the near car";
+      left += alone.visible[k];
+    } else if (x_hat > 0.1) {
+      EXPECT_EQ(far_label.visible[k], alone.visible[k]) << kKeypointNames[k];
+      right += far_label.visible[k];
+    }
+  }
+  // The near-side rear wheel and rear-window corners show when the far car
+  // is alone; the near-side front wheel shows either way.
+  EXPECT_TRUE(alone.visible[kWheelRr]);
+  EXPECT_TRUE(alone.visible[kRearwindowBottomR]);
+  EXPECT_TRUE(far_label.visible[kWheelFr]);
+  EXPECT_GE(left, 2);
+  EXPECT_GE(right, 1);
+}
+
+// Sampled scenes: every keypoint lands where its pose puts it, one outside
+// the image is hidden, one that shows lies on its own car's pixels, and one
+// whose whole pixel neighbourhood is a distractor a metre or more nearer is
+// hidden.
+TEST(SceneKeypoints, SampledScenesAgreeWithThePosesAndTheSceneBuffers) {
   const SceneRenderer renderer(Templates());
   const CarDistribution distribution = CarDistribution::Default();
-  const labelling::KeypointLabelOptions options;
   int visible = 0;
   int visible_on_own_pixels = 0;
-  int hidden_in_image = 0;
-  int hidden_by_distractor = 0;
+  int outside = 0;
+  int behind_distractor = 0;
   for (int frame = 0; frame < 10; ++frame) {
     const Scene scene = SampleScene({}, distribution, Templates(), Camera::KittiDefault(),
                                     FrameSeed(12, frame));
@@ -186,60 +305,46 @@ TEST(SceneKeypoints, VisibilityAgreesWithTheSceneBuffers) {
     const std::vector<CarLabel> cars = ComputeCarLabels(scene, renderer, render.buffers);
     const std::vector<kitti::KeypointLabel> keypoints =
         ComputeCarKeypoints(scene, cars, Templates(), render.buffers);
-    // The same cars through the KITTI label code alone (no distractors).
-    std::vector<kitti::Object> objects;
-    for (const SceneCar& car : scene.cars) {
-      kitti::Object o;
-      o.type = "Car";
-      o.box = car.box;
-      objects.push_back(o);
-    }
-    const std::vector<kitti::KeypointLabel> cars_only = labelling::ComputeKeypointLabels(
-        objects, Camera::KittiDefault(), scene.width, scene.height, Templates());
     ASSERT_EQ(keypoints.size(), cars.size());
     for (size_t c = 0; c < cars.size(); ++c) {
       const SceneCar& car = scene.cars[cars[c].car_index];
       const kitti::KeypointLabel& label = keypoints[c];
-      const kitti::KeypointLabel& reference = cars_only[cars[c].car_index];
       ASSERT_EQ(label.type, "Car");
       ASSERT_EQ(label.template_id, car.template_id);
       const CadTemplate& cad = Templates()[car.template_id].cad;
       for (int k = 0; k < kNumKeypoints; ++k) {
-        EXPECT_EQ(label.uv_in_image[k], reference.uv_in_image[k]);
-        const Eigen::Vector3d p = car.box.PointInCamera(cad.keypoints[k]);
         const Eigen::Vector2d& uv = label.uv_in_image[k];
+        const Eigen::Vector2d expected = ExpectedUv(car.box, cad.keypoints[k], scene.projection);
+        EXPECT_NEAR((uv - expected).norm(), 0.0, 1e-6) << "frame " << frame << " kp " << k;
         const bool in_image = uv.x() >= -0.5 && uv.x() < scene.width - 0.5 && uv.y() >= -0.5 &&
                               uv.y() < scene.height - 0.5;
         if (!in_image) {
           EXPECT_FALSE(label.visible[k]);
+          ++outside;
           continue;
         }
-        const double threshold =
-            p.z() - (options.depth_tolerance_m + options.depth_tolerance_rel * p.z());
-        double support = 0.0;  // bilinear weight not covered by a nearer distractor
-        bool own = false;      // some neighbour is this car
-        labelling::ForEachNeighbourPixel(render.buffers, uv, [&](int index, double weight) {
-          if (!(render.buffers.instance_id[index] >= kFirstDistractorId &&
-                render.buffers.depth[index] < threshold))
-            support += weight;
+        const double z = car.box.PointInCamera(cad.keypoints[k]).z();
+        bool own = false;           // some neighbour pixel is this car
+        bool all_distractor = true;  // every neighbour is a distractor >= 1 m nearer
+        for (int index : NeighbourPixels(render.buffers, uv)) {
           own |= render.buffers.instance_id[index] == cars[c].car_index;
-        });
-        const bool blocked = support < options.min_support - 1e-12;
-        EXPECT_EQ(label.visible[k], reference.visible[k] && !blocked)
-            << "frame " << frame << " car " << c << " kp " << k;
+          all_distractor &= render.buffers.instance_id[index] >= kFirstDistractorId &&
+                            render.buffers.depth[index] < z - 1.0;
+        }
+        if (all_distractor) {
+          EXPECT_FALSE(label.visible[k]) << "frame " << frame << " car " << c << " kp " << k;
+          ++behind_distractor;
+        }
         if (label.visible[k]) {
           ++visible;
           visible_on_own_pixels += own;
-        } else {
-          ++hidden_in_image;
-          hidden_by_distractor += reference.visible[k];
         }
       }
     }
   }
   EXPECT_GT(visible, 50);
-  EXPECT_GT(hidden_in_image, 20);
-  EXPECT_GT(hidden_by_distractor, 0) << "no keypoint hidden by a distractor in 10 frames";
+  EXPECT_GT(outside, 0);
+  EXPECT_GT(behind_distractor, 0) << "no keypoint behind a distractor in 10 frames";
   // A visible keypoint lies on its car's visible surface: its pixels are the
   // car's own, except at the silhouette (a wheel hub seen edge-on).
   EXPECT_GT(visible_on_own_pixels, 0.95 * visible);
@@ -258,11 +363,10 @@ TEST(SceneKeypoints, DistractorsHideKeypointsThatOnlyCarsWouldNot) {
   ASSERT_EQ(cars.size(), 1u);
   const kitti::KeypointLabel in_scene =
       ComputeCarKeypoints(scene, cars, Templates(), render.buffers)[0];
-  kitti::Object object;
-  object.type = "Car";
-  object.box = scene.cars[0].box;
-  const kitti::KeypointLabel cars_only = labelling::ComputeKeypointLabels(
-      {object}, Camera::KittiDefault(), scene.width, scene.height, Templates())[0];
+  Scene without_wall = scene;
+  without_wall.distractors.clear();
+  std::vector<CarLabel> cars_without_wall;
+  const kitti::KeypointLabel cars_only = KeypointsOf(without_wall, &cars_without_wall).at(0);
   int hidden_by_wall = 0;
   for (int k = 0; k < kNumKeypoints; ++k) {
     EXPECT_EQ(in_scene.uv_in_image[k], cars_only.uv_in_image[k]);
