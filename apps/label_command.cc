@@ -151,8 +151,8 @@ int RunLabel(int argc, char** argv) {
           };
         }
         const std::vector<kitti::KeypointLabel> labels =
-            labelling::ComputeKeypointLabels(objects, *camera, width, height,
-                                         templates, frame_options);
+            labelling::ComputeKeypointLabels(objects, camera->WithImageSize(width, height),
+                                             templates, frame_options);
         kitti::WriteKeypointFile(out_dir + "/" + id + ".txt", labels);
         for (const kitti::KeypointLabel& label : labels) {
           if (!label.labelled()) continue;

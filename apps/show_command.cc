@@ -90,7 +90,7 @@ int RunShow(int argc, char** argv) {
   options.progress = [&](int step, int) { progress->Update(step); };
   cad::RenderBuffers render;
   std::vector<kitti::KeypointLabel> labels = labelling::ComputeKeypointLabels(
-      objects, camera, image.cols, image.rows, templates, options, &render);
+      objects, camera.WithImageSize(image.cols, image.rows), templates, options, &render);
   if (!keypoints_dir.empty()) {
     const std::string path = keypoints_dir + "/" + id + ".txt";
     std::vector<kitti::KeypointLabel> read = kitti::ReadKeypointFile(path);

@@ -233,8 +233,8 @@ int main(int argc, char** argv) {
     labelling::KeypointLabelOptions options;
     for (const Scene& scene : scenes) {
       const auto t0 = std::chrono::steady_clock::now();
-      labelling::ComputeKeypointLabels(scene.cars, camera, kWidth, kHeight,
-                                   templates, options);
+      labelling::ComputeKeypointLabels(scene.cars, camera.WithImageSize(kWidth, kHeight),
+                                       templates, options);
       ms.push_back(std::chrono::duration<double, std::milli>(
                        std::chrono::steady_clock::now() - t0)
                        .count());

@@ -198,8 +198,8 @@ int main(int argc, char** argv) {
         const std::string& id = ids[f];
         const auto objects = kitti::ReadLabelFile(dataset.LabelPath(id));
         const Camera camera = CameraOf(id);
-        const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
-                                                             solving, label_options);
+        const auto labels = labelling::ComputeKeypointLabels(
+            objects, camera.WithImageSize(kWidth, kHeight), solving, label_options);
         synth::Rng rng(synth::FrameSeed(seed, f));
         std::vector<kitti::Object> results;
         for (size_t i = 0; i < objects.size(); ++i) {
@@ -245,8 +245,8 @@ int main(int argc, char** argv) {
       const Camera camera = CameraOf(id);
       for (size_t t = 0; t < nt; ++t) {
         // Every car of the frame has the true shape t.
-        const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
-                                                             {truth[t]}, label_options);
+        const auto labels = labelling::ComputeKeypointLabels(
+            objects, camera.WithImageSize(kWidth, kHeight), {truth[t]}, label_options);
         synth::Rng rng(synth::FrameSeed(seed, f * 64 + t));
         for (size_t i = 0; i < objects.size(); ++i) {
           if (!labels[i].labelled()) continue;

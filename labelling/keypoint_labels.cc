@@ -5,7 +5,6 @@
 
 #include "cad_models/occluder_meshes.h"
 #include "solver/geometry.h"
-#include "solver/plausibility.h"
 
 namespace keylift::labelling {
 namespace {
@@ -66,15 +65,18 @@ bool IsOccluderType(const std::string& type) {
 std::vector<kitti::KeypointLabel> ComputeKeypointLabels(
     const std::vector<kitti::Object>& objects,
     const Camera& camera,
-    int width,
-    int height,
     const std::vector<cad::TemplateEntry>& templates,
     const KeypointLabelOptions& options,
     cad::RenderBuffers* buffers) {
   options.Check();
   if (templates.empty()) throw std::invalid_argument("ComputeKeypointLabels: no templates");
-  const std::string size_problem = limits::ImageSizeProblem(width, height);
-  if (!size_problem.empty()) throw std::invalid_argument("ComputeKeypointLabels: " + size_problem);
+  if (!camera.has_image_size()) {
+    throw std::invalid_argument(
+        "ComputeKeypointLabels: the camera has no image size (give it one with "
+        "Camera::WithImageSize)");
+  }
+  // Camera's constructor checked the size against limits::ImageSizeProblem.
+  const int width = camera.image_width(), height = camera.image_height();
   auto report = [&](int step) {
     if (options.progress) options.progress(step, 4);
   };

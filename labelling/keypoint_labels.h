@@ -44,8 +44,8 @@
 // Example:
 //   auto templates = keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
 //   auto objects = keylift::kitti::ReadLabelFile(dataset.LabelPath(id));
-//   auto labels = keylift::labelling::ComputeKeypointLabels(objects, calib.camera2(),
-//                                                           1242, 375, templates);
+//   auto labels = keylift::labelling::ComputeKeypointLabels(
+//       objects, calib.camera2().WithImageSize(1242, 375), templates);
 //   keylift::kitti::WriteKeypointFile(dataset.KeypointsPath(id), labels);
 #pragma once
 
@@ -134,16 +134,15 @@ bool IsOccluderType(const std::string& type);
 
 // One label per object, in order. Car (and Van with options.with_van) boxes
 // are labelled; every object of an occluder type is rendered (see above).
-// `buffers`, when not null, receives the frame's render (instance id = object
-// index). Throws std::invalid_argument for an image size <= 0, an empty
+// The image is the camera's (Camera(P, width, height) or WithImageSize; a
+// calib file alone does not give one). `buffers`, when not null, receives
+// the frame's render (instance id = object index). Throws
+// std::invalid_argument for a camera without an image size, an empty
 // template library, or a labelled/occluding object with invalid dimensions or
-// a non-finite pose (the message names the object index), and for an image
-// size beyond limits::ImageSizeProblem.
+// a non-finite pose (the message names the object index).
 std::vector<kitti::KeypointLabel> ComputeKeypointLabels(
     const std::vector<kitti::Object>& objects,
     const Camera& camera,
-    int width,
-    int height,
     const std::vector<cad::TemplateEntry>& templates,
     const KeypointLabelOptions& options = KeypointLabelOptions(),
     cad::RenderBuffers* buffers = nullptr);

@@ -145,7 +145,7 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     const std::vector<cad::TemplateEntry>& templates,
     const cad::RenderBuffers& buffers,
     const labelling::KeypointLabelOptions& options) {
-  const Camera camera(scene.projection);
+  const Camera camera(scene.projection, scene.width, scene.height);
   std::vector<kitti::Object> objects(scene.cars.size());
   for (size_t i = 0; i < scene.cars.size(); ++i) {
     objects[i].type = "Car";
@@ -160,7 +160,7 @@ std::vector<kitti::KeypointLabel> ComputeCarKeypoints(
     }
   }
   const std::vector<kitti::KeypointLabel> all =
-      labelling::ComputeKeypointLabels(objects, camera, scene.width, scene.height, templates, options);
+      labelling::ComputeKeypointLabels(objects, camera, templates, options);
   std::vector<kitti::KeypointLabel> labels;
   labels.reserve(cars.size());
   for (const CarLabel& car : cars) {

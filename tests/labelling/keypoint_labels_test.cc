@@ -55,7 +55,7 @@ TEST(KeypointLabelTest, ProjectedKeypointsLieInsideTheProjected3dBox) {
       const Object car =
           Car(Eigen::Vector3d(x(rng), 1.65, z(rng)), yaw(rng), t.cad.mean_dims);
       const auto labels =
-          ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates());
+          ComputeKeypointLabels({car}, KittiCamera(), Templates());
       ASSERT_EQ(labels.size(), 1u);
       ASSERT_TRUE(labels[0].labelled());
       Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
@@ -84,7 +84,7 @@ TEST(KeypointLabelTest, CarSeenFromTheFrontShowsHeadlightsNotTheRearWindow) {
     // yaw = pi/2: the front (+x in the object) points at the camera.
     const Object car = Car(Eigen::Vector3d(0.5, ground_y, 12.0), kPi / 2, dims);
     const KeypointLabel label =
-        ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates())[0];
+        ComputeKeypointLabels({car}, KittiCamera(), Templates())[0];
     EXPECT_TRUE(label.visible[kHeadlightL]) << t.cad.name;
     EXPECT_TRUE(label.visible[kHeadlightR]) << t.cad.name;
     // Both windshield tops are visible (through the glass) and at least one
@@ -103,7 +103,7 @@ TEST(KeypointLabelTest, CarSeenFromTheFrontShowsHeadlightsNotTheRearWindow) {
     const Object back =
         Car(Eigen::Vector3d(0.5, ground_y, 12.0), -kPi / 2, dims);
     const KeypointLabel rear =
-        ComputeKeypointLabels({back}, KittiCamera(), 1242, 375, Templates())[0];
+        ComputeKeypointLabels({back}, KittiCamera(), Templates())[0];
     EXPECT_FALSE(rear.visible[kHeadlightL]) << t.cad.name;
     EXPECT_FALSE(rear.visible[kHeadlightR]) << t.cad.name;
     EXPECT_TRUE(rear.visible[kRearwindowTopL]) << t.cad.name;
@@ -122,7 +122,7 @@ TEST(KeypointLabelTest, SideViewHidesTheFarSide) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   const KeypointLabel label =
       ComputeKeypointLabels({Car(Eigen::Vector3d(0.0, 1.65, 10.0), 0.0, dims)},
-                            KittiCamera(), 1242, 375, Templates())[0];
+                            KittiCamera(), Templates())[0];
   EXPECT_TRUE(label.visible[kWheelFr]);
   EXPECT_TRUE(label.visible[kWheelRr]);
   EXPECT_FALSE(label.visible[kWheelFl]);
@@ -136,16 +136,15 @@ TEST(KeypointLabelTest, CarBehindAnotherHasItsCoveredKeypointsHidden) {
   const Object front = Car(Eigen::Vector3d(0.0, 1.2, 10.0), 0.0, dims);
   const Object behind = Car(Eigen::Vector3d(0.0, 1.2, 16.0), 0.0, dims);
   const auto alone =
-      ComputeKeypointLabels({behind}, KittiCamera(), 1242, 375, Templates());
+      ComputeKeypointLabels({behind}, KittiCamera(), Templates());
   EXPECT_GE(alone[0].num_visible(), 5);
   cad::RenderBuffers buffers;
   const auto both =
-      ComputeKeypointLabels({front, behind}, KittiCamera(), 1242, 375,
-                            Templates(), KeypointLabelOptions(), &buffers);
+      ComputeKeypointLabels({front, behind}, KittiCamera(), Templates(), KeypointLabelOptions(), &buffers);
   EXPECT_EQ(both[1].num_visible(), 0);
   // The front car is unaffected by the one behind it.
   const auto front_alone =
-      ComputeKeypointLabels({front}, KittiCamera(), 1242, 375, Templates());
+      ComputeKeypointLabels({front}, KittiCamera(), Templates());
   EXPECT_EQ(both[0].visible, front_alone[0].visible);
   // Instance ids in the render are object indices.
   const Eigen::Vector2d centre =
@@ -169,7 +168,7 @@ TEST(KeypointLabelTest, NonCarsAreUnlabelledButVansOccludeAndCanBeLabelled) {
       Car(Eigen::Vector3d(0.0, 1.2, 16.0), 0.0, Templates()[0].cad.mean_dims);
   const auto labels =
       ComputeKeypointLabels({van, pedestrian, dont_care, behind}, KittiCamera(),
-                            1242, 375, Templates());
+                            Templates());
   EXPECT_FALSE(labels[0].labelled());
   EXPECT_FALSE(labels[1].labelled());
   EXPECT_FALSE(labels[2].labelled());
@@ -178,8 +177,7 @@ TEST(KeypointLabelTest, NonCarsAreUnlabelledButVansOccludeAndCanBeLabelled) {
   EXPECT_EQ(labels[3].num_visible(), 0);  // behind the van
   KeypointLabelOptions with_van;
   with_van.with_van = true;
-  const auto labels_van = ComputeKeypointLabels({van}, KittiCamera(), 1242, 375,
-                                                Templates(), with_van);
+  const auto labels_van = ComputeKeypointLabels({van}, KittiCamera(), Templates(), with_van);
   EXPECT_TRUE(labels_van[0].labelled());
   EXPECT_GT(labels_van[0].num_visible(), 4);
 }
@@ -189,7 +187,7 @@ TEST(KeypointLabelTest, KeypointsOutsideTheImageAreNotVisible) {
   // Half out of the left border at 6 m.
   const KeypointLabel label =
       ComputeKeypointLabels({Car(Eigen::Vector3d(-6.0, 1.65, 6.0), 0.3, dims)},
-                            KittiCamera(), 1242, 375, Templates())[0];
+                            KittiCamera(), Templates())[0];
   int outside = 0;
   for (int k = 0; k < kNumKeypoints; ++k) {
     if (label.uv_in_image[k].x() < -0.5) {
@@ -248,7 +246,7 @@ TEST(KeypointLabelTest, EveryLabelledClassOccludes) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   const Object car = Car(Eigen::Vector3d(0.0, 1.65, 15.0), 0.0, dims);
   const KeypointLabel alone =
-      ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates())[0];
+      ComputeKeypointLabels({car}, KittiCamera(), Templates())[0];
   ASSERT_TRUE(alone.visible[kWheelFr]);
   ASSERT_TRUE(alone.visible[kWheelRr]);
   // A pedestrian standing on the line of sight to the front-right wheel, 5 m
@@ -259,7 +257,7 @@ TEST(KeypointLabelTest, EveryLabelledClassOccludes) {
       Car(Eigen::Vector3d(wheel.x() * t, 1.65, 10.0), 0.3, Dimensions{1.75, 0.6, 0.8});
   pedestrian.type = "Pedestrian";
   const auto with_pedestrian =
-      ComputeKeypointLabels({pedestrian, car}, KittiCamera(), 1242, 375, Templates());
+      ComputeKeypointLabels({pedestrian, car}, KittiCamera(), Templates());
   const KeypointLabel& behind_pedestrian = with_pedestrian[1];
   EXPECT_FALSE(behind_pedestrian.visible[kWheelFr]) << "a wheel behind a pedestrian is hidden";
   EXPECT_TRUE(behind_pedestrian.visible[kWheelRr]) << "the rest of the car is not";
@@ -267,7 +265,7 @@ TEST(KeypointLabelTest, EveryLabelledClassOccludes) {
   // The same spot behind a DontCare region with a (bogus) 3D box: no occluder.
   Object dont_care = pedestrian;
   dont_care.type = "DontCare";
-  EXPECT_TRUE(ComputeKeypointLabels({dont_care, car}, KittiCamera(), 1242, 375, Templates())[1]
+  EXPECT_TRUE(ComputeKeypointLabels({dont_care, car}, KittiCamera(), Templates())[1]
                   .visible[kWheelFr]);
   // A cyclist and a truck.
   for (const char* type : {"Cyclist", "Person_sitting", "Truck", "Tram", "Misc"}) {
@@ -279,7 +277,7 @@ TEST(KeypointLabelTest, EveryLabelledClassOccludes) {
     other.box.yaw = 0.0;
     EXPECT_TRUE(IsOccluderType(type)) << type;
     const KeypointLabel hidden =
-        ComputeKeypointLabels({other, car}, KittiCamera(), 1242, 375, Templates())[1];
+        ComputeKeypointLabels({other, car}, KittiCamera(), Templates())[1];
     EXPECT_FALSE(hidden.visible[kWheelFr]) << "a wheel behind a " << type << " is hidden";
   }
   EXPECT_FALSE(IsOccluderType("DontCare"));
@@ -324,7 +322,7 @@ TEST(KeypointLabelTest, DontCareRegionsDecideNothingButMarkTheirKeypoints) {
   const Dimensions dims = Templates()[0].cad.mean_dims;
   const Object car = Car(Eigen::Vector3d(0.0, 1.65, 12.0), 0.0, dims);
   const KeypointLabel alone =
-      ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates())[0];
+      ComputeKeypointLabels({car}, KittiCamera(), Templates())[0];
   // A DontCare box over the left half of the car's image.
   Object dont_care;
   dont_care.type = "DontCare";
@@ -332,7 +330,7 @@ TEST(KeypointLabelTest, DontCareRegionsDecideNothingButMarkTheirKeypoints) {
   const double u_mid = KittiCamera().Project(car.box.CentreInCamera()).x();
   dont_care.box2d = Eigen::Vector4d(0.0, 0.0, u_mid, 374.0);
   const auto labels =
-      ComputeKeypointLabels({dont_care, car}, KittiCamera(), 1242, 375, Templates());
+      ComputeKeypointLabels({dont_care, car}, KittiCamera(), Templates());
   EXPECT_FALSE(labels[0].labelled());
   const KeypointLabel& with = labels[1];
   EXPECT_EQ(with.visible, alone.visible);
@@ -357,8 +355,7 @@ TEST(KeypointLabelTest, RearHubOnTheSilhouetteFromBehindIsHidden) {
       // yaw = -pi/2: the rear faces the camera.
       const Object car = Car(Eigen::Vector3d(x, 1.65, 10.0), -kPi / 2, t.cad.mean_dims);
       cad::RenderBuffers render;
-      const KeypointLabel label = ComputeKeypointLabels({car}, KittiCamera(), 1242, 375,
-                                                        Templates(), KeypointLabelOptions(),
+      const KeypointLabel label = ComputeKeypointLabels({car}, KittiCamera(), Templates(), KeypointLabelOptions(),
                                                         &render)[0];
       for (int k : {kWheelRl, kWheelRr}) {
         const Eigen::Vector2d& uv = label.uv_in_image[k];
@@ -386,16 +383,22 @@ TEST(KeypointLabelTest, InvalidInputThrows) {
   Object bad = Car(Eigen::Vector3d(0, 1.65, 10), 0.0, dims);
   bad.box.location_in_cam.x() = std::nan("");
   EXPECT_THROW(
-      ComputeKeypointLabels({bad}, KittiCamera(), 1242, 375, Templates()),
+      ComputeKeypointLabels({bad}, KittiCamera(), Templates()),
       std::invalid_argument);
-  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 1242, 375, {}),
+  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), {}),
                std::invalid_argument);
-  EXPECT_THROW(ComputeKeypointLabels({}, KittiCamera(), 0, 375, Templates()),
-               std::invalid_argument);
+  // A camera from a calib file alone has no image size: refused, not guessed.
+  const Camera without_size(KittiCamera().projection());
+  try {
+    ComputeKeypointLabels({}, without_size, Templates());
+    ADD_FAILURE() << "a camera without an image size was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("no image size"), std::string::npos) << e.what();
+  }
   KeypointLabelOptions options;
   options.depth_tolerance_m = -1;
   EXPECT_THROW(
-      ComputeKeypointLabels({}, KittiCamera(), 10, 10, Templates(), options),
+      ComputeKeypointLabels({}, KittiCamera().WithImageSize(10, 10), Templates(), options),
       std::invalid_argument);
 }
 
@@ -409,7 +412,7 @@ TEST(KeypointLabelTest, RealFramesGiveVisibleKeypointsOnEveryCar) {
     const auto objects = ReadLabelFile(kitti.LabelPath(id));
     const Calib calib = ReadCalibFile(kitti.CalibPath(id));
     const auto labels =
-        ComputeKeypointLabels(objects, calib.camera2(), 1242, 375, Templates());
+        ComputeKeypointLabels(objects, calib.camera2().WithImageSize(1242, 375), Templates());
     int cars = 0;
     for (size_t i = 0; i < labels.size(); ++i) {
       if (objects[i].type != "Car") continue;
@@ -425,7 +428,7 @@ TEST(KeypointLabelTest, RealFramesGiveVisibleKeypointsOnEveryCar) {
 
 // Frames with thousands of cars take seconds: the caller hears after each
 // render and the depth tests.
-TEST(KeypointLabelTest, ReportsProgressAndRefusesAbsurdImageSizes) {
+TEST(KeypointLabelTest, ReportsProgressAfterEachStep) {
   Object car;
   car.type = "Car";
   car.box.dims = Dimensions{1.5, 1.6, 4.0};
@@ -433,10 +436,30 @@ TEST(KeypointLabelTest, ReportsProgressAndRefusesAbsurdImageSizes) {
   KeypointLabelOptions options;
   std::vector<std::pair<int, int>> steps;
   options.progress = [&](int step, int total) { steps.emplace_back(step, total); };
-  ComputeKeypointLabels({car}, KittiCamera(), 1242, 375, Templates(), options);
+  ComputeKeypointLabels({car}, KittiCamera(), Templates(), options);
   EXPECT_EQ(steps, (std::vector<std::pair<int, int>>{{1, 4}, {2, 4}, {3, 4}, {4, 4}}));
-  EXPECT_THROW(ComputeKeypointLabels({car}, KittiCamera(), 16384, 16384, Templates()),
-               std::invalid_argument);
+}
+
+// The image is the camera's: the same car through a camera 640 px wide keeps
+// the visibility of its keypoints left of the new border and loses the rest.
+TEST(KeypointLabelTest, TheImageIsTheCamerasImage) {
+  const Object car = Car(Eigen::Vector3d(0.6, 1.65, 12.0), 0.0, Templates()[0].cad.mean_dims);
+  const KeypointLabel full = ComputeKeypointLabels({car}, KittiCamera(), Templates())[0];
+  const KeypointLabel narrow =
+      ComputeKeypointLabels({car}, KittiCamera().WithImageSize(640, 375), Templates())[0];
+  int cut = 0, kept = 0;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    EXPECT_EQ(narrow.uv_in_image[k], full.uv_in_image[k]);
+    if (full.uv_in_image[k].x() >= 639.5) {
+      EXPECT_FALSE(narrow.visible[k]) << kKeypointNames[k];
+      cut += full.visible[k];
+    } else {
+      EXPECT_EQ(narrow.visible[k], full.visible[k]) << kKeypointNames[k];
+      kept += full.visible[k];
+    }
+  }
+  EXPECT_GT(cut, 0);
+  EXPECT_GT(kept, 0);
 }
 
 }  // namespace
