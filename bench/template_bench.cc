@@ -156,10 +156,11 @@ int main(int argc, char** argv) {
             ++confusion[a][b];
             if (a == b) continue;
             ++flips;
-            const Eigen::Vector3d scale(o.box.dims.l, o.box.dims.h, o.box.dims.w);
             double sum = 0.0;
             for (int k = 0; k < kNumKeypoints; ++k)
-              sum += scale.cwiseProduct(solving[a].cad.keypoints[k] - solving[b].cad.keypoints[k]).norm();
+              sum += ScaledPointInObject<double>(
+                         o.box.dims.AsHwl(), solving[a].cad.keypoints[k] - solving[b].cad.keypoints[k])
+                         .norm();
             displacement += sum / kNumKeypoints;
           }
         }

@@ -4,6 +4,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "solver/geometry.h"
+
 namespace keylift {
 
 const std::array<const char*, kNumKeypoints> kKeypointNames = {
@@ -55,8 +57,7 @@ void CadTemplate::Check() const {
 
 Eigen::Vector3d CadTemplate::KeypointInObject(int index,
                                               const Dimensions& dims) const {
-  const Eigen::Vector3d& k = keypoints.at(index);
-  return Eigen::Vector3d(dims.l * k.x(), dims.h * k.y(), dims.w * k.z());
+  return ScaledPointInObject<double>(dims.AsHwl(), keypoints.at(index));
 }
 
 }  // namespace keylift

@@ -65,7 +65,8 @@ struct CadTemplate {
   // keypoint when a keypoint is non-finite or outside the normalised box, or
   // when a vertical pair has zero normalised height difference.
   void Check() const;
-  // Keypoint in metres in the object frame for the given dimensions.
+  // Keypoint in metres in the object frame for the given dimensions:
+  // ScaledPointInObject (solver/geometry.h) of keypoints[index].
   Eigen::Vector3d KeypointInObject(int index, const Dimensions& dims) const;
 };
 

@@ -122,8 +122,7 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
       0.5 * (observation.uv_in_image[pair.top] + observation.uv_in_image[pair.bottom]);
   const Eigen::Vector3d mid_in_cam = camera.BackProject(uv_mid, depth);
   const Eigen::Vector3d k_mid = 0.5 * (k_top + k_bottom);
-  const Eigen::Vector3d mid_in_obj(dims.l * k_mid.x(), dims.h * k_mid.y(),
-                                   dims.w * k_mid.z());
+  const Eigen::Vector3d mid_in_obj = ScaledPointInObject<double>(dims.AsHwl(), k_mid);
 
   // Steps 4-5: yaw from the ray of the keypoint first, then of the centre.
   double yaw = YawFromAlpha(alpha, mid_in_cam.x(), mid_in_cam.z());

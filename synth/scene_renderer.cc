@@ -166,9 +166,9 @@ CarMaterialMap CarMaterialMap::FromTemplate(const CadTemplate& cad) {
 Material CarMaterialMap::At(const Eigen::Vector3d& point_in_obj,
                             const Eigen::Vector3d& normal_in_obj,
                             const Dimensions& dims) const {
-  const Eigen::Vector3d scale(dims.l, dims.h, dims.w);
+  const Eigen::Vector3d dims_hwl = dims.AsHwl();
   for (const Eigen::Vector3d& k : wheel) {
-    const Eigen::Vector3d w = scale.cwiseProduct(k);
+    const Eigen::Vector3d w = ScaledPointInObject<double>(dims_hwl, k);
     const double radius = std::abs(w.y());
     const double dx = point_in_obj.x() - w.x();
     const double dy = point_in_obj.y() - w.y();
@@ -180,7 +180,8 @@ Material CarMaterialMap::At(const Eigen::Vector3d& point_in_obj,
   if (std::abs(normal_in_obj.x()) > 0.4) {  // front or rear face
     for (const Eigen::Vector3d& k : headlight) {
       for (double sign : {1.0, -1.0}) {  // head lights and the mirrored tail lights
-        const Eigen::Vector3d l = scale.cwiseProduct(Eigen::Vector3d(sign * k.x(), k.y(), k.z()));
+        const Eigen::Vector3d l =
+            ScaledPointInObject<double>(dims_hwl, Eigen::Vector3d(sign * k.x(), k.y(), k.z()));
         const double dy = point_in_obj.y() - l.y();
         const double dz = point_in_obj.z() - l.z();
         if (point_in_obj.x() * l.x() > 0.0 && std::abs(dy) < 0.07 && std::abs(dz) < 0.2) {

@@ -15,6 +15,7 @@
 
 #include "cad_models/car_generator.h"
 #include "solver/box3d.h"
+#include "solver/geometry.h"
 
 namespace keylift::cad {
 namespace {
@@ -136,10 +137,9 @@ TEST_F(TemplatesTest, VerticalPairsAreNearVerticalInTheImageAtKittiPoses) {
   const Camera camera = Camera::KittiDefault();
   std::vector<double> leans;
   for (const TemplateEntry& e : *library_) {
-    const Eigen::Vector3d scale(e.cad.mean_dims.l, e.cad.mean_dims.h, e.cad.mean_dims.w);
     for (const VerticalPair& pair : e.cad.vertical_pairs) {
-      const Eigen::Vector3d d =
-          scale.cwiseProduct(e.cad.keypoints[pair.bottom] - e.cad.keypoints[pair.top]);
+      const Eigen::Vector3d d = ScaledPointInObject<double>(
+          e.cad.mean_dims.AsHwl(), e.cad.keypoints[pair.bottom] - e.cad.keypoints[pair.top]);
       EXPECT_EQ(d.x(), 0.0) << e.cad.name;
       ASSERT_GT(d.y(), 0.0) << e.cad.name;
       const double lean = std::atan2(std::abs(d.z()), d.y()) * 180.0 / kPi;

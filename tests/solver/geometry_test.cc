@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "solver/box3d.h"
+#include "solver/cad_template.h"
 
 namespace keylift {
 namespace {
@@ -75,6 +76,20 @@ TEST(Geometry, TemplatesInstantiateWithJetAndDifferentiateCorrectly) {
           << "output " << r << " parameter " << i;
     }
   }
+}
+
+// diag(l, h, w) k_hat with dims stored (h, w, l): x by the length, y by the
+// height, z by the width (DESIGN §2), by hand.
+TEST(Geometry, KeypointsScaleByLengthHeightWidth) {
+  const Dimensions dims{1.5, 2.0, 4.0};  // h, w, l
+  const Eigen::Vector3d k_hat(0.25, -0.5, 0.125);
+  const Eigen::Vector3d expected(1.0, -0.75, 0.25);  // exact in binary
+  EXPECT_EQ(ScaledPointInObject<double>(dims.AsHwl(), k_hat), expected);
+  CadTemplate cad;
+  cad.keypoints.fill(Eigen::Vector3d::Zero());
+  cad.keypoints[kHeadlightL] = k_hat;
+  EXPECT_EQ(cad.KeypointInObject(kHeadlightL, dims), expected);
+  EXPECT_EQ(cad.KeypointInObject(kWheelFl, dims), Eigen::Vector3d::Zero());
 }
 
 TEST(Box3d, ConvertsToAndFromAnIsometry) {
