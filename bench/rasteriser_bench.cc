@@ -107,13 +107,7 @@ int main(int argc, char** argv) {
       car.box.location_in_cam = Eigen::Vector3d(x(rng), 1.65, z(rng));
       car.box.yaw = yaw(rng);
       scene.cars.push_back(car);
-      cad::MeshInstance m;
-      m.mesh = &t.mesh;
-      m.rotation = RotationY(car.box.yaw);
-      m.translation = car.box.location_in_cam;
-      m.scale = Eigen::Vector3d(car.box.dims.l, car.box.dims.h, car.box.dims.w);
-      m.instance_id = 1 + c;
-      scene.instances.push_back(m);
+      scene.instances.push_back(cad::InstanceInBox(&t.mesh, car.box, 1 + c));
     }
     for (int d = 0; d < 5; ++d) {
       cad::MeshInstance m;

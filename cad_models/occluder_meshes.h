@@ -4,8 +4,8 @@
 //
 // All meshes are closed, CCW from outside and normalised like the CAD
 // templates (DESIGN §2: x in [-1/2, 1/2] by length, y in [-1, 0] by height,
-// z in [-1/2, 1/2] by width), so one MeshInstance with scale (l, h, w) at the
-// box's pose places them:
+// z in [-1/2, 1/2] by width), so InstanceInBox (cad_models/rasteriser.h)
+// places them on the box:
 //   box         the whole 3D box (Truck, Tram, Misc: boxy vehicles and
 //               objects that fill their box);
 //   pedestrian  an upright octagonal prism inscribed in the box (a person

@@ -10,7 +10,10 @@
 #include <stdexcept>
 #include <thread>
 
+#include "solver/geometry.h"
+
 namespace keylift::cad {
+
 namespace {
 
 // Sub-pixel precision of the snapped vertex coordinates (GPU style): 8 bits.
@@ -290,6 +293,16 @@ void RasteriserOptions::Check() const {
         << near_plane;
     throw std::invalid_argument(msg.str());
   }
+}
+
+MeshInstance InstanceInBox(const TriangleMesh* mesh, const Box3d& box, int32_t instance_id) {
+  MeshInstance instance;
+  instance.mesh = mesh;
+  instance.rotation = RotationY(box.yaw);
+  instance.translation = box.location_in_cam;
+  instance.scale = Eigen::Vector3d(box.dims.l, box.dims.h, box.dims.w);
+  instance.instance_id = instance_id;
+  return instance;
 }
 
 void Rasterise(const std::vector<MeshInstance>& instances,

@@ -19,6 +19,7 @@
 #include <limits>
 #include <vector>
 
+#include "solver/box3d.h"
 #include "solver/camera.h"
 
 namespace keylift::cad {
@@ -37,6 +38,12 @@ struct MeshInstance {
   Eigen::Vector3d scale = Eigen::Vector3d::Ones();
   int32_t instance_id = 0;  // written to RenderBuffers::instance_id, >= 0
 };
+
+// A mesh normalised like a CAD template (DESIGN §2: origin at the bottom
+// centre, x by length, y by height, z by width) placed as `box`: rotation
+// R_y(yaw), translation location_in_cam, scale (l, h, w). The instance keeps
+// the pointer: `mesh` must outlive it.
+MeshInstance InstanceInBox(const TriangleMesh* mesh, const Box3d& box, int32_t instance_id);
 
 struct RenderBuffers {
   int width = 0;

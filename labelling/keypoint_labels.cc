@@ -4,7 +4,6 @@
 #include <stdexcept>
 
 #include "cad_models/occluder_meshes.h"
-#include "solver/geometry.h"
 
 namespace keylift::labelling {
 namespace {
@@ -108,13 +107,7 @@ std::vector<kitti::KeypointLabel> ComputeKeypointLabels(
     for (int pass = 0; pass < 3; ++pass) {
       if (meshes[pass]->vertices.empty()) meshes[pass] = meshes[kAll];  // not split
       if (meshes[pass]->faces.size() != meshes[kAll]->faces.size()) has_windows = true;
-      cad::MeshInstance instance;
-      instance.mesh = meshes[pass];
-      instance.rotation = RotationY(o.box.yaw);
-      instance.translation = o.box.location_in_cam;
-      instance.scale = Eigen::Vector3d(o.box.dims.l, o.box.dims.h, o.box.dims.w);
-      instance.instance_id = static_cast<int32_t>(i);
-      instances[pass].push_back(instance);
+      instances[pass].push_back(cad::InstanceInBox(meshes[pass], o.box, static_cast<int32_t>(i)));
     }
   }
   cad::RenderBuffers local[3];

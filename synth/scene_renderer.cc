@@ -312,13 +312,8 @@ std::vector<cad::MeshInstance> SceneRenderer::Instances(const Scene& scene) cons
                                   std::to_string(car.template_id) + " of " +
                                   std::to_string(templates_.size()));
     }
-    cad::MeshInstance instance;
-    instance.mesh = &templates_[car.template_id].mesh;
-    instance.rotation = RotationY(car.box.yaw);
-    instance.translation = car.box.location_in_cam;
-    instance.scale = Eigen::Vector3d(car.box.dims.l, car.box.dims.h, car.box.dims.w);
-    instance.instance_id = static_cast<int32_t>(i);
-    instances.push_back(instance);
+    instances.push_back(cad::InstanceInBox(&templates_[car.template_id].mesh, car.box,
+                                           static_cast<int32_t>(i)));
   }
   for (size_t j = 0; j < scene.distractors.size(); ++j) {
     const SceneBox& box = scene.distractors[j];

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -46,6 +47,27 @@ int CountCovered(const RenderBuffers& buffers, int id) {
   int n = 0;
   for (int32_t v : buffers.instance_id) n += (v == id);
   return n;
+}
+
+// A normalised mesh placed by InstanceInBox lands where the box is: each
+// normalised corner, through the rasteriser's vertex transform
+// (rotation * diag(scale) * vertex + translation), is the box's corner.
+TEST(RasteriserTest, InstanceInBoxPlacesANormalisedMeshOnTheBox) {
+  Box3d box;
+  box.location_in_cam = Eigen::Vector3d(1.5, 1.65, 14.0);
+  box.dims = Dimensions{1.5, 1.7, 4.3};  // h, w, l
+  box.yaw = 0.8;
+  const TriangleMesh mesh;
+  const MeshInstance instance = InstanceInBox(&mesh, box, 7);
+  EXPECT_EQ(instance.mesh, &mesh);
+  EXPECT_EQ(instance.instance_id, 7);
+  const std::array<Eigen::Vector3d, 8> corners = box.CornersInCamera();
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d placed = instance.rotation * instance.scale.asDiagonal() *
+                                       kNormalisedBoxCorners[i] +
+                                   instance.translation;
+    EXPECT_LT((placed - corners[i]).norm(), 1e-12) << "corner " << i;
+  }
 }
 
 TEST(RasteriserTest, SquareOnPixelCentresCoversExactlyItsPixels) {
