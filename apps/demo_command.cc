@@ -21,8 +21,8 @@
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
+#include "kitti/file_io.h"
 #include "kitti/label.h"
-#include "kitti/text_io.h"
 #include "solver/pose_refiner.h"
 
 namespace keylift {
@@ -169,7 +169,7 @@ int RunSolverDemo(int argc, char** argv) {
   if (!objects_out.empty()) {
     const nlohmann::json document = {{"image_width", width}, {"image_height", height},
                                      {"objects", objects}};
-    kitti::internal::WriteFileAtomically(objects_out, document.dump(2) + "\n");
+    kitti::WriteFileAtomically(objects_out, document.dump(2) + "\n");
     std::printf("wrote %s\n", objects_out.c_str());
   }
   if (!truth_out.empty()) {

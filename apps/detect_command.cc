@@ -34,7 +34,7 @@
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
-#include "kitti/text_io.h"
+#include "kitti/file_io.h"
 #include "network/detector.h"
 
 namespace keylift {
@@ -262,7 +262,7 @@ int RunDetect(int argc, char** argv) {
       }
       cars += static_cast<int>(detections.size());
       kitti::WriteLabelFile((fs::path(out_dir) / "data" / (frame.id + ".txt")).string(), objects);
-      kitti::internal::WriteFileAtomically(
+      kitti::WriteFileAtomically(
           (fs::path(out_dir) / "json" / (frame.id + ".json")).string(),
           nlohmann::json({{"id", frame.id}, {"image", frame.image_path}, {"objects", list}}).dump(1) + "\n");
     } catch (const std::exception& e) {

@@ -18,8 +18,8 @@
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
+#include "kitti/file_io.h"
 #include "kitti/label.h"
-#include "kitti/text_io.h"
 #include "solver/pose_refiner.h"
 
 namespace keylift {
@@ -107,7 +107,7 @@ int RunRefine(int argc, char** argv) {
   if (out_path.empty()) {
     std::cout << text;
   } else {
-    kitti::internal::WriteFileAtomically(out_path, text);
+    kitti::WriteFileAtomically(out_path, text);
   }
   if (!kitti_out_path.empty()) kitti::WriteLabelFile(kitti_out_path, kitti_objects);
   std::cerr << "keylift refine: " << results.size() - failed << " of " << results.size()

@@ -12,7 +12,7 @@
 
 #include "apps/cli.h"
 #include "cad_models/json_file.h"
-#include "kitti/text_io.h"
+#include "kitti/file_io.h"
 
 namespace keylift {
 namespace {
@@ -70,7 +70,7 @@ void WriteShardManifest(const std::string& out_dir, const ShardSpec& spec, const
                                    {"model", fs::path(model_path).filename().string()},
                                    {"frames", shard_ids},
                                    {"failed", failed_ids}};
-  kitti::internal::WriteFileAtomically(
+  kitti::WriteFileAtomically(
       (dir / (std::to_string(spec.index) + "-of-" + std::to_string(spec.count) + ".json")).string(),
       manifest.dump(1) + "\n");
 }
@@ -165,13 +165,13 @@ MergeSummary MergeShards(const std::vector<std::string>& shard_dirs, const std::
         }
         if (same) continue;
         fs::create_directories(out / sub);
-        kitti::internal::WriteFileAtomically((out / sub / (id + ext)).string(), ReadWhole(from.string()));
+        kitti::WriteFileAtomically((out / sub / (id + ext)).string(), ReadWhole(from.string()));
         ++summary.files;
       }
     }
     if (!same) {
       fs::create_directories(out / "shards");
-      kitti::internal::WriteFileAtomically((out / "shards" / fs::path(m->path).filename()).string(),
+      kitti::WriteFileAtomically((out / "shards" / fs::path(m->path).filename()).string(),
                                            ReadWhole(m->path));
     }
   }

@@ -26,7 +26,7 @@
 #include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
-#include "kitti/text_io.h"
+#include "kitti/file_io.h"
 #include "labelling/keypoint_labels.h"
 
 namespace keylift {
@@ -184,7 +184,7 @@ int RunShow(int argc, char** argv) {
   // kitti's writer: a temporary name unique per writer, refused directories.
   std::vector<unsigned char> png;
   if (!cv::imencode(".png", image, png)) throw std::runtime_error(out + ": PNG encoding failed");
-  kitti::internal::WriteFileAtomically(
+  kitti::WriteFileAtomically(
       out, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
   progress.reset();  // ends its line
   std::cerr << "show: wrote " << out << "\n";

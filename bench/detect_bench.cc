@@ -23,7 +23,7 @@
 
 #include "apps/detection_drawing.h"
 #include "cad_models/template_library.h"
-#include "kitti/text_io.h"
+#include "kitti/file_io.h"
 #include "network/detector.h"
 #include "synth/dataset_generator.h"
 
@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
                                 {"refine_over_sqpnp", ratio},
                                 {"sqpnp_failures", pnp_failures},
                                 {"goal_300ms_met", Mean(total) <= 300.0}};
-    keylift::kitti::internal::WriteFileAtomically(json_path, doc.dump(2) + "\n");
+    keylift::kitti::WriteFileAtomically(json_path, doc.dump(2) + "\n");
   }
   return 0;
 }

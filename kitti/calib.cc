@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 #include "solver/plausibility.h"
 
@@ -124,7 +125,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
 }
 
 Calib ReadCalibFile(const std::string& path) {
-  return ParseCalibText(internal::ReadWholeFile(path), path);
+  return ParseCalibText(ReadWholeFile(path), path);
 }
 
 std::string FormatCalibText(const Calib& calib, const std::string& path) {
@@ -143,7 +144,7 @@ std::string FormatCalibText(const Calib& calib, const std::string& path) {
 }
 
 void WriteCalibFile(const std::string& path, const Calib& calib) {
-  internal::WriteFileAtomically(path, FormatCalibText(calib, path));
+  WriteFileAtomically(path, FormatCalibText(calib, path));
 }
 
 }  // namespace keylift::kitti

@@ -7,9 +7,9 @@
 #include <unordered_set>
 
 #include "kitti/dataset.h"
+#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
 #include "solver/internal/parallel.h"
-#include "kitti/text_io.h"
 
 namespace keylift::kitti {
 
@@ -88,7 +88,7 @@ EvalInput LoadEvalInput(const EvalInputOptions& options) {
         throw std::runtime_error(result_path + ": unknown frame id '" + ids[i] +
                                  "': no ground truth " + gt_path);
       }
-      frame.ground_truth = ParseLabelText(internal::ReadWholeFile(gt_path), gt_path);
+      frame.ground_truth = ParseLabelText(ReadWholeFile(gt_path), gt_path);
       frame.detections = ReadResultFile(result_path);
     } catch (const std::exception& e) {
       errors[i] = e.what();

@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 
 namespace keylift::kitti {
@@ -22,7 +23,7 @@ std::vector<std::string> ParseImageSetText(std::string_view text,
 }
 
 std::vector<std::string> ReadImageSet(const std::string& path) {
-  return ParseImageSetText(internal::ReadWholeFile(path), path);
+  return ParseImageSetText(ReadWholeFile(path), path);
 }
 
 void WriteImageSet(const std::string& path, const std::vector<std::string>& ids) {
@@ -34,7 +35,7 @@ void WriteImageSet(const std::string& path, const std::vector<std::string>& ids)
     out += id;
     out += '\n';
   }
-  internal::WriteFileAtomically(path, out);
+  WriteFileAtomically(path, out);
 }
 
 }  // namespace keylift::kitti

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 
 namespace keylift::kitti {
@@ -46,7 +47,7 @@ std::string FormatKeypointText(const std::vector<KeypointLabel>& labels) {
 
 void WriteKeypointFile(const std::string& path,
                        const std::vector<KeypointLabel>& labels) {
-  internal::WriteFileAtomically(path, FormatKeypointText(labels));
+  WriteFileAtomically(path, FormatKeypointText(labels));
 }
 
 std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
@@ -108,7 +109,7 @@ std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
 }
 
 std::vector<KeypointLabel> ReadKeypointFile(const std::string& path) {
-  return ParseKeypointText(internal::ReadWholeFile(path), path);
+  return ParseKeypointText(ReadWholeFile(path), path);
 }
 
 }  // namespace keylift::kitti

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 #include "solver/plausibility.h"
 
@@ -77,11 +78,11 @@ std::vector<Object> ParseResultText(std::string_view text, const std::string& pa
 }
 
 std::vector<Object> ReadLabelFile(const std::string& path) {
-  return Parse(internal::ReadWholeFile(path), path, 0);
+  return Parse(ReadWholeFile(path), path, 0);
 }
 
 std::vector<Object> ReadResultFile(const std::string& path) {
-  return Parse(internal::ReadWholeFile(path), path, 16);
+  return Parse(ReadWholeFile(path), path, 16);
 }
 
 std::string FormatLabelLine(const Object& o) {
@@ -125,7 +126,7 @@ std::string FormatLabelText(const std::vector<Object>& objects, const std::strin
 }
 
 void WriteLabelFile(const std::string& path, const std::vector<Object>& objects) {
-  internal::WriteFileAtomically(path, FormatLabelText(objects, path));
+  WriteFileAtomically(path, FormatLabelText(objects, path));
 }
 
 }  // namespace keylift::kitti

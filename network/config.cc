@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cad_models/json_file.h"
-#include "kitti/text_io.h"
+#include "kitti/file_io.h"
 
 namespace keylift::network {
 namespace {
@@ -348,7 +348,7 @@ NetworkConfig ParseConfigJson(const std::string& text, const std::string& path) 
 }
 
 NetworkConfig ReadConfigFile(const std::string& path) {
-  return ParseConfigJson(kitti::internal::ReadWholeFile(path), path);
+  return ParseConfigJson(kitti::ReadWholeFile(path), path);
 }
 
 std::string ConfigToJson(const NetworkConfig& config) {
@@ -357,7 +357,7 @@ std::string ConfigToJson(const NetworkConfig& config) {
 }
 
 void WriteConfigFile(const std::string& path, const NetworkConfig& config) {
-  kitti::internal::WriteFileAtomically(path, ConfigToJson(config));
+  kitti::WriteFileAtomically(path, ConfigToJson(config));
 }
 
 }  // namespace keylift::network
