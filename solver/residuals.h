@@ -10,8 +10,8 @@
 //     autodiff of operator()),
 //   - a Create() factory for ceres::Problem.
 // The refinement builds one list of blocks from these (solver/internal/
-// residual_blocks.h) that both back ends loop over; a new prior is a new
-// functor here plus the line that adds it to that list.
+// residual_blocks.h) that both back ends loop over; what a new prior touches
+// besides its functor here is listed there.
 //
 // Parameter blocks:
 //   pose = [x, y, z, yaw]: location_in_cam (the box's bottom centre in camera

@@ -5,8 +5,18 @@
 // TinyCost evaluates them for ceres::TinySolver (ApplyHuberInPlace and each
 // functor's EvaluateWithJacobian), so both minimise
 //   1/2 sum_blocks rho(|r_b|^2).
-// A new residual type: its functor in solver/residuals.h, one more entry in
-// ResidualBlocks::Lists, and the line in BuildResidualBlocks that adds it.
+// A new residual type (a prior, say) touches, besides its tests:
+//   solver/residuals.h          the functor (maths, EvaluateWithJacobian, Create);
+//   here                        its entry in ResidualBlocks::Lists (forgetting
+//                               it does not compile: Add() finds no list) and,
+//                               if it reads the pose, kMaxResiduals;
+//   residual_blocks.cc          the lines in BuildResidualBlocks that add it;
+//   solver/pose_refiner.h/.cc   its switch and sigma in RefineOptions::Priors and
+//                               their RefineOptions::Check();
+// and, when its measurement comes with each object (as the orientation's
+// does), a field of ObjectObservation. A prior on the pose then reaches both
+// back ends and the covariance unchanged; one that reads the dims is
+// Ceres-only, like priors.refine_dimensions (TinySolver varies the pose alone).
 //
 // pose = [x, y, z, yaw], location_in_cam is the box's bottom centre in camera 0
 // (metres), yaw KITTI rotation_y (rad); dims = [h, w, l] (metres).
