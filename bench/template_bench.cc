@@ -38,9 +38,9 @@
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
+#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
-#include "kitti/text_io.h"
 #include "labelling/keypoint_labels.h"
 #include "solver/geometry.h"
 #include "solver/pose_refiner.h"
@@ -156,10 +156,11 @@ int main(int argc, char** argv) {
             ++confusion[a][b];
             if (a == b) continue;
             ++flips;
-            const Eigen::Vector3d scale(o.box.dims.l, o.box.dims.h, o.box.dims.w);
             double sum = 0.0;
             for (int k = 0; k < kNumKeypoints; ++k)
-              sum += scale.cwiseProduct(solving[a].cad.keypoints[k] - solving[b].cad.keypoints[k]).norm();
+              sum += ScaledPointInObject<double>(
+                         o.box.dims.AsHwl(), solving[a].cad.keypoints[k] - solving[b].cad.keypoints[k])
+                         .norm();
             displacement += sum / kNumKeypoints;
           }
         }
@@ -187,7 +188,7 @@ int main(int argc, char** argv) {
       json["flip_share"] = static_cast<double>(flips) / std::max(1, draws);
       json["mean_keypoint_displacement_m"] = displacement / std::max(1, flips);
       json["confusion"] = confusion;
-      if (!json_path.empty()) kitti::internal::WriteFileAtomically(json_path, json.dump(2) + "\n");
+      if (!json_path.empty()) kitti::WriteFileAtomically(json_path, json.dump(2) + "\n");
       return 0;
     }
     if (!oracle_out.empty()) {
@@ -198,8 +199,8 @@ int main(int argc, char** argv) {
         const std::string& id = ids[f];
         const auto objects = kitti::ReadLabelFile(dataset.LabelPath(id));
         const Camera camera = CameraOf(id);
-        const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
-                                                             solving, label_options);
+        const auto labels = labelling::ComputeKeypointLabels(
+            objects, camera.WithImageSize(kWidth, kHeight), solving, label_options);
         synth::Rng rng(synth::FrameSeed(seed, f));
         std::vector<kitti::Object> results;
         for (size_t i = 0; i < objects.size(); ++i) {
@@ -245,8 +246,8 @@ int main(int argc, char** argv) {
       const Camera camera = CameraOf(id);
       for (size_t t = 0; t < nt; ++t) {
         // Every car of the frame has the true shape t.
-        const auto labels = labelling::ComputeKeypointLabels(objects, camera, kWidth, kHeight,
-                                                             {truth[t]}, label_options);
+        const auto labels = labelling::ComputeKeypointLabels(
+            objects, camera.WithImageSize(kWidth, kHeight), {truth[t]}, label_options);
         synth::Rng rng(synth::FrameSeed(seed, f * 64 + t));
         for (size_t i = 0; i < objects.size(); ++i) {
           if (!labels[i].labelled()) continue;
@@ -303,7 +304,7 @@ int main(int argc, char** argv) {
       json["with_visible_pair"][truth[t].cad.name] = with_pair[t];
     }
     if (!json_path.empty()) {
-      kitti::internal::WriteFileAtomically(json_path, json.dump(2) + "\n");
+      kitti::WriteFileAtomically(json_path, json.dump(2) + "\n");
       std::printf("\nwrote %s\n", json_path.c_str());
     }
   } catch (const std::exception& e) {

@@ -4,8 +4,6 @@
 #include <stdexcept>
 
 #include "cad_models/occluder_meshes.h"
-#include "solver/geometry.h"
-#include "solver/plausibility.h"
 
 namespace keylift::labelling {
 namespace {
@@ -66,15 +64,18 @@ bool IsOccluderType(const std::string& type) {
 std::vector<kitti::KeypointLabel> ComputeKeypointLabels(
     const std::vector<kitti::Object>& objects,
     const Camera& camera,
-    int width,
-    int height,
     const std::vector<cad::TemplateEntry>& templates,
     const KeypointLabelOptions& options,
     cad::RenderBuffers* buffers) {
   options.Check();
   if (templates.empty()) throw std::invalid_argument("ComputeKeypointLabels: no templates");
-  const std::string size_problem = limits::ImageSizeProblem(width, height);
-  if (!size_problem.empty()) throw std::invalid_argument("ComputeKeypointLabels: " + size_problem);
+  if (!camera.has_image_size()) {
+    throw std::invalid_argument(
+        "ComputeKeypointLabels: the camera has no image size (give it one with "
+        "Camera::WithImageSize)");
+  }
+  // Camera's constructor checked the size against limits::ImageSizeProblem.
+  const int width = camera.image_width(), height = camera.image_height();
   auto report = [&](int step) {
     if (options.progress) options.progress(step, 4);
   };
@@ -106,13 +107,7 @@ std::vector<kitti::KeypointLabel> ComputeKeypointLabels(
     for (int pass = 0; pass < 3; ++pass) {
       if (meshes[pass]->vertices.empty()) meshes[pass] = meshes[kAll];  // not split
       if (meshes[pass]->faces.size() != meshes[kAll]->faces.size()) has_windows = true;
-      cad::MeshInstance instance;
-      instance.mesh = meshes[pass];
-      instance.rotation = RotationY(o.box.yaw);
-      instance.translation = o.box.location_in_cam;
-      instance.scale = Eigen::Vector3d(o.box.dims.l, o.box.dims.h, o.box.dims.w);
-      instance.instance_id = static_cast<int32_t>(i);
-      instances[pass].push_back(instance);
+      instances[pass].push_back(cad::InstanceInBox(meshes[pass], o.box, static_cast<int32_t>(i)));
     }
   }
   cad::RenderBuffers local[3];
