@@ -73,6 +73,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
                       {"template_probs", d.template_probs},
                       {"lift_status", LiftStatusName(d.lift.status)}};
   if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
+  if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
   if (d.refined) {
     j["refined"] = BoxJson(d.refinement.box);
     j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
@@ -167,6 +168,9 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--split", split, "a file of frame ids (with --kitti-root)");
   app.add_option("--out", out_dir, "output folder")->required();
   app.add_flag("--refine", options.refine, "Ceres refinement of every lifted box");
+  bool no_fallback = false;
+  app.add_flag("--no-hidden-pair-fallback", no_fallback,
+               "no 3D box when no vertical keypoint pair is visible (default: lift from the most visible pair)");
   app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
@@ -193,6 +197,7 @@ int RunDetect(int argc, char** argv) {
                  "OUT/shards/K-of-N.json for keylift merge");
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
+  options.hidden_pair_fallback = !no_fallback;
   options.refine_options.covariance.compute = options.refine;
   if (options.refine_options.priors.refine_dimensions) options.refine_options.covariance.box_sigma_px = 0.0;
   if (options.refine_options.noise.box_sigma_px == 0.0) {

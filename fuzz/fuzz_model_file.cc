@@ -26,7 +26,7 @@ keylift::network::NetworkConfig Tiny() {
   keylift::network::NetworkConfig config;
   config.input_width = 64;
   config.input_height = 64;
-  config.backbone.width = 0.0625;
+  config.backbone.width = 0.125;
   config.backbone.fpn_channels = 8;
   config.roi.keypoint_channels = 8;
   config.roi.keypoint_convs = 1;

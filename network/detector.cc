@@ -240,7 +240,33 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    if (Lift(observation, cad, image_camera, refine_options.lift, &d.lift) && Plausible(d.lift.box)) {
+    bool lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
+    if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
+      // The pair whose less visible point is the most visible: its points
+      // count as visible, weighted by their own sigmas.
+      int best = -1;
+      double best_visibility = -1.0;
+      for (int p = 0; p < kNumVerticalPairs; ++p) {
+        const VerticalPair& pair = cad.vertical_pairs[p];
+        const double v = std::min(d.visibility[pair.top], d.visibility[pair.bottom]);
+        if (v > best_visibility) {
+          best_visibility = v;
+          best = p;
+        }
+      }
+      const VerticalPair& pair = cad.vertical_pairs[best];
+      if (min_sigma >= 1e30) {
+        min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
+      }
+      for (int j : {pair.top, pair.bottom}) {
+        if (observation.confidence[j] == 0.0) {
+          observation.confidence[j] = std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
+        }
+      }
+      lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
+      d.lift_from_hidden_pair = lifted;
+    }
+    if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
     }

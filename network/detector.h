@@ -38,6 +38,11 @@ struct DetectorOptions {
   std::string device = "cpu";    // "cpu" or "cuda"
   double score_threshold = 0.05; // detections with a lower box score are dropped
   double visibility_threshold = 0.5;  // a keypoint counts as visible above this probability
+  // When no vertical pair is visible, lift from the pair whose less visible
+  // point is the most visible (its two points then count as visible, with
+  // their own sigmas); Detection::lift_from_hidden_pair says so. Off: such a
+  // detection has no 3D box (a 2D-only result row).
+  bool hidden_pair_fallback = true;
   bool refine = false;           // Ceres refinement after the closed-form lift
   // Dimensions: "mixture" = the geometric mean of every class's (h, w, l)
   // weighted by the class probabilities; "argmax" = those of the most likely
@@ -85,6 +90,7 @@ struct Detection {
   int template_id = 0;
   Dimensions dims;                       // (h, w, l), metres
   LiftResult lift;                       // the closed-form lift
+  bool lift_from_hidden_pair = false;    // lifted by DetectorOptions::hidden_pair_fallback
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
   bool has_box3d = false;                // lift (or refinement) succeeded

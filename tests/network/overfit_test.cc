@@ -237,6 +237,47 @@ TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
   }
 }
 
+// DetectorOptions::hidden_pair_fallback: at a visibility threshold of 0.99
+// most detections have no visible vertical pair. Without the fallback those
+// are 2D-only; with it they are lifted from their most visible pair (and say
+// so), while detections that had a visible pair keep the very same lift.
+TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr);
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const TempDir dir("hidden_pair");
+  WriteFrames(dir.path(), 3, 1242, 375, 21);
+  DetectorOptions options;
+  options.visibility_threshold = 0.99;
+  options.threads = 1;
+  options.hidden_pair_fallback = false;
+  const Detector without(model, options);
+  options.hidden_pair_fallback = true;
+  const Detector with(model, options);
+  const kitti::Dataset dataset(dir.path());
+  int fallbacks = 0, total = 0;
+  for (const std::string& id : dataset.IdsIn("label_2")) {
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
+    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
+    const std::vector<Detection> off = without.Detect(image, camera), on = with.Detect(image, camera);
+    ASSERT_EQ(off.size(), on.size());
+    for (size_t i = 0; i < on.size(); ++i) {
+      ++total;
+      EXPECT_FALSE(off[i].lift_from_hidden_pair);
+      if (on[i].lift_from_hidden_pair) {
+        ++fallbacks;
+        EXPECT_EQ(off[i].lift.status, LiftStatus::kNoVisiblePair);
+        EXPECT_FALSE(off[i].has_box3d);
+        EXPECT_EQ(on[i].lift.status, LiftStatus::kOk);
+      } else {
+        EXPECT_EQ(on[i].has_box3d, off[i].has_box3d);
+        if (on[i].has_box3d) EXPECT_EQ(on[i].box.location_in_cam, off[i].box.location_in_cam);
+      }
+    }
+  }
+  EXPECT_GT(fallbacks, 0) << "of " << total << " detections: the test compares nothing";
+}
+
 TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   const TempDir dir("overfit");
   const int width = 512, height = 160;
