@@ -73,7 +73,8 @@ for h in "${harnesses[@]}"; do
   log="$build/fuzz/$h.log"
   before=$(ls "$artifacts" | wc -l)
   LSAN_OPTIONS="suppressions=$src/fuzz/lsan.supp${LSAN_OPTIONS:+:$LSAN_OPTIONS}" \
-  "$build/fuzz/$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="$([ "$h" = fuzz_model_file ] && echo 4096 || echo 2048)" -max_len=65536 \
+  "$build/fuzz/$h" -max_total_time="$seconds" -timeout=10 -rss_limit_mb="$([ "$h" = fuzz_model_file ] && echo 4096 || echo 2048)" \
+    -max_len="$([ "$h" = fuzz_model_file ] && echo 1048576 || echo 65536)" \
     -print_final_stats=1 -artifact_prefix="$artifacts/" "$corpus" "$build/fuzz/seeds/$h" \
     >"$log" 2>&1
   rc=$?
