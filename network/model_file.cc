@@ -14,10 +14,27 @@
 namespace keylift::network {
 namespace {
 
+// Runs a libtorch call on the model file at `path`. Whatever it throws
+// becomes a std::runtime_error naming the file: c10::Error, but also the
+// std::out_of_range that libtorch 1.13's unpickler throws on some malformed
+// files (found by fuzz/fuzz_model_file; tests/data/model/).
+template <typename Call>
+auto FromTorch(const std::string& path, const std::string& what, Call&& call) -> decltype(call()) {
+  try {
+    return call();
+  } catch (const c10::Error& e) {
+    const std::string message = e.what_without_backtrace();
+    throw std::runtime_error(path + ": " + what + " (" + message.substr(0, message.find('\n')) + ")");
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path + ": " + what + " (" + e.what() + ")");
+  }
+}
+
 std::string ArchiveString(torch::serialize::InputArchive& archive, const std::string& key,
                           const std::string& path) {
   c10::IValue value;
-  if (!archive.try_read(key, value) || !value.isString()) {
+  const bool found = FromTorch(path, "not a readable model file", [&] { return archive.try_read(key, value); });
+  if (!found || !value.isString()) {
     throw std::runtime_error(path + ": not a keylift model file (no '" + key + "' entry)");
   }
   return value.toStringRef();
@@ -98,11 +115,8 @@ LoadedModel LoadModelFile(const std::string& path) {
     throw std::runtime_error(path + ": model file does not exist");
   }
   torch::serialize::InputArchive archive;
-  try {
-    archive.load_from(path);
-  } catch (const c10::Error& e) {
-    throw std::runtime_error(path + ": not a readable model file (truncated or not a keylift model)");
-  }
+  FromTorch(path, "not a readable model file (truncated or not a keylift model)",
+            [&] { archive.load_from(path); });
   const std::string format = ArchiveString(archive, "format", path);
   if (format != kModelFormat) {
     throw std::runtime_error(path + ": model format '" + format + "', this keylift reads '" +
@@ -112,24 +126,26 @@ LoadedModel LoadModelFile(const std::string& path) {
   model.config = ParseConfigJson(ArchiveString(archive, "config", path), path + " (config)");
   model.templates = TemplatesFromJson(ArchiveString(archive, "templates", path), path);
   c10::IValue iteration;
-  if (archive.try_read("iteration", iteration) && iteration.isInt()) model.iteration = iteration.toInt();
-  model.net = KeyliftNet(model.config, model.templates);
-  torch::serialize::InputArchive weights;
-  if (!archive.try_read("model", weights)) throw std::runtime_error(path + ": no weights");
-  try {
-    model.net->load(weights);
-  } catch (const c10::Error& e) {
-    throw std::runtime_error(path + ": weights do not match the config: " + e.what_without_backtrace());
+  if (FromTorch(path, "bad iteration entry", [&] { return archive.try_read("iteration", iteration); }) &&
+      iteration.isInt()) {
+    model.iteration = iteration.toInt();
   }
+  model.net = FromTorch(path, "its config builds no network",
+                        [&] { return KeyliftNet(model.config, model.templates); });
+  torch::serialize::InputArchive weights;
+  if (!FromTorch(path, "bad weights entry", [&] { return archive.try_read("model", weights); })) {
+    throw std::runtime_error(path + ": no weights");
+  }
+  FromTorch(path, "weights do not match the config", [&] { model.net->load(weights); });
   return model;
 }
 
 bool LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer) {
   torch::serialize::InputArchive archive;
-  archive.load_from(path);
+  FromTorch(path, "not a readable checkpoint", [&] { archive.load_from(path); });
   torch::serialize::InputArchive state;
-  if (!archive.try_read("optimizer", state)) return false;
-  optimizer->load(state);
+  if (!FromTorch(path, "bad optimizer entry", [&] { return archive.try_read("optimizer", state); })) return false;
+  FromTorch(path, "optimizer state does not match the network", [&] { optimizer->load(state); });
   return true;
 }
 

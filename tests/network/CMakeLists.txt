@@ -31,3 +31,4 @@ add_dependencies(network_distributed_test keylift)
 target_compile_definitions(network_distributed_test PRIVATE KEYLIFT_BINARY="$<TARGET_FILE:keylift>")
 gtest_discover_tests(network_distributed_test DISCOVERY_TIMEOUT 60
   PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+target_compile_definitions(network_model_file_test PRIVATE KEYLIFT_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

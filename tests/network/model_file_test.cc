@@ -238,6 +238,23 @@ TEST_F(ModelFileTest, AnotherFormatVersionIsRejectedNamingBoth) {
   ExpectLoadError(no_config, {no_config, "config"});
 }
 
+// fuzz/fuzz_model_file's first finding: a 6.9 KB mutation of a real model
+// file on which libtorch's unpickler throws std::out_of_range ("Argument
+// passed to at() was not in the map"). It escaped LoadModelFile, which caught
+// only c10::Error, and ended the process; now it is an error naming the file.
+TEST(ModelFileFuzzFindings, UnpicklerOutOfRangeIsAClearError) {
+  const std::string path = std::string(KEYLIFT_TEST_SOURCE_DIR) + "/tests/data/model/unpickler_out_of_range.pt";
+  ASSERT_TRUE(std::filesystem::exists(path)) << path;
+  try {
+    LoadModelFile(path);
+    FAIL() << "loaded " << path;
+  } catch (const std::runtime_error& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find("not a readable model file"), std::string::npos) << message;
+  }
+}
+
 TEST(TemplatesJson, RoundTripAndErrors) {
   const std::vector<CadTemplate> templates = Templates();
   const std::vector<CadTemplate> back =
