@@ -27,6 +27,11 @@ keylift_add_library(NAME network
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(keylift_network PUBLIC ${TORCH_LIBRARIES})
+# minizip (libminizip-dev) checks a model file's zip CRCs before libtorch
+# parses it (network/model_file.cc).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(MINIZIP REQUIRED IMPORTED_TARGET minizip)
+target_link_libraries(keylift_network PRIVATE PkgConfig::MINIZIP)
 # c10d's ProcessGroupGloo (data-parallel training) needs gloo's headers
 # (libgloo-dev; libtorch itself links libgloo.so.0).
 find_path(GLOO_INCLUDE_DIR gloo/algorithm.h)

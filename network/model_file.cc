@@ -6,8 +6,10 @@
 #include <sstream>
 #include <stdexcept>
 #include <unistd.h>
+#include <vector>
 
 #include <nlohmann/json.hpp>
+#include <unzip.h>
 
 #include "cad_models/json_file.h"
 
@@ -28,6 +30,43 @@ auto FromTorch(const std::string& path, const std::string& what, Call&& call) ->
   } catch (const std::exception& e) {
     throw std::runtime_error(path + ": " + what + " (" + e.what() + ")");
   }
+}
+
+// Reads every entry of the zip archive at `path` through minizip, which checks
+// each one's CRC-32 once it is read to the end. libtorch 1.13 checks none, and
+// some corrupted files make its unpickler or TorchScript type parser crash
+// (SIGSEGV, found by fuzz/fuzz_model_file) rather than throw. A corrupted or
+// truncated file is refused here, naming the entry. A file crafted to pass the
+// CRCs can still reach those parsers: load only model files you trust, as with
+// any PyTorch file.
+void CheckArchiveIntegrity(const std::string& path) {
+  unzFile zip = unzOpen64(path.c_str());
+  if (zip == nullptr) {
+    throw std::runtime_error(path + ": not a readable model file (not a zip archive, or truncated)");
+  }
+  std::vector<char> buffer(1 << 16);
+  std::string problem;
+  int entries = 0;
+  for (int status = unzGoToFirstFile(zip); status == UNZ_OK && problem.empty(); status = unzGoToNextFile(zip)) {
+    char name[512] = {0};
+    unz_file_info64 info;
+    if (unzGetCurrentFileInfo64(zip, &info, name, sizeof(name) - 1, nullptr, 0, nullptr, 0) != UNZ_OK ||
+        unzOpenCurrentFile(zip) != UNZ_OK) {
+      problem = "unreadable zip entry " + std::to_string(entries);
+      break;
+    }
+    int read = 0;
+    while ((read = unzReadCurrentFile(zip, buffer.data(), static_cast<unsigned>(buffer.size()))) > 0) {
+    }
+    const int closed = unzCloseCurrentFile(zip);
+    if (read < 0 || closed != UNZ_OK) {
+      problem = std::string("entry '") + name + "' is corrupt (" + (closed == UNZ_CRCERROR ? "CRC mismatch" : "bad data") + ")";
+    }
+    ++entries;
+  }
+  unzClose(zip);
+  if (problem.empty() && entries == 0) problem = "an empty zip archive";
+  if (!problem.empty()) throw std::runtime_error(path + ": not a readable model file: " + problem);
 }
 
 std::string ArchiveString(torch::serialize::InputArchive& archive, const std::string& key,
@@ -114,6 +153,7 @@ LoadedModel LoadModelFile(const std::string& path) {
   if (!std::filesystem::is_regular_file(path)) {
     throw std::runtime_error(path + ": model file does not exist");
   }
+  CheckArchiveIntegrity(path);
   torch::serialize::InputArchive archive;
   FromTorch(path, "not a readable model file (truncated or not a keylift model)",
             [&] { archive.load_from(path); });
@@ -141,6 +181,7 @@ LoadedModel LoadModelFile(const std::string& path) {
 }
 
 bool LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer) {
+  CheckArchiveIntegrity(path);
   torch::serialize::InputArchive archive;
   FromTorch(path, "not a readable checkpoint", [&] { archive.load_from(path); });
   torch::serialize::InputArchive state;

@@ -15,7 +15,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 if [[ "${1:-}" != "--no-network" ]]; then
-  packages+=(libtorch-dev libgloo-dev python3-torchvision)
+  packages+=(libtorch-dev libgloo-dev libminizip-dev python3-torchvision)
 fi
 
 missing=()

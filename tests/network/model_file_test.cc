@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <iostream>
 #include <fstream>
 #include <iterator>
 #include <random>
@@ -238,20 +239,25 @@ TEST_F(ModelFileTest, AnotherFormatVersionIsRejectedNamingBoth) {
   ExpectLoadError(no_config, {no_config, "config"});
 }
 
-// fuzz/fuzz_model_file's first finding: a 6.9 KB mutation of a real model
-// file on which libtorch's unpickler throws std::out_of_range ("Argument
-// passed to at() was not in the map"). It escaped LoadModelFile, which caught
-// only c10::Error, and ended the process; now it is an error naming the file.
-TEST(ModelFileFuzzFindings, UnpicklerOutOfRangeIsAClearError) {
-  const std::string path = std::string(KEYLIFT_TEST_SOURCE_DIR) + "/tests/data/model/unpickler_out_of_range.pt";
-  ASSERT_TRUE(std::filesystem::exists(path)) << path;
-  try {
-    LoadModelFile(path);
-    FAIL() << "loaded " << path;
-  } catch (const std::runtime_error& e) {
-    const std::string message = e.what();
-    EXPECT_NE(message.find(path), std::string::npos) << message;
-    EXPECT_NE(message.find("not a readable model file"), std::string::npos) << message;
+// fuzz/fuzz_model_file's findings, two 6.9 KB mutations of a real model file.
+// On the first, libtorch's unpickler throws std::out_of_range ("Argument
+// passed to at() was not in the map"), which escaped LoadModelFile (it caught
+// only c10::Error) and ended the process. On the second, libtorch's
+// TorchScript type parser dies of SIGSEGV. Both now fail the zip CRC check
+// before libtorch parses anything, with an error naming the file and the entry.
+TEST(ModelFileFuzzFindings, CorruptedFilesThatCrashedLibtorchAreClearErrors) {
+  for (const char* name : {"unpickler_out_of_range.pt", "type_parser_segv.pt"}) {
+    const std::string path = std::string(KEYLIFT_TEST_SOURCE_DIR) + "/tests/data/model/" + name;
+    ASSERT_TRUE(std::filesystem::exists(path)) << path;
+    try {
+      LoadModelFile(path);
+      ADD_FAILURE() << "loaded " << path;
+    } catch (const std::runtime_error& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find(path), std::string::npos) << message;
+      EXPECT_NE(message.find("not a readable model file"), std::string::npos) << message;
+      std::cout << message << "\n";
+    }
   }
 }
 
