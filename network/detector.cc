@@ -211,11 +211,11 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     // Confidence c_j = (min sigma / sigma_j)^2 with keypoint_sigma_px = min
     // sigma, so that the refiner's sigma_j = keypoint_sigma_px / sqrt(c_j) is
     // the network's own sigma_j.
+    auto confidence = [&](int j) {
+      return std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
+    };
     for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.visibility[j] >= impl_->options.visibility_threshold) {
-        observation.confidence[j] =
-            std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
-      }
+      if (d.visibility[j] >= impl_->options.visibility_threshold) observation.confidence[j] = confidence(j);
     }
     d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
                               orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
@@ -260,7 +260,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       }
       for (int j : {pair.top, pair.bottom}) {
         if (observation.confidence[j] == 0.0) {
-          observation.confidence[j] = std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
+          observation.confidence[j] = confidence(j);
         }
       }
       lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
