@@ -126,6 +126,13 @@ int RunSynth(int argc, char** argv) {
   app.add_option("--noise", options.scene.max_noise_sigma,
                  "max sensor noise sigma (8-bit levels), uniform per frame")
       ->capture_default_str();
+  std::string box2d = synth::Box2dConventionName(options.labels.box2d);
+  app.add_option("--box2d", box2d,
+                 "2D box of a label: 'projected' (KITTI's: the projected 3D box, clipped to the "
+                 "image, also for occluded cars) or 'visible' (tight box of the visible pixels, "
+                 "the convention of data sets written before 2026-12-15)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"projected", "visible"}));
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
   app.add_option("--png-compression", options.png_compression,
@@ -135,6 +142,7 @@ int RunSynth(int argc, char** argv) {
                "print the car distribution (C++ initialisers of CarDistribution::Default) and "
                "exit");
   if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
+  options.labels.box2d = synth::ParseBox2dConvention(box2d);
 
   if (kitti_root.empty()) {
     const char* data = std::getenv("KEYLIFT_DATA");

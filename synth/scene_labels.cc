@@ -51,6 +51,17 @@ int UnoccludedPixels(const cad::MeshInstance& instance, const Camera& camera, in
 
 }  // namespace
 
+const char* Box2dConventionName(Box2dConvention convention) {
+  return convention == Box2dConvention::kProjected3dBox ? "projected" : "visible";
+}
+
+Box2dConvention ParseBox2dConvention(const std::string& name) {
+  if (name == "projected") return Box2dConvention::kProjected3dBox;
+  if (name == "visible") return Box2dConvention::kVisiblePixels;
+  throw std::invalid_argument("2D box convention '" + name +
+                              "' is not one of: projected, visible");
+}
+
 void LabelOptions::Check() const {
   if (!(partly_visible_fraction > 0.0 && partly_visible_fraction <= fully_visible_fraction &&
         fully_visible_fraction <= 1.0)) {
@@ -133,7 +144,13 @@ std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
     o.box = car.box;
     o.box.yaw = WrapAngle(car.box.yaw);
     o.alpha = AlphaFromYaw(o.box.yaw, o.box.location_in_cam.x(), o.box.location_in_cam.z());
-    o.box2d = Eigen::Vector4d(s.min_x, s.min_y, s.max_x, s.max_y);
+    if (options.box2d == Box2dConvention::kProjected3dBox) {
+      const double max_x = scene.width - 1.0, max_y = scene.height - 1.0;
+      o.box2d = Eigen::Vector4d(std::clamp(rect[0], 0.0, max_x), std::clamp(rect[1], 0.0, max_y),
+                                std::clamp(rect[2], 0.0, max_x), std::clamp(rect[3], 0.0, max_y));
+    } else {
+      o.box2d = Eigen::Vector4d(s.min_x, s.min_y, s.max_x, s.max_y);
+    }
     labels.push_back(label);
   }
   return labels;

@@ -1,10 +1,18 @@
 // KITTI labels of a rendered scene, computed from the frame's own z-buffer the
 // way KITTI defines them:
 //
-//   2D box      the extent of the car's visible pixels in the instance
-//               buffer: x1 = leftmost pixel column, x2 = rightmost, y1, y2
-//               likewise (pixel-centre coordinates, so a box lies inside
-//               [0, width-1] x [0, height-1] as in KITTI's label_2);
+//   2D box      by default (Box2dConvention::kProjected3dBox) KITTI's
+//               convention: the rectangle around the 8 projected corners of
+//               the 3D box, clipped to [0, width-1] x [0, height-1], whether
+//               or not parts of the car are hidden (amodal). Measured on
+//               KITTI train with one P2 for all frames (scripts/box_ratio.py
+//               --calib): the labelled Car box is 1.01-1.02 of that
+//               rectangle's height at every occlusion level 0-2 (24,650
+//               cars), against 0.937 for the visible-pixel extent below.
+//               kVisiblePixels: the extent of the car's visible pixels in the
+//               instance buffer (x1 = leftmost pixel column, x2 = rightmost,
+//               y1, y2 likewise, pixel-centre coordinates), the convention of
+//               data sets written before 2026-12-15;
 //   truncation  fraction of the rectangle around the 8 projected corners of
 //               the 3D box that falls outside the image [-1/2, W-1/2] x
 //               [-1/2, H-1/2];
@@ -27,6 +35,7 @@
 //               takes no buffers in).
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "cad_models/rasteriser.h"
@@ -38,7 +47,19 @@
 
 namespace keylift::synth {
 
+// How a synthetic car's 2D box is defined (see the file comment).
+enum class Box2dConvention {
+  kProjected3dBox,  // KITTI: rectangle of the projected 3D box, clipped
+  kVisiblePixels,   // tight box of the visible pixels
+};
+
+// "projected" / "visible"; ParseBox2dConvention throws std::invalid_argument
+// naming the value for anything else.
+const char* Box2dConventionName(Box2dConvention convention);
+Box2dConvention ParseBox2dConvention(const std::string& name);
+
 struct LabelOptions {
+  Box2dConvention box2d = Box2dConvention::kProjected3dBox;
   double fully_visible_fraction = 0.80;   // f >= this: occlusion 0
   double partly_visible_fraction = 0.40;  // f >= this: occlusion 1, else 2
   int min_visible_pixels = 10;            // fewer (but > 0): occlusion 3

@@ -40,24 +40,64 @@ Extent MaskExtent(const cad::RenderBuffers& buffers, int id) {
   return e;
 }
 
-TEST(SceneLabels, BoxIsTheExtentOfTheInstanceMaskInSampledScenes) {
+// The rectangle of the 8 projected corners, clipped to the pixel-centre
+// range of the image, computed here from the corners themselves.
+Eigen::Vector4d ClippedProjectedBox(const Box3d& box, const Camera& camera, int width,
+                                    int height) {
+  double x0 = std::numeric_limits<double>::max(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (const Eigen::Vector3d& corner : box.CornersInCamera()) {
+    const Eigen::Vector2d uv = camera.Project(corner);
+    x0 = std::min(x0, uv.x());
+    x1 = std::max(x1, uv.x());
+    y0 = std::min(y0, uv.y());
+    y1 = std::max(y1, uv.y());
+  }
+  auto clip = [](double v, int size) { return std::clamp(v, 0.0, size - 1.0); };
+  return Eigen::Vector4d(clip(x0, width), clip(y0, height), clip(x1, width), clip(y1, height));
+}
+
+TEST(SceneLabels, BoxConventionsInSampledScenes) {
   const SceneRenderer renderer(Templates());
   const CarDistribution distribution = CarDistribution::Default();
   SceneOptions options;
+  LabelOptions visible;
+  visible.box2d = Box2dConvention::kVisiblePixels;
   int num_labels = 0;
   int num_occluded = 0;
+  int num_occluded_taller = 0;  // amodal box taller than the visible extent
   for (int frame = 0; frame < 8; ++frame) {
     const Scene scene = SampleScene(options, distribution, Templates(), Camera::KittiDefault(),
                                     FrameSeed(11, frame));
+    const Camera camera(scene.projection);
     const RenderedScene render = renderer.Render(scene);
     const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+    const std::vector<CarLabel> visible_labels =
+        ComputeCarLabels(scene, renderer, render.buffers, visible);
+    ASSERT_EQ(labels.size(), visible_labels.size());
     std::vector<bool> labelled(scene.cars.size(), false);
-    for (const CarLabel& label : labels) {
+    for (size_t j = 0; j < labels.size(); ++j) {
+      const CarLabel& label = labels[j];
       labelled[label.car_index] = true;
       const Extent e = MaskExtent(render.buffers, label.car_index);
       ASSERT_GT(e.count, 0);
       EXPECT_EQ(label.visible_pixels, e.count);
-      EXPECT_EQ(label.object.box2d, Eigen::Vector4d(e.min_x, e.min_y, e.max_x, e.max_y));
+      // Default: KITTI's amodal box; every visible pixel lies inside it.
+      const Eigen::Vector4d projected = ClippedProjectedBox(
+          scene.cars[label.car_index].box, camera, scene.width, scene.height);
+      EXPECT_TRUE(label.object.box2d.isApprox(projected, 1e-9))
+          << label.object.box2d.transpose() << " vs " << projected.transpose();
+      EXPECT_LE(label.object.box2d[0], e.min_x + 0.5);
+      EXPECT_LE(label.object.box2d[1], e.min_y + 0.5);
+      EXPECT_GE(label.object.box2d[2], e.max_x - 0.5);
+      EXPECT_GE(label.object.box2d[3], e.max_y - 0.5);
+      // kVisiblePixels: the tight box of the mask; all else unchanged.
+      EXPECT_EQ(visible_labels[j].object.box2d, Eigen::Vector4d(e.min_x, e.min_y, e.max_x, e.max_y));
+      EXPECT_EQ(visible_labels[j].object.occlusion, label.object.occlusion);
+      EXPECT_EQ(visible_labels[j].object.truncation, label.object.truncation);
+      if (label.object.occlusion > 0 &&
+          label.object.box2d[3] - label.object.box2d[1] > e.max_y - e.min_y + 2.0) {
+        ++num_occluded_taller;
+      }
       EXPECT_LE(label.visible_pixels, label.unoccluded_pixels);
       EXPECT_EQ(label.object.type, "Car");
       const Box3d& truth = scene.cars[label.car_index].box;
@@ -84,6 +124,19 @@ TEST(SceneLabels, BoxIsTheExtentOfTheInstanceMaskInSampledScenes) {
   }
   EXPECT_GT(num_labels, 10);
   EXPECT_GT(num_occluded, 0);
+  EXPECT_GT(num_occluded_taller, 0);
+}
+
+TEST(SceneLabels, Box2dConventionNames) {
+  EXPECT_EQ(ParseBox2dConvention("projected"), Box2dConvention::kProjected3dBox);
+  EXPECT_EQ(ParseBox2dConvention("visible"), Box2dConvention::kVisiblePixels);
+  EXPECT_STREQ(Box2dConventionName(Box2dConvention::kVisiblePixels), "visible");
+  try {
+    ParseBox2dConvention("tight");
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'tight'"), std::string::npos) << e.what();
+  }
 }
 
 TEST(SceneLabels, FullyHiddenCarIsDroppedAndHalfHiddenCarIsOccluded) {

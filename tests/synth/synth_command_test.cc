@@ -186,6 +186,38 @@ TEST(SynthCommand, WritesASmallDataset) {
   EXPECT_EQ(kitti::ReadImageSet(out + "/ImageSets/val.txt").size(), 1u);
 }
 
+// --box2d visible changes only the 2D box columns of label_2: the same seed
+// gives the same cars, and each visible-pixel box lies inside the default
+// (projected) one; a bad value is a usage error.
+TEST(SynthCommand, Box2dConventionChangesOnlyTheBoxes) {
+  TempDir dir("box2d");
+  const std::string projected = dir.path() + "/projected", visible = dir.path() + "/visible";
+  ASSERT_EQ(RunSynthWith({"--out", projected, "--frames", "2", "--seed", "4", "--threads", "1"}), 0);
+  ASSERT_EQ(RunSynthWith({"--out", visible, "--frames", "2", "--seed", "4", "--threads", "1",
+                          "--box2d", "visible"}),
+            0);
+  int num_cars = 0, num_different = 0;
+  for (const char* id : {"000000", "000001"}) {
+    const std::vector<kitti::Object> a = kitti::ReadLabelFile(projected + "/training/label_2/" + id + ".txt");
+    const std::vector<kitti::Object> b = kitti::ReadLabelFile(visible + "/training/label_2/" + id + ".txt");
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      EXPECT_EQ(a[i].occlusion, b[i].occlusion);
+      EXPECT_EQ(a[i].truncation, b[i].truncation);
+      EXPECT_LE(a[i].box2d[0], b[i].box2d[0] + 0.5);
+      EXPECT_LE(a[i].box2d[1], b[i].box2d[1] + 0.5);
+      EXPECT_GE(a[i].box2d[2], b[i].box2d[2] - 0.5);
+      EXPECT_GE(a[i].box2d[3], b[i].box2d[3] - 0.5);
+      num_different += !a[i].box2d.isApprox(b[i].box2d, 1e-3);
+      ++num_cars;
+    }
+  }
+  EXPECT_GT(num_cars, 0);
+  EXPECT_GT(num_different, 0);
+  EXPECT_EQ(RunSynthWith({"--out", projected, "--frames", "1", "--box2d", "tight"}), 2);
+}
+
 TEST(SynthCommand, MissingInputsNameTheFile) {
   TempDir dir("missing");
   const std::string out = dir.path() + "/data";
