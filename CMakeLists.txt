@@ -31,6 +31,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.0 REQUIRED)
 find_package(glog REQUIRED)
 
+add_subdirectory(util)
 add_subdirectory(solver)
 if(NOT KEYLIFT_SOLVER_ONLY)
   add_subdirectory(cad_models)

@@ -20,6 +20,8 @@ target_include_directories(keylift_apps PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(keylift_apps PUBLIC
   keylift::solver CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_link_libraries(keylift_apps PUBLIC keylift::cad keylift::kitti keylift::labelling)
+# Atomic writes, JSON checks (no apps/ header includes util/).
+target_link_libraries(keylift_apps PRIVATE keylift::util)
 # OpenCV draws the precision-recall PNGs of `keylift eval`.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 target_link_libraries(keylift_apps PRIVATE ${OpenCV_LIBS})

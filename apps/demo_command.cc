@@ -21,9 +21,9 @@
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
-#include "kitti/file_io.h"
 #include "kitti/label.h"
 #include "solver/pose_refiner.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -169,7 +169,7 @@ int RunSolverDemo(int argc, char** argv) {
   if (!objects_out.empty()) {
     const nlohmann::json document = {{"image_width", width}, {"image_height", height},
                                      {"objects", objects}};
-    kitti::WriteFileAtomically(objects_out, document.dump(2) + "\n");
+    util::WriteFileAtomically(objects_out, document.dump(2) + "\n");
     std::printf("wrote %s\n", objects_out.c_str());
   }
   if (!truth_out.empty()) {

@@ -26,16 +26,16 @@
 
 #include "apps/cli.h"
 #include "apps/commands.h"
-#include "apps/image_header.h"
-#include "apps/shards.h"
 #include "apps/detection_drawing.h"
 #include "apps/drawing.h"
+#include "apps/image_header.h"
+#include "apps/shards.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
-#include "kitti/file_io.h"
 #include "network/detector.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -267,7 +267,7 @@ int RunDetect(int argc, char** argv) {
       }
       cars += static_cast<int>(detections.size());
       kitti::WriteLabelFile((fs::path(out_dir) / "data" / (frame.id + ".txt")).string(), objects);
-      kitti::WriteFileAtomically(
+      util::WriteFileAtomically(
           (fs::path(out_dir) / "json" / (frame.id + ".json")).string(),
           nlohmann::json({{"id", frame.id}, {"image", frame.image_path}, {"objects", list}}).dump(1) + "\n");
     } catch (const std::exception& e) {

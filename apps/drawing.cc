@@ -12,8 +12,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "kitti/file_io.h"
 #include "solver/cad_template.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -108,7 +108,7 @@ cv::Mat SideBySide(const cv::Mat& left, const cv::Mat& right) {
 void WritePngAtomically(const std::string& path, const cv::Mat& image) {
   std::vector<unsigned char> png;
   if (!cv::imencode(".png", image, png)) throw std::runtime_error(path + ": PNG encoding failed");
-  kitti::WriteFileAtomically(
+  util::WriteFileAtomically(
       path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 

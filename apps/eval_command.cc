@@ -24,8 +24,8 @@
 #include "apps/commands.h"
 #include "kitti/evaluation.h"
 #include "kitti/evaluation_io.h"
-#include "kitti/file_io.h"
 #include "kitti/pose_errors.h"
+#include "util/file_io.h"
 
 namespace keylift {
 
@@ -105,7 +105,7 @@ void WritePlot(const std::string& path,
   }
   std::vector<uchar> png;
   if (!cv::imencode(".png", image, png)) throw std::runtime_error(path + ": PNG encoding failed");
-  kitti::WriteFileAtomically(path, std::string(png.begin(), png.end()));
+  util::WriteFileAtomically(path, std::string(png.begin(), png.end()));
 }
 
 // One table per class, laid out like the paper's Table 1: columns are the two
@@ -339,7 +339,7 @@ int RunEval(int argc, char** argv) {
     // Paths are bytes, JSON strings UTF-8: a path that is not valid UTF-8 is
     // written with U+FFFD for its bad bytes instead of failing after the
     // tables were printed.
-    kitti::WriteFileAtomically(
+    util::WriteFileAtomically(
         json_path, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
   std::printf("\ntime: load %.3f s, evaluate %.3f s, total %.3f s (%d threads)\n",

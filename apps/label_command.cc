@@ -26,10 +26,10 @@
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "kitti/keypoint_label.h"
-#include "labelling/keypoint_labels.h"
 #include "kitti/label.h"
-#include "kitti/file_io.h"
+#include "labelling/keypoint_labels.h"
 #include "solver/plausibility.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -99,7 +99,7 @@ int RunLabel(int argc, char** argv) {
   if (out_dir.empty()) out_dir = dataset.split_dir() + "/keypoints_2";
   std::filesystem::create_directories(out_dir);
   // Temporaries of a run that was killed before its renames.
-  const int stale = kitti::RemoveStaleTemporaries(out_dir);
+  const int stale = util::RemoveStaleTemporaries(out_dir);
   if (stale > 0) std::cerr << "label: removed " << stale << " stale temporary files in " << out_dir << "\n";
   const std::vector<cad::TemplateEntry> templates =
       cad::LoadTemplates(templates_path);

@@ -7,8 +7,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "cad_models/json_file.h"
 #include "solver/plausibility.h"
+#include "util/json_file.h"
 
 namespace keylift {
 namespace {
@@ -25,7 +25,7 @@ class FieldError : public std::runtime_error {
 }
 
 double Number(const json& value, const std::string& field) {
-  if (!value.is_number()) Fail(field, "expected a number, got " + cad::JsonExcerpt(value));
+  if (!value.is_number()) Fail(field, "expected a number, got " + util::JsonExcerpt(value));
   const double x = value.get<double>();
   if (!std::isfinite(x)) Fail(field, "is not finite");
   return x;
@@ -37,7 +37,7 @@ int Integer(const json& value, const std::string& field, int min, int max) {
   const double x = Number(value, field);
   if (x != std::floor(x) || x < min || x > max) {
     Fail(field, "expected an integer in " + std::to_string(min) + ".." + std::to_string(max) +
-                    ", got " + cad::JsonExcerpt(value));
+                    ", got " + util::JsonExcerpt(value));
   }
   return static_cast<int>(x);
 }
@@ -45,7 +45,7 @@ int Integer(const json& value, const std::string& field, int min, int max) {
 std::vector<double> Numbers(const json& value, const std::string& field, size_t count) {
   if (!value.is_array() || (count > 0 && value.size() != count)) {
     Fail(field, "expected an array of " + std::to_string(count) + " numbers, got " +
-                    cad::JsonExcerpt(value));
+                    util::JsonExcerpt(value));
   }
   std::vector<double> numbers;
   for (size_t i = 0; i < value.size(); ++i) {
@@ -56,7 +56,7 @@ std::vector<double> Numbers(const json& value, const std::string& field, size_t 
 
 void ParseKeypoint(const json& value, const std::string& field, ObjectObservation* obs, int k) {
   if (!value.is_array() || (value.size() != 2 && value.size() != 3)) {
-    Fail(field, "expected [u, v] or [u, v, confidence], got " + cad::JsonExcerpt(value));
+    Fail(field, "expected [u, v] or [u, v, confidence], got " + util::JsonExcerpt(value));
   }
   const std::vector<double> numbers = Numbers(value, field, value.size());
   const double confidence = numbers.size() == 3 ? numbers[2] : 1.0;
@@ -82,7 +82,7 @@ int TemplateId(const json& value,
                               : value.get<int64_t>() >= 0 &&
                                     static_cast<uint64_t>(value.get<int64_t>()) < templates.size();
     if (!in_range) {
-      Fail(field, "template id " + cad::JsonExcerpt(value) + " is not in 0.." +
+      Fail(field, "template id " + util::JsonExcerpt(value) + " is not in 0.." +
                       std::to_string(static_cast<int64_t>(templates.size()) - 1));
     }
     return static_cast<int>(value.get<int64_t>());
@@ -91,9 +91,9 @@ int TemplateId(const json& value,
     for (size_t i = 0; i < templates.size(); ++i) {
       if (templates[i].cad.name == value.get<std::string>()) return static_cast<int>(i);
     }
-    Fail(field, "unknown template name " + cad::JsonExcerpt(value));
+    Fail(field, "unknown template name " + util::JsonExcerpt(value));
   }
-  Fail(field, "expected a template id or name, got " + cad::JsonExcerpt(value));
+  Fail(field, "expected a template id or name, got " + util::JsonExcerpt(value));
 }
 
 ObjectRecord ParseObject(const json& value,
@@ -105,7 +105,7 @@ ObjectRecord ParseObject(const json& value,
   }
   ObjectRecord record;
   record.id = value.contains("id") ? (value["id"].is_string() ? value["id"].get<std::string>()
-                                                               : cad::JsonExcerpt(value["id"]))
+                                                               : util::JsonExcerpt(value["id"]))
                                    : field;
   ObjectObservation& obs = record.observation;
   // Dims are checked before AssignTemplate uses them: its own error knows
@@ -215,7 +215,7 @@ ObjectsFile ParseObjectsJson(const json& document,
 
 ObjectsFile ReadObjectsJson(const std::string& path,
                             const std::vector<cad::TemplateEntry>& templates) {
-  return ParseObjectsJson(cad::ReadJsonFile(path, "objects file"), path, templates);
+  return ParseObjectsJson(util::ReadJsonFile(path, "objects file"), path, templates);
 }
 
 json ObjectToJson(const ObjectRecord& record) {

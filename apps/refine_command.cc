@@ -18,9 +18,9 @@
 #include "apps/object_json.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
-#include "kitti/file_io.h"
 #include "kitti/label.h"
 #include "solver/pose_refiner.h"
+#include "util/file_io.h"
 
 namespace keylift {
 
@@ -107,7 +107,7 @@ int RunRefine(int argc, char** argv) {
   if (out_path.empty()) {
     std::cout << text;
   } else {
-    kitti::WriteFileAtomically(out_path, text);
+    util::WriteFileAtomically(out_path, text);
   }
   if (!kitti_out_path.empty()) kitti::WriteLabelFile(kitti_out_path, kitti_objects);
   std::cerr << "keylift refine: " << results.size() - failed << " of " << results.size()

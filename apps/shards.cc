@@ -11,8 +11,8 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/cli.h"
-#include "cad_models/json_file.h"
-#include "kitti/file_io.h"
+#include "util/file_io.h"
+#include "util/json_file.h"
 
 namespace keylift {
 namespace {
@@ -70,7 +70,7 @@ void WriteShardManifest(const std::string& out_dir, const ShardSpec& spec, const
                                    {"model", fs::path(model_path).filename().string()},
                                    {"frames", shard_ids},
                                    {"failed", failed_ids}};
-  kitti::WriteFileAtomically(
+  util::WriteFileAtomically(
       (dir / (std::to_string(spec.index) + "-of-" + std::to_string(spec.count) + ".json")).string(),
       manifest.dump(1) + "\n");
 }
@@ -94,7 +94,7 @@ MergeSummary MergeShards(const std::vector<std::string>& shard_dirs, const std::
       m.path = entry.path().string();
       m.dir = d;
       try {
-        const nlohmann::json j = cad::ParseJsonText(ReadWhole(m.path), m.path);
+        const nlohmann::json j = util::ParseJsonText(ReadWhole(m.path), m.path);
         m.shard = j.at("shard").get<int>();
         m.of = j.at("of").get<int>();
         m.total = j.at("total_frames").get<size_t>();
@@ -165,13 +165,13 @@ MergeSummary MergeShards(const std::vector<std::string>& shard_dirs, const std::
         }
         if (same) continue;
         fs::create_directories(out / sub);
-        kitti::WriteFileAtomically((out / sub / (id + ext)).string(), ReadWhole(from.string()));
+        util::WriteFileAtomically((out / sub / (id + ext)).string(), ReadWhole(from.string()));
         ++summary.files;
       }
     }
     if (!same) {
       fs::create_directories(out / "shards");
-      kitti::WriteFileAtomically((out / "shards" / fs::path(m->path).filename()).string(),
+      util::WriteFileAtomically((out / "shards" / fs::path(m->path).filename()).string(),
                                            ReadWhole(m->path));
     }
   }

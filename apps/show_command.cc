@@ -18,16 +18,16 @@
 
 #include "apps/cli.h"
 #include "apps/commands.h"
-#include "apps/image_header.h"
 #include "apps/drawing.h"
+#include "apps/image_header.h"
 #include "cad_models/occluder_meshes.h"
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
-#include "kitti/file_io.h"
 #include "labelling/keypoint_labels.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -184,7 +184,7 @@ int RunShow(int argc, char** argv) {
   // kitti's writer: a temporary name unique per writer, refused directories.
   std::vector<unsigned char> png;
   if (!cv::imencode(".png", image, png)) throw std::runtime_error(out + ": PNG encoding failed");
-  kitti::WriteFileAtomically(
+  util::WriteFileAtomically(
       out, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
   progress.reset();  // ends its line
   std::cerr << "show: wrote " << out << "\n";

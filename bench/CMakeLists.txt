@@ -28,14 +28,14 @@ endif()
 # synth_stats: image and label statistics of a real and a synthetic KITTI root, side by side.
 if(TARGET keylift::synth)
   add_executable(synth_stats synth_stats.cc)
-  target_link_libraries(synth_stats PRIVATE keylift::synth CLI11::CLI11 nlohmann_json::nlohmann_json)
+  target_link_libraries(synth_stats PRIVATE keylift::synth keylift::util CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(synth_stats PRIVATE -Wall -Wextra)
 endif()
 
 # template_bench: depth bias of the CAD templates on real KITTI poses, and the solver oracle.
 if(TARGET keylift::synth AND TARGET keylift::labelling)
   add_executable(template_bench template_bench.cc)
-  target_link_libraries(template_bench PRIVATE keylift::synth keylift::labelling CLI11::CLI11
+  target_link_libraries(template_bench PRIVATE keylift::synth keylift::labelling keylift::util CLI11::CLI11
     nlohmann_json::nlohmann_json)
   target_compile_options(template_bench PRIVATE -Wall -Wextra)
 endif()
@@ -60,7 +60,8 @@ endif()
 if(TARGET keylift::network AND TARGET keylift_apps)
   find_package(OpenCV REQUIRED COMPONENTS core calib3d imgcodecs)
   add_executable(detect_bench detect_bench.cc)
-  target_link_libraries(detect_bench PRIVATE keylift_apps keylift::network opencv_calib3d opencv_imgcodecs
+  target_link_libraries(detect_bench PRIVATE keylift_apps keylift::network keylift::util opencv_calib3d
+    opencv_imgcodecs
     CLI11::CLI11 nlohmann_json::nlohmann_json)
   target_compile_options(detect_bench PRIVATE -Wall -Wextra)
 endif()

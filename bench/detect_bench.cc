@@ -23,9 +23,9 @@
 
 #include "apps/detection_drawing.h"
 #include "cad_models/template_library.h"
-#include "kitti/file_io.h"
 #include "network/detector.h"
 #include "synth/dataset_generator.h"
+#include "util/file_io.h"
 
 namespace {
 
@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
                                 {"refine_over_sqpnp", ratio},
                                 {"sqpnp_failures", pnp_failures},
                                 {"goal_300ms_met", Mean(total) <= 300.0}};
-    keylift::kitti::WriteFileAtomically(json_path, doc.dump(2) + "\n");
+    keylift::util::WriteFileAtomically(json_path, doc.dump(2) + "\n");
   }
   return 0;
 }

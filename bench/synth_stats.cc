@@ -15,9 +15,9 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
 #include "synth/dataset_statistics.h"
+#include "util/file_io.h"
 
 namespace {
 
@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
       json["synth"]["root"] = synth_root;
     }
     if (!json_path.empty()) {
-      keylift::kitti::WriteFileAtomically(json_path, json.dump(2) + "\n");
+      keylift::util::WriteFileAtomically(json_path, json.dump(2) + "\n");
       std::printf("\nwrote %s\n", json_path.c_str());
     }
   } catch (const std::exception& e) {

@@ -38,13 +38,13 @@
 #include "cad_models/template_library.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
-#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
 #include "kitti/label.h"
 #include "labelling/keypoint_labels.h"
 #include "solver/geometry.h"
 #include "solver/pose_refiner.h"
 #include "synth/random.h"
+#include "util/file_io.h"
 
 namespace keylift {
 namespace {
@@ -188,7 +188,7 @@ int main(int argc, char** argv) {
       json["flip_share"] = static_cast<double>(flips) / std::max(1, draws);
       json["mean_keypoint_displacement_m"] = displacement / std::max(1, flips);
       json["confusion"] = confusion;
-      if (!json_path.empty()) kitti::WriteFileAtomically(json_path, json.dump(2) + "\n");
+      if (!json_path.empty()) util::WriteFileAtomically(json_path, json.dump(2) + "\n");
       return 0;
     }
     if (!oracle_out.empty()) {
@@ -304,7 +304,7 @@ int main(int argc, char** argv) {
       json["with_visible_pair"][truth[t].cad.name] = with_pair[t];
     }
     if (!json_path.empty()) {
-      kitti::WriteFileAtomically(json_path, json.dump(2) + "\n");
+      util::WriteFileAtomically(json_path, json.dump(2) + "\n");
       std::printf("\nwrote %s\n", json_path.c_str());
     }
   } catch (const std::exception& e) {

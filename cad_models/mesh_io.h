@@ -36,7 +36,7 @@ void NormaliseToUnitBox(TriangleMesh* mesh);
 // group. Throws std::runtime_error when the file cannot be written.
 // Writes `contents` to "<path>.tmp.<pid>.<n>" (n counts the process's
 // writes, so names are unique per writer), then renames it onto `path`: the
-// naming of kitti::WriteFileAtomically, whose
+// naming of util::WriteFileAtomically, whose
 // RemoveStaleTemporaries recognises these too. keylift::cad cannot link
 // keylift::kitti (which depends on it), hence this twin. Throws
 // std::runtime_error naming the file.

@@ -11,9 +11,9 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "cad_models/json_file.h"
 #include "cad_models/mesh_io.h"
 #include "solver/plausibility.h"
+#include "util/json_file.h"
 
 namespace keylift::cad {
 namespace {
@@ -34,7 +34,7 @@ std::string Directory(const std::string& path) {
 double Number(const json& j,
               const std::string& file,
               const std::string& where) {
-  if (!j.is_number()) Fail(file, where, "expected a number, got " + JsonExcerpt(j));
+  if (!j.is_number()) Fail(file, where, "expected a number, got " + util::JsonExcerpt(j));
   const double v = j.get<double>();
   if (!std::isfinite(v)) Fail(file, where, "not finite");
   return v;
@@ -44,7 +44,7 @@ Eigen::Vector3d Vector3(const json& j,
                         const std::string& file,
                         const std::string& where) {
   if (!j.is_array() || j.size() != 3)
-    Fail(file, where, "expected [x, y, z], got " + JsonExcerpt(j));
+    Fail(file, where, "expected [x, y, z], got " + util::JsonExcerpt(j));
   return Eigen::Vector3d(Number(j[0], file, where), Number(j[1], file, where),
                          Number(j[2], file, where));
 }
@@ -66,7 +66,7 @@ Eigen::Vector2d LogRatios(double h_over_l, double w_over_l) {
 }  // namespace
 
 std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
-  const json root = ReadJsonFile(json_path, "templates file");
+  const json root = util::ReadJsonFile(json_path, "templates file");
   const json& list = Field(root, "templates", json_path, "top level");
   if (!list.is_array() || list.empty())
     Fail(json_path, "templates", "expected a non-empty array");
@@ -79,7 +79,7 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     if (!id.is_number_integer() ||
         id.get<int64_t>() != static_cast<int64_t>(t)) {
       Fail(json_path, where,
-           "id must be " + std::to_string(t) + ", got " + JsonExcerpt(id));
+           "id must be " + std::to_string(t) + ", got " + util::JsonExcerpt(id));
     }
     const json& name = Field(item, "name", json_path, where);
     if (!name.is_string() || name.get<std::string>().empty()) {
@@ -101,7 +101,7 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
       if (!e.class_centre.IsValid() || centre.maxCoeff() > limits::kMaxDimensionM)
         Fail(json_path, where + " class_centre_hwl",
              "must be in (0, " + std::to_string(static_cast<int>(limits::kMaxDimensionM)) +
-                 "] m, got " + JsonExcerpt(item.at("class_centre_hwl")));
+                 "] m, got " + util::JsonExcerpt(item.at("class_centre_hwl")));
     }
     const Eigen::Vector3d hwl =
         Vector3(Field(item, "mean_dims_hwl", json_path, where), json_path,
@@ -110,14 +110,14 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
     if (!e.cad.mean_dims.IsValid() || hwl.maxCoeff() > limits::kMaxDimensionM)
       Fail(json_path, where + " mean_dims_hwl",
            "must be in (0, " + std::to_string(static_cast<int>(limits::kMaxDimensionM)) +
-               "] m, got " + JsonExcerpt(item.at("mean_dims_hwl")));
+               "] m, got " + util::JsonExcerpt(item.at("mean_dims_hwl")));
     if (item.contains("num_train_cars")) {
       const json& n = item.at("num_train_cars");
       if (!n.is_number_integer() || n.get<int64_t>() < 0 ||
           n.get<int64_t>() > std::numeric_limits<int>::max()) {
         Fail(json_path, where,
              "num_train_cars must be an integer in [0, 2^31), got " +
-                 JsonExcerpt(n));
+                 util::JsonExcerpt(n));
       }
       e.num_train_cars = n.get<int>();
     }
@@ -135,7 +135,8 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
       if (index < 0) {
         Fail(json_path, where,
              "unknown keypoint name '" +
-                 (kname.is_string() ? kname.get<std::string>().substr(0, 60) : JsonExcerpt(kname)) +
+                 (kname.is_string() ? kname.get<std::string>().substr(0, 60)
+                                    : util::JsonExcerpt(kname)) +
                  "'");
       }
       const std::string n = kKeypointNames[index];
@@ -164,7 +165,7 @@ std::vector<TemplateEntry> LoadTemplates(const std::string& json_path) {
              "vertical pair " + std::to_string(p) + " must be [" +
                  kKeypointNames[kVerticalPairs[p].top] + ", " +
                  kKeypointNames[kVerticalPairs[p].bottom] + "], got " +
-                 JsonExcerpt(pair));
+                 util::JsonExcerpt(pair));
       }
     }
     try {

@@ -21,7 +21,7 @@ keylift_add_fuzzer(fuzz_keypoints LINK keylift::kitti)
 keylift_add_fuzzer(fuzz_png_header SOURCES ${PROJECT_SOURCE_DIR}/apps/image_header.cc
                    LINK keylift::solver)
 keylift_add_fuzzer(fuzz_refine_json SOURCES ${PROJECT_SOURCE_DIR}/apps/object_json.cc
-                   LINK keylift::kitti keylift::cad nlohmann_json::nlohmann_json)
+                   LINK keylift::kitti keylift::cad keylift::util nlohmann_json::nlohmann_json)
 keylift_add_fuzzer(fuzz_templates_json LINK keylift::cad)
 keylift_add_fuzzer(fuzz_mesh LINK keylift::cad)
 # The model file: only in a tree configured with the network (fuzz/run.sh does

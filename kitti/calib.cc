@@ -4,9 +4,9 @@
 #include <stdexcept>
 #include <vector>
 
-#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 #include "solver/plausibility.h"
+#include "util/file_io.h"
 
 namespace keylift::kitti {
 
@@ -125,7 +125,7 @@ Calib ParseCalibText(std::string_view text, const std::string& path) {
 }
 
 Calib ReadCalibFile(const std::string& path) {
-  return ParseCalibText(ReadWholeFile(path), path);
+  return ParseCalibText(util::ReadWholeFile(path), path);
 }
 
 std::string FormatCalibText(const Calib& calib, const std::string& path) {
@@ -144,7 +144,7 @@ std::string FormatCalibText(const Calib& calib, const std::string& path) {
 }
 
 void WriteCalibFile(const std::string& path, const Calib& calib) {
-  WriteFileAtomically(path, FormatCalibText(calib, path));
+  util::WriteFileAtomically(path, FormatCalibText(calib, path));
 }
 
 }  // namespace keylift::kitti

@@ -8,13 +8,13 @@
 #include <strings.h>
 
 #include "kitti/box_overlap.h"
-#include "solver/internal/parallel.h"
+#include "util/parallel.h"
 
 namespace keylift::kitti {
 
 namespace {
 
-using keylift::internal::ParallelFor;
+using keylift::util::ParallelFor;
 
 // Ground-truth kinds beyond the three evaluated classes.
 constexpr int kKindOther = -1;

@@ -7,9 +7,9 @@
 #include <unordered_set>
 
 #include "kitti/dataset.h"
-#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
-#include "solver/internal/parallel.h"
+#include "util/file_io.h"
+#include "util/parallel.h"
 
 namespace keylift::kitti {
 
@@ -78,7 +78,7 @@ EvalInput LoadEvalInput(const EvalInputOptions& options) {
 
   input.frames.resize(ids.size());
   std::vector<std::string> errors(ids.size());
-  keylift::internal::ParallelFor(static_cast<int>(ids.size()), options.num_threads, [&](int i) {
+  keylift::util::ParallelFor(static_cast<int>(ids.size()), options.num_threads, [&](int i) {
     EvalFrame& frame = input.frames[i];
     frame.id = ids[i];
     const std::string result_path = input.results_dir + "/" + ids[i] + ".txt";
@@ -88,7 +88,7 @@ EvalInput LoadEvalInput(const EvalInputOptions& options) {
         throw std::runtime_error(result_path + ": unknown frame id '" + ids[i] +
                                  "': no ground truth " + gt_path);
       }
-      frame.ground_truth = ParseLabelText(ReadWholeFile(gt_path), gt_path);
+      frame.ground_truth = ParseLabelText(util::ReadWholeFile(gt_path), gt_path);
       frame.detections = ReadResultFile(result_path);
     } catch (const std::exception& e) {
       errors[i] = e.what();

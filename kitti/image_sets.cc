@@ -2,8 +2,8 @@
 
 #include <stdexcept>
 
-#include "kitti/file_io.h"
 #include "kitti/text_io.h"
+#include "util/file_io.h"
 
 namespace keylift::kitti {
 
@@ -23,7 +23,7 @@ std::vector<std::string> ParseImageSetText(std::string_view text,
 }
 
 std::vector<std::string> ReadImageSet(const std::string& path) {
-  return ParseImageSetText(ReadWholeFile(path), path);
+  return ParseImageSetText(util::ReadWholeFile(path), path);
 }
 
 void WriteImageSet(const std::string& path, const std::vector<std::string>& ids) {
@@ -35,7 +35,7 @@ void WriteImageSet(const std::string& path, const std::vector<std::string>& ids)
     out += id;
     out += '\n';
   }
-  WriteFileAtomically(path, out);
+  util::WriteFileAtomically(path, out);
 }
 
 }  // namespace keylift::kitti

@@ -6,8 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "kitti/file_io.h"
 #include "kitti/text_io.h"
+#include "util/file_io.h"
 
 namespace keylift::kitti {
 namespace {
@@ -47,7 +47,7 @@ std::string FormatKeypointText(const std::vector<KeypointLabel>& labels) {
 
 void WriteKeypointFile(const std::string& path,
                        const std::vector<KeypointLabel>& labels) {
-  WriteFileAtomically(path, FormatKeypointText(labels));
+  util::WriteFileAtomically(path, FormatKeypointText(labels));
 }
 
 std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
@@ -109,7 +109,7 @@ std::vector<KeypointLabel> ParseKeypointText(std::string_view text,
 }
 
 std::vector<KeypointLabel> ReadKeypointFile(const std::string& path) {
-  return ParseKeypointText(ReadWholeFile(path), path);
+  return ParseKeypointText(util::ReadWholeFile(path), path);
 }
 
 }  // namespace keylift::kitti

@@ -4,9 +4,9 @@
 #include <cstdio>
 #include <stdexcept>
 
-#include "kitti/file_io.h"
 #include "kitti/text_io.h"
 #include "solver/plausibility.h"
+#include "util/file_io.h"
 
 namespace keylift::kitti {
 
@@ -78,11 +78,11 @@ std::vector<Object> ParseResultText(std::string_view text, const std::string& pa
 }
 
 std::vector<Object> ReadLabelFile(const std::string& path) {
-  return Parse(ReadWholeFile(path), path, 0);
+  return Parse(util::ReadWholeFile(path), path, 0);
 }
 
 std::vector<Object> ReadResultFile(const std::string& path) {
-  return Parse(ReadWholeFile(path), path, 16);
+  return Parse(util::ReadWholeFile(path), path, 16);
 }
 
 std::string FormatLabelLine(const Object& o) {
@@ -126,7 +126,7 @@ std::string FormatLabelText(const std::vector<Object>& objects, const std::strin
 }
 
 void WriteLabelFile(const std::string& path, const std::vector<Object>& objects) {
-  WriteFileAtomically(path, FormatLabelText(objects, path));
+  util::WriteFileAtomically(path, FormatLabelText(objects, path));
 }
 
 }  // namespace keylift::kitti

@@ -1,6 +1,6 @@
 // Small helpers shared by the KITTI readers (not public API): tokenising and
 // a strict, locale-free number parser that reports file:line on failure. The
-// file plumbing they read and write through is public: kitti/file_io.h.
+// file plumbing they read and write through is keylift::util's util/file_io.h.
 #pragma once
 
 #include <string>

@@ -25,7 +25,7 @@ keylift_add_library(NAME network
     model_file.h ops.h roi_heads.h rpn.h trainer.h  # not process_group.h (the trainer's)
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
-  PRIVATE_LINK nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE_LINK keylift::util nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(keylift_network PUBLIC ${TORCH_LIBRARIES})
 # minizip (libminizip-dev) checks a model file's zip CRCs before libtorch
 # parses it (network/model_file.cc).

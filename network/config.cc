@@ -6,8 +6,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "cad_models/json_file.h"
-#include "kitti/file_io.h"
+#include "util/file_io.h"
+#include "util/json_file.h"
 
 namespace keylift::network {
 namespace {
@@ -344,7 +344,7 @@ void NetworkConfig::Check() const {
 
 NetworkConfig ParseConfigJson(const std::string& text, const std::string& path) {
   // Depth-limited: a value nested thousands deep is an error, not a stack overflow.
-  const json document = cad::ParseJsonText(text, path);
+  const json document = util::ParseJsonText(text, path);
   NetworkConfig config;
   FromJson(document, path, "", &config);
   try {
@@ -356,7 +356,7 @@ NetworkConfig ParseConfigJson(const std::string& text, const std::string& path) 
 }
 
 NetworkConfig ReadConfigFile(const std::string& path) {
-  return ParseConfigJson(kitti::ReadWholeFile(path), path);
+  return ParseConfigJson(util::ReadWholeFile(path), path);
 }
 
 std::string ConfigToJson(const NetworkConfig& config) {
@@ -365,7 +365,7 @@ std::string ConfigToJson(const NetworkConfig& config) {
 }
 
 void WriteConfigFile(const std::string& path, const NetworkConfig& config) {
-  kitti::WriteFileAtomically(path, ConfigToJson(config));
+  util::WriteFileAtomically(path, ConfigToJson(config));
 }
 
 }  // namespace keylift::network

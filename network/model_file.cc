@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <unzip.h>
 
-#include "cad_models/json_file.h"
+#include "util/json_file.h"
 
 namespace keylift::network {
 namespace {
@@ -96,7 +96,7 @@ std::string TemplatesToJson(const std::vector<CadTemplate>& templates) {
 std::vector<CadTemplate> TemplatesFromJson(const std::string& text, const std::string& path) {
   std::vector<CadTemplate> templates;
   try {
-    const nlohmann::json list = cad::ParseJsonText(text, path);
+    const nlohmann::json list = util::ParseJsonText(text, path);
     for (const nlohmann::json& entry : list) {
       CadTemplate t;
       t.name = entry.at("name").get<std::string>();

@@ -19,13 +19,13 @@
 #include <torch/torch.h>
 
 #include "cad_models/template_library.h"
-#include "kitti/file_io.h"
+#include "kitti/evaluation.h"
 #include "network/data.h"
 #include "network/detector.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "network/process_group.h"
-#include "kitti/evaluation.h"
+#include "util/file_io.h"
 
 namespace keylift::network {
 namespace {
@@ -207,7 +207,7 @@ void PlotLosses(const std::vector<std::vector<double>>& rows, const std::string&
   }
   std::vector<uchar> png;
   cv::imencode(".png", image, png);
-  kitti::WriteFileAtomically(path, std::string(png.begin(), png.end()));
+  util::WriteFileAtomically(path, std::string(png.begin(), png.end()));
 }
 
 std::vector<std::vector<double>> ReadLog(const std::string& path, int64_t up_to) {
@@ -377,7 +377,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         if (std::atoll(line.c_str()) <= start) text += line + "\n";
       }
     }
-    kitti::WriteFileAtomically(log_path, text);
+    util::WriteFileAtomically(log_path, text);
   }
   std::ofstream log;
   if (writer) log.open(log_path, std::ios::app);

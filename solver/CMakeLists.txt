@@ -3,4 +3,5 @@ keylift_add_library(NAME solver
   PUBLIC_HEADERS box3d.h cad_template.h camera.h geometry.h lifting.h object_observation.h
     plausibility.h pose_refiner.h residuals.h
     internal/projection.h  # included by residuals.h (header-only)
-  PUBLIC_LINK Eigen3::Eigen Ceres::ceres glog::glog)
+  PUBLIC_LINK Eigen3::Eigen Ceres::ceres glog::glog
+  PRIVATE_LINK keylift::util)  # ParallelFor (LiftAndRefineBatch)

@@ -15,9 +15,9 @@
 
 #include "solver/geometry.h"
 #include "solver/internal/lifting_steps.h"
-#include "solver/internal/parallel.h"
 #include "solver/internal/residual_blocks.h"
 #include "solver/residuals.h"
+#include "util/parallel.h"
 
 namespace keylift {
 namespace {
@@ -542,7 +542,7 @@ std::vector<RefineResult> LiftAndRefineBatch(const std::vector<LiftAndRefineItem
   }
   std::vector<RefineResult> results(items.size());
   if (num_threads <= 0) num_threads = std::max(1u, std::thread::hardware_concurrency());
-  internal::ParallelFor(static_cast<int>(items.size()), num_threads, [&](int i) {
+  util::ParallelFor(static_cast<int>(items.size()), num_threads, [&](int i) {
     const LiftAndRefineItem& item = items[i];
     LiftAndRefine(item.observation, *item.cad_template, *item.camera, options, &results[i]);
   });

@@ -14,4 +14,4 @@ keylift_add_library(NAME synth
   PUBLIC_HEADERS car_distribution.h dataset_generator.h dataset_statistics.h random.h scene.h scene_labels.h
     scene_renderer.h
   PUBLIC_LINK keylift::cad keylift::kitti keylift::labelling opencv_core opencv_imgproc opencv_imgcodecs
-  PRIVATE_LINK Threads::Threads)
+  PRIVATE_LINK keylift::util Threads::Threads)

@@ -16,9 +16,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "kitti/dataset.h"
-#include "kitti/file_io.h"
 #include "kitti/image_sets.h"
 #include "synth/random.h"
+#include "util/file_io.h"
 
 namespace keylift::synth {
 namespace {
@@ -164,7 +164,7 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
   // Temporaries of a run killed before its renames.
   for (const char* sub : {"training/image_2", "training/label_2", "training/calib",
                           "training/keypoints_2", "ImageSets"}) {
-    kitti::RemoveStaleTemporaries(out_dir + "/" + sub);
+    util::RemoveStaleTemporaries(out_dir + "/" + sub);
   }
   const kitti::Dataset dataset(out_dir);
 
@@ -188,7 +188,7 @@ void DatasetGenerator::WriteDataset(const std::string& out_dir,
         }
         // One unit: all four written to temporaries first, then renamed with
         // the label (what readers list frames by) last.
-        kitti::AtomicFileGroup files;
+        util::AtomicFileGroup files;
         files.Add(dataset.ImagePath(id),
                   std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
         files.Add(dataset.CalibPath(id), kitti::FormatCalibText(calib_, dataset.CalibPath(id)));

@@ -10,7 +10,7 @@
 // the same bytes whatever num_threads is (threads only decide who renders
 // which frame). Every file is written atomically (temporary file + rename),
 // and a frame's four files as one unit: all four are written to temporaries,
-// then renamed with label_2 last (kitti::AtomicFileGroup), so a
+// then renamed with label_2 last (util::AtomicFileGroup), so a
 // frame listed by its label has its image, calib and keypoints. Temporaries
 // of a killed run are removed by the next WriteDataset into the folder.
 //

@@ -1,5 +1,6 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
+add_subdirectory(util)
 add_subdirectory(solver)
 if(KEYLIFT_SOLVER_ONLY)
   return()

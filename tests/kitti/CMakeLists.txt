@@ -1,5 +1,4 @@
 keylift_add_test(label_test.cc LINK keylift::kitti)
-keylift_add_test(file_io_test.cc LINK keylift::kitti)
 keylift_add_test(text_io_test.cc LINK keylift::kitti)
 keylift_add_test(calib_test.cc LINK keylift::kitti)
 keylift_add_test(image_sets_test.cc LINK keylift::kitti)

@@ -1,4 +1,4 @@
-#include "cad_models/json_file.h"
+#include "util/json_file.h"
 
 #include <cerrno>
 #include <filesystem>
@@ -7,7 +7,7 @@
 #include <stdexcept>
 #include <system_error>
 
-namespace keylift::cad {
+namespace keylift::util {
 namespace {
 
 // Thrown from the parser callback; carries nothing, the caller knows where.
@@ -86,4 +86,4 @@ std::string JsonExcerpt(const nlohmann::json& value, size_t max_chars) {
   return text;
 }
 
-}  // namespace keylift::cad
+}  // namespace keylift::util

@@ -1,12 +1,12 @@
 // Whole-file reads and atomic writes: the file plumbing under every KITTI
-// reader and writer, public so that the apps, synth/, the network and the
-// benches write their outputs the same way (readers see the old file or the
-// new one, never a part; a killed writer leaves a temporary the next run
-// removes).
+// reader and writer, the CAD template and mesh writers, the apps, synth/, the
+// network and the benches, so that all write their outputs the same way
+// (readers see the old file or the new one, never a part; a killed writer
+// leaves a temporary the next run removes).
 //
 // Example:
-//   keylift::kitti::WriteFileAtomically(out_dir + "/summary.json", json.dump(2));
-//   keylift::kitti::AtomicFileGroup frame;     // appear together, label last
+//   keylift::util::WriteFileAtomically(out_dir + "/summary.json", json.dump(2));
+//   keylift::util::AtomicFileGroup frame;      // appear together, label last
 //   frame.Add(image_path, png);
 //   frame.Add(label_path, label_text);
 //   frame.Commit();
@@ -17,7 +17,7 @@
 #include <utility>
 #include <vector>
 
-namespace keylift::kitti {
+namespace keylift::util {
 
 // Reads a whole file; throws std::runtime_error("path: cannot open ..." /
 // "path: is a directory, not a file").
@@ -56,4 +56,4 @@ class AtomicFileGroup {
 // has none.
 int RemoveStaleTemporaries(const std::string& dir);
 
-}  // namespace keylift::kitti
+}  // namespace keylift::util

@@ -1,4 +1,4 @@
-#include "kitti/file_io.h"
+#include "util/file_io.h"
 
 #include <signal.h>
 #include <unistd.h>
@@ -13,7 +13,7 @@
 #include <stdexcept>
 #include <system_error>
 
-namespace keylift::kitti {
+namespace keylift::util {
 
 namespace {
 
@@ -141,4 +141,4 @@ int RemoveStaleTemporaries(const std::string& dir) {
   return removed;
 }
 
-}  // namespace keylift::kitti
+}  // namespace keylift::util

@@ -1,6 +1,6 @@
-// The file plumbing under every KITTI writer: atomic writes with temporary
+// The file plumbing under every keylift writer: atomic writes with temporary
 // names unique per writer, stale-temporary cleanup, files written as a group.
-#include "kitti/file_io.h"
+#include "util/file_io.h"
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -14,9 +14,9 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/kitti/test_files.h"
+#include "tests/util/test_files.h"
 
-namespace keylift::kitti {
+namespace keylift::util {
 namespace {
 
 namespace fs = std::filesystem;
@@ -114,4 +114,4 @@ TEST(FileIoTest, AGroupAppearsWholeOrNotAtAll) {
 }
 
 }  // namespace
-}  // namespace keylift::kitti
+}  // namespace keylift::util

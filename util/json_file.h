@@ -6,11 +6,14 @@
 // nested 70,000 levels deep overflows the stack when an error message prints
 // it). Errors are one-line std::runtime_error("path: what").
 //
-// Needs nlohmann_json (keylift::cad links it PRIVATE; callers link it too).
+// Needs nlohmann_json (header-only). In the build tree keylift::util passes it
+// on to whoever links it; the installed keylift::util does not name it, so
+// that keylift::solver's consumers need no nlohmann_json: an installed
+// consumer that includes this header finds and links nlohmann_json itself.
 //
 // Example:
-//   nlohmann::json root = keylift::cad::ReadJsonFile(path, "templates file");
-//   Fail(path + ": name must be a string, got " + keylift::cad::JsonExcerpt(root["name"]));
+//   nlohmann::json root = keylift::util::ReadJsonFile(path, "templates file");
+//   Fail(path + ": name must be a string, got " + keylift::util::JsonExcerpt(root["name"]));
 #pragma once
 
 #include <cstddef>
@@ -18,7 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
-namespace keylift::cad {
+namespace keylift::util {
 
 // keylift's own files nest 4 deep; 64 leaves room for anything sensible.
 inline constexpr int kMaxJsonDepth = 64;
@@ -34,4 +37,4 @@ nlohmann::json ParseJsonText(const std::string& text, const std::string& path);
 // (invalid UTF-8 is replaced).
 std::string JsonExcerpt(const nlohmann::json& value, size_t max_chars = 60);
 
-}  // namespace keylift::cad
+}  // namespace keylift::util
