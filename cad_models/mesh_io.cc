@@ -4,9 +4,7 @@
 #include <assimp/scene.h>
 
 #include <assimp/Importer.hpp>
-#include <unistd.h>
 
-#include <atomic>
 #include <cctype>
 #include <cstdint>
 #include <cmath>
@@ -15,6 +13,8 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+
+#include "util/file_io.h"
 
 namespace keylift::cad {
 namespace {
@@ -185,29 +185,6 @@ void NormaliseToUnitBox(TriangleMesh* mesh) {
   }
 }
 
-void WriteTextAtomically(const std::string& path, const std::string& contents) {
-  static std::atomic<uint64_t> counter{0};
-  if (std::filesystem::is_directory(path)) {
-    throw std::runtime_error(path + ": is a directory, cannot write a file there");
-  }
-  const std::string tmp =
-      path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw std::runtime_error(path + ": cannot write " + tmp);
-    out << contents;
-    if (!out.flush()) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw std::runtime_error(path + ": write failed");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw std::runtime_error(path + ": cannot rename " + tmp);
-  }
-}
-
 void WriteObj(const std::string& path,
               const TriangleMesh& mesh,
               const std::vector<std::string>& group_names,
@@ -232,7 +209,7 @@ void WriteObj(const std::string& path,
     out << "f " << face(0) + 1 << " " << face(1) + 1 << " " << face(2) + 1
         << "\n";
   }
-  WriteTextAtomically(path, out.str());
+  util::WriteFileAtomically(path, out.str());
 }
 
 }  // namespace keylift::cad

@@ -31,17 +31,10 @@ TriangleMesh LoadMesh(const std::string& path,
 // std::invalid_argument for an empty or flat (zero-extent) mesh.
 void NormaliseToUnitBox(TriangleMesh* mesh);
 
-// Writes a Wavefront OBJ atomically (temp file + rename). `groups` names the
-// face groups: face_groups[f] indexes group_names; pass empty vectors for one
-// group. Throws std::runtime_error when the file cannot be written.
-// Writes `contents` to "<path>.tmp.<pid>.<n>" (n counts the process's
-// writes, so names are unique per writer), then renames it onto `path`: the
-// naming of util::WriteFileAtomically, whose
-// RemoveStaleTemporaries recognises these too. keylift::cad cannot link
-// keylift::kitti (which depends on it), hence this twin. Throws
-// std::runtime_error naming the file.
-void WriteTextAtomically(const std::string& path, const std::string& contents);
-
+// Writes a Wavefront OBJ atomically (util::WriteFileAtomically: temp file +
+// rename). `groups` names the face groups: face_groups[f] indexes
+// group_names; pass empty vectors for one group. Throws std::runtime_error
+// naming the file when it cannot be written.
 void WriteObj(const std::string& path,
               const TriangleMesh& mesh,
               const std::vector<std::string>& group_names = {},

@@ -13,6 +13,7 @@
 
 #include "cad_models/mesh_io.h"
 #include "solver/plausibility.h"
+#include "util/file_io.h"
 #include "util/json_file.h"
 
 namespace keylift::cad {
@@ -256,7 +257,7 @@ void WriteTemplates(const std::string& json_path,
        "to "
        "the template (num_train_cars of them); design dimensions when 0"},
       {"templates", list}};
-  WriteTextAtomically(json_path, root.dump(2) + "\n");
+  util::WriteFileAtomically(json_path, root.dump(2) + "\n");
 }
 
 int AssignTemplate(const Dimensions& dims,
