@@ -1,4 +1,5 @@
-// Temporary files for the util tests: a fresh folder per test, removed at exit.
+// Temporary files for tests (util's, kitti's): a fresh folder per test,
+// removed at exit.
 #pragma once
 
 #include <unistd.h>
@@ -16,7 +17,7 @@ class TempDir {
   TempDir() {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     path_ = std::filesystem::temp_directory_path() /
-            ("keylift_util_" + std::to_string(::getpid()) + "_" +
+            ("keylift_test_" + std::to_string(::getpid()) + "_" +
              (info ? std::string(info->test_suite_name()) + "_" + info->name() : "x"));
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
