@@ -49,6 +49,9 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--init-backbone", options.init_backbone,
                  "torchvision ResNet weights, torch.save(dict(model.state_dict()), path)");
   app.add_option("--templates", options.templates_path, "templates.json (default: the built-in one)");
+  app.add_flag("--adopt-templates", options.adopt_templates,
+               "with --resume: replace the checkpoint's template table by --templates' (or the "
+               "built-in one) when they differ, instead of refusing to start");
   app.add_option("--max-iterations", options.max_iterations, "stop after this many iterations in all");
   app.add_flag("--quiet", options.quiet, "no progress lines");
   app.add_flag("--print-config", print_config, "print the config (defaults or --config) and exit");

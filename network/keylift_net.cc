@@ -77,6 +77,18 @@ KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<Ca
   box_head_ = register_module("box_head", BoxHead(config.roi, channels));
   keypoint_head_ = register_module("keypoint_head", KeypointHead(config.roi, channels));
   dims_head_ = register_module("dims_head", DimsHead(config.roi, channels, config.num_geo_classes));
+  const int64_t c = config.num_geo_classes;
+  mean_dims_ = register_buffer("mean_dims", torch::zeros({c, 3}));
+  template_keypoints_ = register_buffer("template_keypoints", torch::zeros({c, kNumKeypoints, 3}));
+  SetTemplates(templates);
+}
+
+void KeyliftNetImpl::SetTemplates(const std::vector<CadTemplate>& templates) {
+  if (static_cast<int>(templates.size()) != config_.num_geo_classes) {
+    throw std::invalid_argument("KeyliftNet: " + std::to_string(templates.size()) +
+                                " templates for num_geo_classes = " +
+                                std::to_string(config_.num_geo_classes));
+  }
   std::vector<float> mean, keypoints;
   for (const CadTemplate& t : templates) {
     mean.insert(mean.end(), {static_cast<float>(t.mean_dims.h), static_cast<float>(t.mean_dims.w),
@@ -86,10 +98,11 @@ KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<Ca
                                          static_cast<float>(k.z())});
     }
   }
-  const int64_t c = config.num_geo_classes;
-  mean_dims_ = register_buffer("mean_dims", torch::tensor(mean).view({c, 3}));
-  template_keypoints_ =
-      register_buffer("template_keypoints", torch::tensor(keypoints).view({c, kNumKeypoints, 3}));
+  const int64_t c = config_.num_geo_classes;
+  torch::NoGradGuard no_grad;
+  mean_dims_.copy_(torch::tensor(mean).view({c, 3}));
+  template_keypoints_.copy_(torch::tensor(keypoints).view({c, kNumKeypoints, 3}));
+  templates_ = templates;
 }
 
 torch::Tensor KeyliftNetImpl::DimsFromOffsets(const torch::Tensor& offsets,

@@ -79,6 +79,11 @@ class KeyliftNetImpl : public torch::nn::Module {
 
   const NetworkConfig& config() const { return config_; }
   const std::vector<CadTemplate>& templates() const { return templates_; }
+  // Replaces the template table (keypoints and mean dims of each class, the
+  // buffers included) with `templates`, one per geometric class; throws
+  // std::invalid_argument for another count. The weights stay: the dims head's
+  // offsets are then relative to the new mean dims.
+  void SetTemplates(const std::vector<CadTemplate>& templates);
   Backbone backbone() const { return backbone_; }
 
  private:

@@ -311,6 +311,22 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     }
     net = loaded.net;
     start = loaded.iteration;
+    if (TemplatesToJson(net->templates()) != TemplatesToJson(templates)) {
+      if (!options.adopt_templates) {
+        throw std::runtime_error(
+            "train: --resume: " + checkpoint + " holds another template table than " +
+            templates_path +
+            " (the targets of this run come from " + templates_path +
+            "; the checkpoint's table would lift them with other 3D keypoints): pass "
+            "--adopt-templates to train on with " + templates_path +
+            "'s table, or --templates with the checkpoint's");
+      }
+      net->SetTemplates(templates);
+      if (!quiet) {
+        std::cerr << "keylift train: --resume: the checkpoint's template table is replaced by "
+                  << templates_path << "'s (--adopt-templates)\n";
+      }
+    }
   } else {
     torch::manual_seed(config.train.seed);
     net = KeyliftNet(config, templates);

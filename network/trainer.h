@@ -37,6 +37,11 @@ struct TrainOptions {
   std::string device = "cpu";          // "cpu" or "cuda"
   std::string init_backbone;           // torchvision ResNet weights (model_file.h)
   std::string templates_path;          // templates.json (default: cad::DefaultTemplatesPath)
+  // On --resume, a checkpoint whose template table differs from
+  // templates_path's is refused (the keypoint and dims targets come from
+  // templates_path, the lift and the consistency loss from the table), unless
+  // adopt_templates: then the run replaces the table with templates_path's.
+  bool adopt_templates = false;
   int max_iterations = -1;             // stop early (tests); -1: the config's stages
   bool quiet = false;                  // no progress lines
   // Data-parallel training (docs/SCALE.md): this process's rank in the

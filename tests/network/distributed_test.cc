@@ -24,8 +24,10 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include "cad_models/template_library.h"
 #include "network/config.h"
 #include "network/distributed.h"
 #include "network/model_file.h"
@@ -327,6 +329,55 @@ TEST(TrainingScheduleTest, AStageLearningRateReplacesTheGlobalOne) {
   const auto global = train(write("global", 5e-2, 0.0, 0.0), "global");
   EXPECT_EQ(MaxDifference(plain, staged), 0.0);
   EXPECT_GT(MaxDifference(plain, global), 1e-2);
+}
+
+// A checkpoint trained with one template table, resumed with another
+// (--templates): refused with a message naming the flag, unless
+// --adopt-templates, after which the saved model carries the new table in its
+// templates and in the buffers the lift and the consistency loss read.
+TEST(TrainingResumeTest, AnotherTemplateTableIsRefusedUnlessAdopted) {
+  const Scratch dir("templates");
+  const std::string defaults = cad::DefaultTemplatesPath();
+  nlohmann::json table = nlohmann::json::parse(ReadText(defaults));
+  const fs::path folder = fs::path(defaults).parent_path();
+  for (nlohmann::json& t : table["templates"]) {
+    t["mesh"] = (folder / t["mesh"].get<std::string>()).string();
+  }
+  const double old_y = table["templates"][0]["keypoints"][4]["xyz"][1].get<double>();
+  table["templates"][0]["keypoints"][4]["xyz"][1] = old_y + 0.05;  // windshield top, 5 % lower
+  const std::string moved = dir / "moved.json";
+  std::ofstream(moved) << table.dump(2);
+
+  const std::string one = WriteConfig(dir / "one.json", 1, 1, 1, 1);
+  const std::string two = WriteConfig(dir / "two.json", 1, 2, 1, 1);
+  auto train = [&](const std::string& config, std::vector<std::string> extra, const std::string& err) {
+    std::vector<std::string> args = {"train", "--out", dir / "run", "--threads", "1", "--synth", "4",
+                                     "--quiet", "--config", config, "--resume"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return WaitFor(Start(args, {}, dir / err), 240);
+  };
+  int status = train(one, {}, "first.err");
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadText(dir / "first.err");
+
+  status = train(two, {"--templates", moved}, "refused.err");
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) != 0);
+  const std::string refused = ReadText(dir / "refused.err");
+  EXPECT_NE(refused.find("--adopt-templates"), std::string::npos) << refused;
+  EXPECT_NE(refused.find(moved), std::string::npos) << refused;
+  EXPECT_EQ(LoadModelFile(dir / "run/model.pt").iteration, 1);  // nothing trained
+
+  status = train(two, {"--templates", moved, "--adopt-templates"}, "adopted.err");
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadText(dir / "adopted.err");
+  const LoadedModel adopted = LoadModelFile(dir / "run/model.pt");
+  EXPECT_EQ(adopted.iteration, 2);
+  EXPECT_NEAR(adopted.templates[0].keypoints[4].y(), old_y + 0.05, 1e-12);
+  const LoadedModel original = LoadModelFile(dir / "run/checkpoints/last.pt");
+  for (const auto& buffer : adopted.net->named_buffers()) {
+    if (buffer.key() != "template_keypoints") continue;
+    EXPECT_NEAR(buffer.value()[0][4][1].item<double>(), old_y + 0.05, 1e-6);
+    EXPECT_NEAR(buffer.value()[1][4][1].item<double>(),
+                original.templates[1].keypoints[4].y(), 1e-6);
+  }
 }
 
 // Crash safety (issue 12): a run killed with SIGKILL at an arbitrary moment
