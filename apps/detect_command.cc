@@ -189,6 +189,15 @@ int RunDetect(int argc, char** argv) {
                "its covariance keeps the box term)");
   app.add_option("--dims-sigma", options.refine_options.priors.dims_sigma_m, "refinement: dimension prior sigma, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+  std::vector<double> covariance_dims, covariance_shift;
+  app.add_option("--covariance-dims-sigma", covariance_dims,
+                 "refinement: H,W,L relative uncertainty of the held dimensions, added to the covariance\n"
+                 "(0,0,0: left out; default 0.060,0.065,0.099, the shipped model's)")
+      ->expected(3)->delimiter(',')->check(CLI::Range(0.0, 10.0));
+  app.add_option("--covariance-shift-sigma", covariance_shift,
+                 "refinement: U,V sigma of a shift shared by an object's keypoints, in its median predicted\n"
+                 "keypoint sigma, added to the covariance (0,0: left out; default 0.54,0.24, the shipped model's)")
+      ->expected(2)->delimiter(',')->check(CLI::Range(0.0, 100.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
@@ -199,7 +208,19 @@ int RunDetect(int argc, char** argv) {
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   options.hidden_pair_fallback = !no_fallback;
   options.refine_options.covariance.compute = options.refine;
-  if (options.refine_options.priors.refine_dimensions) options.refine_options.covariance.box_sigma_px = 0.0;
+  if (!covariance_dims.empty()) {
+    options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);
+  }
+  if (!covariance_shift.empty()) {
+    options.covariance_shift_sigmas = Eigen::Vector2d(covariance_shift[0], covariance_shift[1]);
+  }
+  if (options.refine_options.priors.refine_dimensions) {
+    // The Ceres back end: its covariance keeps the box term and has the dimension prior.
+    options.refine_options.covariance.box_sigma_px = 0.0;
+    if (!covariance_dims.empty() || !covariance_shift.empty()) {
+      throw UsageError("--covariance-dims-sigma / --covariance-shift-sigma need dims held (not --refine-dims)");
+    }
+  }
   if (options.refine_options.noise.box_sigma_px == 0.0) {
     options.refine_options.noise.use_box_fit = false;
     options.refine_options.noise.box_sigma_px = 1.0;  // unused

@@ -68,6 +68,22 @@ struct DetectorOptions {
     o.covariance.box_sigma_px = 1e6;
     return o;
   }();
+  // The covariance's nuisances (RefineOptions::Covariance), errors of the
+  // network that the per-keypoint sigmas do not describe; zeros leave them
+  // out, and with refine_options.priors.refine_dimensions they are not used
+  // (the dimension prior is in that covariance). Defaults: the shipped
+  // model's, measured on 200 frames of keylift synth seed 800001 by
+  // scripts/covariance_nuisances.py (models/README.md); a model of your own
+  // has its own.
+  //   covariance_dims_sigmas: relative error of (h, w, l), the robust std of
+  //     log(predicted / true) -> dims_sigma_fraction.
+  //   covariance_shift_sigmas: a shift (u, v) shared by an object's
+  //     keypoints, in units of the median predicted sigma of its visible
+  //     keypoints -> keypoint_shift_sigma_px of each object.
+  // On those frames they took the mean NEES of [x, y, z, yaw] over the cars
+  // without a front/back flip from 11.4 to 5.0 (median 5.6 to 2.5).
+  Eigen::Vector3d covariance_dims_sigmas = Eigen::Vector3d(0.060, 0.065, 0.099);
+  Eigen::Vector2d covariance_shift_sigmas = Eigen::Vector2d(0.54, 0.24);
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one
   // size runs at another (multiples of 32).

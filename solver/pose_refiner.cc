@@ -206,6 +206,65 @@ void TinyCovariance(const ResidualBlocks& blocks,
                 eigen.eigenvectors().transpose();
 }
 
+// RefineOptions::Covariance's nuisances: for each error n outside the residual
+// model with a standard deviation s_n, the minimiser moves by -H^-1 J^T g_n
+// per unit of n (g_n = d residuals / d n, central differences of the same
+// blocks), so the covariance H^-1 gains s_n^2 a_n a_n^T, a_n = H^-1 J^T g_n.
+// `blocks` are those the covariance was computed from.
+void AddNuisanceSpread(const ObjectObservation& observation,
+                       const CadTemplate& cad_template,
+                       const Camera& camera,
+                       const RefineOptions& options,
+                       const ResidualBlocks& blocks,
+                       const Solution& at,
+                       Eigen::Matrix4d* covariance) {
+  using Residuals = Eigen::Matrix<double, kMaxResiduals, 1>;
+  auto evaluate = [&](const ResidualBlocks& with, const Eigen::Vector3d& dims_hwl) {
+    Residuals residuals;
+    TinyCost(&with, dims_hwl)(at.pose.data(), residuals.data(), nullptr);
+    return residuals;
+  };
+  Residuals residuals;
+  Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
+  TinyCost(&blocks, at.dims_hwl)(at.pose.data(), residuals.data(), jacobian.data());
+  const Eigen::Matrix<double, 4, kMaxResiduals> gain = *covariance * jacobian.transpose();
+  auto add = [&](const Residuals& derivative, double sigma) {
+    const Eigen::Vector4d shift = gain * derivative;
+    *covariance += sigma * sigma * shift * shift.transpose();
+  };
+  for (int k = 0; k < 3; ++k) {
+    const double sigma = options.covariance.dims_sigma_fraction(k);
+    if (!(sigma > 0.0)) continue;
+    // Per unit of relative change: d r / d log(dim) = dim * d r / d dim.
+    const double step = 1e-5 * at.dims_hwl(k);
+    Eigen::Vector3d plus = at.dims_hwl, minus = at.dims_hwl;
+    plus(k) += step;
+    minus(k) -= step;
+    add((evaluate(blocks, plus) - evaluate(blocks, minus)) * (at.dims_hwl(k) / (2.0 * step)),
+        sigma);
+  }
+  for (int k = 0; k < 2; ++k) {
+    const double sigma = options.covariance.keypoint_shift_sigma_px(k);
+    if (!(sigma > 0.0)) continue;
+    constexpr double kStepPx = 1e-3;
+    ObjectObservation plus = observation, minus = observation;
+    for (int i = 0; i < kNumKeypoints; ++i) {
+      plus.uv_in_image[i](k) += kStepPx;
+      minus.uv_in_image[i](k) -= kStepPx;
+    }
+    // Same visible set and box, so the blocks line up with `blocks` one for one.
+    add((evaluate(BuildResidualBlocks(plus, cad_template, camera, options), at.dims_hwl) -
+         evaluate(BuildResidualBlocks(minus, cad_template, camera, options), at.dims_hwl)) /
+            (2.0 * kStepPx),
+        sigma);
+  }
+}
+
+bool HasNuisances(const RefineOptions& options) {
+  return (options.covariance.dims_sigma_fraction.array() > 0.0).any() ||
+         (options.covariance.keypoint_shift_sigma_px.array() > 0.0).any();
+}
+
 bool UseCeres(const RefineOptions& options) {
   switch (options.solver.backend) {
     case RefineOptions::Backend::kTinySolver: return false;
@@ -329,14 +388,18 @@ bool RefineFromStarts(const ObjectObservation& observation,
     } else {
       Solution at_optimum = solution;
       at_optimum.pose(3) = box.yaw;
+      RefineOptions covariance_options = options;
+      ResidualBlocks own_blocks;
+      const ResidualBlocks* covariance_blocks = &blocks;
       if (options.covariance.box_sigma_px > 0.0 && !blocks.blocks<BoxFitError>().empty()) {
-        RefineOptions covariance_options = options;
         covariance_options.noise.box_sigma_px = options.covariance.box_sigma_px;
-        const ResidualBlocks covariance_blocks =
-            BuildResidualBlocks(observation, cad_template, camera, covariance_options);
-        TinyCovariance(covariance_blocks, at_optimum, &result->covariance, &failed);
-      } else {
-        TinyCovariance(blocks, at_optimum, &result->covariance, &failed);
+        own_blocks = BuildResidualBlocks(observation, cad_template, camera, covariance_options);
+        covariance_blocks = &own_blocks;
+      }
+      TinyCovariance(*covariance_blocks, at_optimum, &result->covariance, &failed);
+      if (!failed && HasNuisances(options)) {
+        AddNuisanceSpread(observation, cad_template, camera, covariance_options,
+                          *covariance_blocks, at_optimum, &*result->covariance);
       }
     }
     if (failed) result->quality_flags |= kQualityCovarianceFailed;
@@ -411,6 +474,28 @@ void RefineOptions::Check() const {
     throw std::invalid_argument(
         "RefineOptions.covariance.box_sigma_px needs the TinySolver back end "
         "(priors.refine_dimensions = false, solver.backend kAuto or kTinySolver)");
+  }
+  for (int k = 0; k < 3; ++k) {
+    require(std::isfinite(covariance.dims_sigma_fraction(k)) &&
+                covariance.dims_sigma_fraction(k) >= 0.0,
+            k == 0 ? "covariance.dims_sigma_fraction(0) (h)"
+                   : k == 1 ? "covariance.dims_sigma_fraction(1) (w)"
+                            : "covariance.dims_sigma_fraction(2) (l)",
+            covariance.dims_sigma_fraction(k));
+  }
+  for (int k = 0; k < 2; ++k) {
+    require(std::isfinite(covariance.keypoint_shift_sigma_px(k)) &&
+                covariance.keypoint_shift_sigma_px(k) >= 0.0,
+            k == 0 ? "covariance.keypoint_shift_sigma_px(0) (u)"
+                   : "covariance.keypoint_shift_sigma_px(1) (v)",
+            covariance.keypoint_shift_sigma_px(k));
+  }
+  if (HasNuisances(*this) &&
+      (priors.refine_dimensions || solver.backend == Backend::kCeresProblem)) {
+    throw std::invalid_argument(
+        "RefineOptions.covariance.dims_sigma_fraction / keypoint_shift_sigma_px need the "
+        "TinySolver back end (priors.refine_dimensions = false, solver.backend kAuto or "
+        "kTinySolver); with refine_dimensions the dimension prior is in the covariance already");
   }
   try {
     lift.Check();

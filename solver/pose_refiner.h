@@ -121,6 +121,20 @@ struct RefineOptions {
     // on the keypoints while the pose still uses the box. Needs the
     // TinySolver back end (refine_dimensions = false).
     double box_sigma_px = 0.0;
+    // Errors the residuals treat as independent per keypoint, or do not model
+    // at all, move the pose the estimator returns: with held dims, a wrong
+    // (h, w, l) rescales the whole solution, and keypoint errors that an
+    // object's keypoints share (a common 2D shift) do not average out over
+    // them. Each nuisance n below with a standard deviation s_n adds
+    //   s_n^2 (H^-1 J^T g_n) (H^-1 J^T g_n)^T
+    // to the covariance H^-1 (J: the residuals' Jacobian in the pose at the
+    // solution, g_n their derivative in n, by central differences), the
+    // first-order spread of the minimiser under that error. 0 leaves a
+    // nuisance out. Both need the TinySolver back end (dims held).
+    //   dims_sigma_fraction: of each of (h, w, l), relative (0.06 = 6 %).
+    //   keypoint_shift_sigma_px: of a shift (u, v) shared by every keypoint, px.
+    Eigen::Vector3d dims_sigma_fraction = Eigen::Vector3d::Zero();
+    Eigen::Vector2d keypoint_shift_sigma_px = Eigen::Vector2d::Zero();
   };
 
   NoiseModel noise;

@@ -261,6 +261,13 @@ TEST(DetectCommand, UsageErrors) {
                                        dir.path(), "--score", "geometric"}),
                UsageError);
   EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--no-such-flag"}), 2);
+  // The covariance nuisances: three and two values, not negative, dims held.
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--covariance-dims-sigma", "0.1,0.1"}), 2);
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--covariance-shift-sigma", "-1,0"}), 2);
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                       dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
+                                       "0.5,0.2"}),
+               UsageError);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--model", dir.path() + "/missing.pt", "--images", dir.path(),
                                        "--calib", dir.path(), "--out", dir.path()}),
                std::runtime_error);

@@ -278,6 +278,49 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
   EXPECT_GT(fallbacks, 0) << "of " << total << " detections: the test compares nothing";
 }
 
+// DetectorOptions::covariance_dims_sigmas / covariance_shift_sigmas change
+// the refined covariance only: the same boxes, and no refined detection's
+// depth variance shrinks (the nuisances add a positive semi-definite term).
+TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr);
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const TempDir dir("nuisances");
+  WriteFrames(dir.path(), 2, 1242, 375, 23);
+  DetectorOptions options;
+  options.threads = 1;
+  options.refine = true;
+  options.score_mode = "class";  // the ranking does not move with the covariance
+  options.refine_options.covariance.compute = true;
+  const Detector with(model, options);
+  options.covariance_dims_sigmas.setZero();
+  options.covariance_shift_sigmas.setZero();
+  const Detector without(model, options);
+  const kitti::Dataset dataset(dir.path());
+  int compared = 0, widened = 0;
+  for (const std::string& id : dataset.IdsIn("label_2")) {
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
+    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
+    const std::vector<Detection> a = with.Detect(image, camera), b = without.Detect(image, camera);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a[i].refined, b[i].refined);
+      if (!a[i].refined) continue;
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      ASSERT_TRUE(a[i].refinement.covariance && b[i].refinement.covariance);
+      const double wide = (*a[i].refinement.covariance)(2, 2), plain = (*b[i].refinement.covariance)(2, 2);
+      EXPECT_GE(wide, plain * (1.0 - 1e-12));
+      widened += wide > 1.05 * plain;
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 0) << "no refined detection: the test compares nothing";
+  // Most grow by well over 5 %; a few with sigma_z of tens of metres barely.
+  EXPECT_GT(widened, compared / 2) << widened << " of " << compared;
+  options.covariance_shift_sigmas(1) = -0.1;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
 TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   const TempDir dir("overfit");
   const int width = 512, height = 160;

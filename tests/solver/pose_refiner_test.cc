@@ -2,9 +2,12 @@
 
 #include <cmath>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <numeric>
 #include <random>
+#include <string>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -376,6 +379,94 @@ TEST_F(PoseRefinerTest, CovarianceBoxSigmaChangesOnlyTheCovariance) {
   bad.priors.refine_dimensions = false;
   bad.covariance.box_sigma_px = -1.0;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
+// The covariance's nuisances against Monte Carlo: refining noise-free
+// keypoints with dims held at truth * (1 + s_k n_k), or with every keypoint
+// shifted by (s_u n_u, s_v n_v), n ~ N(0, 1), spreads the solutions by what
+// the added term says (the sampling error of a variance over 400 trials is
+// ~7 %; the tolerances leave room for the non-linearity).
+TEST_F(PoseRefinerTest, CovarianceNuisancesMatchMonteCarlo) {
+  const Box3d truth = MakeBox(3.0, 16.0, 0.6);
+  ObjectObservation clean =
+      Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10));
+  clean.box2d.reset();
+  clean.orientation = OrientationPrior{truth.Alpha(), 0.15};
+  RefineOptions options;
+  options.noise.keypoint_huber = 1e3;
+  options.covariance.compute = true;
+  RefineResult plain;
+  ASSERT_TRUE(LiftAndRefine(clean, template_, camera_, options, &plain));
+  ASSERT_TRUE(plain.covariance.has_value());
+
+  const Eigen::Vector3d dims_sigma(0.05, 0.04, 0.08);
+  const Eigen::Vector2d shift_sigma(2.0, 1.0);
+  for (const bool dims : {true, false}) {
+    RefineOptions with = options;
+    if (dims) {
+      with.covariance.dims_sigma_fraction = dims_sigma;
+    } else {
+      with.covariance.keypoint_shift_sigma_px = shift_sigma;
+    }
+    RefineResult nuisance;
+    ASSERT_TRUE(LiftAndRefine(clean, template_, camera_, with, &nuisance));
+    ASSERT_TRUE(nuisance.covariance.has_value());
+    EXPECT_EQ(nuisance.box.location_in_cam, plain.box.location_in_cam);  // covariance only
+    const Eigen::Matrix4d added = *nuisance.covariance - *plain.covariance;
+
+    std::mt19937 rng(dims ? 5 : 6);
+    std::normal_distribution<double> n(0.0, 1.0);
+    RefineOptions no_covariance = options;
+    no_covariance.covariance.compute = false;
+    std::vector<Eigen::Vector4d> poses;
+    for (int trial = 0; trial < 400; ++trial) {
+      ObjectObservation obs = clean;
+      if (dims) {
+        obs.dims = Dimensions::FromHwl(truth.dims.AsHwl().cwiseProduct(
+            Eigen::Vector3d::Ones() + dims_sigma.cwiseProduct(Eigen::Vector3d(n(rng), n(rng), n(rng)))));
+      } else {
+        const Eigen::Vector2d shift = shift_sigma.cwiseProduct(Eigen::Vector2d(n(rng), n(rng)));
+        for (auto& uv : obs.uv_in_image) uv += shift;
+      }
+      RefineResult result;
+      ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, no_covariance, &result));
+      Eigen::Vector4d pose;
+      pose << result.box.location_in_cam - plain.box.location_in_cam,
+          WrapAngle(result.box.yaw - plain.box.yaw);
+      poses.push_back(pose);
+    }
+    Eigen::Matrix4d empirical = Eigen::Matrix4d::Zero();
+    for (const Eigen::Vector4d& p : poses) empirical += p * p.transpose();
+    empirical /= static_cast<double>(poses.size());
+    for (int i = 0; i < 4; ++i) {
+      EXPECT_NEAR(empirical(i, i), added(i, i), 0.2 * added(i, i))
+          << (dims ? "dims" : "shift") << " diagonal " << i << "\nadded\n" << added
+          << "\nempirical\n" << empirical;
+    }
+    EXPECT_LT((empirical - added).norm(), 0.2 * added.norm())
+        << (dims ? "dims" : "shift") << "\nadded\n" << added << "\nempirical\n" << empirical;
+    // Not a rescaled copy of the keypoint covariance: a wrong Jacobian or a
+    // missing gain would not give the Monte Carlo spread above.
+    EXPECT_GT(added(2, 2), 0.0);
+  }
+
+  RefineOptions bad;
+  bad.covariance.dims_sigma_fraction(1) = -0.1;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad.covariance.dims_sigma_fraction(1) = std::nan("");
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad.covariance.dims_sigma_fraction(1) = 0.1;
+  bad.Check();
+  bad.priors.refine_dimensions = true;  // its dimension prior is in the covariance already
+  try {
+    bad.Check();
+    ADD_FAILURE() << "refine_dimensions with dims_sigma_fraction passed Check()";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("dims_sigma_fraction"), std::string::npos) << e.what();
+  }
+  RefineOptions bad_shift;
+  bad_shift.covariance.keypoint_shift_sigma_px(0) = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(bad_shift.Check(), std::invalid_argument);
 }
 
 // Items of several frames, each with its own camera (a second camera with a
