@@ -132,7 +132,14 @@ int RunSynth(int argc, char** argv) {
                  "image, also for occluded cars) or 'visible' (tight box of the visible pixels, "
                  "the convention of data sets written before 2026-12-15)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"projected", "visible"}));
+      ->check([](const std::string& name) {
+        try {
+          synth::ParseBox2dConvention(name);
+          return std::string();
+        } catch (const std::invalid_argument& e) {
+          return std::string(e.what());
+        }
+      });
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
   app.add_option("--png-compression", options.png_compression,

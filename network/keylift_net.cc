@@ -66,11 +66,6 @@ torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples, const t
 KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<CadTemplate>& templates)
     : config_(config), templates_(templates) {
   config_.Check();
-  if (static_cast<int>(templates.size()) != config.num_geo_classes) {
-    throw std::invalid_argument("KeyliftNet: " + std::to_string(templates.size()) +
-                                " templates for num_geo_classes = " +
-                                std::to_string(config.num_geo_classes));
-  }
   backbone_ = register_module("backbone", Backbone(config.backbone));
   const int64_t channels = config.backbone.fpn_channels;
   rpn_ = register_module("rpn", Rpn(config.rpn, channels));
@@ -80,7 +75,7 @@ KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<Ca
   const int64_t c = config.num_geo_classes;
   mean_dims_ = register_buffer("mean_dims", torch::zeros({c, 3}));
   template_keypoints_ = register_buffer("template_keypoints", torch::zeros({c, kNumKeypoints, 3}));
-  SetTemplates(templates);
+  SetTemplates(templates);  // throws when templates.size() != num_geo_classes
 }
 
 void KeyliftNetImpl::SetTemplates(const std::vector<CadTemplate>& templates) {
