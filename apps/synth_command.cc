@@ -117,6 +117,11 @@ int RunSynth(int argc, char** argv) {
   app.add_option("--blur-probability", options.scene.blur_probability,
                  "chance of a Gaussian blur per frame")
       ->capture_default_str();
+  app.add_option("--parked-rows", options.scene.parked_row_probability,
+                 "chance per frame of a row of 2-6 cars parked nose to tail along a kerb, taken out "
+                 "of the frame's car count (0 = the scenes the shipped model was trained on)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--realism", options.scene.realism,
                  "realism / domain randomisation strength in [0, 1]: texture, darker facades and "
                  "foliage, exposure with clipping, contrast (0 = the style the shipped model was "

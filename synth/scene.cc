@@ -175,6 +175,55 @@ void SampleRoad(Rng* rng, Scene* scene) {
                      : Jitter(rng, Eigen::Vector3f(0.22f, 0.34f, 0.13f), 0.2);
 }
 
+// SceneOptions::parked_row_probability: up to `budget` cars nose to tail
+// inside one kerb line, from their own stream `rng`. Adds them to the scene
+// and their footprints; returns how many it placed.
+int SampleParkedRow(Rng* rng,
+                    int budget,
+                    const CarDistribution& distribution,
+                    const std::vector<cad::TemplateEntry>& templates,
+                    const Camera& camera,
+                    const Footprint& ego,
+                    std::vector<Footprint>* footprints,
+                    Scene* scene) {
+  const Road& road = scene->road;
+  const bool right = rng->Bernoulli(0.6);
+  // Facing away from the camera (+along) is with the traffic on the right.
+  const bool away = rng->Bernoulli(right ? 0.8 : 0.5);
+  const int wanted = std::min(budget, rng->UniformInt(2, 6));
+  // Road direction (along) in camera (x, z): (sin h, cos h); a car's x axis
+  // is (cos yaw, -sin yaw) there, so yaw = h - pi/2 faces along the road.
+  const double yaw_along = road.heading - 0.5 * kPi;
+  const Eigen::Vector2d along_axis(std::sin(road.heading), std::cos(road.heading));
+  const Eigen::Vector2d lateral_axis(std::cos(road.heading), -std::sin(road.heading));
+  double along = rng->Uniform(0.0, 20.0);
+  int placed = 0;
+  for (int i = 0; i < wanted; ++i) {
+    const CarSample sample = distribution.Sample(rng);
+    const double lateral = right ? road.right_edge - 0.5 * sample.dims.w - rng->Uniform(0.15, 0.5)
+                                 : road.left_edge + 0.5 * sample.dims.w + rng->Uniform(0.15, 0.5);
+    if (i > 0) along += 0.5 * sample.dims.l + rng->Uniform(0.5, 2.5);
+    const Eigen::Vector2d xz = along * along_axis + lateral * lateral_axis;
+    along += 0.5 * sample.dims.l;
+    SceneCar car;
+    car.box.dims = sample.dims;
+    car.box.yaw = WrapAngle(yaw_along + (away ? 0.0 : kPi) + rng->Uniform(-3.0, 3.0) * kDeg);
+    car.box.location_in_cam = Eigen::Vector3d(xz.x(), scene->ground.YAt(xz.x(), xz.y()), xz.y());
+    car.template_id = cad::AssignTemplate(car.box.dims, templates);
+    car.albedo = SampleCarPaint(rng);
+    bool in_front = true;
+    for (const Eigen::Vector3d& corner : car.box.CornersInCamera()) {
+      if (camera.ProjectiveDepth(corner) < 1.0) in_front = false;
+    }
+    const Footprint f = MakeFootprint(xz.x(), xz.y(), car.box.yaw, sample.dims.l, sample.dims.w, 0.2);
+    if (!in_front || Overlap(f, ego) || OverlapsAny(f, *footprints)) continue;
+    footprints->push_back(f);
+    scene->cars.push_back(car);
+    ++placed;
+  }
+  return placed;
+}
+
 void SampleDistractors(Rng* rng, const SceneOptions& options,
                        const std::vector<Footprint>& car_footprints, Scene* scene) {
   DistractorPlacer placer(scene, car_footprints);
@@ -288,6 +337,9 @@ void SceneOptions::Check() const {
     fail("max_noise_sigma", max_noise_sigma);
   }
   if (!(realism >= 0.0 && realism <= 1.0)) fail("realism", realism);
+  if (!(parked_row_probability >= 0.0 && parked_row_probability <= 1.0)) {
+    fail("parked_row_probability", parked_row_probability);
+  }
 }
 
 double Road::Along(double x, double z) const {
@@ -328,6 +380,13 @@ Scene SampleScene(const SceneOptions& options,
   const int wanted = std::min(distribution.SampleCount(&rng), options.max_cars);
   std::vector<Footprint> footprints;
   const Footprint ego = MakeFootprint(0.0, -0.5, 0.5 * kPi, 5.0, 2.2, 0.3);
+  if (options.parked_row_probability > 0.0) {
+    // A stream of its own, drawn only when asked: at 0 the scene is unchanged.
+    Rng row(SplitMix64(seed ^ 0x7061726B6564ULL));
+    if (wanted >= 2 && row.Bernoulli(options.parked_row_probability)) {
+      SampleParkedRow(&row, wanted, distribution, templates, camera, ego, &footprints, &scene);
+    }
+  }
   for (int attempt = 0; attempt < 30 * wanted && static_cast<int>(scene.cars.size()) < wanted;
        ++attempt) {
     const CarSample sample = distribution.Sample(&rng);

@@ -47,6 +47,14 @@ struct SceneOptions {
   // clipping at 255 and a contrast curve (sensor response). Drawn from a
   // stream of its own, so the geometry and labels of a seed do not change.
   double realism = 0.0;
+  // Chance per frame of a row of 2-6 cars parked nose to tail along one kerb
+  // (issue 11: real streets have them, and they occlude each other and run
+  // out of the image at the side). The row takes its cars out of the frame's
+  // sampled count, so cars per frame keep KITTI's distribution; it sits
+  // inside the kerb line, along the road (facing either way, mostly with the
+  // traffic on the right), gaps 0.5-2.5 m, its first car 4-30 m ahead. 0 =
+  // the scenes the shipped model was trained on (byte-identical).
+  double parked_row_probability = 0.0;
   // Throws std::invalid_argument naming the field and value.
   void Check() const;
 };

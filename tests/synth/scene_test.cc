@@ -77,6 +77,71 @@ TEST(SampleScene, CarsStandOnTheGroundInFrontOfTheCameraWithoutOverlapping) {
   EXPECT_GT(total_cars, 200 * 3);
 }
 
+// SceneOptions::parked_row_probability = 1: every frame with >= 2 cars
+// starts with a row inside one kerb line, along the road, nose to tail with
+// gaps of at least 0.5 m; the cars per frame stay about those of rows off,
+// and no car overlaps another (the test above checks the general rules).
+TEST(SampleScene, ParkedRowsStandNoseToTailInsideAKerb) {
+  const CarDistribution distribution = CarDistribution::Default();
+  const Camera camera = Camera::KittiDefault();
+  SceneOptions rows;
+  rows.parked_row_probability = 1.0;
+  int frames_with_row = 0, frames_eligible = 0, cars_with = 0, cars_without = 0;
+  for (int frame = 0; frame < 200; ++frame) {
+    const uint64_t seed = FrameSeed(5, frame);
+    const Scene plain = SampleScene({}, distribution, Templates(), camera, seed);
+    const Scene scene = SampleScene(rows, distribution, Templates(), camera, seed);
+    cars_without += static_cast<int>(plain.cars.size());
+    cars_with += static_cast<int>(scene.cars.size());
+    const Road& road = scene.road;
+    // The leading cars that sit inside a kerb line, along the road.
+    auto parked_at = [&](const Box3d& box) {
+      const double lateral = road.Lateral(box.location_in_cam.x(), box.location_in_cam.z());
+      const double inset = std::min(std::abs(road.right_edge - lateral), std::abs(lateral - road.left_edge));
+      const double turn = std::abs(WrapAngle(box.yaw - (road.heading - 0.5 * kPi)));
+      const double aligned = std::min(turn, kPi - turn);
+      return aligned <= 3.0 * kPi / 180.0 + 1e-9 && inset >= 0.5 * box.dims.w + 0.15 - 1e-9 &&
+             inset <= 0.5 * box.dims.w + 0.5 + 1e-9;
+    };
+    auto along = [&](const Box3d& box) {
+      return road.Along(box.location_in_cam.x(), box.location_in_cam.z());
+    };
+    auto right_side = [&](const Box3d& box) {
+      return road.Lateral(box.location_in_cam.x(), box.location_in_cam.z()) > 0.0;
+    };
+    // The run ends at a car that is not parked, on the other side, or behind
+    // the previous one (a sampled car that happens to stand like a parked one).
+    size_t row = 0;
+    while (row < scene.cars.size() && parked_at(scene.cars[row].box) &&
+           (row == 0 || (right_side(scene.cars[row].box) == right_side(scene.cars[0].box) &&
+                         along(scene.cars[row].box) > along(scene.cars[row - 1].box)))) {
+      ++row;
+    }
+    if (plain.cars.size() >= 3) ++frames_eligible;
+    if (row >= 2) {
+      if (plain.cars.size() >= 3) ++frames_with_row;
+      for (size_t i = 1; i < row; ++i) {
+        const Box3d& a = scene.cars[i - 1].box;
+        const Box3d& b = scene.cars[i].box;
+        const double step = along(b) - along(a);
+        EXPECT_GE(step - 0.5 * (a.dims.l + b.dims.l), 0.5 - 1e-6) << "frame " << frame << " car " << i;
+      }
+    }
+    for (size_t i = 0; i < scene.cars.size(); ++i) {
+      for (size_t j = 0; j < i; ++j) {
+        EXPECT_FALSE(Overlap(Footprint(scene.cars[i].box), Footprint(scene.cars[j].box)))
+            << "frame " << frame << " cars " << i << ", " << j;
+      }
+    }
+  }
+  // A row may lose cars to the image's field of view or the ego car.
+  EXPECT_GT(frames_with_row, frames_eligible / 2) << frames_with_row << " of " << frames_eligible;
+  EXPECT_NEAR(cars_with, cars_without, 0.15 * cars_without);
+  SceneOptions bad;
+  bad.parked_row_probability = 1.5;
+  EXPECT_THROW(SampleScene(bad, distribution, Templates(), camera, 1), std::invalid_argument);
+}
+
 TEST(SampleScene, KerbsRunAlongTheRoadEdgesAndTheCameraIsOnTheRoad) {
   const CarDistribution distribution = CarDistribution::Default();
   int kerbs = 0;
