@@ -48,9 +48,13 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   app.add_option("--init-backbone", options.init_backbone,
                  "torchvision ResNet weights, torch.save(dict(model.state_dict()), path)");
+  app.add_option("--init-model", options.init_model,
+                 "start from this keylift model file's weights (e.g. models/keylift_small.pt) with a fresh\n"
+                 "optimizer and the config's stages from iteration 0: fine-tuning (its network must be\n"
+                 "--config's; an existing checkpoint with --resume wins)");
   app.add_option("--templates", options.templates_path, "templates.json (default: the built-in one)");
   app.add_flag("--adopt-templates", options.adopt_templates,
-               "with --resume: replace the checkpoint's template table by --templates' (or the "
+               "with --resume or --init-model: replace the model's template table by --templates' (or the "
                "built-in one) when they differ, instead of refusing to start");
   app.add_option("--max-iterations", options.max_iterations, "stop after this many iterations in all");
   app.add_flag("--quiet", options.quiet, "no progress lines");

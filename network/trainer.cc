@@ -288,44 +288,60 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   }
   const std::unique_ptr<SampleSource> source = ConcatSources(std::move(sources));
 
+  if (!options.init_model.empty() && !options.init_backbone.empty()) {
+    throw std::invalid_argument("train: --init-model and --init-backbone exclude each other");
+  }
+  // The network of a model file the run continues from (--resume) or starts
+  // from (--init-model): its config must be --config's but for the training
+  // settings (stage lengths, learning rate, loss weights, ...), and its
+  // template table templates_path's unless adopt_templates.
+  auto load_network = [&](const std::string& flag, const std::string& path) {
+    LoadedModel loaded = LoadModelFile(path);
+    NetworkConfig architecture = config, stored = loaded.config;
+    architecture.train = stored.train = TrainConfig();
+    architecture.loss = stored.loss = LossConfig();
+    if (ConfigToJson(architecture) != ConfigToJson(stored)) {
+      throw std::runtime_error("train: " + flag + ": " + path +
+                               " holds a network with another config than --config (compare " +
+                               options.out_dir + "/config.json)");
+    }
+    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !quiet) {
+      std::cerr << "keylift train: " << flag << ": the training settings differ from " << path
+                << "'s; using --config's\n";
+    }
+    if (TemplatesToJson(loaded.net->templates()) != TemplatesToJson(templates)) {
+      if (!options.adopt_templates) {
+        throw std::runtime_error(
+            "train: " + flag + ": " + path + " holds another template table than " +
+            templates_path +
+            " (the targets of this run come from " + templates_path +
+            "; the model's table would lift them with other 3D keypoints): pass "
+            "--adopt-templates to train on with " + templates_path +
+            "'s table, or --templates with the model's");
+      }
+      loaded.net->SetTemplates(templates);
+      if (!quiet) {
+        std::cerr << "keylift train: " << flag << ": the model's template table is replaced by "
+                  << templates_path << "'s (--adopt-templates)\n";
+      }
+    }
+    return loaded;
+  };
+
   NetworkConfig run_config = config;
   KeyliftNet net{nullptr};
   int64_t start = 0;
   if (options.resume && fs::exists(checkpoint)) {
     // Every rank reads the checkpoint (RUN_DIR on a shared file system, or a
     // copy per machine); the iteration check below catches a stale copy.
-    LoadedModel loaded = LoadModelFile(checkpoint);
-    // The network must be the checkpoint's; the training settings (stage
-    // lengths, learning rate, loss weights, ...) may change between runs.
-    NetworkConfig architecture = config, stored = loaded.config;
-    architecture.train = stored.train = TrainConfig();
-    architecture.loss = stored.loss = LossConfig();
-    if (ConfigToJson(architecture) != ConfigToJson(stored)) {
-      throw std::runtime_error("train: --resume: " + checkpoint +
-                               " holds a network with another config than --config (compare " +
-                               options.out_dir + "/config.json)");
-    }
-    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !quiet) {
-      std::cerr << "keylift train: --resume: the training settings differ from the checkpoint's; "
-                   "using --config's\n";
-    }
+    LoadedModel loaded = load_network("--resume", checkpoint);
     net = loaded.net;
     start = loaded.iteration;
-    if (TemplatesToJson(net->templates()) != TemplatesToJson(templates)) {
-      if (!options.adopt_templates) {
-        throw std::runtime_error(
-            "train: --resume: " + checkpoint + " holds another template table than " +
-            templates_path +
-            " (the targets of this run come from " + templates_path +
-            "; the checkpoint's table would lift them with other 3D keypoints): pass "
-            "--adopt-templates to train on with " + templates_path +
-            "'s table, or --templates with the checkpoint's");
-      }
-      net->SetTemplates(templates);
-      if (!quiet) {
-        std::cerr << "keylift train: --resume: the checkpoint's template table is replaced by "
-                  << templates_path << "'s (--adopt-templates)\n";
-      }
+  } else if (!options.init_model.empty()) {
+    net = load_network("--init-model", options.init_model).net;
+    if (!quiet) {
+      std::cerr << "keylift train: weights from " << options.init_model
+                << "; a fresh optimizer from iteration 0\n";
     }
   } else {
     torch::manual_seed(config.train.seed);

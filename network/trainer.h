@@ -36,8 +36,14 @@ struct TrainOptions {
   int threads = 2;
   std::string device = "cpu";          // "cpu" or "cuda"
   std::string init_backbone;           // torchvision ResNet weights (model_file.h)
+  // A keylift model file (models/keylift_small.pt, a run's model.pt or a
+  // checkpoint) whose weights a new run starts from, with a fresh optimizer at
+  // iteration 0 and the config's stages: fine-tuning. Its network must be
+  // --config's (the training settings may differ). With resume and an existing
+  // checkpoint, the checkpoint wins. Not with init_backbone.
+  std::string init_model;
   std::string templates_path;          // templates.json (default: cad::DefaultTemplatesPath)
-  // On --resume, a checkpoint whose template table differs from
+  // On --resume (or init_model), a model whose template table differs from
   // templates_path's is refused (the keypoint and dims targets come from
   // templates_path, the lift and the consistency loss from the table), unless
   // adopt_templates: then the run replaces the table with templates_path's.

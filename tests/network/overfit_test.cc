@@ -390,6 +390,58 @@ TEST(TrainerTest, SameSeedSameLossCurveAndResumeContinuesIt) {
   EXPECT_EQ(tail.iterations, 4);
 }
 
+// TrainOptions::init_model: a new run starts from a model file's weights
+// (with iteration 0 and a fresh optimizer); a file of another network is a
+// clear error naming the flag and the file.
+TEST(TrainerTest, InitModelStartsFromItsWeights) {
+  const TempDir dir("init_model");
+  const int width = 256, height = 96;
+  const std::string data = dir.path() + "/data";
+  WriteFrames(data, 2, width, height, 9);
+  NetworkConfig config = TinyConfig(width, height);
+  config.train.stages = {{"a", 2, {"rpn", "box", "keypoint", "orientation", "dims"}}};
+  TrainOptions options;
+  options.data_dirs = {data};
+  options.threads = 1;
+  options.quiet = true;
+  options.out_dir = dir.path() + "/base";
+  const TrainSummary base = Train(config, options);
+  ASSERT_EQ(base.iterations, 2);
+
+  options.max_iterations = 0;  // write the starting weights as they are
+  options.out_dir = dir.path() + "/init";
+  options.init_model = base.model_path;
+  const TrainSummary init = Train(config, options);
+  options.out_dir = dir.path() + "/scratch";
+  options.init_model.clear();
+  const TrainSummary scratch = Train(config, options);
+  const LoadedModel a = LoadModelFile(base.model_path), b = LoadModelFile(init.model_path),
+                    c = LoadModelFile(scratch.model_path);
+  EXPECT_EQ(b.iteration, 0);
+  const auto pa = a.net->named_parameters(), pb = b.net->named_parameters(), pc = c.net->named_parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  int differ_from_scratch = 0;
+  for (const auto& p : pa) {
+    EXPECT_TRUE(torch::equal(p.value(), pb[p.key()])) << p.key();
+    differ_from_scratch += !torch::equal(p.value(), pc[p.key()]);
+  }
+  EXPECT_GT(differ_from_scratch, 0) << "two iterations moved no weight: the test compares nothing";
+
+  NetworkConfig other = config;
+  other.backbone.fpn_channels *= 2;
+  options.init_model = base.model_path;
+  options.out_dir = dir.path() + "/other";
+  try {
+    Train(other, options);
+    ADD_FAILURE() << "--init-model of another network was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("--init-model"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(base.model_path), std::string::npos) << e.what();
+  }
+  options.init_backbone = dir.path() + "/resnet.pth";
+  EXPECT_THROW(Train(config, options), std::invalid_argument);
+}
+
 TEST(TrainerTest, BadOptionsAreClearErrors) {
   NetworkConfig config = TinyConfig(256, 96);
   TrainOptions options;
