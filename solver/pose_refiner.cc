@@ -442,6 +442,24 @@ void RefineOptions::Check() const {
           "noise.border_margin_px", noise.border_margin_px);
   positive(priors.dims_sigma_m, "priors.dims_sigma_m");
   positive(priors.ground_sigma_m, "priors.ground_sigma_m");
+  int custom_residuals = 0;
+  for (size_t i = 0; i < priors.custom.size(); ++i) {
+    if (priors.custom[i] == nullptr) {
+      throw std::invalid_argument("RefineOptions.priors.custom[" + std::to_string(i) + "] is null");
+    }
+    const int n = priors.custom[i]->num_residuals();
+    if (n < 1 || n > kMaxCustomPriorResiduals) {
+      throw std::invalid_argument("RefineOptions.priors.custom[" + std::to_string(i) + "] has " +
+                                  std::to_string(n) + " residuals (1.." +
+                                  std::to_string(kMaxCustomPriorResiduals) + ")");
+    }
+    custom_residuals += n;
+  }
+  if (custom_residuals > kMaxCustomPriorResiduals) {
+    throw std::invalid_argument("RefineOptions.priors.custom: " + std::to_string(custom_residuals) +
+                                " residuals in all, more than kMaxCustomPriorResiduals = " +
+                                std::to_string(kMaxCustomPriorResiduals));
+  }
   require(std::isfinite(priors.ground_offset_m), "priors.ground_offset_m", priors.ground_offset_m);
   require(priors.ground_normal.allFinite() && priors.ground_normal.norm() > 1e-9,
           "priors.ground_normal.norm()", priors.ground_normal.norm());

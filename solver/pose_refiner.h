@@ -35,6 +35,7 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -45,6 +46,7 @@
 #include "solver/cad_template.h"
 #include "solver/camera.h"
 #include "solver/lifting.h"
+#include "solver/pose_prior.h"
 #include "solver/object_observation.h"
 
 namespace keylift {
@@ -82,6 +84,10 @@ struct RefineOptions {
     Eigen::Vector3d ground_normal = Eigen::Vector3d(0.0, 1.0, 0.0);  // camera-0 axes, normalised
     double ground_offset_m = 1.65;  // m
     double ground_sigma_m = 0.15;   // m
+    // Priors of your own on [x, y, z, yaw] (solver/pose_prior.h: one
+    // templated functor, MakePosePrior); both back ends and the covariance
+    // use them. At most kMaxCustomPriorResiduals residuals in all.
+    std::vector<std::shared_ptr<const PosePrior>> custom;
   };
 
   // When RefineResult::quality_flags raise a warning.

@@ -47,6 +47,7 @@ ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
   if (options.priors.refine_dimensions) {
     blocks.Add(DimensionPriorError(observation.dims.AsHwl(), options.priors.dims_sigma_m));
   }
+  for (const auto& prior : options.priors.custom) blocks.AddCustom(prior);
   return blocks;
 }
 
@@ -67,6 +68,9 @@ void AddToProblem(const ResidualBlocks& blocks, double* pose, double* dims, cere
                                 dims);
     }
   });
+  for (const auto& prior : blocks.custom()) {
+    problem->AddResidualBlock(prior->NewCostFunction(), nullptr, pose);
+  }
 }
 
 TinyCost::TinyCost(const ResidualBlocks* blocks, const Eigen::Vector3d& dims_hwl)
@@ -99,6 +103,17 @@ int EvaluateAll(const ResidualBlocks& blocks,
     }
     k += Functor::kNumResiduals;
   });
+  for (const auto& prior : blocks.custom()) {
+    const int n = prior->num_residuals();
+    if constexpr (kWithJacobian) {
+      double jacobian[4 * kMaxCustomPriorResiduals];
+      if (!prior->Evaluate(at.pose, residuals + k, jacobian)) return -1;
+      for (int i = 0; i < n; ++i) rows[k + i] = Eigen::Map<const PoseJacobianRow>(jacobian + 4 * i);
+    } else {
+      if (!prior->Evaluate(at.pose, residuals + k, nullptr)) return -1;
+    }
+    k += n;
+  }
   return k;
 }
 
@@ -108,11 +123,13 @@ bool TinyCost::operator()(const double* pose, double* residuals, double* jacobia
   const PoseValue at(pose, dims_hwl);
   if (jacobian == nullptr) {
     const int used = EvaluateAll<false>(*blocks, at, residuals, nullptr);
+    if (used < 0) return false;  // a custom prior could not be evaluated
     std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
     return true;
   }
   std::array<PoseJacobianRow, kMaxResiduals> rows;
   const int used = EvaluateAll<true>(*blocks, at, residuals, rows.data());
+  if (used < 0) return false;
   std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
   Eigen::Map<Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
   for (int r = 0; r < used; ++r) j.row(r) = rows[r];

@@ -5,7 +5,10 @@
 // TinyCost evaluates them for ceres::TinySolver (ApplyHuberInPlace and each
 // functor's EvaluateWithJacobian), so both minimise
 //   1/2 sum_blocks rho(|r_b|^2).
-// A new residual type (a prior, say) touches, besides its tests:
+// A prior on the pose alone touches one file, the caller's: a templated
+// functor wrapped by MakePosePrior (solver/pose_prior.h) and put in
+// RefineOptions::Priors::custom; it reaches both back ends and the covariance
+// through AddCustom() below. A built-in residual type touches, besides its tests:
 //   solver/residuals.h          the functor (maths, EvaluateWithJacobian, Create);
 //   here                        its entry in ResidualBlocks::Lists (forgetting
 //                               it does not compile: Add() finds no list) and,
@@ -22,6 +25,7 @@
 // (metres), yaw KITTI rotation_y (rad); dims = [h, w, l] (metres).
 #pragma once
 
+#include <memory>
 #include <tuple>
 #include <type_traits>
 #include <utility>
@@ -33,6 +37,7 @@
 #include "solver/cad_template.h"
 #include "solver/camera.h"
 #include "solver/object_observation.h"
+#include "solver/pose_prior.h"
 #include "solver/residuals.h"
 
 namespace keylift {
@@ -42,8 +47,9 @@ struct RefineOptions;
 namespace internal {
 
 // The most residuals TinySolver's fixed-size problem holds: 14 keypoints x 2 +
-// box 4 + orientation 1 + ground 1 (the dimension prior is Ceres-only).
-constexpr int kMaxResiduals = 2 * kNumKeypoints + 4 + 1 + 1;
+// box 4 + orientation 1 + ground 1 + the custom priors (the dimension prior
+// is Ceres-only).
+constexpr int kMaxResiduals = 2 * kNumKeypoints + 4 + 1 + 1 + kMaxCustomPriorResiduals;
 
 // A functor of solver/residuals.h and its robust loss.
 template <typename Functor>
@@ -73,6 +79,14 @@ class ResidualBlocks {
         lists_);
   }
 
+  // A custom prior (RefineOptions::Priors::custom): after every functor
+  // block, in the order added; ForEach does not visit them (custom()).
+  void AddCustom(std::shared_ptr<const PosePrior> prior) {
+    num_residuals_ += prior->num_residuals();
+    custom_.push_back(std::move(prior));
+  }
+  const std::vector<std::shared_ptr<const PosePrior>>& custom() const { return custom_; }
+
   template <typename Functor>
   void Reserve(int n) {
     std::get<std::vector<ResidualBlock<Functor>>>(lists_).reserve(n);
@@ -91,6 +105,7 @@ class ResidualBlocks {
                            std::vector<ResidualBlock<GroundPlaneError>>,
                            std::vector<ResidualBlock<DimensionPriorError>>>;
   Lists lists_;
+  std::vector<std::shared_ptr<const PosePrior>> custom_;
   int num_residuals_ = 0;
 };
 
@@ -142,6 +157,24 @@ void EvaluateBlocks(const ResidualBlocks& blocks,
     if (block.huber > 0.0) ApplyHuberInPlace(block.huber, Functor::kNumResiduals, residuals + k);
     k += Functor::kNumResiduals;
   });
+  // Custom priors are virtual: their value and Jacobian at the scalar pose,
+  // chained into T (a ceres::Jet) by hand.
+  for (const auto& prior : blocks.custom()) {
+    double at[4], values[kMaxCustomPriorResiduals], jacobian[4 * kMaxCustomPriorResiduals];
+    for (int j = 0; j < 4; ++j) at[j] = ScalarPart(pose[j]);
+    const int n = prior->num_residuals();
+    if constexpr (std::is_same_v<T, double>) {
+      prior->Evaluate(at, residuals + k, nullptr);
+    } else {
+      prior->Evaluate(at, values, jacobian);
+      for (int i = 0; i < n; ++i) {
+        T r = T(values[i]);
+        for (int j = 0; j < 4; ++j) r.v += jacobian[4 * i + j] * pose[j].v;
+        residuals[k + i] = r;
+      }
+    }
+    k += n;
+  }
 }
 
 }  // namespace internal

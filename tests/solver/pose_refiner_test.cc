@@ -469,6 +469,56 @@ TEST_F(PoseRefinerTest, CovarianceNuisancesMatchMonteCarlo) {
   EXPECT_THROW(bad_shift.Check(), std::invalid_argument);
 }
 
+// RefineOptions::Priors::custom: a depth prior of the caller's (a range
+// sensor) written once as a templated functor moves both back ends to the
+// same pose near its value, and the covariance sees it.
+struct DepthPrior {
+  static constexpr int kNumResiduals = 1;
+  double z = 0.0, sigma = 0.01;
+  template <typename T>
+  bool operator()(const T* pose, T* residuals) const {
+    residuals[0] = (pose[2] - T(z)) / T(sigma);
+    return true;
+  }
+};
+
+TEST_F(PoseRefinerTest, CustomPriorReachesBothBackendsAndTheCovariance) {
+  const Box3d truth = MakeBox(-2.0, 20.0, 1.1);
+  const ObjectObservation obs =
+      Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 1.0, &rng_);
+  RefineOptions options;
+  options.covariance.compute = true;
+  RefineResult plain;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &plain));
+  const double target = truth.location_in_cam.z() + 1.0;  // 1 m off what the image says
+  ASSERT_GT(std::abs(plain.box.location_in_cam.z() - target), 0.5);
+  options.priors.custom = {MakePosePrior(DepthPrior{target, 0.01})};
+  RefineResult tiny, ceres_result;
+  options.solver.backend = RefineOptions::Backend::kTinySolver;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &tiny));
+  options.solver.backend = RefineOptions::Backend::kCeresProblem;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &ceres_result));
+  EXPECT_NEAR(tiny.box.location_in_cam.z(), target, 0.02);
+  EXPECT_LT((tiny.box.location_in_cam - ceres_result.box.location_in_cam).norm(), 1e-4);
+  EXPECT_LT(YawError(tiny.box.yaw, ceres_result.box.yaw), 1e-4);
+  ASSERT_TRUE(tiny.covariance && ceres_result.covariance && plain.covariance);
+  EXPECT_LT((*tiny.covariance)(2, 2), 1.0001 * 0.01 * 0.01);
+  EXPECT_LT((*tiny.covariance)(2, 2), 0.1 * (*plain.covariance)(2, 2));
+  EXPECT_NEAR((*ceres_result.covariance)(2, 2), (*tiny.covariance)(2, 2), 0.05 * (*tiny.covariance)(2, 2));
+
+  RefineOptions bad;
+  bad.priors.custom = {nullptr};
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad.priors.custom.clear();
+  for (int i = 0; i <= kMaxCustomPriorResiduals; ++i) bad.priors.custom.push_back(MakePosePrior(DepthPrior{}));
+  try {
+    bad.Check();
+    ADD_FAILURE() << kMaxCustomPriorResiduals + 1 << " custom residuals passed Check()";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("priors.custom"), std::string::npos) << e.what();
+  }
+}
+
 // Items of several frames, each with its own camera (a second camera with a
 // different focal length and image size), and uneven work (a third of the
 // objects without an orientation prior take 4 yaw starts): every thread count

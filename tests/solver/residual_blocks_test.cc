@@ -1,10 +1,14 @@
 #include "solver/internal/residual_blocks.h"
 
+#include <algorithm>
+#include <cmath>
+#include <memory>
 #include <random>
 
 #include <ceres/tiny_solver_autodiff_function.h>
 #include <gtest/gtest.h>
 
+#include "solver/pose_prior.h"
 #include "solver/pose_refiner.h"
 #include "solver_test_util.h"
 
@@ -25,6 +29,45 @@ struct TemplatedCost {
 };
 using AutoDiffCost = ceres::TinySolverAutoDiffFunction<TemplatedCost, kMaxResiduals, 4>;
 
+// A custom prior with two non-linear residuals (solver/pose_prior.h): the
+// ground range sqrt(x^2 + z^2) and sin(yaw), each against a value.
+struct RangeAndHeadingPrior {
+  static constexpr int kNumResiduals = 2;
+  double range = 20.0, sin_yaw = 0.5;
+  template <typename T>
+  bool operator()(const T* pose, T* residuals) const {
+    residuals[0] = (sqrt(pose[0] * pose[0] + pose[2] * pose[2]) - T(range)) / T(0.5);
+    residuals[1] = (sin(pose[3]) - T(sin_yaw)) / T(0.1);
+    return true;
+  }
+};
+
+// AutoDiffPosePrior's Jacobian against central differences of its values.
+TEST(PosePrior, JacobianMatchesCentralDifferences) {
+  const auto prior = MakePosePrior(RangeAndHeadingPrior{});
+  ASSERT_EQ(prior->num_residuals(), 2);
+  const double pose[4] = {3.0, 1.6, 17.0, 0.7};
+  double r[2], j[8];
+  ASSERT_TRUE(prior->Evaluate(pose, r, j));
+  EXPECT_NEAR(r[0], (std::hypot(3.0, 17.0) - 20.0) / 0.5, 1e-12);
+  EXPECT_NEAR(r[1], (std::sin(0.7) - 0.5) / 0.1, 1e-12);
+  for (int k = 0; k < 4; ++k) {
+    double plus[4], minus[4], rp[2], rm[2];
+    std::copy(pose, pose + 4, plus);
+    std::copy(pose, pose + 4, minus);
+    plus[k] += 1e-6;
+    minus[k] -= 1e-6;
+    ASSERT_TRUE(prior->Evaluate(plus, rp, nullptr));
+    ASSERT_TRUE(prior->Evaluate(minus, rm, nullptr));
+    for (int i = 0; i < 2; ++i) EXPECT_NEAR(j[4 * i + k], (rp[i] - rm[i]) / 2e-6, 1e-6) << i << ", " << k;
+  }
+  EXPECT_EQ(j[4 * 0 + 1], 0.0);  // the range does not read y
+  std::unique_ptr<ceres::CostFunction> cost(prior->NewCostFunction());
+  EXPECT_EQ(cost->num_residuals(), 2);
+  ASSERT_EQ(cost->parameter_block_sizes().size(), 1u);
+  EXPECT_EQ(cost->parameter_block_sizes()[0], 4);
+}
+
 // The fast path (each functor's analytic EvaluateWithJacobian, Huber with its
 // chain rule) against autodiff of the same list of blocks, with every term
 // on: keypoints (some beyond the Huber threshold), the box fit with a side
@@ -37,6 +80,7 @@ TEST(TinyCost, MatchesAutodiffOfTheResidualFunctors) {
   RefineOptions options;
   options.priors.use_ground_plane = true;
   options.priors.ground_normal = Eigen::Vector3d(0.02, 1.0, -0.01);
+  options.priors.custom = {MakePosePrior(RangeAndHeadingPrior{})};
   int huber_active = 0;
   for (int trial = 0; trial < 200; ++trial) {
     const Box3d truth = testing::MakeBox(x(rng), z(rng), yaw(rng));
@@ -48,6 +92,7 @@ TEST(TinyCost, MatchesAutodiffOfTheResidualFunctors) {
     ASSERT_EQ(blocks.blocks<BoxFitError>().size(), 1u);
     ASSERT_EQ(blocks.blocks<OrientationPriorError>().size(), 1u);
     ASSERT_EQ(blocks.blocks<GroundPlaneError>().size(), 1u);
+    ASSERT_EQ(blocks.custom().size(), 1u);
     const Eigen::Vector3d dims = obs.dims.AsHwl();
     const TemplatedCost reference{&blocks, dims};
     const AutoDiffCost autodiff(reference);
@@ -85,6 +130,7 @@ TEST(ResidualBlocks, CeresProblemAndTinyCostAgreeOnTheCost) {
   std::uniform_real_distribution<double> jitter(-0.5, 0.5);
   RefineOptions options;
   options.priors.use_ground_plane = true;
+  options.priors.custom = {MakePosePrior(RangeAndHeadingPrior{})};
   for (int trial = 0; trial < 20; ++trial) {
     const Box3d truth = testing::MakeBox(1.0 + trial * 0.3, 10.0 + trial, 0.2 * trial);
     ObjectObservation obs = testing::Observe(truth, cad, camera,
@@ -97,7 +143,7 @@ TEST(ResidualBlocks, CeresProblemAndTinyCostAgreeOnTheCost) {
     ceres::Problem problem;
     AddToProblem(blocks, pose.data(), dims.data(), &problem);
     EXPECT_EQ(problem.NumResidualBlocks(),
-              static_cast<int>(blocks.blocks<KeypointReprojectionError>().size()) + 3);
+              static_cast<int>(blocks.blocks<KeypointReprojectionError>().size()) + 4);
     double ceres_cost = 0.0;
     ASSERT_TRUE(problem.Evaluate(ceres::Problem::EvaluateOptions(), &ceres_cost, nullptr, nullptr,
                                  nullptr));
