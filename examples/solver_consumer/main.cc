@@ -12,6 +12,7 @@
 #include <keylift/solver/cad_template.h>
 #include <keylift/solver/camera.h>
 #include <keylift/solver/object_observation.h>
+#include <keylift/solver/pose_prior.h>
 #include <keylift/solver/pose_refiner.h>
 
 namespace {
@@ -29,6 +30,17 @@ keylift::CadTemplate Sedan() {
   t.mean_dims = {1.52, 1.63, 3.88};
   return t;
 }
+
+// A prior of the pipeline's own, one templated functor: a range sensor says
+// z = 18.3 +- 0.005 m.
+struct RangeDepthPrior {
+  static constexpr int kNumResiduals = 1;
+  template <typename T>
+  bool operator()(const T* pose, T* residuals) const {
+    residuals[0] = (pose[2] - T(18.3)) / T(0.005);
+    return true;
+  }
+};
 
 }  // namespace
 
@@ -77,6 +89,21 @@ int main() {
   if (location_error > 0.2 || yaw_error > 0.05 || !result.covariance) {
     std::cerr << "solver_consumer: the refined pose is not the true one\n";
     return 1;
+  }
+
+  // A prior of the pipeline's own (RangeDepthPrior above) through the
+  // installed pose_prior.h: the refined depth moves to it, for both back ends.
+  options.priors.custom.push_back(keylift::MakePosePrior(RangeDepthPrior{}));
+  for (auto backend : {keylift::RefineOptions::Backend::kTinySolver,
+                       keylift::RefineOptions::Backend::kCeresProblem}) {
+    options.solver.backend = backend;
+    keylift::RefineResult with_prior;
+    if (!keylift::LiftAndRefine(observation, cad, camera, options, &with_prior) ||
+        std::abs(with_prior.box.location_in_cam.z() - 18.3) > 0.1) {
+      std::cerr << "solver_consumer: the custom depth prior did not pull the depth to 18.3 m\n";
+      return 1;
+    }
+    std::cout << "with a range prior of 18.3 m: z " << with_prior.box.location_in_cam.z() << "\n";
   }
   return 0;
 }
