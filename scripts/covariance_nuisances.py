@@ -22,14 +22,7 @@ Use frames the model was not trained on, and not the frames you report on.
 """
 import argparse, json, math, os, statistics, sys
 
-
-def iou(a, b):
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    if w <= 0 or h <= 0:
-        return 0.0
-    i = w * h
-    return i / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - i)
+from detection_matching import match_by_score
 
 
 def robust_std(values):
@@ -68,16 +61,7 @@ def main():
         with open(os.path.join(args.json, name)) as f:
             objects = json.load(f)["objects"]
         cars = read_cars(args.root, name[:-5])
-        used = set()
-        for o in sorted(objects, key=lambda o: -o["score"]):
-            best, best_iou = -1, 0.5
-            for t, car in enumerate(cars):
-                if t not in used and iou(o["box2d"], car["box2d"]) >= best_iou:
-                    best, best_iou = t, iou(o["box2d"], car["box2d"])
-            if best < 0:
-                continue
-            used.add(best)
-            car = cars[best]
+        for o, car in match_by_score(objects, cars, lambda car: car["box2d"]):
             for i in range(3):
                 log_ratio[i].append(math.log(o["dims_hwl"][i] / car["dims"][i]))
             errors = []

@@ -13,6 +13,8 @@ error is under 90 degrees (no front/back flip). 4 is perfect.
 """
 import argparse, json, math, os, statistics, sys
 
+from detection_matching import match_by_score
+
 CHI2_4_95 = 9.487729
 
 
@@ -25,15 +27,6 @@ def read_labels(path):
                 n = list(map(float, v[1:15]))
                 cars.append({"box2d": n[3:7], "loc": n[10:13], "yaw": n[13]})
     return cars
-
-
-def iou(a, b):
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    if w <= 0 or h <= 0:
-        return 0.0
-    i = w * h
-    return i / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - i)
 
 
 def solve(c, e):
@@ -74,16 +67,7 @@ def main():
         with open(os.path.join(args.json, name)) as f:
             objects = json.load(f)["objects"]
         truth = read_labels(os.path.join(args.gt, frame_id + ".txt"))
-        used = set()
-        for o in sorted(objects, key=lambda o: -o["score"]):
-            best, best_iou = -1, 0.5
-            for t, car in enumerate(truth):
-                if t not in used and iou(o["box2d"], car["box2d"]) >= best_iou:
-                    best, best_iou = t, iou(o["box2d"], car["box2d"])
-            if best < 0:
-                continue
-            used.add(best)
-            car = truth[best]
+        for o, car in match_by_score(objects, truth, lambda car: car["box2d"]):
             if "refined" not in o or "covariance_xyz_yaw" not in o or car["loc"][2] > args.max_depth:
                 continue
             r = o["refined"]

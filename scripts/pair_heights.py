@@ -15,15 +15,10 @@ of 0.87 means lifted cars land about 15 % too far.
 """
 import argparse, glob, json, os, statistics as st
 
+from detection_matching import match_by_score
+
 PAIRS = [("windshield_top_l", "windshield_bottom_l"), ("windshield_top_r", "windshield_bottom_r"),
          ("rearwindow_top_l", "rearwindow_bottom_l"), ("rearwindow_top_r", "rearwindow_bottom_r")]
-
-
-def iou(a, b):
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix * iy
-    return ix * iy / union if union > 0 else 0.0
 
 
 def ground_truth(root, frame):
@@ -48,19 +43,11 @@ def main():
     rows = []  # (true height px, ratio)
     for path in sorted(glob.glob(os.path.join(args.json, "*.json"))):
         d = json.load(open(path))
-        gts, used = ground_truth(args.root, d["id"]), set()
-        for o in sorted(d["objects"], key=lambda o: -o["score"]):
-            best, match = 0.5, -1
-            for i, g in enumerate(gts):
-                if i not in used and iou(o["box2d"], g[0]) >= best:
-                    best, match = iou(o["box2d"], g[0]), i
-            if match < 0:
-                continue
-            used.add(match)
+        for o, gt in match_by_score(d["objects"], ground_truth(args.root, d["id"]), lambda g: g[0]):
             names = [k["name"] for k in o["keypoints"]]
             for top, bottom in PAIRS:
                 it, ib = names.index(top), names.index(bottom)
-                t, b = gts[match][1][it], gts[match][1][ib]
+                t, b = gt[1][it], gt[1][ib]
                 pt, pb = o["keypoints"][it], o["keypoints"][ib]
                 true_height = abs(b[1] - t[1])
                 if t[2] and b[2] and pt["visibility"] >= 0.5 and pb["visibility"] >= 0.5 and true_height >= 4:
