@@ -77,13 +77,6 @@ void DetectorOptions::Check() const {
                                 std::to_string(covariance_shift_sigmas(1)) + ") (must be >= 0)");
   }
   refine_options.Check();
-  if (!refine_options.priors.refine_dimensions && refine_options.solver.backend ==
-                                                       RefineOptions::Backend::kCeresProblem &&
-      ((covariance_dims_sigmas.array() > 0.0).any() || (covariance_shift_sigmas.array() > 0.0).any())) {
-    throw std::invalid_argument(
-        "detector: covariance_dims_sigmas / covariance_shift_sigmas need the TinySolver back end "
-        "(refine_options.solver.backend kAuto or kTinySolver); set them to zero for kCeresProblem");
-  }
   const bool custom = input_width != 0 || input_height != 0;
   if (custom && (input_width < 32 || input_height < 32 || input_width % 32 != 0 || input_height % 32 != 0)) {
     throw std::invalid_argument("detector: input size " + std::to_string(input_width) + "x" +
@@ -293,13 +286,18 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
       o.noise.keypoint_sigma_px = std::min(min_sigma, 1e3);
-      const bool held_dims = !o.priors.refine_dimensions;
-      if (held_dims) o.covariance.dims_sigma_fraction = impl_->options.covariance_dims_sigmas;
-      if (held_dims && (impl_->options.covariance_shift_sigmas.array() > 0.0).any()) {
-        std::vector<double> sigmas;
-        for (int j = 0; j < kNumKeypoints; ++j) {
-          if (observation.confidence[j] > 0.0) sigmas.push_back(d.keypoint_sigma_px[j]);
-        }
+      // The nuisances replace refine_options.covariance's; they apply to the
+      // TinySolver back end only (held dims), and are zero otherwise.
+      const bool nuisances = !o.priors.refine_dimensions &&
+                             o.solver.backend != RefineOptions::Backend::kCeresProblem;
+      o.covariance.dims_sigma_fraction =
+          nuisances ? impl_->options.covariance_dims_sigmas : Eigen::Vector3d::Zero();
+      o.covariance.keypoint_shift_sigma_px.setZero();
+      std::vector<double> sigmas;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        if (observation.confidence[j] > 0.0) sigmas.push_back(d.keypoint_sigma_px[j]);
+      }
+      if (nuisances && !sigmas.empty()) {  // a lifted box has >= 2 visible keypoints
         std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
         o.covariance.keypoint_shift_sigma_px =
             impl_->options.covariance_shift_sigmas * std::min(sigmas[sigmas.size() / 2], 1e3);

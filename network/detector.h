@@ -69,9 +69,11 @@ struct DetectorOptions {
     return o;
   }();
   // The covariance's nuisances (RefineOptions::Covariance), errors of the
-  // network that the per-keypoint sigmas do not describe; zeros leave them
-  // out, and with refine_options.priors.refine_dimensions they are not used
-  // (the dimension prior is in that covariance). Defaults: the shipped
+  // network that the per-keypoint sigmas do not describe. They replace
+  // refine_options.covariance's nuisance fields; zeros leave them out, and
+  // they are not used with refine_options.priors.refine_dimensions (the
+  // dimension prior is in that covariance) or the kCeresProblem back end
+  // (they need TinySolver's). Defaults: the shipped
   // model's, measured on 200 frames of keylift synth seed 800001 by
   // scripts/covariance_nuisances.py (models/README.md); a model of your own
   // has its own.

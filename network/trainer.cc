@@ -248,6 +248,9 @@ std::string FormatDuration(double seconds) {
 TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   config.Check();
   if (options.out_dir.empty()) throw std::invalid_argument("train: --out is required");
+  if (!options.init_model.empty() && !options.init_backbone.empty()) {
+    throw std::invalid_argument("train: --init-model and --init-backbone exclude each other");
+  }
   if (options.data_dirs.empty() && options.synth_frames <= 0) {
     throw std::invalid_argument("train: give --data DIR (KITTI layout) and/or --synth N");
   }
@@ -288,9 +291,6 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   }
   const std::unique_ptr<SampleSource> source = ConcatSources(std::move(sources));
 
-  if (!options.init_model.empty() && !options.init_backbone.empty()) {
-    throw std::invalid_argument("train: --init-model and --init-backbone exclude each other");
-  }
   // The network of a model file the run continues from (--resume) or starts
   // from (--init-model): its config must be --config's but for the training
   // settings (stage lengths, learning rate, loss weights, ...), and its

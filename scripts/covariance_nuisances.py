@@ -35,16 +35,19 @@ def read_cars(root, frame_id):
     keypoints = os.path.join(root, "training", "keypoints_2", frame_id + ".txt")
     cars = []
     with open(labels) as fl, open(keypoints) as fk:
-        for number, (label, kp) in enumerate(zip(fl, fk), 1):
-            v, k = label.split(), kp.split()
-            if not v or v[0] != "Car":
-                continue
-            if len(v) < 15 or len(k) != 2 + 3 * 14:
-                sys.exit(f"{labels}:{number}: expected a KITTI label line and 44 keypoint fields")
-            n = list(map(float, v[1:15]))
-            kv = list(map(float, k[2:]))
-            cars.append({"box2d": n[3:7], "dims": n[7:10],
-                         "keypoints": [kv[3 * i:3 * i + 3] for i in range(14)]})
+        label_lines, keypoint_lines = fl.read().splitlines(), fk.read().splitlines()
+    if len(label_lines) != len(keypoint_lines):
+        sys.exit(f"{keypoints}: {len(keypoint_lines)} lines for the {len(label_lines)} of {labels}")
+    for number, (label, kp) in enumerate(zip(label_lines, keypoint_lines), 1):
+        v, k = label.split(), kp.split()
+        if not v or v[0] != "Car":
+            continue
+        if len(v) < 15 or len(k) != 2 + 3 * 14:
+            sys.exit(f"{labels}:{number}: expected a KITTI label line and 44 keypoint fields")
+        n = list(map(float, v[1:15]))
+        kv = list(map(float, k[2:]))
+        cars.append({"box2d": n[3:7], "dims": n[7:10],
+                     "keypoints": [kv[3 * i:3 * i + 3] for i in range(14)]})
     return cars
 
 

@@ -20,6 +20,12 @@
 // on ceres::Jet (value and Jacobian in one pass). A prior is a plain squared
 // term (no robust loss); the priors of one Refine() hold at most
 // kMaxCustomPriorResiduals residuals in all (RefineOptions::Check()).
+// Two things to know when writing one:
+//   - pose[3] is not wrapped during the solve (it may leave (-pi, pi]); the
+//     covariance is evaluated at the wrapped yaw. Write yaw terms that are
+//     periodic (compare sin/cos, or wrap the difference).
+//   - LiftAndRefineBatch evaluates one prior object from several threads at
+//     once: operator() must be const and keep no mutable state.
 #pragma once
 
 #include <memory>
@@ -39,7 +45,9 @@ class PosePrior {
   virtual int num_residuals() const = 0;  // 1..kMaxCustomPriorResiduals
   // residuals[num_residuals()] at pose[4] and, when jacobian is not null, the
   // row-major num_residuals() x 4 Jacobian d residuals / d pose. False: the
-  // prior cannot be evaluated there (the solver treats it as a failed step).
+  // prior cannot be evaluated there; both back ends reject such a step, a
+  // start that fails at its first pose fails, and a covariance that cannot be
+  // evaluated is kQualityCovarianceFailed.
   virtual bool Evaluate(const double* pose, double* residuals, double* jacobian) const = 0;
   // A new cost function over the one 4-parameter pose block; the caller (a
   // ceres::Problem) owns it.

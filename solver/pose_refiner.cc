@@ -53,7 +53,7 @@ struct TinyCostWithCeresTolerances {
   enum { NUM_RESIDUALS = kMaxResiduals, NUM_PARAMETERS = 4 };
 
   bool operator()(const double* pose, double* residuals, double* jacobian) const {
-    cost(pose, residuals, jacobian);
+    if (!cost(pose, residuals, jacobian)) return false;  // residuals +inf: the step is rejected
     if (jacobian != nullptr) {
       const Eigen::Map<const Eigen::Matrix<double, kMaxResiduals, 1>> f(residuals);
       const Eigen::Map<const Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
@@ -93,8 +93,13 @@ Solution SolveTiny(const ResidualBlocks& blocks,
   // slows the ill-conditioned depth direction to linear convergence.
   solver.options.initial_trust_region_radius = 1e8;
   Eigen::Vector4d pose = start;
-  const auto& summary = solver.Solve(function, &pose);
   Solution solution;
+  if (!blocks.custom().empty()) {
+    // TinySolver does not check its first evaluation; only a custom prior can fail one.
+    Eigen::Matrix<double, kMaxResiduals, 1> residuals;
+    if (!cost(start.data(), residuals.data(), nullptr)) return solution;  // ok = false
+  }
+  const auto& summary = solver.Solve(function, &pose);
   solution.pose = pose;
   solution.dims_hwl = dims_hwl;
   solution.initial_cost = summary.initial_cost;
@@ -194,7 +199,10 @@ void TinyCovariance(const ResidualBlocks& blocks,
   const TinyCost function(&blocks, solution.dims_hwl);
   Eigen::Matrix<double, kMaxResiduals, 1> residuals;
   Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
-  function(solution.pose.data(), residuals.data(), jacobian.data());
+  if (!function(solution.pose.data(), residuals.data(), jacobian.data())) {
+    *covariance_failed = true;  // a custom prior cannot be evaluated at the solution
+    return;
+  }
   const Eigen::Matrix4d information = jacobian.transpose() * jacobian;
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eigen(information);
   const Eigen::Vector4d values = eigen.eigenvalues();
@@ -210,8 +218,10 @@ void TinyCovariance(const ResidualBlocks& blocks,
 // model with a standard deviation s_n, the minimiser moves by -H^-1 J^T g_n
 // per unit of n (g_n = d residuals / d n, central differences of the same
 // blocks), so the covariance H^-1 gains s_n^2 a_n a_n^T, a_n = H^-1 J^T g_n.
-// `blocks` are those the covariance was computed from.
-void AddNuisanceSpread(const ObjectObservation& observation,
+// `blocks` are those the covariance was computed from, so with
+// covariance.box_sigma_px the gain is that of the covariance's residual model
+// (box term at that sigma). False when a custom prior cannot be evaluated.
+bool AddNuisanceSpread(const ObjectObservation& observation,
                        const CadTemplate& cad_template,
                        const Camera& camera,
                        const RefineOptions& options,
@@ -219,18 +229,20 @@ void AddNuisanceSpread(const ObjectObservation& observation,
                        const Solution& at,
                        Eigen::Matrix4d* covariance) {
   using Residuals = Eigen::Matrix<double, kMaxResiduals, 1>;
+  bool ok = true;
   auto evaluate = [&](const ResidualBlocks& with, const Eigen::Vector3d& dims_hwl) {
     Residuals residuals;
-    TinyCost(&with, dims_hwl)(at.pose.data(), residuals.data(), nullptr);
+    ok = TinyCost(&with, dims_hwl)(at.pose.data(), residuals.data(), nullptr) && ok;
     return residuals;
   };
   Residuals residuals;
   Eigen::Matrix<double, kMaxResiduals, 4> jacobian;
-  TinyCost(&blocks, at.dims_hwl)(at.pose.data(), residuals.data(), jacobian.data());
+  if (!TinyCost(&blocks, at.dims_hwl)(at.pose.data(), residuals.data(), jacobian.data())) return false;
   const Eigen::Matrix<double, 4, kMaxResiduals> gain = *covariance * jacobian.transpose();
+  Eigen::Matrix4d added = Eigen::Matrix4d::Zero();
   auto add = [&](const Residuals& derivative, double sigma) {
     const Eigen::Vector4d shift = gain * derivative;
-    *covariance += sigma * sigma * shift * shift.transpose();
+    added += sigma * sigma * shift * shift.transpose();
   };
   for (int k = 0; k < 3; ++k) {
     const double sigma = options.covariance.dims_sigma_fraction(k);
@@ -258,6 +270,9 @@ void AddNuisanceSpread(const ObjectObservation& observation,
             (2.0 * kStepPx),
         sigma);
   }
+  if (!ok || !added.allFinite()) return false;
+  *covariance += added;
+  return true;
 }
 
 bool HasNuisances(const RefineOptions& options) {
@@ -397,9 +412,11 @@ bool RefineFromStarts(const ObjectObservation& observation,
         covariance_blocks = &own_blocks;
       }
       TinyCovariance(*covariance_blocks, at_optimum, &result->covariance, &failed);
-      if (!failed && HasNuisances(options)) {
-        AddNuisanceSpread(observation, cad_template, camera, covariance_options,
-                          *covariance_blocks, at_optimum, &*result->covariance);
+      if (!failed && HasNuisances(options) &&
+          !AddNuisanceSpread(observation, cad_template, camera, covariance_options,
+                             *covariance_blocks, at_optimum, &*result->covariance)) {
+        result->covariance.reset();
+        failed = true;
       }
     }
     if (failed) result->quality_flags |= kQualityCovarianceFailed;

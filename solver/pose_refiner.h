@@ -135,8 +135,11 @@ struct RefineOptions {
     //   s_n^2 (H^-1 J^T g_n) (H^-1 J^T g_n)^T
     // to the covariance H^-1 (J: the residuals' Jacobian in the pose at the
     // solution, g_n their derivative in n, by central differences), the
-    // first-order spread of the minimiser under that error. 0 leaves a
-    // nuisance out. Both need the TinySolver back end (dims held).
+    // first-order spread of the minimiser under that error. H, J and g are
+    // those of the covariance's residuals: with box_sigma_px above, the box
+    // term at that sigma (so the spread of a minimiser that leans on the box
+    // less than the solved one does). 0 leaves a nuisance out. Both need the
+    // TinySolver back end (dims held).
     //   dims_sigma_fraction: of each of (h, w, l), relative (0.06 = 6 %).
     //   keypoint_shift_sigma_px: of a shift (u, v) shared by every keypoint, px.
     Eigen::Vector3d dims_sigma_fraction = Eigen::Vector3d::Zero();

@@ -52,7 +52,7 @@ struct SceneOptions {
   // out of the image at the side). The row takes its cars out of the frame's
   // sampled count, so cars per frame keep KITTI's distribution; it sits
   // inside the kerb line, along the road (facing either way, mostly with the
-  // traffic on the right), gaps 0.5-2.5 m, its first car 4-30 m ahead. 0 =
+  // traffic on the right), gaps 0.5-2.5 m, its first car 0-20 m ahead. 0 =
   // the scenes the shipped model was trained on (byte-identical).
   double parked_row_probability = 0.0;
   // Throws std::invalid_argument naming the field and value.

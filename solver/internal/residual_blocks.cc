@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include <glog/logging.h>
 
@@ -121,15 +122,23 @@ int EvaluateAll(const ResidualBlocks& blocks,
 
 bool TinyCost::operator()(const double* pose, double* residuals, double* jacobian) const {
   const PoseValue at(pose, dims_hwl);
+  // A custom prior that cannot be evaluated: infinite residuals, so that
+  // TinySolver rejects the step (it ignores the return value of a trial step)
+  // and a start that fails there has an infinite cost.
+  auto failed = [&] {
+    std::fill(residuals, residuals + kMaxResiduals, std::numeric_limits<double>::infinity());
+    if (jacobian != nullptr) std::fill(jacobian, jacobian + 4 * kMaxResiduals, 0.0);
+    return false;
+  };
   if (jacobian == nullptr) {
     const int used = EvaluateAll<false>(*blocks, at, residuals, nullptr);
-    if (used < 0) return false;  // a custom prior could not be evaluated
+    if (used < 0) return failed();
     std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
     return true;
   }
   std::array<PoseJacobianRow, kMaxResiduals> rows;
   const int used = EvaluateAll<true>(*blocks, at, residuals, rows.data());
-  if (used < 0) return false;
+  if (used < 0) return failed();
   std::fill(residuals + used, residuals + kMaxResiduals, 0.0);
   Eigen::Map<Eigen::Matrix<double, kMaxResiduals, 4>> j(jacobian);
   for (int r = 0; r < used; ++r) j.row(r) = rows[r];

@@ -123,7 +123,8 @@ void AddToProblem(const ResidualBlocks& blocks, double* pose, double* dims, cere
 
 // The ceres::TinySolver Function interface over the pose: residuals and, when
 // jacobian is not null, the column-major kMaxResiduals x 4 Jacobian; dims held
-// at dims_hwl. Needs blocks.num_residuals() <= kMaxResiduals (CHECKed).
+// at dims_hwl. Needs blocks.num_residuals() <= kMaxResiduals (CHECKed). False
+// (residuals +inf, Jacobian 0) when a custom prior cannot be evaluated.
 struct TinyCost {
   using Scalar = double;
   enum { NUM_RESIDUALS = kMaxResiduals, NUM_PARAMETERS = 4 };

@@ -262,8 +262,21 @@ TEST(DetectCommand, UsageErrors) {
                UsageError);
   EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--no-such-flag"}), 2);
   // The covariance nuisances: three and two values, not negative, dims held.
-  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--covariance-dims-sigma", "0.1,0.1"}), 2);
-  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--covariance-shift-sigma", "-1,0"}), 2);
+  // Every other argument is valid, so exit code 2 is the flag's doing (the
+  // same command with good values gets past parsing).
+  auto run = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                     dir.path() + "/out"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    try {
+      return RunCommand(&RunDetect, args);
+    } catch (const std::exception&) {
+      return -1;  // past parsing: the empty folder has no frames
+    }
+  };
+  EXPECT_NE(run({"--covariance-dims-sigma", "0.1,0.1,0.1", "--covariance-shift-sigma", "0.5,0.2"}), 2);
+  EXPECT_EQ(run({"--covariance-dims-sigma", "0.1,0.1"}), 2);
+  EXPECT_EQ(run({"--covariance-shift-sigma", "-1,0"}), 2);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
                                        "0.5,0.2"}),

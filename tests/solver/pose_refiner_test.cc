@@ -482,6 +482,16 @@ struct DepthPrior {
   }
 };
 
+// A custom prior that can never be evaluated.
+struct Unavailable {
+  static constexpr int kNumResiduals = 1;
+  template <typename T>
+  bool operator()(const T*, T* residuals) const {
+    residuals[0] = T(0.0);
+    return false;
+  }
+};
+
 TEST_F(PoseRefinerTest, CustomPriorReachesBothBackendsAndTheCovariance) {
   const Box3d truth = MakeBox(-2.0, 20.0, 1.1);
   const ObjectObservation obs =
@@ -505,6 +515,17 @@ TEST_F(PoseRefinerTest, CustomPriorReachesBothBackendsAndTheCovariance) {
   EXPECT_LT((*tiny.covariance)(2, 2), 1.0001 * 0.01 * 0.01);
   EXPECT_LT((*tiny.covariance)(2, 2), 0.1 * (*plain.covariance)(2, 2));
   EXPECT_NEAR((*ceres_result.covariance)(2, 2), (*tiny.covariance)(2, 2), 0.05 * (*tiny.covariance)(2, 2));
+
+  // A prior that cannot be evaluated: no back end returns a pose or a NaN.
+  for (auto backend : {RefineOptions::Backend::kTinySolver, RefineOptions::Backend::kCeresProblem}) {
+    RefineOptions failing;
+    failing.solver.backend = backend;
+    failing.covariance.compute = true;
+    failing.priors.custom = {MakePosePrior(Unavailable{})};
+    RefineResult result;
+    EXPECT_FALSE(LiftAndRefine(obs, template_, camera_, failing, &result)) << static_cast<int>(backend);
+    EXPECT_EQ(result.status, RefineStatus::kSolverFailed) << static_cast<int>(backend);
+  }
 
   RefineOptions bad;
   bad.priors.custom = {nullptr};

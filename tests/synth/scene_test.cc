@@ -98,8 +98,11 @@ TEST(SampleScene, ParkedRowsStandNoseToTailInsideAKerb) {
     auto parked_at = [&](const Box3d& box) {
       const double lateral = road.Lateral(box.location_in_cam.x(), box.location_in_cam.z());
       const double inset = std::min(std::abs(road.right_edge - lateral), std::abs(lateral - road.left_edge));
-      const double turn = std::abs(WrapAngle(box.yaw - (road.heading - 0.5 * kPi)));
-      const double aligned = std::min(turn, kPi - turn);
+      // The car's length axis (its object x, through the box's own rotation)
+      // against the road direction (sin h, 0, cos h) in camera 0.
+      const Eigen::Vector3d length_axis = box.CamFromObj().linear() * Eigen::Vector3d::UnitX();
+      const Eigen::Vector3d road_axis(std::sin(road.heading), 0.0, std::cos(road.heading));
+      const double aligned = std::acos(std::min(1.0, std::abs(length_axis.dot(road_axis))));
       return aligned <= 3.0 * kPi / 180.0 + 1e-9 && inset >= 0.5 * box.dims.w + 0.15 - 1e-9 &&
              inset <= 0.5 * box.dims.w + 0.5 + 1e-9;
     };
