@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", warmup, "untimed frames first")->capture_default_str()->check(CLI::Range(0, 1000));
   app.add_option("--seed", seed, "scene seed")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON");
+  bool no_nuisances = false;
+  app.add_flag("--no-covariance-nuisances", no_nuisances,
+               "leave the covariance nuisances out (DetectorOptions::covariance_dims_sigmas / "
+               "covariance_shift_sigmas = 0), to time what they cost");
   CLI11_PARSE(app, argc, argv);
 
   const auto templates = keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
@@ -78,6 +82,10 @@ int main(int argc, char** argv) {
   options.threads = threads;
   options.refine = true;
   options.refine_options.covariance.compute = true;
+  if (no_nuisances) {
+    options.covariance_dims_sigmas.setZero();
+    options.covariance_shift_sigmas.setZero();
+  }
   const keylift::network::Detector detector(model_path, options);
 
   std::vector<double> decode, network, lift, refine, draw, total, pnp, cars;
