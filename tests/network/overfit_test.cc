@@ -7,6 +7,8 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -237,6 +239,19 @@ TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
   }
 }
 
+// Both detectors on every frame of a KITTI-layout root: (a, b) per frame.
+std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> DetectWithBoth(
+    const std::string& root, const Detector& a, const Detector& b) {
+  const kitti::Dataset dataset(root);
+  std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> out;
+  for (const std::string& id : dataset.IdsIn("label_2")) {
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
+    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
+    out.emplace_back(a.Detect(image, camera), b.Detect(image, camera));
+  }
+  return out;
+}
+
 // DetectorOptions::hidden_pair_fallback: at a visibility threshold of 0.99
 // most detections have no visible vertical pair. Without the fallback those
 // are 2D-only; with it they are lifted from their most visible pair (and say
@@ -254,12 +269,8 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
   const Detector without(model, options);
   options.hidden_pair_fallback = true;
   const Detector with(model, options);
-  const kitti::Dataset dataset(dir.path());
   int fallbacks = 0, total = 0;
-  for (const std::string& id : dataset.IdsIn("label_2")) {
-    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
-    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
-    const std::vector<Detection> off = without.Detect(image, camera), on = with.Detect(image, camera);
+  for (const auto& [off, on] : DetectWithBoth(dir.path(), without, with)) {
     ASSERT_EQ(off.size(), on.size());
     for (size_t i = 0; i < on.size(); ++i) {
       ++total;
@@ -296,12 +307,8 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   options.covariance_dims_sigmas.setZero();
   options.covariance_shift_sigmas.setZero();
   const Detector without(model, options);
-  const kitti::Dataset dataset(dir.path());
   int compared = 0, widened = 0;
-  for (const std::string& id : dataset.IdsIn("label_2")) {
-    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
-    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
-    const std::vector<Detection> a = with.Detect(image, camera), b = without.Detect(image, camera);
+  for (const auto& [a, b] : DetectWithBoth(dir.path(), with, without)) {
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) {
       ASSERT_EQ(a[i].refined, b[i].refined);
