@@ -28,7 +28,8 @@ target_link_libraries(keylift_apps PRIVATE ${OpenCV_LIBS})
 # keylift synth: the synthetic dataset generator.
 target_link_libraries(keylift_apps PUBLIC keylift::synth)
 if(TARGET keylift_network)
-  target_sources(keylift_apps PRIVATE train_command.cc launcher.cc detect_command.cc detection_drawing.cc
+  target_sources(keylift_apps PRIVATE train_command.cc launcher.cc detect_command.cc calibrate_command.cc
+    detection_drawing.cc
     detector_demo_command.cc)
   target_link_libraries(keylift_apps PUBLIC keylift::network)
   target_compile_definitions(keylift_apps PUBLIC KEYLIFT_HAVE_NETWORK)

@@ -20,6 +20,7 @@ int RunMerge(int argc, char** argv);
 // Only with KEYLIFT_WITH_NETWORK (KEYLIFT_HAVE_NETWORK defined).
 int RunTrain(int argc, char** argv);
 int RunDetect(int argc, char** argv);
+int RunCalibrate(int argc, char** argv);
 int RunDetectorDemo(int argc, char** argv);
 
 }  // namespace keylift

@@ -192,11 +192,11 @@ int RunDetect(int argc, char** argv) {
   std::vector<double> covariance_dims, covariance_shift;
   app.add_option("--covariance-dims-sigma", covariance_dims,
                  "refinement: H,W,L relative uncertainty of the held dimensions, added to the covariance\n"
-                 "(0,0,0: left out; default 0.060,0.065,0.099, the shipped model's)")
+                 "(0,0,0: left out; default: the model file's calibration, see keylift calibrate)")
       ->expected(3)->delimiter(',')->check(CLI::Range(0.0, 10.0));
   app.add_option("--covariance-shift-sigma", covariance_shift,
                  "refinement: U,V sigma of a shift shared by an object's keypoints, in its median predicted\n"
-                 "keypoint sigma, added to the covariance (0,0: left out; default 0.54,0.24, the shipped model's)")
+                 "keypoint sigma, added to the covariance (0,0: left out; default: the model file's calibration)")
       ->expected(2)->delimiter(',')->check(CLI::Range(0.0, 100.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
@@ -241,6 +241,17 @@ int RunDetect(int argc, char** argv) {
   const std::optional<ShardSpec> shard =
       shard_text.empty() ? std::nullopt : std::optional<ShardSpec>(ParseShard(shard_text));
   const network::Detector detector(model_path, options);
+  if (options.refine && !options.refine_options.priors.refine_dimensions) {
+    const Eigen::Vector3d& d = detector.covariance_dims_sigmas();
+    const Eigen::Vector2d& u = detector.covariance_shift_sigmas();
+    const bool flags = !covariance_dims.empty() || !covariance_shift.empty();
+    std::fprintf(stderr, "keylift detect: covariance nuisances dims %.3f,%.3f,%.3f shift %.3f,%.3f (%s)\n", d(0), d(1),
+                 d(2), u(0), u(1),
+                 flags                  ? "flags, then the model's calibration"
+                 : detector.calibration() ? ("the model's calibration: " + detector.calibration()->source).c_str()
+                                          : "none: the model has no calibration, so the covariance is overconfident; "
+                                            "keylift calibrate measures one");
+  }
   std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
   if (frames.empty()) throw std::runtime_error("no images to detect on");
   std::vector<std::string> all_ids, failed_ids;

@@ -30,6 +30,7 @@ Commands() {
 #ifdef KEYLIFT_HAVE_NETWORK
           {"train", {&keylift::RunTrain, "train the network (staged losses, checkpoints, --resume)"}},
           {"detect", {&keylift::RunDetect, "3D cars in images with a trained model (KITTI results + JSON)"}},
+          {"calibrate", {&keylift::RunCalibrate, "measure a model's covariance calibration on labelled frames"}},
 #endif
       };
   return commands;

@@ -83,8 +83,8 @@ int main(int argc, char** argv) {
   options.refine = true;
   options.refine_options.covariance.compute = true;
   if (no_nuisances) {
-    options.covariance_dims_sigmas.setZero();
-    options.covariance_shift_sigmas.setZero();
+    options.covariance_dims_sigmas = Eigen::Vector3d::Zero();
+    options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
   }
   const keylift::network::Detector detector(model_path, options);
 

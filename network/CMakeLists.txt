@@ -7,6 +7,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Threads REQUIRED)
 keylift_add_library(NAME network
   SOURCES
+    calibration.cc
     config.cc
     backbone.cc
     ops.cc
@@ -21,7 +22,7 @@ keylift_add_library(NAME network
     detector.cc
     distributed.cc
     process_group.cc
-  PUBLIC_HEADERS backbone.h config.h consistency_loss.h data.h detector.h distributed.h keylift_net.h lift.h
+  PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detector.h distributed.h keylift_net.h lift.h
     model_file.h ops.h roi_heads.h rpn.h trainer.h  # not process_group.h (the trainer's)
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs

@@ -65,16 +65,18 @@ void DetectorOptions::Check() const {
   if (score_mode != "class" && score_mode != "auto" && !refine) {
     throw std::invalid_argument("detector: score_mode = '" + score_mode + "' needs refine");
   }
-  if (!(covariance_dims_sigmas.allFinite() && (covariance_dims_sigmas.array() >= 0.0).all())) {
+  if (covariance_dims_sigmas &&
+      !(covariance_dims_sigmas->allFinite() && (covariance_dims_sigmas->array() >= 0.0).all())) {
     throw std::invalid_argument("detector: covariance_dims_sigmas = (" +
-                                std::to_string(covariance_dims_sigmas(0)) + ", " +
-                                std::to_string(covariance_dims_sigmas(1)) + ", " +
-                                std::to_string(covariance_dims_sigmas(2)) + ") (must be >= 0)");
+                                std::to_string((*covariance_dims_sigmas)(0)) + ", " +
+                                std::to_string((*covariance_dims_sigmas)(1)) + ", " +
+                                std::to_string((*covariance_dims_sigmas)(2)) + ") (must be >= 0)");
   }
-  if (!(covariance_shift_sigmas.allFinite() && (covariance_shift_sigmas.array() >= 0.0).all())) {
+  if (covariance_shift_sigmas &&
+      !(covariance_shift_sigmas->allFinite() && (covariance_shift_sigmas->array() >= 0.0).all())) {
     throw std::invalid_argument("detector: covariance_shift_sigmas = (" +
-                                std::to_string(covariance_shift_sigmas(0)) + ", " +
-                                std::to_string(covariance_shift_sigmas(1)) + ") (must be >= 0)");
+                                std::to_string((*covariance_shift_sigmas)(0)) + ", " +
+                                std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
   refine_options.Check();
   const bool custom = input_width != 0 || input_height != 0;
@@ -132,12 +134,19 @@ struct Detector::Impl {
   DetectorOptions options;
   LoadedModel model;
   torch::Device device{torch::kCPU};
+  Eigen::Vector3d dims_sigmas = Eigen::Vector3d::Zero();   // resolved nuisances
+  Eigen::Vector2d shift_sigmas = Eigen::Vector2d::Zero();
 };
 
 Detector::Detector(const std::string& model_path, DetectorOptions options) : impl_(new Impl) {
   options.Check();
   impl_->options = options;
   impl_->model = LoadModelFile(model_path);
+  const std::optional<CovarianceCalibration>& calibration = impl_->model.calibration;
+  impl_->dims_sigmas = options.covariance_dims_sigmas.value_or(
+      calibration ? calibration->dims_sigmas : Eigen::Vector3d::Zero());
+  impl_->shift_sigmas = options.covariance_shift_sigmas.value_or(
+      calibration ? calibration->shift_sigmas : Eigen::Vector2d::Zero());
   impl_->device = torch::Device(options.device);
   at::globalContext().setFlushDenormal(true);  // see trainer.cc
   impl_->model.net->to(impl_->device);
@@ -149,6 +158,9 @@ Detector::~Detector() = default;
 const NetworkConfig& Detector::config() const { return impl_->model.config; }
 const std::vector<CadTemplate>& Detector::templates() const { return impl_->model.templates; }
 const DetectorOptions& Detector::options() const { return impl_->options; }
+const std::optional<CovarianceCalibration>& Detector::calibration() const { return impl_->model.calibration; }
+const Eigen::Vector3d& Detector::covariance_dims_sigmas() const { return impl_->dims_sigmas; }
+const Eigen::Vector2d& Detector::covariance_shift_sigmas() const { return impl_->shift_sigmas; }
 
 std::vector<Detection> Detector::Detect(const cv::Mat& image,
                                         const Camera& camera,
@@ -291,7 +303,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       const bool nuisances = !o.priors.refine_dimensions &&
                              o.solver.backend != RefineOptions::Backend::kCeresProblem;
       o.covariance.dims_sigma_fraction =
-          nuisances ? impl_->options.covariance_dims_sigmas : Eigen::Vector3d::Zero();
+          nuisances ? impl_->dims_sigmas : Eigen::Vector3d::Zero();
       o.covariance.keypoint_shift_sigma_px.setZero();
       std::vector<double> sigmas;
       for (int j = 0; j < kNumKeypoints; ++j) {
@@ -300,7 +312,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       if (nuisances && !sigmas.empty()) {  // a lifted box has >= 2 visible keypoints
         std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
         o.covariance.keypoint_shift_sigma_px =
-            impl_->options.covariance_shift_sigmas * std::min(sigmas[sigmas.size() / 2], 1e3);
+            impl_->shift_sigmas * std::min(sigmas[sigmas.size() / 2], 1e3);
       }
       o.covariance.compute = o.covariance.compute || impl_->options.ResolvedScoreMode() != "class";
       if (LiftAndRefine(observation, cad, image_camera, o, &d.refinement) &&
@@ -348,6 +360,7 @@ ValidationResult Validate(const std::string& model_path,
       split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(dataset.ImageSetPath(split));
   if (max_frames > 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
   std::vector<kitti::EvalFrame> frames;
+  CalibrationAccumulator calibration(options.visibility_threshold);
   double error_sum = 0.0;
   int64_t error_count = 0;
   for (const std::string& id : ids) {
@@ -361,6 +374,7 @@ ValidationResult Validate(const std::string& model_path,
     for (const Detection& d : detections) frame.detections.push_back(d.ToKittiObject());
     if (dataset.HasKeypoints(id)) {
       const std::vector<kitti::KeypointLabel> labels = kitti::ReadKeypointFile(dataset.KeypointsPath(id));
+      if (labels.size() == frame.ground_truth.size()) calibration.Add(detections, frame.ground_truth, labels);
       for (size_t g = 0; g < labels.size() && g < frame.ground_truth.size(); ++g) {
         if (!labels[g].labelled()) continue;
         // The best-overlapping detection, if IoU >= 0.5.
@@ -393,6 +407,12 @@ ValidationResult Validate(const std::string& model_path,
   v.ap3d_moderate_r40_iou07 = results[0].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
   v.ap3d_moderate_r40_iou05 = results[1].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
   v.mean_keypoint_error_px = error_count > 0 ? error_sum / error_count : 0.0;
+  try {
+    v.calibration = calibration.Finish(root + (split.empty() ? "" : " split " + split) + ", " +
+                                       std::to_string(calibration.frames()) + " frames");
+  } catch (const std::runtime_error& e) {
+    v.calibration_error = e.what();
+  }
   return v;
 }
 

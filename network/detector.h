@@ -17,6 +17,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,7 @@
 #include <opencv2/core.hpp>
 
 #include "kitti/label.h"
+#include "network/calibration.h"
 #include "network/config.h"
 #include "solver/box3d.h"
 #include "solver/camera.h"
@@ -73,19 +75,19 @@ struct DetectorOptions {
   // refine_options.covariance's nuisance fields; zeros leave them out, and
   // they are not used with refine_options.priors.refine_dimensions (the
   // dimension prior is in that covariance) or the kCeresProblem back end
-  // (they need TinySolver's). Defaults: the shipped
-  // model's, measured on 200 frames of keylift synth seed 800001 by
-  // scripts/covariance_nuisances.py (models/README.md); a model of your own
-  // has its own.
+  // (they need TinySolver's).
   //   covariance_dims_sigmas: relative error of (h, w, l), the robust std of
   //     log(predicted / true) -> dims_sigma_fraction.
   //   covariance_shift_sigmas: a shift (u, v) shared by an object's
   //     keypoints, in units of the median predicted sigma of its visible
   //     keypoints -> keypoint_shift_sigma_px of each object.
-  // On those frames they took the mean NEES of [x, y, z, yaw] over the cars
-  // without a front/back flip from 11.4 to 5.0 (median 5.6 to 2.5).
-  Eigen::Vector3d covariance_dims_sigmas = Eigen::Vector3d(0.060, 0.065, 0.099);
-  Eigen::Vector2d covariance_shift_sigmas = Eigen::Vector2d(0.54, 0.24);
+  // Unset (the default): the model file's calibration (network/calibration.h,
+  // `keylift calibrate`), or zeros for a model without one. The shipped
+  // model's, measured on 200 frames of keylift synth seed 800001, took the
+  // mean NEES of [x, y, z, yaw] over the cars without a front/back flip from
+  // 11.4 to 5.0 (median 5.6 to 2.5; models/README.md).
+  std::optional<Eigen::Vector3d> covariance_dims_sigmas;
+  std::optional<Eigen::Vector2d> covariance_shift_sigmas;
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one
   // size runs at another (multiples of 32).
@@ -145,6 +147,12 @@ class Detector {
   const NetworkConfig& config() const;
   const std::vector<CadTemplate>& templates() const;
   const DetectorOptions& options() const;
+  // The model file's calibration, if it has one.
+  const std::optional<CovarianceCalibration>& calibration() const;
+  // The nuisances Detect() uses: the options' where set, else the model's,
+  // else zero.
+  const Eigen::Vector3d& covariance_dims_sigmas() const;
+  const Eigen::Vector2d& covariance_shift_sigmas() const;
 
  private:
   struct Impl;
@@ -162,6 +170,10 @@ struct ValidationResult {
   double ap3d_moderate_r40_iou05 = 0.0;   // Car, lifted boxes
   double ap3d_moderate_r40_iou07 = 0.0;
   double mean_keypoint_error_px = 0.0;    // visible keypoints of matched cars (IoU >= 0.5)
+  // The covariance calibration measured on the same detections (as keylift
+  // calibrate would), or why there is none (too few cars matched).
+  std::optional<CovarianceCalibration> calibration;
+  std::string calibration_error;
 };
 ValidationResult Validate(const std::string& model_path,
                           const std::string& root,

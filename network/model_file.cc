@@ -120,12 +120,17 @@ std::vector<CadTemplate> TemplatesFromJson(const std::string& text, const std::s
 void SaveModelFile(const std::string& path,
                    KeyliftNet& net,
                    int64_t iteration,
-                   torch::optim::Optimizer* optimizer) {
+                   torch::optim::Optimizer* optimizer,
+                   const CovarianceCalibration* calibration) {
   torch::serialize::OutputArchive archive;
   archive.write("format", c10::IValue(std::string(kModelFormat)));
   archive.write("config", c10::IValue(ConfigToJson(net->config())));
   archive.write("templates", c10::IValue(TemplatesToJson(net->templates())));
   archive.write("iteration", c10::IValue(iteration));
+  if (calibration != nullptr) {
+    calibration->Check();
+    archive.write("calibration", c10::IValue(CalibrationToJson(*calibration)));
+  }
   torch::serialize::OutputArchive weights;
   net->save(weights);
   archive.write("model", weights);
@@ -170,6 +175,11 @@ LoadedModel LoadModelFile(const std::string& path) {
       iteration.isInt()) {
     model.iteration = iteration.toInt();
   }
+  c10::IValue calibration;
+  if (FromTorch(path, "bad calibration entry", [&] { return archive.try_read("calibration", calibration); })) {
+    if (!calibration.isString()) throw std::runtime_error(path + ": the calibration entry is not a string");
+    model.calibration = CalibrationFromJson(calibration.toStringRef(), path);
+  }
   model.net = FromTorch(path, "its config builds no network",
                         [&] { return KeyliftNet(model.config, model.templates); });
   torch::serialize::InputArchive weights;
@@ -178,6 +188,13 @@ LoadedModel LoadModelFile(const std::string& path) {
   }
   FromTorch(path, "weights do not match the config", [&] { model.net->load(weights); });
   return model;
+}
+
+void WriteCalibratedModel(const std::string& model_path,
+                          const CovarianceCalibration& calibration,
+                          const std::string& out_path) {
+  LoadedModel model = LoadModelFile(model_path);
+  SaveModelFile(out_path, model.net, model.iteration, nullptr, &calibration);
 }
 
 bool LoadOptimizerState(const std::string& path, torch::optim::Optimizer* optimizer) {

@@ -1,6 +1,8 @@
 // The keylift model file (DESIGN §5b): one file holding the format version,
 // the network config (JSON), the CAD template table (JSON: name, mean dims,
-// keypoints) and the weights, as a torch::serialize archive; a training
+// keypoints), the weights and, once `keylift calibrate` has measured it, the
+// covariance calibration (JSON, network/calibration.h; a file without one
+// is still format keylift-model-1), as a torch::serialize archive; a training
 // checkpoint is the same file plus the optimizer state and the iteration.
 // Written atomically (temporary file + rename). Loading a file of another
 // format version, a truncated file or something that is not a model file is
@@ -14,11 +16,13 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <torch/torch.h>
 
+#include "network/calibration.h"
 #include "network/config.h"
 #include "network/keylift_net.h"
 #include "solver/cad_template.h"
@@ -32,13 +36,23 @@ struct LoadedModel {
   std::vector<CadTemplate> templates;
   KeyliftNet net{nullptr};
   int64_t iteration = 0;
+  std::optional<CovarianceCalibration> calibration;  // none until keylift calibrate
 };
 
-// Writes net (+ the optimizer state and iteration when optimizer is given).
+// Writes net (+ the optimizer state and iteration when optimizer is given,
+// + the calibration when given).
 void SaveModelFile(const std::string& path,
                    KeyliftNet& net,
                    int64_t iteration,
-                   torch::optim::Optimizer* optimizer = nullptr);
+                   torch::optim::Optimizer* optimizer = nullptr,
+                   const CovarianceCalibration* calibration = nullptr);
+
+// model_path's network, templates and iteration, with `calibration` in place
+// of any it had, written to out_path (atomically; may be model_path itself).
+// A checkpoint's optimizer state is not copied: the result is a model file.
+void WriteCalibratedModel(const std::string& model_path,
+                          const CovarianceCalibration& calibration,
+                          const std::string& out_path);
 
 // Reads a model file and builds the network it describes (on the CPU).
 LoadedModel LoadModelFile(const std::string& path);

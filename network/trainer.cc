@@ -10,6 +10,7 @@
 #include <fstream>
 #include <iostream>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -424,6 +425,8 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   TrainSummary summary;
   summary.iterations = start;
   const auto begin = std::chrono::steady_clock::now();
+  std::optional<CovarianceCalibration> final_calibration;  // from the last validation
+  std::string calibration_error;
   auto last_log = begin;
   int64_t images_since_log = 0;
   const std::vector<torch::Tensor> parameters = net->parameters();
@@ -543,6 +546,10 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         detector_options.threads = options.threads;
         const ValidationResult v = Validate(checkpoint, options.val_dir, options.val_split,
                                             train.val_frames, detector_options);
+        if (last) {
+          final_calibration = v.calibration;
+          calibration_error = v.calibration_error;
+        }
         std::ofstream val((fs::path(options.out_dir) / "val.csv").string(), std::ios::app);
         val << done << "," << v.ap2d_moderate_r40 << "," << v.ap3d_moderate_r40_iou05 << ","
             << v.ap3d_moderate_r40_iou07 << "," << v.mean_keypoint_error_px << "\n";
@@ -561,9 +568,22 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   // Also when --max-iterations stops at the checkpoint itself: the model
   // file of that checkpoint.
   if (writer && summary.iterations == total) {
-    // The model file: weights, config and templates, without the optimizer.
+    // The model file: weights, config, templates and the covariance
+    // calibration measured by the last validation, without the optimizer.
     net->to(torch::kCPU);
-    SaveModelFile(summary.model_path, net, summary.iterations);
+    SaveModelFile(summary.model_path, net, summary.iterations, nullptr,
+                  final_calibration ? &*final_calibration : nullptr);
+    if (!quiet) {
+      if (final_calibration) {
+        std::fprintf(stderr, "model.pt: covariance calibration from %s: dims %.3f,%.3f,%.3f shift %.3f,%.3f\n",
+                     final_calibration->source.c_str(), final_calibration->dims_sigmas(0),
+                     final_calibration->dims_sigmas(1), final_calibration->dims_sigmas(2),
+                     final_calibration->shift_sigmas(0), final_calibration->shift_sigmas(1));
+      } else {
+        std::fprintf(stderr, "model.pt: no covariance calibration (%s); keylift calibrate measures one\n",
+                     options.val_dir.empty() ? "no --val" : calibration_error.c_str());
+      }
+    }
   }
   return summary;
 }

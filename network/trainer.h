@@ -5,7 +5,9 @@
 //   RUN_DIR/loss.png               the loss curves (log scale)
 //   RUN_DIR/val.csv                validation AP (with val_dir)
 //   RUN_DIR/checkpoints/last.pt    model + optimizer + iteration (atomic)
-//   RUN_DIR/model.pt               the final model file
+//   RUN_DIR/model.pt               the final model file (with the covariance calibration
+//                                  of the last validation, network/calibration.h, when
+//                                  val_dir gives enough cars)
 //
 // Determinism: iteration i's samples, flips and RoI sampling depend only on
 // (train.seed, i, micro-batch index), so a resumed run continues the same

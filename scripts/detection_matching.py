@@ -1,6 +1,6 @@
 """Matching of `keylift detect` objects to ground truth by 2D IoU (python3, stdlib only).
 
-Shared by scripts/nees.py, scripts/pair_heights.py and scripts/covariance_nuisances.py (each
+Shared by scripts/nees.py and scripts/pair_heights.py (each
 imports it from its own folder): objects in descending score, each matched to the still
 unmatched ground-truth box of highest IoU >= min_iou, as keylift eval's pose errors do.
 """

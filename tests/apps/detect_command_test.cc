@@ -255,6 +255,58 @@ TEST(DetectCommand, ShardedDetectionMergedEqualsOneRunByteForByte) {
   EXPECT_EQ(ShardRange(5, {1, 2}), std::make_pair(size_t{2}, size_t{5}));
 }
 
+// keylift calibrate on held-out scenes writes a model whose calibration the
+// detector then uses; a frame without keypoint labels fails alone (exit 3),
+// too few cars is an error, and --out may not be a folder.
+TEST(CalibrateCommand, WritesTheModelTheDetectorUses) {
+  synth::testing::TempDir dir("calibrate");
+  const std::string root = dir.path() + "/scenes", out = dir.path() + "/calibrated.pt";
+  ASSERT_EQ(WriteScenes(root, 24), 0);
+  const std::string report = dir.path() + "/calibration.json";
+  ASSERT_EQ(RunCommand(&RunCalibrate, {"calibrate", "--kitti-root", root, "--out", out, "--report", report,
+                                       "--threads", "2"}),
+            0);
+  const network::Detector detector(out);
+  ASSERT_TRUE(detector.calibration().has_value());
+  const network::CovarianceCalibration& c = *detector.calibration();
+  EXPECT_EQ(c.frames, 24);
+  EXPECT_GE(c.matched_cars, 24);
+  EXPECT_NE(c.source.find(root), std::string::npos) << c.source;
+  // The shipped model's dims are good to a few per cent, not perfect.
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_GT(c.dims_sigmas(k), 0.01) << k;
+    EXPECT_LT(c.dims_sigmas(k), 0.3) << k;
+  }
+  EXPECT_GT(c.measured_shift(0), c.independent_shift(0));
+  EXPECT_EQ(detector.covariance_dims_sigmas(), c.dims_sigmas);
+  std::ifstream in(report);
+  const nlohmann::json saved = nlohmann::json::parse(in);
+  EXPECT_EQ(saved.at("dims_sigmas").at(2).get<double>(), c.dims_sigmas(2));
+  // keylift train's validation (which calibrates the final model.pt) measures the same.
+  network::DetectorOptions options;
+  options.threads = 2;
+  const network::ValidationResult v = network::Validate(network::DefaultModelPath(), root, "", 0, options);
+  ASSERT_TRUE(v.calibration.has_value()) << v.calibration_error;
+  EXPECT_EQ(v.calibration->dims_sigmas, c.dims_sigmas);
+  EXPECT_EQ(v.calibration->shift_sigmas, c.shift_sigmas);
+  EXPECT_EQ(v.calibration->matched_cars, c.matched_cars);
+
+  // One frame without its keypoints file: reported, the rest still calibrate.
+  const fs::path keypoints = fs::path(root) / "training" / "keypoints_2" / "000003.txt";
+  ASSERT_TRUE(fs::exists(keypoints));
+  fs::remove(keypoints);
+  EXPECT_EQ(RunCommand(&RunCalibrate, {"calibrate", "--kitti-root", root, "--out", out}), 3);
+  EXPECT_EQ(network::Detector(out).calibration()->frames, 23);
+  try {
+    RunCommand(&RunCalibrate, {"calibrate", "--kitti-root", root, "--max-frames", "2", "--out", out});
+    ADD_FAILURE() << "two frames calibrated";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("calibration needs"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RunCommand(&RunCalibrate, {"calibrate", "--kitti-root", root, "--out", dir.path()}), UsageError);
+  EXPECT_EQ(RunCommand(&RunCalibrate, {"calibrate", "--out", out}), 2);  // --kitti-root is required
+}
+
 TEST(DetectCommand, UsageErrors) {
   synth::testing::TempDir dir("detect_usage");
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",

@@ -9,6 +9,8 @@ endif()
 keylift_add_test(lift_test.cc LINK keylift::network)
 keylift_add_test(consistency_loss_test.cc LINK keylift::network)
 keylift_add_test(config_test.cc LINK keylift::network)
+find_package(nlohmann_json 3 REQUIRED)
+keylift_add_test(calibration_test.cc LINK keylift::network nlohmann_json::nlohmann_json)
 target_compile_definitions(network_config_test PRIVATE
   KEYLIFT_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 keylift_add_test(model_file_test.cc LINK keylift::network)

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <fstream>
 #include <iterator>
+#include <cmath>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -15,6 +16,7 @@
 
 #include "cad_models/template_library.h"
 #include "network/config.h"
+#include "network/detector.h"
 #include "network/keylift_net.h"
 
 namespace keylift::network {
@@ -237,6 +239,64 @@ TEST_F(ModelFileTest, AnotherFormatVersionIsRejectedNamingBoth) {
     archive.save_to(no_config);
   }
   ExpectLoadError(no_config, {no_config, "config"});
+}
+
+// The calibration travels in the model file: none until written, the same
+// network with it, and the Detector uses it unless the options say otherwise.
+TEST_F(ModelFileTest, CalibrationIsStoredAndTheDetectorUsesIt) {
+  const std::string plain = Path("plain.pt"), calibrated = Path("calibrated.pt");
+  SaveModelFile(plain, net_, 11);
+  EXPECT_FALSE(LoadModelFile(plain).calibration.has_value());
+  {
+    const Detector detector(plain);
+    EXPECT_FALSE(detector.calibration().has_value());
+    EXPECT_EQ(detector.covariance_dims_sigmas(), Eigen::Vector3d::Zero());
+    EXPECT_EQ(detector.covariance_shift_sigmas(), Eigen::Vector2d::Zero());
+  }
+  CovarianceCalibration c;
+  c.dims_sigmas = Eigen::Vector3d(0.06, 0.07, 0.1);
+  c.shift_sigmas = Eigen::Vector2d(0.4, 0.2);
+  c.source = "test";
+  c.frames = 3;
+  WriteCalibratedModel(plain, c, calibrated);
+  const LoadedModel loaded = LoadModelFile(calibrated);
+  ASSERT_TRUE(loaded.calibration.has_value());
+  EXPECT_EQ(loaded.calibration->dims_sigmas, c.dims_sigmas);
+  EXPECT_EQ(loaded.calibration->shift_sigmas, c.shift_sigmas);
+  EXPECT_EQ(loaded.calibration->source, "test");
+  EXPECT_EQ(loaded.iteration, 11);
+  ExpectSameTensors(net_->named_parameters(), loaded.net->named_parameters());
+  {
+    const Detector detector(calibrated);
+    EXPECT_EQ(detector.covariance_dims_sigmas(), c.dims_sigmas);
+    EXPECT_EQ(detector.covariance_shift_sigmas(), c.shift_sigmas);
+    DetectorOptions options;
+    options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
+    const Detector overridden(calibrated, options);
+    EXPECT_EQ(overridden.covariance_dims_sigmas(), c.dims_sigmas);
+    EXPECT_EQ(overridden.covariance_shift_sigmas(), Eigen::Vector2d::Zero());
+  }
+  // Rewriting in place replaces the calibration.
+  c.dims_sigmas(0) = 0.2;
+  WriteCalibratedModel(calibrated, c, calibrated);
+  EXPECT_EQ(LoadModelFile(calibrated).calibration->dims_sigmas(0), 0.2);
+  // A malformed calibration entry is an error naming the file.
+  const std::string bad = Path("bad_calibration.pt");
+  {
+    torch::serialize::OutputArchive archive;
+    archive.write("format", c10::IValue(std::string(kModelFormat)));
+    archive.write("config", c10::IValue(ConfigToJson(config_)));
+    archive.write("templates", c10::IValue(TemplatesToJson(templates_)));
+    archive.write("calibration", c10::IValue(std::string("{\"dims_sigmas\": [0.1]}")));
+    torch::serialize::OutputArchive weights;
+    net_->save(weights);
+    archive.write("model", weights);
+    archive.save_to(bad);
+  }
+  ExpectLoadError(bad, {bad, "bad covariance calibration", "dims_sigmas"});
+  c.shift_sigmas(1) = std::nan("");
+  EXPECT_THROW(SaveModelFile(Path("nan.pt"), net_, 0, nullptr, &c), std::invalid_argument);
+  EXPECT_FALSE(std::filesystem::exists(Path("nan.pt")));
 }
 
 // fuzz/fuzz_model_file's findings, two 6.9 KB mutations of a real model file.

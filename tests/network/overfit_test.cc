@@ -282,7 +282,9 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
         EXPECT_EQ(on[i].lift.status, LiftStatus::kOk);
       } else {
         EXPECT_EQ(on[i].has_box3d, off[i].has_box3d);
-        if (on[i].has_box3d) EXPECT_EQ(on[i].box.location_in_cam, off[i].box.location_in_cam);
+        if (on[i].has_box3d) {
+          EXPECT_EQ(on[i].box.location_in_cam, off[i].box.location_in_cam);
+        }
       }
     }
   }
@@ -303,9 +305,11 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   options.refine = true;
   options.score_mode = "class";  // the ranking does not move with the covariance
   options.refine_options.covariance.compute = true;
+  options.covariance_dims_sigmas = Eigen::Vector3d(0.060, 0.065, 0.099);
+  options.covariance_shift_sigmas = Eigen::Vector2d(0.45, 0.21);
   const Detector with(model, options);
-  options.covariance_dims_sigmas.setZero();
-  options.covariance_shift_sigmas.setZero();
+  options.covariance_dims_sigmas = Eigen::Vector3d::Zero();
+  options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
   const Detector without(model, options);
   int compared = 0, widened = 0;
   for (const auto& [a, b] : DetectWithBoth(dir.path(), with, without)) {
@@ -324,7 +328,7 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   EXPECT_GT(compared, 0) << "no refined detection: the test compares nothing";
   // Most grow by well over 5 %; a few with sigma_z of tens of metres barely.
   EXPECT_GT(widened, compared / 2) << widened << " of " << compared;
-  options.covariance_shift_sigmas(1) = -0.1;
+  options.covariance_shift_sigmas = Eigen::Vector2d(0.2, -0.1);
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
