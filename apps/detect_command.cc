@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 
 #include <cctype>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <unistd.h>
@@ -85,6 +86,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
       j["covariance_xyz_yaw"] = cov;
       j["geometric_confidence"] = d.geometric_confidence;
     }
+    if (d.ground_corrected) j["ground_scale"] = d.ground_scale;  // --frame-ground moved "refined"
   }
   return j;
 }
@@ -189,6 +191,24 @@ int RunDetect(int argc, char** argv) {
                "its covariance keeps the box term)");
   app.add_option("--dims-sigma", options.refine_options.priors.dims_sigma_m, "refinement: dimension prior sigma, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+  app.add_flag("--ground", options.refine_options.priors.use_ground_plane,
+               "refinement: ground-plane prior, each box's bottom centre --camera-height below the camera\n"
+               "(flat ground; with --refine-dims it sets the scale the image alone cannot)");
+  app.add_option("--camera-height", options.refine_options.priors.ground_offset_m,
+                 "refinement: camera height above the ground, m (KITTI 1.65)")
+      ->capture_default_str()->check(CLI::Range(0.1, 100.0));
+  app.add_flag("--frame-ground", options.frame_ground,
+               "refinement: fit one ground plane per frame to its cars (--camera-height below the camera,\n"
+               "tilt fitted) and correct each car's scale towards the plane of the others (solver/frame_ground.h)");
+  app.add_option("--frame-ground-sigma", options.frame_ground_options.height_sigma_m,
+                 "--frame-ground: sigma of the ground's height under a car beyond what the fitted tilt explains, m")
+      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+  double tilt_sigma_deg = options.frame_ground_options.tilt_sigma_rad * 180.0 / M_PI;
+  app.add_option("--frame-ground-tilt", tilt_sigma_deg, "--frame-ground: prior sigma of the plane's pitch and roll, degrees")
+      ->capture_default_str()->check(CLI::Range(0.01, 45.0));
+  app.add_option("--ground-sigma", options.refine_options.priors.ground_sigma_m,
+                 "refinement: ground-plane prior sigma, m (slopes, pitch, suspension)")
+      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   std::vector<double> covariance_dims, covariance_shift;
   app.add_option("--covariance-dims-sigma", covariance_dims,
                  "refinement: H,W,L relative uncertainty of the held dimensions, added to the covariance\n"
@@ -207,6 +227,9 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   options.hidden_pair_fallback = !no_fallback;
+  options.frame_ground_options.camera_height_m = options.refine_options.priors.ground_offset_m;
+  options.frame_ground_options.tilt_sigma_rad = tilt_sigma_deg * M_PI / 180.0;
+  if (options.frame_ground && !options.refine) throw UsageError("--frame-ground needs --refine");
   options.refine_options.covariance.compute = options.refine;
   if (!covariance_dims.empty()) {
     options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);

@@ -79,6 +79,8 @@ void DetectorOptions::Check() const {
                                 std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
   refine_options.Check();
+  frame_ground_options.Check();
+  if (frame_ground && !refine) throw std::invalid_argument("detector: frame_ground needs refine");
   const bool custom = input_width != 0 || input_height != 0;
   if (custom && (input_width < 32 || input_height < 32 || input_width % 32 != 0 || input_height % 32 != 0)) {
     throw std::invalid_argument("detector: input size " + std::to_string(input_width) + "x" +
@@ -314,7 +316,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         o.covariance.keypoint_shift_sigma_px =
             impl_->shift_sigmas * std::min(sigmas[sigmas.size() / 2], 1e3);
       }
-      o.covariance.compute = o.covariance.compute || impl_->options.ResolvedScoreMode() != "class";
+      o.covariance.compute = o.covariance.compute || impl_->options.ResolvedScoreMode() != "class" ||
+                             impl_->options.frame_ground;
       if (LiftAndRefine(observation, cad, image_camera, o, &d.refinement) &&
           !(d.refinement.quality_flags & kQualityBehindCamera) && Plausible(d.refinement.box)) {
         d.refined = true;
@@ -326,6 +329,28 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
     }
     detections.push_back(std::move(d));
+  }
+  if (impl_->options.frame_ground) {
+    std::vector<FrameGroundObject> objects;
+    std::vector<Detection*> owners;
+    for (Detection& d : detections) {
+      if (!d.refined || !d.refinement.covariance) continue;
+      objects.push_back({d.box, *d.refinement.covariance,
+                         d.class_score >= impl_->options.frame_ground_min_class_score});
+      owners.push_back(&d);
+    }
+    const FrameGroundResult ground = ApplyFrameGround(objects, impl_->options.frame_ground_options);
+    for (size_t k = 0; k < owners.size(); ++k) {
+      if (!ground.applied[k] || !Plausible(ground.boxes[k])) continue;
+      Detection& d = *owners[k];
+      d.box = d.refinement.box = ground.boxes[k];
+      d.refinement.covariance = ground.covariances[k];
+      d.ground_corrected = true;
+      d.ground_scale = ground.scale[k];
+      if (ground.covariances[k](2, 2) >= 0.0) {
+        d.geometric_confidence = 1.0 / (1.0 + std::sqrt(ground.covariances[k](2, 2)));
+      }
+    }
   }
   const std::string score_mode = impl_->options.ResolvedScoreMode();
   if (score_mode != "class") {

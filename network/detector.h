@@ -29,6 +29,7 @@
 #include "network/config.h"
 #include "solver/box3d.h"
 #include "solver/camera.h"
+#include "solver/frame_ground.h"
 #include "solver/lifting.h"
 #include "solver/object_observation.h"
 #include "solver/pose_refiner.h"
@@ -88,6 +89,15 @@ struct DetectorOptions {
   // 11.4 to 5.0 (median 5.6 to 2.5; models/README.md).
   std::optional<Eigen::Vector3d> covariance_dims_sigmas;
   std::optional<Eigen::Vector2d> covariance_shift_sigmas;
+  // One ground plane per frame from all its refined cars (solver/frame_ground.h):
+  // each refined car with a covariance takes the plane fitted to the others
+  // (those with class score >= frame_ground_min_class_score) as a measurement
+  // of its scale, which corrects its location, dims and covariance. Needs
+  // refine and the covariance (refine_options.covariance.compute, which the
+  // geometric scores imply).
+  bool frame_ground = false;
+  FrameGroundOptions frame_ground_options;
+  double frame_ground_min_class_score = 0.5;
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one
   // size runs at another (multiples of 32).
@@ -113,6 +123,10 @@ struct Detection {
   bool lift_from_hidden_pair = false;    // lifted by DetectorOptions::hidden_pair_fallback
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
+  // DetectorOptions::frame_ground corrected the refined box (and its
+  // covariance) by this factor of scale.
+  bool ground_corrected = false;
+  double ground_scale = 1.0;
   bool has_box3d = false;                // lift (or refinement) succeeded
   Box3d box;                             // refined when refined, else lifted
   // A KITTI result line (type Car, alpha, 2D box, 3D box, score); without a 3D

@@ -329,6 +329,9 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_NE(run({"--covariance-dims-sigma", "0.1,0.1,0.1", "--covariance-shift-sigma", "0.5,0.2"}), 2);
   EXPECT_EQ(run({"--covariance-dims-sigma", "0.1,0.1"}), 2);
   EXPECT_EQ(run({"--covariance-shift-sigma", "-1,0"}), 2);
+  EXPECT_NE(run({"--ground", "--camera-height", "1.2", "--ground-sigma", "0.3"}), 2);
+  EXPECT_EQ(run({"--ground", "--ground-sigma", "0"}), 2);
+  EXPECT_EQ(run({"--camera-height", "-1"}), 2);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
                                        "0.5,0.2"}),

@@ -332,6 +332,46 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
+// DetectorOptions::frame_ground corrects refined boxes by the plane of the
+// frame's other cars: dims and location scale together, the class score does
+// not move, and the depth variance does not grow.
+TEST(DetectorTest, FrameGroundRescalesRefinedBoxesAndNarrowsTheirDepth) {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr);
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const TempDir dir("frame_ground");
+  WriteFrames(dir.path(), 3, 1242, 375, 31);
+  DetectorOptions options;
+  options.threads = 1;
+  options.refine = true;
+  const Detector plain(model, options);
+  options.frame_ground = true;
+  const Detector grounded(model, options);
+  int corrected = 0, moved = 0;
+  for (const auto& [a, b] : DetectWithBoth(dir.path(), grounded, plain)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].class_score, b[i].class_score);
+      if (!a[i].ground_corrected) {
+        if (a[i].has_box3d) {
+          EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+        }
+        continue;
+      }
+      ++corrected;
+      ASSERT_TRUE(b[i].refined);
+      EXPECT_NEAR(a[i].box.dims.h, b[i].box.dims.h * a[i].ground_scale, 1e-9);
+      EXPECT_NEAR(a[i].box.dims.l, b[i].box.dims.l * a[i].ground_scale, 1e-9);
+      EXPECT_LE((*a[i].refinement.covariance)(2, 2), (*b[i].refinement.covariance)(2, 2) * (1 + 1e-9));
+      moved += std::abs(a[i].ground_scale - 1.0) > 0.01;
+    }
+  }
+  EXPECT_GT(corrected, 0) << "no detection was corrected: the test compares nothing";
+  EXPECT_GT(moved, 0);
+  options.refine = false;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
 TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   const TempDir dir("overfit");
   const int width = 512, height = 160;
@@ -347,6 +387,7 @@ TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   TrainOptions options;
   options.out_dir = dir.path() + "/run";
   options.data_dirs = {data};
+  options.val_dir = data;  // the final validation calibrates model.pt when enough cars match
   options.threads = 2;
   options.quiet = true;
   const TrainSummary summary = Train(config, options);
@@ -362,6 +403,15 @@ TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   EXPECT_GT(ap, 90.0);
   EXPECT_LT(v.mean_keypoint_error_px, 2.0);
   EXPECT_GT(v.mean_keypoint_error_px, 0.0);  // a matched car was measured
+  // model.pt carries the calibration of the trainer's last validation (the
+  // same frames and detections as v), or none when that found too few cars.
+  const Detector trained(summary.model_path);
+  std::cout << "calibration: " << (v.calibration ? "measured" : v.calibration_error) << "\n";
+  ASSERT_EQ(trained.calibration().has_value(), v.calibration.has_value());
+  if (v.calibration) {
+    EXPECT_EQ(trained.calibration()->dims_sigmas, v.calibration->dims_sigmas);
+    EXPECT_EQ(trained.calibration()->shift_sigmas, v.calibration->shift_sigmas);
+  }
 }
 
 TEST(TrainerTest, SameSeedSameLossCurveAndResumeContinuesIt) {

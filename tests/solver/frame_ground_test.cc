@@ -1,0 +1,159 @@
+// ApplyFrameGround on frames of cars standing on a tilted plane, each seen
+// with a random scale error along its ray (what wrong dims do): the plane of
+// the others must take most of each car's scale error out, with a covariance
+// that matches the error that is left, and leave alone what it should.
+#include "solver/frame_ground.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+namespace keylift {
+namespace {
+
+constexpr double kHeight = 1.65;
+
+struct Frame {
+  std::vector<FrameGroundObject> objects;
+  std::vector<Eigen::Vector3d> truth;  // bottom centres on the plane
+};
+
+// Cars at (x, z) on y = h + a x + b z, observed at s * truth with
+// log s ~ N(0, scale_sigma); covariance: scale_sigma |p| along the ray, 0.05 m
+// across it, 0.1 rad of yaw.
+Frame MakeFrame(std::mt19937* rng, int cars, double a, double b, double scale_sigma) {
+  std::uniform_real_distribution<double> x(-8.0, 8.0), z(6.0, 45.0);
+  std::normal_distribution<double> n(0.0, 1.0);
+  Frame f;
+  for (int k = 0; k < cars; ++k) {
+    const double xk = x(*rng), zk = z(*rng);
+    const Eigen::Vector3d t(xk, kHeight + a * xk + b * zk, zk);
+    const Eigen::Vector3d p = t * std::exp(scale_sigma * n(*rng));
+    const Eigen::Vector3d u = p.normalized();
+    Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
+    const double along = scale_sigma * p.norm();
+    c.topLeftCorner<3, 3>() = along * along * u * u.transpose() +
+                              0.05 * 0.05 * (Eigen::Matrix3d::Identity() - u * u.transpose());
+    c(3, 3) = 0.01;
+    FrameGroundObject o;
+    o.box.location_in_cam = p;
+    o.box.dims = Dimensions{1.5, 1.6, 3.9};
+    o.covariance = c;
+    f.objects.push_back(o);
+    f.truth.push_back(t);
+  }
+  return f;
+}
+
+TEST(FrameGround, TakesMostOfTheScaleErrorOutWithACalibratedCovariance) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> tilt(-0.0175, 0.0175);  // +-1 degree
+  double before = 0.0, after = 0.0, nees = 0.0;
+  int count = 0;
+  for (int frame = 0; frame < 300; ++frame) {
+    const Frame f = MakeFrame(&rng, 5, tilt(rng), tilt(rng), 0.07);
+    const FrameGroundResult r = ApplyFrameGround(f.objects, FrameGroundOptions());
+    for (size_t k = 0; k < f.objects.size(); ++k) {
+      ASSERT_TRUE(r.applied[k]);
+      const Eigen::Vector3d u = f.truth[k].normalized();
+      const double error_before = u.dot(f.objects[k].box.location_in_cam - f.truth[k]);
+      const double error_after = u.dot(r.boxes[k].location_in_cam - f.truth[k]);
+      before += error_before * error_before;
+      after += error_after * error_after;
+      nees += error_after * error_after / u.dot(r.covariances[k].topLeftCorner<3, 3>() * u);
+      // Location and dims scale together: the image stays the same.
+      EXPECT_NEAR(r.boxes[k].dims.h / f.objects[k].box.dims.h, r.scale[k], 1e-12);
+      ++count;
+    }
+  }
+  // The ground at 0.05 m against 7 % of scale: well over half the along-ray
+  // error goes (measured: 0.25 of the variance is left).
+  EXPECT_LT(after, 0.4 * before) << "variance left " << after / before;
+  // The updated along-ray variance describes the error left (1 is perfect).
+  EXPECT_NEAR(nees / count, 1.0, 0.25);
+}
+
+TEST(FrameGround, FitsTheTiltAndResistsAnOutlier) {
+  std::mt19937 rng(5);
+  Frame f = MakeFrame(&rng, 13, 0.01, -0.012, 0.02);
+  // A false positive floating 40 % too far: it must not tilt the others' plane.
+  f.objects[0].box.location_in_cam *= 1.4;
+  Eigen::Vector2d ab;
+  Eigen::Matrix2d covariance;
+  ASSERT_TRUE(FitFrameGround(f.objects, FrameGroundOptions(), 0, &ab, &covariance));
+  EXPECT_NEAR(ab(0), 0.01, 0.006);   // roll: the cars spread little in x
+  EXPECT_NEAR(ab(1), -0.012, 0.002);
+  Eigen::Vector2d with_outlier;
+  ASSERT_TRUE(FitFrameGround(f.objects, FrameGroundOptions(), -1, &with_outlier, &covariance));
+  EXPECT_NEAR(with_outlier(1), -0.012, 0.003);  // Cauchy weights
+  // And the outlier itself is pulled back towards the plane of the others,
+  // part of the way: its covariance claims 2 % of scale, about what the
+  // plane gives at its distance.
+  const FrameGroundResult r = ApplyFrameGround(f.objects, FrameGroundOptions());
+  ASSERT_TRUE(r.applied[0]);
+  EXPECT_LT(r.scale[0], 0.95);
+  EXPECT_GT(r.scale[0], 1.0 / 1.4);
+}
+
+TEST(FrameGround, LeavesAloneWhatItCannotCorrect) {
+  std::mt19937 rng(9);
+  Frame f = MakeFrame(&rng, 3, 0.0, 0.0, 0.07);
+  FrameGroundOptions options;
+  options.min_others = 3;  // two others each: too few
+  FrameGroundResult r = ApplyFrameGround(f.objects, options);
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_FALSE(r.applied[k]);
+    EXPECT_EQ(r.boxes[k].location_in_cam, f.objects[k].box.location_in_cam);
+    EXPECT_EQ(r.scale[k], 1.0);
+  }
+  // An unusable covariance (not positive definite, NaN) is neither corrected
+  // nor used for the others' plane.
+  f.objects[0].covariance(0, 0) = std::nan("");
+  f.objects[1].covariance = -Eigen::Matrix4d::Identity();
+  r = ApplyFrameGround(f.objects, FrameGroundOptions());
+  EXPECT_FALSE(r.applied[0]);
+  EXPECT_FALSE(r.applied[1]);
+  EXPECT_FALSE(r.applied[2]);  // its only others are the two above
+  // Objects marked fit = false take the plane but do not make it.
+  Frame g = MakeFrame(&rng, 4, 0.0, 0.0, 0.07);
+  g.objects[3].fit = false;
+  g.objects[3].box.location_in_cam *= 1.5;
+  r = ApplyFrameGround(g.objects, FrameGroundOptions());
+  EXPECT_TRUE(r.applied[3]);
+  EXPECT_LT(r.scale[3], 0.9);
+  FrameGroundOptions bad;
+  bad.height_sigma_m = 0.0;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad = FrameGroundOptions();
+  bad.min_others = 0;
+  EXPECT_THROW(ApplyFrameGround(g.objects, bad), std::invalid_argument);
+}
+
+// A car exactly on the plane of the others keeps its place; its covariance
+// shrinks along the ray only.
+TEST(FrameGround, ACarOnThePlaneStaysAndItsCovarianceShrinksAlongTheRay) {
+  std::mt19937 rng(3);
+  Frame f = MakeFrame(&rng, 6, 0.005, 0.008, 0.0);  // no scale errors
+  for (FrameGroundObject& o : f.objects) {
+    const Eigen::Vector3d u = o.box.location_in_cam.normalized();
+    const double along = 0.07 * o.box.location_in_cam.norm();
+    o.covariance.topLeftCorner<3, 3>() += along * along * u * u.transpose();
+  }
+  const FrameGroundResult r = ApplyFrameGround(f.objects, FrameGroundOptions());
+  for (size_t k = 0; k < f.objects.size(); ++k) {
+    ASSERT_TRUE(r.applied[k]);
+    EXPECT_NEAR(r.scale[k], 1.0, 0.01);
+    const Eigen::Vector3d u = f.objects[k].box.location_in_cam.normalized();
+    const Eigen::Vector3d across = u.cross(Eigen::Vector3d::UnitY()).normalized();
+    const Eigen::Matrix3d before = f.objects[k].covariance.topLeftCorner<3, 3>();
+    const Eigen::Matrix3d after = r.covariances[k].topLeftCorner<3, 3>();
+    EXPECT_LT(u.dot(after * u), 0.85 * u.dot(before * u));
+    EXPECT_NEAR(across.dot(after * across), across.dot(before * across), 1e-9);
+  }
+}
+
+}  // namespace
+}  // namespace keylift
