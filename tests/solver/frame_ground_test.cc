@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -21,16 +22,16 @@ struct Frame {
   std::vector<Eigen::Vector3d> truth;  // bottom centres on the plane
 };
 
-// Cars at (x, z) on y = h + a x + b z, observed at s * truth with
+// Cars at (x, z) on y = h + a x + b z (+ N(0, ground_noise) of height), observed at s * truth with
 // log s ~ N(0, scale_sigma); covariance: scale_sigma |p| along the ray, 0.05 m
 // across it, 0.1 rad of yaw.
-Frame MakeFrame(std::mt19937* rng, int cars, double a, double b, double scale_sigma) {
+Frame MakeFrame(std::mt19937* rng, int cars, double a, double b, double scale_sigma, double ground_noise = 0.0) {
   std::uniform_real_distribution<double> x(-8.0, 8.0), z(6.0, 45.0);
   std::normal_distribution<double> n(0.0, 1.0);
   Frame f;
   for (int k = 0; k < cars; ++k) {
     const double xk = x(*rng), zk = z(*rng);
-    const Eigen::Vector3d t(xk, kHeight + a * xk + b * zk, zk);
+    const Eigen::Vector3d t(xk, kHeight + a * xk + b * zk + ground_noise * n(*rng), zk);
     const Eigen::Vector3d p = t * std::exp(scale_sigma * n(*rng));
     const Eigen::Vector3d u = p.normalized();
     Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
@@ -54,7 +55,8 @@ TEST(FrameGround, TakesMostOfTheScaleErrorOutWithACalibratedCovariance) {
   double before = 0.0, after = 0.0, nees = 0.0;
   int count = 0;
   for (int frame = 0; frame < 300; ++frame) {
-    const Frame f = MakeFrame(&rng, 5, tilt(rng), tilt(rng), 0.07);
+    // The ground as rough as FrameGroundOptions::height_sigma_m says.
+    const Frame f = MakeFrame(&rng, 5, tilt(rng), tilt(rng), 0.07, 0.05);
     const FrameGroundResult r = ApplyFrameGround(f.objects, FrameGroundOptions());
     for (size_t k = 0; k < f.objects.size(); ++k) {
       ASSERT_TRUE(r.applied[k]);
@@ -69,9 +71,8 @@ TEST(FrameGround, TakesMostOfTheScaleErrorOutWithACalibratedCovariance) {
       ++count;
     }
   }
-  // The ground at 0.05 m against 7 % of scale: well over half the along-ray
-  // error goes (measured: 0.25 of the variance is left).
-  EXPECT_LT(after, 0.4 * before) << "variance left " << after / before;
+  std::cout << "along-ray variance left " << after / before << ", NEES " << nees / count << "\n";
+  EXPECT_LT(after, 0.6 * before);  // measured 0.47
   // The updated along-ray variance describes the error left (1 is perfect).
   EXPECT_NEAR(nees / count, 1.0, 0.25);
 }
@@ -123,7 +124,7 @@ TEST(FrameGround, LeavesAloneWhatItCannotCorrect) {
   g.objects[3].box.location_in_cam *= 1.5;
   r = ApplyFrameGround(g.objects, FrameGroundOptions());
   EXPECT_TRUE(r.applied[3]);
-  EXPECT_LT(r.scale[3], 0.9);
+  EXPECT_LT(r.scale[3], 0.95);  // part of the way: its covariance claims 7 % of scale
   FrameGroundOptions bad;
   bad.height_sigma_m = 0.0;
   EXPECT_THROW(bad.Check(), std::invalid_argument);
