@@ -429,6 +429,24 @@ Scene SampleScene(const SceneOptions& options,
     scene.dark_albedo = static_cast<float>(1.0 - r * look.Uniform(0.45, 0.7));
     scene.ground_gain = static_cast<float>(1.0 + r * look.Uniform(0.3, 0.7));
     scene.texture_seed = static_cast<uint32_t>(look.Next());
+    // Drawn after the look above, so those stay what they were for a seed.
+    scene.tree_line = static_cast<float>(r * look.Uniform(0.035, 0.085));
+    scene.tree_colour =
+        Eigen::Vector3f(static_cast<float>(look.Uniform(0.07, 0.13)),
+                        static_cast<float>(look.Uniform(0.1, 0.17)),
+                        static_cast<float>(look.Uniform(0.05, 0.1)));
+    scene.sky_gain = static_cast<float>(1.0 + r * look.Uniform(0.05, 0.3));
+    for (SceneCar& car : scene.cars) {
+      // Alloy (silver) on most cars, dark steel or black alloy on the rest.
+      const float rim = look.Bernoulli(0.65) ? static_cast<float>(look.Uniform(0.5, 0.75))
+                                             : static_cast<float>(look.Uniform(0.08, 0.2));
+      car.rim_albedo = Eigen::Vector3f(rim, rim * 1.01f, rim * 1.04f);
+      const float paper = static_cast<float>(look.Uniform(0.78, 0.9));
+      car.front_plate_albedo = Eigen::Vector3f(paper, paper, 0.96f * paper);
+      // Yellow rear plates (the Netherlands, the UK) on some cars.
+      car.rear_plate_albedo = look.Bernoulli(0.15) ? Eigen::Vector3f(0.85f, 0.7f, 0.1f)
+                                                   : car.front_plate_albedo;
+    }
   }
   return scene;
 }

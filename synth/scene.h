@@ -44,7 +44,11 @@ struct SceneOptions {
   // per frame and scaled by it: image-space texture (value noise at 2.5 and
   // 8 px plus grain) on the ground, distractors and (weaker) cars, darker
   // facades and foliage, brighter road, an exposure gain up to 1.5x with
-  // clipping at 255 and a contrast curve (sensor response). Drawn from a
+  // clipping at 255 and a contrast curve (sensor response); car details
+  // (metal wheel rims, silver or dark per car; EU licence plates front and
+  // rear; window reflections that vary with the view instead of flat sky);
+  // a dark tree line across the horizon behind the scene and a brighter,
+  // partly burnt-out procedural sky. Drawn from a
   // stream of its own, so the geometry and labels of a seed do not change.
   double realism = 0.0;
   // Chance per frame of a row of 2-6 cars parked nose to tail along one kerb
@@ -91,12 +95,20 @@ enum class Material : int {
   kLight = 3,
   kMatte = 4,     // distractors: diffuse only
   kBuilding = 5,  // diffuse with a window pattern
+  kRim = 6,       // cars at realism > 0: metal wheel disc inside the tyre
+  kPlate = 7,     // cars at realism > 0: licence plate on the front and rear
 };
 
 struct SceneCar {
   int template_id = 0;          // index into the template library
   Box3d box;                    // KITTI label box (bottom centre, dims, yaw)
   Eigen::Vector3f albedo = Eigen::Vector3f(0.5f, 0.5f, 0.5f);  // linear RGB
+  // Drawn only at realism > 0 (SampleScene draws them per car from the
+  // realism stream; these defaults serve hand-built scenes): wheel rims
+  // (silver or dark) and the plates (white, or yellow at the rear).
+  Eigen::Vector3f rim_albedo = Eigen::Vector3f(0.62f, 0.63f, 0.65f);
+  Eigen::Vector3f front_plate_albedo = Eigen::Vector3f(0.86f, 0.86f, 0.83f);
+  Eigen::Vector3f rear_plate_albedo = Eigen::Vector3f(0.86f, 0.86f, 0.83f);
 };
 
 // A distractor: an axis box in its own frame (the car convention: bottom
@@ -141,6 +153,15 @@ struct Scene {
   float dark_albedo = 1.0f;   // distractor albedo factor (facades, foliage)
   float ground_gain = 1.0f;   // ground albedo factor
   uint32_t texture_seed = 0;
+  // Realism > 0, procedural sky only: a dark band of distant tree canopy and
+  // hedges across the horizon (real KITTI's middle third is dark there). Its
+  // crown line reaches up to about 2 * tree_line rad above the horizon; it
+  // sits behind everything and is not in the z-buffer, so labels do not see it.
+  float tree_line = 0.0f;     // rad, mean height of the crown line; 0: none
+  Eigen::Vector3f tree_colour = Eigen::Vector3f(0.1f, 0.14f, 0.08f);
+  // Realism > 0: gain on the procedural sky (KITTI's auto-exposure meters
+  // the street, so its sky is often burnt out).
+  float sky_gain = 1.0f;
 };
 
 // Instance ids in the render buffers: car i has id i, distractor j has

@@ -166,18 +166,63 @@ CarMaterialMap CarMaterialMap::FromTemplate(const CadTemplate& cad) {
 Material CarMaterialMap::At(const Eigen::Vector3d& point_in_obj,
                             const Eigen::Vector3d& normal_in_obj,
                             const Dimensions& dims) const {
+  return At(point_in_obj, normal_in_obj, dims, /*details=*/false, nullptr);
+}
+
+Eigen::Vector3d CarMaterialMap::PlateCentre(const Dimensions& dims, bool front) const {
+  const double lamp_y = headlight[0].y() * dims.h;  // < 0: above the ground
+  return Eigen::Vector3d((front ? 0.5 : -0.5) * dims.l,
+                         std::min(lamp_y + kPlateBelowHeadlight, -0.25), 0.0);
+}
+
+Material CarMaterialMap::At(const Eigen::Vector3d& point_in_obj,
+                            const Eigen::Vector3d& normal_in_obj,
+                            const Dimensions& dims,
+                            bool details,
+                            float* pattern) const {
   const Eigen::Vector3d dims_hwl = dims.AsHwl();
   for (const Eigen::Vector3d& k : wheel) {
     const Eigen::Vector3d w = ScaledPointInObject<double>(dims_hwl, k);
     const double radius = std::abs(w.y());
     const double dx = point_in_obj.x() - w.x();
     const double dy = point_in_obj.y() - w.y();
-    if (dx * dx + dy * dy < 0.9 * 0.9 * radius * radius && point_in_obj.z() * w.z() > 0.0 &&
+    const double r2 = dx * dx + dy * dy;
+    if (r2 < 0.9 * 0.9 * radius * radius && point_in_obj.z() * w.z() > 0.0 &&
         std::abs(point_in_obj.z()) > std::abs(w.z()) - 0.3) {
+      if (details && r2 < kRimRadius * kRimRadius * radius * radius &&
+          std::abs(normal_in_obj.z()) > 0.5) {
+        if (pattern != nullptr) {
+          const double rr = std::sqrt(r2) / radius;
+          float relief = 0.9f;  // hub
+          if (rr > 0.52) {
+            relief = 1.0f;  // the rim's lip
+          } else if (rr > 0.2) {  // five spokes, the brake behind them dark
+            relief = std::cos(5.0 * std::atan2(dy, dx)) > -0.2 ? 1.0f : 0.15f;
+          } else if (rr < 0.08) {
+            relief = 0.6f;  // centre cap
+          }
+          *pattern = relief;
+        }
+        return Material::kRim;
+      }
       return Material::kTyre;
     }
   }
   if (std::abs(normal_in_obj.x()) > 0.4) {  // front or rear face
+    if (details) {
+      const Eigen::Vector3d c = PlateCentre(dims, point_in_obj.x() > 0.0);
+      const double dy = std::abs(point_in_obj.y() - c.y());
+      const double dz = std::abs(point_in_obj.z() - c.z());
+      if (dy < 0.5 * kPlateHeight && dz < 0.5 * kPlateWidth) {
+        if (pattern != nullptr) {
+          *pattern = dy < 0.5 * kPlateHeight - kPlateBorder &&
+                             dz < 0.5 * kPlateWidth - kPlateBorder
+                         ? 1.0f
+                         : 0.0f;
+        }
+        return Material::kPlate;
+      }
+    }
     for (const Eigen::Vector3d& k : headlight) {
       for (double sign : {1.0, -1.0}) {  // head lights and the mirrored tail lights
         const Eigen::Vector3d l =
@@ -192,6 +237,10 @@ Material CarMaterialMap::At(const Eigen::Vector3d& point_in_obj,
   }
   const double y = point_in_obj.y() / dims.h;  // normalised, -1 at the roof
   if (y < glass_bottom_y && y > glass_top_y - 0.04 && std::abs(normal_in_obj.y()) < 0.8) {
+    if (pattern != nullptr) {
+      *pattern = static_cast<float>(
+          std::clamp((y - (glass_top_y - 0.04)) / (glass_bottom_y - glass_top_y + 0.04), 0.0, 1.0));
+    }
     return Material::kGlass;
   }
   return Material::kBody;
@@ -361,6 +410,8 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
     Vec3f glass;                   // the same face as glass
     float lit = 0.0f;              // ambient + sun term
     float highlight = 0.0f;        // sun highlight for lights
+    float fresnel = 0.0f;          // glass: share of the environment reflected
+    float glass_specular = 0.0f;   // glass: sun highlight
     Eigen::Vector3d normal_in_obj; // visible side, object frame
   };
   std::vector<std::vector<FaceShade>> shades(instances.size());
@@ -396,8 +447,10 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
                         0.08f * light.sky_zenith * static_cast<float>(std::max(0.0, -n.y()));
         const float fresnel =
             0.15f + 0.6f * static_cast<float>(std::pow(1.0 - std::abs(n.dot(view)), 3.0));
+        shade.fresnel = fresnel;
+        shade.glass_specular = 0.8f * light.sun * Specular(n, sun, view, 60.0);
         shade.glass = Vec3f(0.03f, 0.04f, 0.05f) + fresnel * SkyColour(light, 0.3) +
-                      Vec3f::Constant(0.8f * light.sun * Specular(n, sun, view, 60.0));
+                      Vec3f::Constant(shade.glass_specular);
         shade.highlight = 0.5f * light.sun * Specular(n, sun, view, 40.0);
       } else {
         shade.diffuse = albedo * shade.lit;
@@ -450,6 +503,25 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
   out->image.create(scene.height, scene.width, CV_8UC3);
   const bool realism = scene.realism > 0.0;
   const double haze_scale = 1.0 - 0.6 * scene.realism;
+  // Realism: the crown line of the distant trees per column (elevation, rad).
+  // A pixel's azimuth atan2(d.x, d.z) depends on its column only.
+  std::vector<float> crown(scene.width, 0.0f);
+  const bool tree_line = realism && scene.tree_line > 0.0f && background.empty();
+  if (tree_line) {
+    const uint32_t seed = scene.texture_seed + 3;
+    for (int x = 0; x < scene.width; ++x) {
+      const Eigen::Vector3d d = k_inverse * Eigen::Vector3d(x, 0.0, 1.0);
+      const double a = std::atan2(d.x(), d.z());
+      // Groups of trees and hedges (gaps where the slow octave is low),
+      // crowns, and ragged leaf edges.
+      const float group = ValueNoise(a * 9.0, 0.5, seed);
+      const float h = 1.0f + 1.6f * (group - 0.5f) +
+                      0.7f * (ValueNoise(a * 45.0, 1.5, seed) - 0.5f) +
+                      0.35f * (ValueNoise(a * 260.0, 2.5, seed) - 0.5f);
+      crown[x] = scene.tree_line * std::max(0.0f, h);
+    }
+  }
+  const float foliage_light = light.ambient + 0.5f * light.sun;
   for (int y = 0; y < scene.height; ++y) {
     cv::Vec3b* row = out->image.ptr<cv::Vec3b>(y);
     const uint8_t* shadow_row = shadow.ptr<uint8_t>(y);
@@ -461,6 +533,7 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
       const int32_t id = out->buffers.instance_id[index];
       Vec3f c;
       double distance;
+      bool foliage = false;
       if (id >= 0) {
         const size_t i = id < kFirstDistractorId ? static_cast<size_t>(id)
                                                  : scene.cars.size() + (id - kFirstDistractorId);
@@ -473,9 +546,45 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
           const SceneCar& car = scene.cars[i];
           const Eigen::Vector3d p = camera_centre + d * (depth + camera.translation().z());
           const Eigen::Vector3d q = instances[i].rotation.transpose() * (p - car.box.location_in_cam);
-          switch (material_maps_[car.template_id].At(q, shade.normal_in_obj, car.box.dims)) {
+          float pattern = 0.0f;
+          switch (material_maps_[car.template_id].At(q, shade.normal_in_obj, car.box.dims,
+                                                     realism, &pattern)) {
             case Material::kGlass:
-              c = shade.glass;
+              if (realism) {
+                // Reflections: sky in the upper glass, the dark street and
+                // trees in the lower, and a soft streak whose phase follows
+                // the view direction round the car (it slides as the car
+                // turns or passes).
+                const Eigen::Vector3d view_in_obj =
+                    instances[i].rotation.transpose() * (-d / d_norm);
+                const double phase = (0.9 * q.x() + 0.7 * q.y() + 0.9 * q.z()) / 1.8 +
+                                     3.0 * std::atan2(view_in_obj.z(), view_in_obj.x());
+                const float f = static_cast<float>(phase - std::floor(phase));
+                float streak = std::max(0.0f, 1.0f - 6.0f * std::abs(f - 0.5f));
+                streak *= streak;
+                const Vec3f env = Mix(1.15f * SkyColour(light, 0.35),
+                                      scene.tree_colour * foliage_light, pattern * pattern);
+                // More reflection than the flat glass's: tinted, curved glass
+                // mirrors the sky also when seen head-on.
+                c = Vec3f(0.03f, 0.04f, 0.05f) + (0.08f + 1.3f * shade.fresnel) * env +
+                    (0.5f * streak * (0.3f + shade.fresnel)) * light.sky_horizon +
+                    Vec3f::Constant(shade.glass_specular);
+              } else {
+                c = shade.glass;
+              }
+              break;
+            case Material::kRim:
+              c = car.rim_albedo * (shade.lit * pattern) +
+                  Vec3f::Constant(1.5f * pattern * shade.highlight) +
+                  0.12f * pattern * light.sky_zenith;
+              break;
+            case Material::kPlate:
+              if (pattern > 0.5f) {
+                c = (q.x() > 0.0 ? car.front_plate_albedo : car.rear_plate_albedo) * shade.lit +
+                    Vec3f::Constant(0.5f * shade.highlight);
+              } else {
+                c = Vec3f::Constant(0.05f * shade.lit);  // the frame
+              }
               break;
             case Material::kTyre:
               c = Vec3f::Constant(0.045f * shade.lit);
@@ -526,7 +635,19 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
             const cv::Vec3b& b = background.at<cv::Vec3b>(y, x);
             c = Vec3f(b[2], b[1], b[0]) / 255.0f;
           } else {
-            c = SkyColour(light, up.dot(d) / d_norm);  // sin(elevation) ~ elevation
+            const double elevation = up.dot(d) / d_norm;  // sin(elevation) ~ elevation
+            if (tree_line && elevation < crown[x]) {
+              // Distant canopy: dark, leafy, hazed like far ground.
+              foliage = true;
+              distance = 150.0;
+              const float leaves = ValueNoise(x / 3.0, y / 3.0, scene.texture_seed + 6);
+              c = scene.tree_colour * (foliage_light * (0.6f + 0.8f * leaves));
+            } else {
+              c = SkyColour(light, elevation);
+              if (realism) {  // brighter and paler: a hazy, burnt-out sky
+                c = scene.sky_gain * Mix(c, Vec3f::Constant(c.mean()), 0.3f * scene.realism);
+              }
+            }
           }
         }
       }
@@ -538,7 +659,9 @@ void SceneRenderer::Render(const Scene& scene, RenderedScene* out) const {
             (1.0f * (ValueNoise(x / 2.5, y / 2.5, scene.texture_seed) - 0.5f) +
              0.6f * (ValueNoise(x / 8.0, y / 8.0, scene.texture_seed + 1) - 0.5f) +
              1.0f * (Hash(x, y, scene.texture_seed + 2) - 0.5f));
-        if (id >= kFirstDistractorId) {
+        if (foliage) {
+          c *= 1.0f + n;
+        } else if (id >= kFirstDistractorId) {
           c *= scene.dark_albedo * (1.0f + n);
         } else if (id >= 0) {
           c *= 1.0f + 0.3f * n;

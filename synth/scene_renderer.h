@@ -6,12 +6,15 @@
 //
 // Shading: Lambertian with ambient and one sun (flat, face normals from the
 // rasteriser's face_id), car materials per pixel (paint with a highlight,
-// glass reflecting the sky, tyres, head and tail lights; CarMaterialMap, from
-// the template's keypoints, so any mesh given with keypoints works), window
+// glass reflecting the sky, tyres, head and tail lights, and at realism > 0
+// wheel rims, licence plates and view-dependent window reflections;
+// CarMaterialMap, from the template's keypoints, so any mesh given with
+// keypoints works), window
 // patterns on buildings, procedural asphalt/lane markings/kerb/sidewalk/verge
 // textures filtered by the pixel's footprint on the ground, cast shadows of
 // cars and tall boxes on the ground, a sky gradient (or a background photo)
-// above the horizon, distance haze, then optional blur and sensor noise.
+// above the horizon (at realism > 0 with a dark tree line across the horizon),
+// distance haze, then optional blur and sensor noise.
 //
 // Example:
 //   keylift::synth::SceneRenderer renderer(templates);
@@ -51,12 +54,36 @@ struct CarMaterialMap {
   double glass_bottom_y = -0.6;              // normalised
   double glass_top_y = -0.95;
 
+  // EU licence plate (ISO 7591 / DIN 74069: 520 x 110 mm), its centre this
+  // far below the headlight keypoints (about bumper height on the templates:
+  // 0.46 m on the sedan) and centred across the face.
+  static constexpr double kPlateWidth = 0.52;   // m
+  static constexpr double kPlateHeight = 0.11;  // m
+  static constexpr double kPlateBorder = 0.012; // m, dark frame inside the size
+  static constexpr double kPlateBelowHeadlight = 0.22;  // m
+  // Rims: the metal disc covers this share of the tyre circle's radius.
+  static constexpr double kRimRadius = 0.62;
+
   static CarMaterialMap FromTemplate(const CadTemplate& cad);
   // Material at a surface point of a car of these dims (object frame, metres)
-  // whose face has this unit normal (object frame).
+  // whose face has this unit normal (object frame). The realism-0 materials.
   Material At(const Eigen::Vector3d& point_in_obj,
               const Eigen::Vector3d& normal_in_obj,
               const Dimensions& dims) const;
+  // With `details` (realism > 0) the tyre circle also holds a rim
+  // (kRim, inside kRimRadius) and the front and rear faces a plate (kPlate).
+  // `pattern` (may be null) gets, for kRim, the metal's relief in [0, 1] (1:
+  // spoke face or hub, low: the dark gaps between the spokes); for kPlate, 1
+  // on the plate and 0 on its border; for kGlass, the height within the glass
+  // band (0 at the roof edge, 1 at the belt line). Without `details` it
+  // returns what the 3-argument At returns.
+  Material At(const Eigen::Vector3d& point_in_obj,
+              const Eigen::Vector3d& normal_in_obj,
+              const Dimensions& dims,
+              bool details,
+              float* pattern) const;
+  // Centre of the front (or rear) plate, object frame, metres.
+  Eigen::Vector3d PlateCentre(const Dimensions& dims, bool front) const;
 };
 
 class SceneRenderer {

@@ -1,6 +1,7 @@
 keylift_add_test(car_distribution_test.cc LINK keylift::synth)
 keylift_add_test(scene_test.cc LINK keylift::synth)
 keylift_add_test(scene_labels_test.cc LINK keylift::synth)
+keylift_add_test(scene_renderer_test.cc LINK keylift::synth)
 keylift_add_test(dataset_generator_test.cc LINK keylift::synth)
 keylift_add_test(dataset_statistics_test.cc LINK keylift::synth)
 if(TARGET keylift_apps)
