@@ -145,6 +145,11 @@ int RunSynth(int argc, char** argv) {
           return std::string(e.what());
         }
       });
+  app.add_option("--unknown-truncation", options.labels.unknown_min_truncation,
+                 "a largely occluded car truncated by this or more gets occlusion 3 (unknown), "
+                 "as on KITTI; 1 = level 2, as keylift wrote before")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 1.0));
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
   app.add_option("--png-compression", options.png_compression,

@@ -70,6 +70,10 @@ void LabelOptions::Check() const {
                                 ") <= fully_visible_fraction (" +
                                 std::to_string(fully_visible_fraction) + ") <= 1");
   }
+  if (!(unknown_min_truncation > 0.0 && unknown_min_truncation <= 1.0)) {
+    throw std::invalid_argument("LabelOptions: unknown_min_truncation = " +
+                                std::to_string(unknown_min_truncation) + " must be in (0, 1]");
+  }
   if (min_visible_pixels < 1) {
     throw std::invalid_argument("LabelOptions: min_visible_pixels = " +
                                 std::to_string(min_visible_pixels) + " must be >= 1");
@@ -139,7 +143,8 @@ std::vector<CarLabel> ComputeCarLabels(const Scene& scene,
     } else if (label.visible_fraction >= options.partly_visible_fraction) {
       o.occlusion = 1;
     } else {
-      o.occlusion = 2;
+      // KITTI: a largely occluded car that is also truncated is "unknown".
+      o.occlusion = o.truncation >= options.unknown_min_truncation ? 3 : 2;
     }
     o.box = car.box;
     o.box.yaw = WrapAngle(car.box.yaw);

@@ -23,7 +23,13 @@
 //                 f >= 0.40 -> 1 (partly occluded),
 //                 f >  0    -> 2 (largely occluded),
 //               and 3 (unknown) when fewer than min_visible_pixels pixels are
-//               visible; a car with no visible pixel gets no label at all;
+//               visible, or when level 2 falls on a car truncated by
+//               unknown_min_truncation or more (KITTI's annotators gave
+//               those 3: on KITTI train 1 of the 3,698 Cars truncated by
+//               >= 0.1 is level 2 and 22 % are 3, while 25 % of the untruncated
+//               ones are 2 and 0.2 % are 3; 95 % of its level-3 Cars are
+//               truncated);
+//               a car with no visible pixel gets no label at all;
 //   alpha, yaw  alpha = yaw - atan2(x, z) (solver/geometry.h AlphaFromYaw);
 //   keypoints   labelling::ComputeKeypointLabels (the code `keylift label` runs
 //               on real KITTI, glass rules included) on all cars of the
@@ -63,6 +69,11 @@ struct LabelOptions {
   double fully_visible_fraction = 0.80;   // f >= this: occlusion 0
   double partly_visible_fraction = 0.40;  // f >= this: occlusion 1, else 2
   int min_visible_pixels = 10;            // fewer (but > 0): occlusion 3
+  // Level 2 on a car truncated by this or more is 3 (KITTI's "unknown", see
+  // the file comment; 0.01 is KITTI's smallest truncation step). 1 turns the
+  // rule off (a car truncated by 1 has no pixel): level 2, as in data sets
+  // written before 2026-12-15 evening. In (0, 1].
+  double unknown_min_truncation = 0.01;
   void Check() const;                     // throws std::invalid_argument
 };
 

@@ -110,6 +110,7 @@ TEST(SceneLabels, BoxConventionsInSampledScenes) {
       const int expected = label.visible_pixels < thresholds.min_visible_pixels ? 3
                            : label.visible_fraction >= 0.8                        ? 0
                            : label.visible_fraction >= 0.4                        ? 1
+                           : label.object.truncation >= 0.01                      ? 3
                                                                                   : 2;
       EXPECT_EQ(label.object.occlusion, expected);
       num_occluded += label.object.occlusion > 0;
@@ -173,6 +174,50 @@ TEST(SceneLabels, CarAtTheBorderIsTruncatedAndItsBoxIsClipped) {
   // Truncation is not occlusion: nothing stands in front of it.
   EXPECT_EQ(labels[0].object.occlusion, 0);
   EXPECT_NEAR(labels[0].visible_fraction, 1.0, 0.01);
+}
+
+// KITTI's annotators gave a largely occluded car that is also truncated
+// level 3 ("unknown"), never 2; it keeps its label. Untruncated, the same
+// visible fraction is level 2; unknown_min_truncation = 1 restores level 2.
+TEST(SceneLabels, TruncatedLargelyOccludedCarIsUnknownAndKeepsItsLabel) {
+  const SceneRenderer renderer(Templates());
+  Scene scene = EmptyScene();
+  scene.cars.push_back(CarAt(-7.0, 8.0, 0.0));  // crosses the left border
+  scene.cars.push_back(CarAt(2.6, 14.0, 0.0));   // mostly behind the second wall
+  SceneBox wall;  // hides most of what the image shows of car 0
+  wall.bottom_centre_in_cam = Eigen::Vector3d(-4.1, 1.65, 6.0);
+  wall.yaw = 0.0;
+  wall.size = Eigen::Vector3d(1.5, 3.0, 0.3);
+  scene.distractors.push_back(wall);
+  wall.bottom_centre_in_cam = Eigen::Vector3d(0.0, 1.65, 12.0);
+  wall.size = Eigen::Vector3d(6.0, 3.0, 0.3);
+  scene.distractors.push_back(wall);
+  const RenderedScene render = renderer.Render(scene);
+  const std::vector<CarLabel> labels = ComputeCarLabels(scene, renderer, render.buffers);
+  ASSERT_EQ(labels.size(), 2u);
+  const CarLabel& truncated = labels[0];
+  const CarLabel& untruncated = labels[1];
+  EXPECT_GT(truncated.object.truncation, 0.05);
+  EXPECT_GT(truncated.visible_pixels, LabelOptions().min_visible_pixels);
+  EXPECT_GT(truncated.visible_fraction, 0.05);
+  EXPECT_LT(truncated.visible_fraction, 0.4);
+  EXPECT_EQ(truncated.object.occlusion, 3);
+  EXPECT_NEAR(untruncated.object.truncation, 0.0, 1e-12);
+  EXPECT_GT(untruncated.visible_fraction, 0.05);
+  EXPECT_LT(untruncated.visible_fraction, 0.4);
+  EXPECT_EQ(untruncated.object.occlusion, 2);
+  LabelOptions before;
+  before.unknown_min_truncation = 1.0;
+  const std::vector<CarLabel> old_labels =
+      ComputeCarLabels(scene, renderer, render.buffers, before);
+  ASSERT_EQ(old_labels.size(), 2u);
+  EXPECT_EQ(old_labels[0].object.occlusion, 2);
+  EXPECT_EQ(old_labels[1].object.occlusion, 2);
+  for (double bad : {0.0, -0.1, 1.5}) {
+    LabelOptions options;
+    options.unknown_min_truncation = bad;
+    EXPECT_THROW(options.Check(), std::invalid_argument) << bad;
+  }
 }
 
 // A car whose near corners sit just in front of the camera projects them

@@ -22,6 +22,7 @@
 #include "cad_models/mesh_io.h"
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
+#include "util/file_io.h"
 #include "kitti/label.h"
 #include "synth/dataset_generator.h"
 #include "synth/scene_renderer.h"
@@ -216,6 +217,44 @@ TEST(SynthCommand, Box2dConventionChangesOnlyTheBoxes) {
   EXPECT_GT(num_cars, 0);
   EXPECT_GT(num_different, 0);
   EXPECT_EQ(RunSynthWith({"--out", projected, "--frames", "1", "--box2d", "tight"}), 2);
+}
+
+// A largely occluded car that is also truncated gets KITTI's level 3
+// ("unknown") by default; --unknown-truncation 1 gives level 2, the labels of
+// earlier data sets. Nothing else changes. Frame 4 of seed 1 has such a car.
+TEST(SynthCommand, UnknownTruncationChangesOnlyTruncatedLargelyOccludedCars) {
+  TempDir dir("unknown");
+  const std::string kitti = dir.path() + "/kitti", old = dir.path() + "/old";
+  ASSERT_EQ(RunSynthWith({"--out", kitti, "--frames", "5", "--seed", "1", "--threads", "1"}), 0);
+  ASSERT_EQ(RunSynthWith({"--out", old, "--frames", "5", "--seed", "1", "--threads", "1",
+                          "--unknown-truncation", "1"}),
+            0);
+  int num_cars = 0, num_unknown = 0;
+  for (const char* id : {"000000", "000001", "000002", "000003", "000004"}) {
+    const std::vector<kitti::Object> a = kitti::ReadLabelFile(kitti + "/training/label_2/" + id + ".txt");
+    const std::vector<kitti::Object> b = kitti::ReadLabelFile(old + "/training/label_2/" + id + ".txt");
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      EXPECT_EQ(a[i].box2d, b[i].box2d);
+      EXPECT_EQ(a[i].truncation, b[i].truncation);
+      EXPECT_NE(b[i].occlusion, 3) << "no car of these frames has fewer than 10 visible pixels";
+      if (a[i].occlusion != b[i].occlusion) {
+        EXPECT_EQ(a[i].occlusion, 3);
+        EXPECT_EQ(b[i].occlusion, 2);
+        EXPECT_GE(a[i].truncation, 0.01);
+        ++num_unknown;
+      } else {
+        EXPECT_FALSE(a[i].occlusion == 2 && a[i].truncation >= 0.01) << id << " car " << i;
+      }
+      ++num_cars;
+    }
+    EXPECT_EQ(util::ReadWholeFile(kitti + "/training/keypoints_2/" + id + ".txt"),
+              util::ReadWholeFile(old + "/training/keypoints_2/" + id + ".txt"));
+  }
+  EXPECT_GT(num_cars, 5);
+  EXPECT_GT(num_unknown, 0);
+  EXPECT_EQ(RunSynthWith({"--out", old, "--frames", "1", "--unknown-truncation", "0"}), 2);
 }
 
 TEST(SynthCommand, MissingInputsNameTheFile) {
