@@ -49,11 +49,13 @@ struct SceneOptions {
   double realism = 0.0;
   // Chance per frame of a row of 2-6 cars parked nose to tail along one kerb
   // (issue 11: real streets have them, and they occlude each other and run
-  // out of the image at the side). The row takes its cars out of the frame's
-  // sampled count, so cars per frame keep KITTI's distribution; it sits
-  // inside the kerb line, along the road (facing either way, mostly with the
-  // traffic on the right), gaps 0.5-2.5 m, its first car 0-20 m ahead. 0 =
-  // the scenes the shipped model was trained on (byte-identical).
+  // out of the image at the side). The row is made of the frame's own sampled
+  // cars that move along the road (within 20 deg of its axis; they keep their
+  // dimensions), so cars per frame and the share of road-aligned cars keep
+  // KITTI's distribution; it sits inside the kerb line, along the road
+  // (within +-3 deg, facing either way, mostly with the traffic on the
+  // right), gaps 0.5-2.5 m, its first car 0-20 m ahead. 0 = the scenes the
+  // shipped model was trained on (byte-identical).
   double parked_row_probability = 0.0;
   // Throws std::invalid_argument naming the field and value.
   void Check() const;

@@ -1,9 +1,11 @@
 #include "synth/scene.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <gtest/gtest.h>
 
+#include "solver/geometry.h"
 #include "synth/random.h"
 #include "tests/synth/synth_test_util.h"
 
@@ -143,6 +145,41 @@ TEST(SampleScene, ParkedRowsStandNoseToTailInsideAKerb) {
   SceneOptions bad;
   bad.parked_row_probability = 1.5;
   EXPECT_THROW(SampleScene(bad, distribution, Templates(), camera, 1), std::invalid_argument);
+}
+
+// A row is made of the frame's own samples that move along the road, so rows
+// leave the share of cars within 20 deg of the road axis where the car
+// distribution puts it (71 % here, against the road axis). Measured: 71.5 %
+// with rows in every frame against 70.6 % without; rows that took their cars
+// at random out of the sampled ones (every row car aligned) gave 87.7 %
+// against 68.9 % on the first 400 of these frames.
+TEST(SampleScene, ParkedRowsKeepTheShareOfCarsAlongTheRoad) {
+  const CarDistribution distribution = CarDistribution::Default();
+  const Camera camera = Camera::KittiDefault();
+  SceneOptions rows;
+  rows.parked_row_probability = 1.0;
+  auto along_road = [](const Scene& scene, const SceneCar& car) {
+    const double off = std::abs(WrapAngle(car.box.yaw - (scene.road.heading - 0.5 * kPi)));
+    return std::min(off, kPi - off) <= 20.0 * kPi / 180.0;
+  };
+  int cars[2] = {0, 0}, aligned[2] = {0, 0};
+  for (int frame = 0; frame < 2000; ++frame) {
+    const uint64_t seed = FrameSeed(9, frame);
+    for (int with_rows = 0; with_rows < 2; ++with_rows) {
+      const Scene scene =
+          SampleScene(with_rows ? rows : SceneOptions(), distribution, Templates(), camera, seed);
+      for (const SceneCar& car : scene.cars) {
+        ++cars[with_rows];
+        aligned[with_rows] += along_road(scene, car);
+      }
+    }
+  }
+  ASSERT_GT(cars[0], 1000);
+  const double plain_share = static_cast<double>(aligned[0]) / cars[0];
+  const double rows_share = static_cast<double>(aligned[1]) / cars[1];
+  EXPECT_NEAR(plain_share, 0.72, 0.06);
+  EXPECT_NEAR(rows_share, plain_share, 0.025) << aligned[1] << " of " << cars[1] << " with rows, "
+                                             << aligned[0] << " of " << cars[0] << " without";
 }
 
 TEST(SampleScene, KerbsRunAlongTheRoadEdgesAndTheCameraIsOnTheRoad) {
