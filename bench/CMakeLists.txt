@@ -32,6 +32,13 @@ if(TARGET keylift::synth)
   target_compile_options(synth_stats PRIVATE -Wall -Wextra)
 endif()
 
+# synth_visibility: visible fractions and occlusion levels of cars in and behind parked rows.
+if(TARGET keylift::synth)
+  add_executable(synth_visibility synth_visibility.cc)
+  target_link_libraries(synth_visibility PRIVATE keylift::synth CLI11::CLI11)
+  target_compile_options(synth_visibility PRIVATE -Wall -Wextra)
+endif()
+
 # template_bench: depth bias of the CAD templates on real KITTI poses, and the solver oracle.
 if(TARGET keylift::synth AND TARGET keylift::labelling)
   add_executable(template_bench template_bench.cc)
