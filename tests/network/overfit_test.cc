@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -239,15 +240,22 @@ TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
   }
 }
 
-// Both detectors on every frame of a KITTI-layout root: (a, b) per frame.
-std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> DetectWithBoth(
-    const std::string& root, const Detector& a, const Detector& b) {
-  const kitti::Dataset dataset(root);
+// The shipped model (KEYLIFT_SOURCE_DIR) with options a and with options b
+// on `frames` full-size synthetic frames of `seed`: (a, b) per frame.
+std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> ShippedModelWithBoth(
+    const std::string& name, int frames, uint64_t seed, const DetectorOptions& a, const DetectorOptions& b) {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  if (source_dir == nullptr) throw std::runtime_error("KEYLIFT_SOURCE_DIR is not set");
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const TempDir dir(name);
+  WriteFrames(dir.path(), frames, 1242, 375, seed);
+  const Detector detector_a(model, a), detector_b(model, b);
+  const kitti::Dataset dataset(dir.path());
   std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> out;
   for (const std::string& id : dataset.IdsIn("label_2")) {
     const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
     const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
-    out.emplace_back(a.Detect(image, camera), b.Detect(image, camera));
+    out.emplace_back(detector_a.Detect(image, camera), detector_b.Detect(image, camera));
   }
   return out;
 }
@@ -257,20 +265,14 @@ std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> DetectWit
 // are 2D-only; with it they are lifted from their most visible pair (and say
 // so), while detections that had a visible pair keep the very same lift.
 TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr);
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
-  const TempDir dir("hidden_pair");
-  WriteFrames(dir.path(), 3, 1242, 375, 21);
-  DetectorOptions options;
-  options.visibility_threshold = 0.99;
-  options.threads = 1;
-  options.hidden_pair_fallback = false;
-  const Detector without(model, options);
-  options.hidden_pair_fallback = true;
-  const Detector with(model, options);
+  DetectorOptions without;
+  without.visibility_threshold = 0.99;
+  without.threads = 1;
+  without.hidden_pair_fallback = false;
+  DetectorOptions with = without;
+  with.hidden_pair_fallback = true;
   int fallbacks = 0, total = 0;
-  for (const auto& [off, on] : DetectWithBoth(dir.path(), without, with)) {
+  for (const auto& [off, on] : ShippedModelWithBoth("hidden_pair", 3, 21, without, with)) {
     ASSERT_EQ(off.size(), on.size());
     for (size_t i = 0; i < on.size(); ++i) {
       ++total;
@@ -295,11 +297,6 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
 // the refined covariance only: the same boxes, and no refined detection's
 // depth variance shrinks (the nuisances add a positive semi-definite term).
 TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr);
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
-  const TempDir dir("nuisances");
-  WriteFrames(dir.path(), 2, 1242, 375, 23);
   DetectorOptions options;
   options.threads = 1;
   options.refine = true;
@@ -307,12 +304,11 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   options.refine_options.covariance.compute = true;
   options.covariance_dims_sigmas = Eigen::Vector3d(0.060, 0.065, 0.099);
   options.covariance_shift_sigmas = Eigen::Vector2d(0.45, 0.21);
-  const Detector with(model, options);
-  options.covariance_dims_sigmas = Eigen::Vector3d::Zero();
-  options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
-  const Detector without(model, options);
+  DetectorOptions without = options;
+  without.covariance_dims_sigmas = Eigen::Vector3d::Zero();
+  without.covariance_shift_sigmas = Eigen::Vector2d::Zero();
   int compared = 0, widened = 0;
-  for (const auto& [a, b] : DetectWithBoth(dir.path(), with, without)) {
+  for (const auto& [a, b] : ShippedModelWithBoth("nuisances", 2, 23, options, without)) {
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) {
       ASSERT_EQ(a[i].refined, b[i].refined);
@@ -336,19 +332,13 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
 // frame's other cars: dims and location scale together, the class score does
 // not move, and the depth variance does not grow.
 TEST(DetectorTest, FrameGroundRescalesRefinedBoxesAndNarrowsTheirDepth) {
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr);
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
-  const TempDir dir("frame_ground");
-  WriteFrames(dir.path(), 3, 1242, 375, 31);
-  DetectorOptions options;
-  options.threads = 1;
-  options.refine = true;
-  const Detector plain(model, options);
+  DetectorOptions plain;
+  plain.threads = 1;
+  plain.refine = true;
+  DetectorOptions options = plain;
   options.frame_ground = true;
-  const Detector grounded(model, options);
   int corrected = 0, moved = 0;
-  for (const auto& [a, b] : DetectWithBoth(dir.path(), grounded, plain)) {
+  for (const auto& [a, b] : ShippedModelWithBoth("frame_ground", 3, 31, options, plain)) {
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) {
       EXPECT_EQ(a[i].class_score, b[i].class_score);
