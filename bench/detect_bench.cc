@@ -65,6 +65,8 @@ int main(int argc, char** argv) {
   app.add_flag("--no-covariance-nuisances", no_nuisances,
                "leave the covariance nuisances out (DetectorOptions::covariance_dims_sigmas / "
                "covariance_shift_sigmas = 0), to time what they cost");
+  bool frame_ground = false;
+  app.add_flag("--frame-ground", frame_ground, "also fit one ground plane per frame (DetectorOptions::frame_ground)");
   CLI11_PARSE(app, argc, argv);
 
   const auto templates = keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
@@ -86,6 +88,7 @@ int main(int argc, char** argv) {
     options.covariance_dims_sigmas = Eigen::Vector3d::Zero();
     options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
   }
+  options.frame_ground = frame_ground;
   const keylift::network::Detector detector(model_path, options);
 
   std::vector<double> decode, network, lift, refine, draw, total, pnp, cars;

@@ -330,7 +330,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     }
     detections.push_back(std::move(d));
   }
-  if (impl_->options.frame_ground) {
+  if (impl_->options.frame_ground) {  // timed as part of the refinement
+    const auto ground_start = Clock::now();
     std::vector<FrameGroundObject> objects;
     std::vector<Detection*> owners;
     for (Detection& d : detections) {
@@ -351,6 +352,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         d.geometric_confidence = 1.0 / (1.0 + std::sqrt(ground.covariances[k](2, 2)));
       }
     }
+    if (timings != nullptr) timings->refine_ms += ms(ground_start, Clock::now());
   }
   const std::string score_mode = impl_->options.ResolvedScoreMode();
   if (score_mode != "class") {

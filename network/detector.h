@@ -141,7 +141,7 @@ struct DetectTimings {
   double rpn_ms = 0;         // RPN + proposal NMS
   double heads_ms = 0;       // RoIAlign + box head + NMS + keypoint and dims heads
   double lift_ms = 0;        // closed-form lift of every detection
-  double refine_ms = 0;      // Ceres refinement (options.refine)
+  double refine_ms = 0;      // Ceres refinement (options.refine), and frame_ground
 };
 
 class Detector {
