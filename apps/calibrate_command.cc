@@ -117,10 +117,11 @@ int RunCalibrate(int argc, char** argv) {
               c.shift_cars, network::CalibrationAccumulator::kMinShiftKeypoints);
   std::printf("  dims h,w,l  robust std of log(predicted/true)  %s   (mean %+.3f,%+.3f,%+.3f)\n",
               Triple(c.dims_sigmas).c_str(), c.dims_log_bias(0), c.dims_log_bias(1), c.dims_log_bias(2));
-  std::printf("  shift u,v   per-car mean error / sigma: robust std %s, independent errors alone %s,\n"
-              "              shared part %s\n",
+  std::printf("  shift u,v   per-car weighted mean error / median sigma: robust std %s, independent errors\n"
+              "              alone %s, shared part %s\n",
               Pair(c.measured_shift).c_str(), Pair(c.independent_shift).c_str(), Pair(c.shift_sigmas).c_str());
-  std::printf("  keypoint sigmas: mean |error|^2 / (2 sigma^2) = %.3f (1 = calibrated)\n", c.keypoint_sigma_ratio);
+  std::printf("  keypoint sigmas: spread about each car's mean / sigma^2 = %.3f (1 = calibrated, < 1 too wide)\n",
+              c.keypoint_sigma_ratio);
   if (const auto& previous = detector.calibration()) {
     std::printf("  replaces dims %s, shift %s (%s)\n", Triple(previous->dims_sigmas).c_str(),
                 Pair(previous->shift_sigmas).c_str(), previous->source.c_str());

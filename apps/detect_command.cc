@@ -230,6 +230,10 @@ int RunDetect(int argc, char** argv) {
   options.frame_ground_options.camera_height_m = options.refine_options.priors.ground_offset_m;
   options.frame_ground_options.tilt_sigma_rad = tilt_sigma_deg * M_PI / 180.0;
   if (options.frame_ground && !options.refine) throw UsageError("--frame-ground needs --refine");
+  if (options.frame_ground && options.refine_options.priors.use_ground_plane) {
+    throw UsageError("--frame-ground and --ground both use the ground: give one (the frame's plane would count "
+                     "each car's ground prior twice)");
+  }
   options.refine_options.covariance.compute = options.refine;
   if (!covariance_dims.empty()) {
     options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);
@@ -270,10 +274,14 @@ int RunDetect(int argc, char** argv) {
     const bool flags = !covariance_dims.empty() || !covariance_shift.empty();
     std::fprintf(stderr, "keylift detect: covariance nuisances dims %.3f,%.3f,%.3f shift %.3f,%.3f (%s)\n", d(0), d(1),
                  d(2), u(0), u(1),
-                 flags                  ? "flags, then the model's calibration"
+                 flags                  ? "the flags, and the model's calibration for what they leave out"
                  : detector.calibration() ? ("the model's calibration: " + detector.calibration()->source).c_str()
                                           : "none: the model has no calibration, so the covariance is overconfident; "
                                             "keylift calibrate measures one");
+    if (options.frame_ground && !detector.calibration() && covariance_dims.empty()) {
+      std::fprintf(stderr, "keylift detect: warning: --frame-ground weighs each car by its covariance, which without "
+                   "the dims' error (calibration) is too narrow along the ray: the ground will move cars little\n");
+    }
   }
   std::vector<Frame> frames = ListFrames(images, calib, kitti_root, split);
   if (frames.empty()) throw std::runtime_error("no images to detect on");

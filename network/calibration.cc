@@ -153,38 +153,57 @@ void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
     if (best < 0) continue;
     used[best] = true;
     const Dimensions& truth = ground_truth[best].box.dims;
-    log_ratio_[0].push_back(std::log(d.dims.h / truth.h));
-    log_ratio_[1].push_back(std::log(d.dims.w / truth.w));
-    log_ratio_[2].push_back(std::log(d.dims.l / truth.l));
+    const Eigen::Vector3d log_ratio(std::log(d.dims.h / truth.h), std::log(d.dims.w / truth.w),
+                                    std::log(d.dims.l / truth.l));
+    if (!log_ratio.allFinite()) {  // a detection with non-finite or non-positive dims
+      ++skipped_;
+      continue;
+    }
+    for (int k = 0; k < 3; ++k) log_ratio_[k].push_back(log_ratio(k));
     const kitti::KeypointLabel& label = keypoints[best];
     if (!label.labelled()) continue;
-    std::vector<Eigen::Vector2d> errors;
+    // The detector's shift is keypoint_shift_sigma_px = shift_sigmas * the
+    // median predicted sigma of the object's visible keypoints, the same
+    // pixels for all of them; estimate it as such: the inverse-variance
+    // weighted mean pixel error over the keypoints visible in both, over
+    // that median.
+    std::vector<double> visible_sigmas;
+    std::vector<std::pair<Eigen::Vector2d, double>> errors;  // (pixels, sigma)
     for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.visibility[j] >= visibility_threshold_ && label.visible[j] && d.keypoint_sigma_px[j] > 0.0) {
-        errors.push_back((d.keypoints[j] - label.uv_in_image[j]) / d.keypoint_sigma_px[j]);
-      }
+      const double sigma = d.keypoint_sigma_px[j];
+      if (!(d.visibility[j] >= visibility_threshold_) || !(sigma > 0.0 && std::isfinite(sigma))) continue;
+      visible_sigmas.push_back(sigma);
+      const Eigen::Vector2d e = d.keypoints[j] - label.uv_in_image[j];
+      if (label.visible[j] && e.allFinite()) errors.push_back({e, sigma});
     }
     if (static_cast<int>(errors.size()) < kMinShiftKeypoints) continue;
+    const double median_sigma = Median(visible_sigmas);
+    double information = 0.0;  // sum of 1 / sigma_j^2
     Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-    for (const Eigen::Vector2d& e : errors) mean += e;
-    mean /= static_cast<double>(errors.size());
-    for (int k = 0; k < 2; ++k) shift_[k].push_back(mean(k));
-    for (const Eigen::Vector2d& e : errors) {
-      for (int k = 0; k < 2; ++k) within_[k].push_back(e(k) - mean(k));
-      squared_sum_ += 0.5 * e.squaredNorm();
-      ++squared_count_;
+    for (const auto& [e, sigma] : errors) {
+      information += 1.0 / (sigma * sigma);
+      mean += e / (sigma * sigma);
     }
-    counts_.push_back(static_cast<int>(errors.size()));
+    mean /= information;
+    for (int k = 0; k < 2; ++k) shift_[k].push_back(mean(k) / median_sigma);
+    for (const auto& [e, sigma] : errors) {
+      for (int k = 0; k < 2; ++k) chi2_[k] += std::pow((e(k) - mean(k)) / sigma, 2);
+    }
+    dof_ += static_cast<int>(errors.size()) - 1;
+    // Independent errors of unit scale give the normalised mean a variance
+    // of 1 / (information * median_sigma^2).
+    inverse_information_.push_back(1.0 / (information * median_sigma * median_sigma));
   }
 }
 
 CovarianceCalibration CalibrationAccumulator::Finish(const std::string& source) const {
-  const int matched = matched_cars(), shifted = static_cast<int>(counts_.size());
+  const int matched = matched_cars(), shifted = static_cast<int>(inverse_information_.size());
   if (matched < kMinCars || shifted < kMinCars) {
     throw std::runtime_error("calibration needs >= " + std::to_string(kMinCars) + " detections matched to a " +
                              "labelled Car (2D IoU >= 0.5) with >= " + std::to_string(kMinShiftKeypoints) +
                              " shared visible keypoints; " + std::to_string(frames_) + " frames gave " +
-                             std::to_string(matched) + " matched, " + std::to_string(shifted) + " with keypoints");
+                             std::to_string(matched) + " matched, " + std::to_string(shifted) + " with keypoints" +
+                             (skipped_ > 0 ? ", " + std::to_string(skipped_) + " skipped (non-finite dims)" : ""));
   }
   CovarianceCalibration c;
   c.source = source;
@@ -195,20 +214,20 @@ CovarianceCalibration CalibrationAccumulator::Finish(const std::string& source) 
     c.dims_sigmas(k) = RobustStd(log_ratio_[k]);
     c.dims_log_bias(k) = Mean(log_ratio_[k]);
   }
-  std::vector<double> counts(counts_.begin(), counts_.end());
-  // A deviation from the car's own mean has variance (n - 1) / n of the
-  // error's, so the error's std over sqrt(n) is the deviations' over sqrt(n - 1).
-  const double root_n = std::sqrt(Median(counts) - 1.0);
+  // The predicted sigmas' scale, from the spread about each car's own mean
+  // (chi-square with n - 1 degrees of freedom per car and axis): the shared
+  // shift does not enter it.
+  const Eigen::Vector2d scale2(chi2_[0] / dof_, chi2_[1] / dof_);
+  const double mean_inverse_information = Mean(inverse_information_);
   for (int k = 0; k < 2; ++k) {
-    // The per-car means also carry the independent errors' 1/sqrt(n) share,
-    // which the keypoint sigmas already put in the covariance: only the rest
-    // is shared.
+    // The per-car means also carry the independent errors' share, which the
+    // keypoint sigmas already put in the covariance: only the rest is shared.
     const double measured = RobustStd(shift_[k]);
-    c.independent_shift(k) = RobustStd(within_[k]) / root_n;
+    c.independent_shift(k) = std::sqrt(scale2(k) * mean_inverse_information);
     c.measured_shift(k) = measured;
     c.shift_sigmas(k) = std::sqrt(std::max(0.0, measured * measured - c.independent_shift(k) * c.independent_shift(k)));
   }
-  c.keypoint_sigma_ratio = squared_sum_ / squared_count_;
+  c.keypoint_sigma_ratio = 0.5 * (scale2(0) + scale2(1));
   c.Check();
   return c;
 }

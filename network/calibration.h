@@ -16,15 +16,19 @@
 // 2D IoU >= 0.5. For each matched car:
 // - dims: log(predicted / true) of h, w, l; dims_sigmas is its robust
 //   standard deviation (1.4826 MAD) over the cars;
-// - shared shift: over the keypoints visible in both the prediction
-//   (visibility >= visibility_threshold) and the label (at least
-//   kMinShiftKeypoints of them), the mean of (predicted - true) / predicted
-//   sigma in u and in v; shift_sigmas is the robust standard deviation of
-//   those means over the cars (measured_shift). Independent keypoint errors
-//   alone would give about 1/sqrt(n - 1) of the spread about each car's
-//   mean (independent_shift, n the median count), and the keypoint sigmas already
-//   put those in the covariance, so the shared part is
+// - shared shift: the detector adds a shift of shift_sigmas * m pixels shared
+//   by all of an object's keypoints, m the median predicted sigma of its
+//   visible keypoints (visibility >= visibility_threshold). So per car, over
+//   the keypoints visible in both the prediction and the label (at least
+//   kMinShiftKeypoints), the inverse-variance weighted mean pixel error,
+//   over m, in u and in v; measured_shift is its robust standard deviation
+//   over the cars. Independent errors alone give that mean a variance of
+//   s^2 / (m^2 sum_j 1/sigma_j^2), s^2 the sigmas' scale measured from the
+//   spread about each car's own mean (keypoint_sigma_ratio); its mean over
+//   the cars is independent_shift^2, and the keypoint sigmas already put it
+//   in the covariance, so the shared part is
 //   shift_sigmas = sqrt(max(0, measured_shift^2 - independent_shift^2)).
+// Cars whose predicted dims are not finite and positive are skipped.
 // Use frames the model was not trained on, and not the frames you report on.
 // No torch in this header.
 #pragma once
@@ -55,8 +59,9 @@ struct CovarianceCalibration {
   Eigen::Vector3d dims_log_bias = Eigen::Vector3d::Zero();      // mean log(predicted / true)
   Eigen::Vector2d measured_shift = Eigen::Vector2d::Zero();     // see the file comment
   Eigen::Vector2d independent_shift = Eigen::Vector2d::Zero();
-  // Mean of |error|^2 / (2 sigma^2) over the shared visible keypoints: 1 when
-  // the predicted sigmas are calibrated (a 2D Gaussian's expectation).
+  // The scale of the predicted sigmas: the mean over u and v of
+  // sum (error - car's mean)^2 / sigma^2 over (n - 1) per car, 1 when they are
+  // calibrated (the shared shift does not enter it; above 1: too narrow).
   double keypoint_sigma_ratio = 0.0;
   void Check() const;  // finite, sigmas >= 0; throws std::invalid_argument
 };
@@ -96,11 +101,11 @@ class CalibrationAccumulator {
   double visibility_threshold_;
   int frames_ = 0;
   std::vector<double> log_ratio_[3];
-  std::vector<double> shift_[2];
-  std::vector<double> within_[2];
-  std::vector<int> counts_;
-  double squared_sum_ = 0.0;
-  int squared_count_ = 0;
+  std::vector<double> shift_[2];            // per car: normalised mean error
+  std::vector<double> inverse_information_; // per car: 1 / (m^2 sum 1/sigma_j^2)
+  double chi2_[2] = {0.0, 0.0};             // spread about each car's mean
+  int dof_ = 0;
+  int skipped_ = 0;
 };
 
 }  // namespace keylift::network

@@ -437,7 +437,7 @@ ValidationResult Validate(const std::string& model_path,
   try {
     v.calibration = calibration.Finish(root + (split.empty() ? "" : " split " + split) + ", " +
                                        std::to_string(calibration.frames()) + " frames");
-  } catch (const std::runtime_error& e) {
+  } catch (const std::exception& e) {  // too few cars; never a reason to stop training
     v.calibration_error = e.what();
   }
   return v;

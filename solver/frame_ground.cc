@@ -6,6 +6,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "solver/geometry.h"
+
 namespace keylift {
 namespace {
 
@@ -46,21 +48,19 @@ bool FitFrameGround(const std::vector<FrameGroundObject>& objects,
                     int exclude,
                     Eigen::Vector2d* tilt,
                     Eigen::Matrix2d* tilt_covariance) {
+  options.Check();
   const double h = options.camera_height_m;
   struct Point {
     Eigen::Vector2d xz;
-    double dy;        // y - h
-    double variance;  // of the residual
+    double dy;                  // y - h
+    Eigen::Matrix3d location;   // covariance of the bottom centre
   };
   std::vector<Point> points;
   for (int k = 0; k < static_cast<int>(objects.size()); ++k) {
     if (k == exclude || !objects[k].fit) continue;
     const Eigen::Vector3d& p = objects[k].box.location_in_cam;
-    const double along = AlongRayVariance(objects[k]);
-    if (along < 0.0 || p.norm() > options.max_distance_m || p.z() <= 0.0) continue;
-    const double scale_variance = along / p.squaredNorm();
-    points.push_back({Eigen::Vector2d(p.x(), p.z()), p.y() - h,
-                      h * h * scale_variance + options.height_sigma_m * options.height_sigma_m});
+    if (AlongRayVariance(objects[k]) < 0.0 || p.norm() > options.max_distance_m || p.z() <= 0.0) continue;
+    points.push_back({Eigen::Vector2d(p.x(), p.z()), p.y() - h, objects[k].covariance.topLeftCorner<3, 3>()});
   }
   if (static_cast<int>(points.size()) < options.min_others) return false;
   Eigen::Vector2d ab = Eigen::Vector2d::Zero();
@@ -70,11 +70,15 @@ bool FitFrameGround(const std::vector<FrameGroundObject>& objects,
     a_matrix = prior * Eigen::Matrix2d::Identity();
     Eigen::Vector2d g = Eigen::Vector2d::Zero();
     for (const Point& q : points) {
+      // Residual y - h - a x - b z: its variance j' C j with j = (-a, 1, -b)
+      // (the along-ray part is h^2 var(s)), plus the ground's roughness.
+      const Eigen::Vector3d j(-ab(0), 1.0, -ab(1));
+      const double variance = j.dot(q.location * j) + options.height_sigma_m * options.height_sigma_m;
       const double r = q.dy - ab.dot(q.xz);
-      const double t = r / (kCauchyScale * std::sqrt(q.variance));
+      const double t = r / (kCauchyScale * std::sqrt(variance));
       const double w = iteration == 0 ? 1.0 : 1.0 / (1.0 + t * t);
-      a_matrix += (w / q.variance) * q.xz * q.xz.transpose();
-      g += (w / q.variance) * q.dy * q.xz;
+      a_matrix += (w / variance) * q.xz * q.xz.transpose();
+      g += (w / variance) * q.dy * q.xz;
     }
     ab = a_matrix.ldlt().solve(g);
   }
@@ -124,7 +128,7 @@ FrameGroundResult ApplyFrameGround(const std::vector<FrameGroundObject>& objects
     if (!(scale > 0.5 && scale < 2.0) || !updated.allFinite()) continue;
     Box3d& box = result.boxes[i];
     box.location_in_cam = state.head<3>();
-    box.yaw = state(3);
+    box.yaw = WrapAngle(state(3));
     box.dims = Dimensions{o.box.dims.h * scale, o.box.dims.w * scale, o.box.dims.l * scale};
     result.covariances[i] = 0.5 * (updated + updated.transpose());
     result.applied[i] = true;

@@ -12,11 +12,11 @@
 //   plane  y = h + a x + b z   (camera 0, y down; h = camera_height_m)
 //
 // with a, b fitted by least squares over the cars' bottom centres, each
-// residual with sigma sqrt(h^2 var(s) + height_sigma_m^2) (a scale error s
-// moves the bottom centre p along its ray, which changes its height above the
-// plane by (s - 1) h; var(s) = u' C u / |p|^2 from the car's covariance C,
-// u = p / |p|, which with a calibrated model holds its dims' error), a
-// zero-mean prior of tilt_sigma_rad on
+// residual r = y - h - a x - b z with variance j' C j + height_sigma_m^2,
+// j = (-a, 1, -b) and C the covariance of the car's location (a scale error s
+// moves the bottom centre along its ray, which changes r by (s - 1) h: with a
+// calibrated model C holds its dims' error), a zero-mean prior of
+// tilt_sigma_rad on
 // a and b, and Cauchy reweighting against false positives. Each car then
 // takes the plane fitted to the others (leave one out, so it does not confirm
 // itself) as a measurement of its distance along its own ray, fused with its

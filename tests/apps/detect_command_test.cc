@@ -20,7 +20,9 @@
 #include "apps/shards.h"
 #include "kitti/evaluation.h"
 #include "kitti/label.h"
+#include "network/config.h"
 #include "network/detector.h"
+#include "network/trainer.h"
 #include "tests/apps/run_command.h"
 #include "tests/synth/synth_test_util.h"
 
@@ -291,6 +293,25 @@ TEST(CalibrateCommand, WritesTheModelTheDetectorUses) {
   EXPECT_EQ(v.calibration->shift_sigmas, c.shift_sigmas);
   EXPECT_EQ(v.calibration->matched_cars, c.matched_cars);
 
+  // keylift train --val stores the last validation's calibration in model.pt:
+  // one iteration from the shipped model's weights at a negligible rate.
+  network::NetworkConfig config = network::ReadConfigFile(fs::path(network::DefaultModelPath()).parent_path() /
+                                                          "keylift_small.json");
+  config.train.stages = {{"one", 1, {"rpn", "box"}, 1e-12}};
+  config.train.val_frames = 0;
+  network::TrainOptions train;
+  train.out_dir = dir.path() + "/run";
+  train.data_dirs = {root};
+  train.val_dir = root;
+  train.init_model = network::DefaultModelPath();
+  train.threads = 2;
+  train.quiet = true;
+  const network::TrainSummary summary = network::Train(config, train);
+  const network::Detector trained(summary.model_path);
+  ASSERT_TRUE(trained.calibration().has_value()) << "keylift train wrote model.pt without a calibration";
+  EXPECT_NE(trained.calibration()->source.find(root), std::string::npos);
+  EXPECT_EQ(trained.calibration()->frames, 24);
+
   // One frame without its keypoints file: reported, the rest still calibrate.
   const fs::path keypoints = fs::path(root) / "training" / "keypoints_2" / "000003.txt";
   ASSERT_TRUE(fs::exists(keypoints));
@@ -332,6 +353,12 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_NE(run({"--ground", "--camera-height", "1.2", "--ground-sigma", "0.3"}), 2);
   EXPECT_EQ(run({"--ground", "--ground-sigma", "0"}), 2);
   EXPECT_EQ(run({"--camera-height", "-1"}), 2);
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                       dir.path(), "--refine", "--frame-ground", "--ground"}),
+               UsageError);
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                       dir.path(), "--frame-ground"}),
+               UsageError);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
                                        "0.5,0.2"}),

@@ -43,9 +43,14 @@ kitti::KeypointLabel AllVisible(double x) {
   return label;
 }
 
-// One car per frame at 0.5 px-10 px sigmas: dims = truth * exp(dims_sigma * n),
-// keypoints = truth + sigma_j * (shared * n_car + n_j).
-Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const Eigen::Vector2d& shared) {
+double KeypointSigma(int j) { return 0.5 + 0.7 * j; }  // 0.5 ... 9.6 px
+constexpr double kMedianSigma = 0.5 * (4.7 + 5.4);    // of the 14 above
+
+// One car per frame: dims = truth * exp(dims_sigma * n); keypoints = truth +
+// one pixel shift for all of them, shared * kMedianSigma * n_car (what the
+// detector's nuisance adds), + sigma_scale * sigma_j * n_j.
+Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const Eigen::Vector2d& shared,
+                     double sigma_scale = 1.0) {
   std::normal_distribution<double> n(0.0, 1.0);
   Scene s;
   s.truth.push_back(TruthCar(100));
@@ -56,12 +61,13 @@ Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const
   const Dimensions& t = s.truth[0].box.dims;
   d.dims = Dimensions{t.h * std::exp(dims_sigma(0) * n(*rng)), t.w * std::exp(dims_sigma(1) * n(*rng)),
                       t.l * std::exp(dims_sigma(2) * n(*rng))};
-  const Eigen::Vector2d car_shift(shared(0) * n(*rng), shared(1) * n(*rng));
+  const Eigen::Vector2d car_shift(shared(0) * kMedianSigma * n(*rng), shared(1) * kMedianSigma * n(*rng));
   for (int j = 0; j < kNumKeypoints; ++j) {
-    const double sigma = 0.5 + 0.7 * j;
+    const double sigma = KeypointSigma(j);
     d.keypoint_sigma_px[j] = sigma;
     d.visibility[j] = 0.9;
-    d.keypoints[j] = s.keypoints[0].uv_in_image[j] + sigma * (car_shift + Eigen::Vector2d(n(*rng), n(*rng)));
+    d.keypoints[j] =
+        s.keypoints[0].uv_in_image[j] + car_shift + sigma_scale * sigma * Eigen::Vector2d(n(*rng), n(*rng));
   }
   s.detections.push_back(d);
   return s;
@@ -70,10 +76,11 @@ Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const
 TEST(CalibrationAccumulator, RecoversDimsSpreadSharedShiftAndSigmaRatio) {
   const Eigen::Vector3d dims_sigma(0.05, 0.08, 0.12);
   const Eigen::Vector2d shared(0.5, 0.2);
+  const double sigma_scale = 1.2;  // the predicted sigmas are 1.2 times too narrow
   std::mt19937 rng(7);
   CalibrationAccumulator acc;
   for (int f = 0; f < 20000; ++f) {
-    const Scene s = ErroneousFrame(&rng, dims_sigma, shared);
+    const Scene s = ErroneousFrame(&rng, dims_sigma, shared, sigma_scale);
     acc.Add(s.detections, s.truth, s.keypoints);
   }
   const CovarianceCalibration c = acc.Finish("test frames");
@@ -85,16 +92,19 @@ TEST(CalibrationAccumulator, RecoversDimsSpreadSharedShiftAndSigmaRatio) {
     EXPECT_NEAR(c.dims_sigmas(k), dims_sigma(k), 0.03 * dims_sigma(k)) << k;
     EXPECT_NEAR(c.dims_log_bias(k), 0.0, 0.01) << k;
   }
-  // Independent unit errors: the mean of 14 has std 1/sqrt(14).
-  const double independent = 1.0 / std::sqrt(14.0);
+  // The weighted mean of the independent errors, over the median sigma:
+  // std sigma_scale / (kMedianSigma sqrt(sum 1/sigma_j^2)).
+  double information = 0.0;
+  for (int j = 0; j < kNumKeypoints; ++j) information += 1.0 / (KeypointSigma(j) * KeypointSigma(j));
+  const double independent = sigma_scale / (kMedianSigma * std::sqrt(information));
   for (int k = 0; k < 2; ++k) {
     EXPECT_NEAR(c.independent_shift(k), independent, 0.03 * independent) << k;
     EXPECT_NEAR(c.measured_shift(k), std::hypot(shared(k), independent), 0.03 * std::hypot(shared(k), independent))
         << k;
-    EXPECT_NEAR(c.shift_sigmas(k), shared(k), 0.06 * shared(k)) << k;
+    EXPECT_NEAR(c.shift_sigmas(k), shared(k), 0.05 * shared(k)) << k;
   }
-  // E|e|^2 / 2 = 1 + (0.5^2 + 0.2^2) / 2 for e = shared + unit errors.
-  EXPECT_NEAR(c.keypoint_sigma_ratio, 1.0 + 0.5 * shared.squaredNorm(), 0.03);
+  // The sigmas' scale, without the shared shift in it.
+  EXPECT_NEAR(c.keypoint_sigma_ratio, sigma_scale * sigma_scale, 0.02);
 }
 
 TEST(CalibrationAccumulator, MatchesByScoreToCarsAndSkipsTheRest) {
@@ -147,6 +157,18 @@ TEST(CalibrationAccumulator, RefusesTooLittleDataAndMismatchedLabels) {
   const Scene s = ErroneousFrame(&rng, Eigen::Vector3d::Constant(0.05), Eigen::Vector2d::Constant(0.3));
   EXPECT_THROW(acc.Add(s.detections, s.truth, {}), std::invalid_argument);
   EXPECT_THROW(CalibrationAccumulator(0.0), std::invalid_argument);
+  // Non-finite dims (a broken detection) are skipped, not poison the medians.
+  CalibrationAccumulator broken;
+  Scene zero = s;
+  zero.detections[0].dims = Dimensions{0.0, 1.6, 3.9};
+  for (int f = 0; f < 20; ++f) broken.Add(zero.detections, zero.truth, zero.keypoints);
+  EXPECT_EQ(broken.matched_cars(), 0);
+  try {
+    broken.Finish("x");
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("20 skipped"), std::string::npos) << e.what();
+  }
   // Fewer than 4 shared visible keypoints: dims only.
   Scene few = s;
   for (int j = 3; j < kNumKeypoints; ++j) few.detections[0].visibility[j] = 0.1;

@@ -87,15 +87,19 @@ TEST(FrameGround, FitsTheTiltAndResistsAnOutlier) {
   ASSERT_TRUE(FitFrameGround(f.objects, FrameGroundOptions(), 0, &ab, &covariance));
   EXPECT_NEAR(ab(0), 0.01, 0.006);   // roll: the cars spread little in x
   EXPECT_NEAR(ab(1), -0.012, 0.002);
+  // With it, the Cauchy weights keep the plane where the others put it (an
+  // unweighted fit moves b by several times this).
   Eigen::Vector2d with_outlier;
+  ASSERT_LT(f.objects[0].box.location_in_cam.norm(), FrameGroundOptions().max_distance_m);
   ASSERT_TRUE(FitFrameGround(f.objects, FrameGroundOptions(), -1, &with_outlier, &covariance));
-  EXPECT_NEAR(with_outlier(1), -0.012, 0.003);  // Cauchy weights
+  EXPECT_NEAR(with_outlier(1), ab(1), 5e-4);
+  EXPECT_NEAR(with_outlier(0), ab(0), 2e-3);
   // And the outlier itself is pulled back towards the plane of the others,
   // part of the way: its covariance claims 2 % of scale, about what the
   // plane gives at its distance.
   const FrameGroundResult r = ApplyFrameGround(f.objects, FrameGroundOptions());
   ASSERT_TRUE(r.applied[0]);
-  EXPECT_LT(r.scale[0], 0.95);
+  EXPECT_LT(r.scale[0], 0.97);
   EXPECT_GT(r.scale[0], 1.0 / 1.4);
 }
 
@@ -118,11 +122,14 @@ TEST(FrameGround, LeavesAloneWhatItCannotCorrect) {
   EXPECT_FALSE(r.applied[0]);
   EXPECT_FALSE(r.applied[1]);
   EXPECT_FALSE(r.applied[2]);  // its only others are the two above
-  // Objects marked fit = false take the plane but do not make it.
+  // Objects marked fit = false take the plane but do not make it: wherever
+  // car 3 is, the others come out the same.
   Frame g = MakeFrame(&rng, 4, 0.0, 0.0, 0.07);
   g.objects[3].fit = false;
+  const FrameGroundResult before_move = ApplyFrameGround(g.objects, FrameGroundOptions());
   g.objects[3].box.location_in_cam *= 1.5;
   r = ApplyFrameGround(g.objects, FrameGroundOptions());
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(r.boxes[k].location_in_cam, before_move.boxes[k].location_in_cam) << k;
   EXPECT_TRUE(r.applied[3]);
   EXPECT_LT(r.scale[3], 0.95);  // part of the way: its covariance claims 7 % of scale
   FrameGroundOptions bad;
