@@ -55,6 +55,7 @@ void VisitFields(RoiConfig& c, V&& visit) {
   visit("dims_convs", c.dims_convs);
   visit("dims_channels", c.dims_channels);
   visit("dims_fc", c.dims_fc);
+  visit("dims_geometry", c.dims_geometry);
   visit("max_head_rois_per_image", c.max_head_rois_per_image);
   visit("score_threshold", c.score_threshold);
   visit("nms_threshold", c.nms_threshold);
@@ -210,6 +211,9 @@ void FromJson(const json& j, const std::string& path, const std::string& key, T*
     if (!j.is_number()) Fail(path, key, "expected a number, got " + j.dump());
     *value = j.get<double>();
     if (!std::isfinite(*value)) Fail(path, key, "not finite");
+  } else if constexpr (std::is_same_v<T, bool>) {
+    if (!j.is_boolean()) Fail(path, key, "expected true or false, got " + j.dump());
+    *value = j.get<bool>();
   } else if constexpr (std::is_same_v<T, uint64_t>) {
     if (!j.is_number_unsigned()) Fail(path, key, "expected a non-negative integer, got " + j.dump());
     *value = j.get<uint64_t>();

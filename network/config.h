@@ -63,6 +63,11 @@ struct RoiConfig {
   int dims_convs = 2;              // 3x3 convs of the dimension/class head
   int dims_channels = 64;
   int dims_fc = 256;
+  // The dims head also sees each RoI's geometry in the camera (DimsHead): the
+  // box's aspect ratio, which RoIAlign's square grid discards, its angular
+  // height and the rays of its top, bottom and centre. Off in models trained
+  // before it; a model with it needs the camera at inference.
+  bool dims_geometry = false;
   int max_head_rois_per_image = 32;  // positive RoIs the keypoint/dims heads train on
   double score_threshold = 0.05;   // inference
   double nms_threshold = 0.5;      // inference, per image

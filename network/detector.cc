@@ -184,7 +184,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       NormaliseImages(torch::from_blob(resized.data, {1, h, w, 3}, torch::kUInt8).clone().to(impl_->device));
   const auto network_start = Clock::now();
   double stage_ms[3] = {0, 0, 0};
-  const NetworkDetections raw = impl_->model.net->Detect(input, stage_ms)[0];
+  const double sx = static_cast<double>(w) / bgr.cols, sy = static_cast<double>(h) / bgr.rows;
+  const NetworkDetections raw =
+      impl_->model.net->Detect(input, {ScaleProjection(camera.projection(), sx, sy)}, stage_ms)[0];
   if (timings != nullptr) {
     timings->preprocess_ms = ms(start, network_start);
     timings->backbone_ms = stage_ms[0];
@@ -193,7 +195,6 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     timings->lift_ms = 0;
     timings->refine_ms = 0;
   }
-  const double sx = static_cast<double>(w) / bgr.cols, sy = static_cast<double>(h) / bgr.rows;
   // Network pixels -> original pixels (inverse of ScalePixel).
   auto back = [&](double u, double v) {
     return Eigen::Vector2d((u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5);

@@ -212,7 +212,9 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
   const torch::Tensor pooled = MultiLevelRoiAlign(features, boxes, batch_index,
                                                   config_.roi.head_pool, config_.roi.sampling_ratio);
   const KeypointHeadOutput kp = keypoint_head_->forward(pooled);
-  const auto [offsets, class_logits] = dims_head_->forward(pooled);
+  std::vector<Eigen::Matrix<double, 3, 4>> projections(batch);
+  for (int64_t b = 0; b < batch; ++b) projections[b] = targets[b].projection;
+  const auto [offsets, class_logits] = dims_head_->forward(pooled, HeadGeometry(boxes, head_batch, projections));
 
   const torch::Tensor origin = boxes.narrow(1, 0, 2).unsqueeze(1);                   // [K, 1, 2]
   const torch::Tensor size = (boxes.narrow(1, 2, 2) - boxes.narrow(1, 0, 2)).clamp_min(1.0).unsqueeze(1);
@@ -255,15 +257,15 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
     const torch::Tensor full_dims = DimsFromOffsets(offsets, classes);
     const torch::Tensor dims = full_dims.detach() + w.consistency_dims_grad * (full_dims - full_dims.detach());
     const torch::Tensor alpha = CircularMeanAlpha(torch::softmax(kp.orientation_logits, 1));
-    std::vector<torch::Tensor> projections;
+    std::vector<torch::Tensor> roi_projections;
     for (int64_t b = 0; b < batch; ++b) {
       const Eigen::Matrix<double, 3, 4, Eigen::RowMajor> p = targets[b].projection;
       const torch::Tensor pt = torch::from_blob(const_cast<double*>(p.data()), {1, 3, 4}, torch::kDouble).clone();
-      projections.push_back(pt.expand({head_batch[b].size(0), 3, 4}));
+      roi_projections.push_back(pt.expand({head_batch[b].size(0), 3, 4}));
     }
     const LiftedPose lifted = DifferentiableLift(
         kp_px.to(torch::kDouble), predicted_visible, dims.to(torch::kDouble), alpha.to(torch::kDouble),
-        template_keypoints_.index_select(0, classes).to(torch::kDouble), torch::cat(projections));
+        template_keypoints_.index_select(0, classes).to(torch::kDouble), torch::cat(roi_projections));
     const torch::Tensor valid = lifted.valid.nonzero().flatten();
     if (valid.numel() == 0) {
       losses["consistency"] = Zero(kp.keypoints);
@@ -304,9 +306,30 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
   return losses;
 }
 
-std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& images, double* stage_ms) {
+torch::Tensor KeyliftNetImpl::HeadGeometry(const torch::Tensor& boxes,
+                                          const std::vector<torch::Tensor>& batch_index,
+                                          const std::vector<Eigen::Matrix<double, 3, 4>>& projections) const {
+  if (!config_.roi.dims_geometry) return {};
+  std::vector<torch::Tensor> intrinsics;
+  for (size_t b = 0; b < batch_index.size(); ++b) {
+    const Eigen::Matrix<double, 3, 4>& p = projections[b];
+    intrinsics.push_back(torch::tensor({p(0, 0), p(1, 1), p(0, 2), p(1, 2)}, torch::kDouble)
+                             .view({1, 4})
+                             .expand({batch_index[b].size(0), 4}));
+  }
+  return RoiGeometry(boxes, torch::cat(intrinsics));
+}
+
+std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& images,
+                                                      const std::vector<Eigen::Matrix<double, 3, 4>>& projections,
+                                                      double* stage_ms) {
   torch::NoGradGuard no_grad;
   const int64_t batch = images.size(0);
+  if (config_.roi.dims_geometry && static_cast<int64_t>(projections.size()) != batch) {
+    throw std::invalid_argument("KeyliftNet::Detect: the network's dims head sees the camera "
+                                "(roi.dims_geometry): give one projection per image, got " +
+                                std::to_string(projections.size()) + " for " + std::to_string(batch));
+  }
   const int64_t height = images.size(2), width = images.size(3);
   auto clock = std::chrono::steady_clock::now();
   auto lap = [&](int stage) {
@@ -353,7 +376,8 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
   const torch::Tensor head_pooled = MultiLevelRoiAlign(features, boxes, torch::cat(final_batch),
                                                        config_.roi.head_pool, config_.roi.sampling_ratio);
   const KeypointHeadOutput kp = keypoint_head_->forward(head_pooled);
-  const auto [offsets, class_logits] = dims_head_->forward(head_pooled);
+  const auto [offsets, class_logits] =
+      dims_head_->forward(head_pooled, HeadGeometry(boxes, final_batch, projections));
   const torch::Tensor origin = boxes.narrow(1, 0, 2).unsqueeze(1);
   const torch::Tensor size = (boxes.narrow(1, 2, 2) - boxes.narrow(1, 0, 2)).clamp_min(1.0).unsqueeze(1);
   const torch::Tensor kp_px = origin + kp.keypoints * size;

@@ -72,10 +72,14 @@ class KeyliftNetImpl : public torch::nn::Module {
     return Losses(images, targets, enabled, config_.loss);
   }
 
-  // Inference (call eval() first). One entry per image. With `stage_ms`, the
-  // wall time of {backbone + FPN, RPN + NMS, RoIAlign + heads} is written to
-  // stage_ms[0..2] (milliseconds).
-  std::vector<NetworkDetections> Detect(const torch::Tensor& images, double* stage_ms = nullptr);
+  // Inference (call eval() first). One entry per image. `projections`: P2 of
+  // each image in network pixels (ScaleProjection), needed when the config has
+  // roi.dims_geometry (std::invalid_argument without), else unused. With
+  // `stage_ms`, the wall time of {backbone + FPN, RPN + NMS, RoIAlign + heads}
+  // is written to stage_ms[0..2] (milliseconds).
+  std::vector<NetworkDetections> Detect(const torch::Tensor& images,
+                                        const std::vector<Eigen::Matrix<double, 3, 4>>& projections = {},
+                                        double* stage_ms = nullptr);
 
   const NetworkConfig& config() const { return config_; }
   const std::vector<CadTemplate>& templates() const { return templates_; }
@@ -87,6 +91,10 @@ class KeyliftNetImpl : public torch::nn::Module {
   Backbone backbone() const { return backbone_; }
 
  private:
+  // The dims head's geometry input of head RoIs `boxes` (batch_index[b]: the
+  // RoIs of image b, in order), undefined without roi.dims_geometry.
+  torch::Tensor HeadGeometry(const torch::Tensor& boxes, const std::vector<torch::Tensor>& batch_index,
+                             const std::vector<Eigen::Matrix<double, 3, 4>>& projections) const;
   torch::Tensor DimsFromOffsets(const torch::Tensor& offsets, const torch::Tensor& classes) const;
 
   NetworkConfig config_;

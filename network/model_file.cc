@@ -3,8 +3,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 #include <unistd.h>
 #include <vector>
 
@@ -188,6 +190,38 @@ LoadedModel LoadModelFile(const std::string& path) {
   }
   FromTorch(path, "weights do not match the config", [&] { model.net->load(weights); });
   return model;
+}
+
+std::vector<std::string> CopyMatchingTensors(const torch::nn::Module& from, torch::nn::Module* to,
+                                             const std::string& from_name) {
+  torch::NoGradGuard no_grad;
+  const auto source = from.named_parameters(true), source_buffers = from.named_buffers(true);
+  auto target = to->named_parameters(true), target_buffers = to->named_buffers(true);
+  std::set<std::string> copied;
+  auto copy = [&](const torch::OrderedDict<std::string, torch::Tensor>& in,
+                  torch::OrderedDict<std::string, torch::Tensor>& out) {
+    for (const auto& item : in) {
+      torch::Tensor* destination = out.find(item.key());
+      if (destination == nullptr || !destination->sizes().equals(item.value().sizes())) {
+        throw std::runtime_error(from_name + ": tensor '" + item.key() + "' " +
+                                 (destination == nullptr ? std::string("is not in the new network")
+                                                         : "has another shape in the new network") +
+                                 " (the new network must hold every tensor of the old one)");
+      }
+      destination->copy_(item.value());
+      copied.insert(item.key());
+    }
+  };
+  copy(source, target);
+  copy(source_buffers, target_buffers);
+  std::vector<std::string> added;
+  for (const auto& item : target) {
+    if (!copied.count(item.key())) added.push_back(item.key());
+  }
+  for (const auto& item : target_buffers) {
+    if (!copied.count(item.key())) added.push_back(item.key());
+  }
+  return added;
 }
 
 void WriteCalibratedModel(const std::string& model_path,

@@ -75,4 +75,12 @@ int LoadTorchvisionWeights(const std::string& path,
                            Resnet resnet,
                            std::vector<std::string>* missing = nullptr);
 
+// Copies every parameter and buffer of `from` into the same-named one of `to`
+// (a network that extends from's with new modules) and returns the names of
+// to's tensors that got nothing (they keep their initialisation). Throws
+// std::runtime_error, naming from_name and the tensor, when one of from's has
+// no counterpart of the same shape in `to`.
+std::vector<std::string> CopyMatchingTensors(const torch::nn::Module& from, torch::nn::Module* to,
+                                             const std::string& from_name);
+
 }  // namespace keylift::network

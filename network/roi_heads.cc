@@ -74,11 +74,39 @@ DimsHeadImpl::DimsHeadImpl(const RoiConfig& config, int64_t in_channels, int64_t
   fc_ = register_module("fc", torch::nn::Linear(flat, config.dims_fc));
   offsets_ = register_module("offsets", Output(config.dims_fc, 3 * num_classes, 0.001));
   classes_ = register_module("classes", Output(config.dims_fc, num_classes, 0.01));
+  if (config.dims_geometry) {
+    constexpr int64_t kHidden = 64;
+    geometry_ = register_module(
+        "geometry", torch::nn::Sequential(torch::nn::Linear(kRoiGeometrySize, kHidden), torch::nn::ReLU(),
+                                          Output(kHidden, config.dims_fc, 0.0)));
+  }
 }
 
-std::pair<torch::Tensor, torch::Tensor> DimsHeadImpl::forward(const torch::Tensor& pooled) {
-  const torch::Tensor x = torch::relu(fc_->forward(convs_->forward(pooled).flatten(1)));
+std::pair<torch::Tensor, torch::Tensor> DimsHeadImpl::forward(const torch::Tensor& pooled,
+                                                              const torch::Tensor& geometry) {
+  torch::Tensor x = fc_->forward(convs_->forward(pooled).flatten(1));
+  if (geometry_) {
+    if (!geometry.defined() || geometry.dim() != 2 || geometry.size(0) != x.size(0) ||
+        geometry.size(1) != kRoiGeometrySize) {
+      throw std::invalid_argument("DimsHead: the config has dims_geometry, so the head needs the RoIs' "
+                                  "geometry [K, " + std::to_string(kRoiGeometrySize) + "]");
+    }
+    x = x + geometry_->forward(geometry);
+  }
+  x = torch::relu(x);
   return {offsets_->forward(x).view({-1, num_classes_, 3}), classes_->forward(x)};
+}
+
+torch::Tensor RoiGeometry(const torch::Tensor& boxes, const torch::Tensor& intrinsics) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor b = boxes.to(torch::kFloat);
+  const torch::Tensor k = intrinsics.to(b.device(), torch::kFloat);
+  const torch::Tensor fx = k.select(1, 0), fy = k.select(1, 1), cx = k.select(1, 2), cy = k.select(1, 3);
+  const torch::Tensor x1 = b.select(1, 0), y1 = b.select(1, 1), x2 = b.select(1, 2), y2 = b.select(1, 3);
+  const torch::Tensor bw = (x2 - x1).clamp_min(1.0), bh = (y2 - y1).clamp_min(1.0);
+  return torch::stack({torch::log(bw / bh), torch::log(bh / fy) + 2.5, 5.0 * (y2 - cy) / fy,
+                       5.0 * (y1 - cy) / fy, (0.5 * (x1 + x2) - cx) / fx},
+                      1);
 }
 
 }  // namespace keylift::network

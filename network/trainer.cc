@@ -296,12 +296,17 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   // from (--init-model): its config must be --config's but for the training
   // settings (stage lengths, learning rate, loss weights, ...), and its
   // template table templates_path's unless adopt_templates.
-  auto load_network = [&](const std::string& flag, const std::string& path) {
+  // With `extend` (--init-model), the network may be one that --config's
+  // extends (new modules, such as roi.dims_geometry's): every stored tensor is
+  // copied into --config's network by name and shape, the new ones keep their
+  // initialisation.
+  auto load_network = [&](const std::string& flag, const std::string& path, bool extend) {
     LoadedModel loaded = LoadModelFile(path);
     NetworkConfig architecture = config, stored = loaded.config;
     architecture.train = stored.train = TrainConfig();
     architecture.loss = stored.loss = LossConfig();
-    if (ConfigToJson(architecture) != ConfigToJson(stored)) {
+    const bool same = ConfigToJson(architecture) == ConfigToJson(stored);
+    if (!same && !extend) {
       throw std::runtime_error("train: " + flag + ": " + path +
                                " holds a network with another config than --config (compare " +
                                options.out_dir + "/config.json)");
@@ -326,6 +331,19 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
                   << templates_path << "'s (--adopt-templates)\n";
       }
     }
+    if (!same) {
+      torch::manual_seed(config.train.seed);
+      KeyliftNet extended(config, templates);
+      const std::vector<std::string> added = CopyMatchingTensors(*loaded.net, extended.get(), flag + ": " + path);
+      if (!quiet) {
+        std::cerr << "keylift train: " << flag << ": --config extends " << path << "'s network; "
+                  << added.size() << " new tensors start at their initialisation:";
+        for (const std::string& name : added) std::cerr << " " << name;
+        std::cerr << "\n";
+      }
+      loaded.net = extended;
+      loaded.config = config;
+    }
     return loaded;
   };
 
@@ -335,11 +353,11 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   if (options.resume && fs::exists(checkpoint)) {
     // Every rank reads the checkpoint (RUN_DIR on a shared file system, or a
     // copy per machine); the iteration check below catches a stale copy.
-    LoadedModel loaded = load_network("--resume", checkpoint);
+    LoadedModel loaded = load_network("--resume", checkpoint, false);
     net = loaded.net;
     start = loaded.iteration;
   } else if (!options.init_model.empty()) {
-    net = load_network("--init-model", options.init_model).net;
+    net = load_network("--init-model", options.init_model, true).net;
     if (!quiet) {
       std::cerr << "keylift train: weights from " << options.init_model
                 << "; a fresh optimizer from iteration 0\n";

@@ -72,6 +72,7 @@ NetworkConfig NonDefaultConfig() {
   c.roi.dims_convs = 1;
   c.roi.dims_channels = 12;
   c.roi.dims_fc = 90;
+  c.roi.dims_geometry = true;
   c.roi.max_head_rois_per_image = 9;
   c.roi.score_threshold = 0.2;
   c.roi.nms_threshold = 0.45;
@@ -103,6 +104,7 @@ TEST(NetworkConfig, JsonRoundTrip) {
   EXPECT_NE(json, ConfigToJson(NetworkConfig()));
   EXPECT_EQ(parsed.backbone.depth, 34);
   EXPECT_EQ(parsed.backbone.norm, "batch");
+  EXPECT_TRUE(parsed.roi.dims_geometry);
   EXPECT_EQ(parsed.rpn.aspect_ratios, (std::vector<double>{0.25, 1.5}));
   EXPECT_EQ(parsed.loss.keypoint_beta, 0.011);
   EXPECT_EQ(parsed.loss.consistency_beta, 1.3);
@@ -194,6 +196,7 @@ TEST(NetworkConfig, BadInputNamesTheKey) {
               {"tiny.json", "train.stages[dims].consistency_dims_grad", "2"});
   ExpectError(R"({"loss": {"consistency_box_weight": -0.5}})", {"tiny.json", "loss.consistency_box_weight", "-0.5"});
   ExpectError(R"({"loss": {"consistency_dims_grad": 1.5}})", {"tiny.json", "loss.consistency_dims_grad", "1.5"});
+  ExpectError(R"({"roi": {"dims_geometry": 1}})", {"tiny.json", "roi.dims_geometry", "true or false"});
   ExpectError(R"({"input_width": 640,)", {"tiny.json", "JSON"});
   ExpectError("[1, 2]", {"tiny.json"});
 }

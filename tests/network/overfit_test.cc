@@ -4,6 +4,7 @@
 // checkpoint, Detector, evaluation) must work for that to pass. Also the
 // determinism and resume contract of keylift train.
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <stdexcept>
@@ -25,6 +26,7 @@
 #include "network/detector.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
+#include "network/roi_heads.h"
 #include "network/trainer.h"
 #include "synth/dataset_generator.h"
 #include "tests/synth/synth_test_util.h"
@@ -491,8 +493,90 @@ TEST(TrainerTest, InitModelStartsFromItsWeights) {
     EXPECT_NE(std::string(e.what()).find("--init-model"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find(base.model_path), std::string::npos) << e.what();
   }
+  // A config that extends the network (roi.dims_geometry) starts from its
+  // weights; only the new module is new.
+  NetworkConfig extended = config;
+  extended.roi.dims_geometry = true;
+  options.out_dir = dir.path() + "/extended";
+  const LoadedModel e = LoadModelFile(Train(extended, options).model_path);
+  EXPECT_TRUE(e.config.roi.dims_geometry);
+  int added = 0;
+  for (const auto& p : e.net->named_parameters()) {
+    if (pa.find(p.key()) == nullptr) {
+      EXPECT_EQ(p.key().rfind("dims_head.geometry.", 0), 0u) << p.key();
+      ++added;
+    } else {
+      EXPECT_TRUE(torch::equal(p.value(), pa[p.key()])) << p.key();
+    }
+  }
+  EXPECT_EQ(added, 4);  // two linear layers
   options.init_backbone = dir.path() + "/resnet.pth";
   EXPECT_THROW(Train(config, options), std::invalid_argument);
+}
+
+TEST(KeyliftNetTest, RoiGeometryIsTheBoxInTheCamera) {
+  const torch::Tensor boxes = torch::tensor({100.0, 50.0, 200.0, 100.0}).view({1, 4});
+  const torch::Tensor intrinsics = torch::tensor({500.0, 400.0, 320.0, 96.0}).view({1, 4});
+  const torch::Tensor g = RoiGeometry(boxes, intrinsics);
+  ASSERT_EQ(g.size(0), 1);
+  ASSERT_EQ(g.size(1), kRoiGeometrySize);
+  const std::vector<double> expected = {std::log(2.0), std::log(50.0 / 400.0) + 2.5, 5.0 * 4.0 / 400.0,
+                                        5.0 * -46.0 / 400.0, -170.0 / 500.0};
+  for (int i = 0; i < kRoiGeometrySize; ++i) EXPECT_NEAR(g[0][i].item<double>(), expected[i], 1e-6) << i;
+}
+
+// A network with roi.dims_geometry and the shipped weights detects exactly as
+// the shipped network (the geometry branch starts at zero), refuses to run
+// without the cameras, and its dims loss trains the new branch.
+TEST(KeyliftNetTest, DimsGeometryStartsAsTheNetworkWithoutIt) {
+  const ShippedSetup setup;
+  ASSERT_FALSE(setup.shipped.config.roi.dims_geometry);
+  NetworkConfig config = setup.shipped.config;
+  config.roi.dims_geometry = true;
+  KeyliftNet net(config, setup.shipped.templates);
+  const std::vector<std::string> added = CopyMatchingTensors(*setup.shipped.net, net.get(), "shipped");
+  ASSERT_EQ(added.size(), 4u);
+  for (const std::string& name : added) EXPECT_EQ(name.rfind("dims_head.geometry.", 0), 0u) << name;
+
+  KeyliftNet shipped = setup.shipped.net;  // a handle to the same module
+  net->eval();
+  shipped->eval();
+  std::vector<Eigen::Matrix<double, 3, 4>> projections;
+  for (const ImageTargets& t : setup.targets) projections.push_back(t.projection);
+  const std::vector<NetworkDetections> a = shipped->Detect(setup.images);
+  const std::vector<NetworkDetections> b = net->Detect(setup.images, projections);
+  ASSERT_EQ(a.size(), b.size());
+  int64_t compared = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_TRUE(torch::equal(a[i].boxes, b[i].boxes));
+    EXPECT_TRUE(torch::allclose(a[i].dims_per_class, b[i].dims_per_class, 1e-5, 1e-6));
+    EXPECT_TRUE(torch::allclose(a[i].class_probs, b[i].class_probs, 1e-5, 1e-6));
+    compared += a[i].boxes.size(0);
+  }
+  EXPECT_GT(compared, 0);
+  EXPECT_THROW(net->Detect(setup.images), std::invalid_argument);
+
+  net->train();
+  torch::manual_seed(11);
+  net->Losses(setup.images, setup.targets, {"dims"}).at("dims").backward();
+  double geometry_grad = 0.0;
+  for (const auto& p : net->named_parameters()) {
+    if (p.key().rfind("dims_head.geometry.", 0) == 0 && p.value().grad().defined()) {
+      geometry_grad += p.value().grad().abs().sum().item<double>();
+    }
+  }
+  EXPECT_GT(geometry_grad, 0.0);
+
+  NetworkConfig other = config;
+  other.roi.dims_fc *= 2;
+  KeyliftNet wider(other, setup.shipped.templates);
+  try {
+    CopyMatchingTensors(*setup.shipped.net, wider.get(), "shipped.pt");
+    ADD_FAILURE() << "a network of another shape was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("shipped.pt"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("dims_head.fc"), std::string::npos) << e.what();
+  }
 }
 
 TEST(TrainerTest, BadOptionsAreClearErrors) {
