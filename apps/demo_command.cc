@@ -24,15 +24,12 @@
 #include "kitti/label.h"
 #include "solver/pose_refiner.h"
 #include "util/file_io.h"
+#include "util/statistics.h"
 
 namespace keylift {
 namespace {
 
-double Median(std::vector<double> values) {
-  if (values.empty()) return std::nan("");
-  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
-  return values[values.size() / 2];
-}
+using keylift::util::Median;
 
 }  // namespace
 

@@ -23,9 +23,12 @@
 #include "network/detector.h"
 #include "solver/geometry.h"
 #include "synth/dataset_generator.h"
+#include "util/statistics.h"
 
 namespace keylift {
 namespace {
+
+using keylift::util::Median;
 
 struct Match {
   int truth = -1;      // index into the labels
@@ -52,12 +55,6 @@ std::vector<Match> MatchCars(const std::vector<kitti::Object>& truth,
     if (best >= 0) matches[best].detection = d;
   }
   return matches;
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 double Degrees(double rad) { return rad * 180.0 / kPi; }

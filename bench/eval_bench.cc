@@ -21,16 +21,13 @@
 #include "kitti/evaluation_io.h"
 #include "kitti/image_sets.h"
 #include "kitti/pose_errors.h"
+#include "util/statistics.h"
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using keylift::util::Median;
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using Clock = std::chrono::steady_clock;
 
 }  // namespace
 

@@ -32,16 +32,14 @@
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "synth/dataset_generator.h"
+#include "util/statistics.h"
 
 namespace {
 
+using keylift::util::Median;
+
 using Clock = std::chrono::steady_clock;
 using keylift::network::NetworkConfig;
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
 
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();

@@ -31,9 +31,12 @@
 #include "kitti/keypoint_label.h"
 #include "labelling/keypoint_labels.h"
 #include "solver/geometry.h"
+#include "util/statistics.h"
 
 namespace keylift {
 namespace {
+
+using keylift::util::Median;
 
 constexpr int kWidth = 1242;
 constexpr int kHeight = 375;
@@ -58,11 +61,6 @@ struct Scene {
   std::vector<cad::MeshInstance> instances;
   std::vector<kitti::Object> cars;
 };
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
 
 }  // namespace
 }  // namespace keylift

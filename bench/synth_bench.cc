@@ -30,8 +30,11 @@
 #include "cad_models/template_library.h"
 #include "synth/dataset_generator.h"
 #include "synth/random.h"
+#include "util/statistics.h"
 
 namespace {
+
+using keylift::util::Median;
 
 using Clock = std::chrono::steady_clock;
 
@@ -40,12 +43,6 @@ double CpuSeconds() {
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_utime.tv_sec + usage.ru_stime.tv_sec +
          1e-6 * (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec);
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
 }
 
 double Ms(Clock::time_point a, Clock::time_point b) {

@@ -10,28 +10,13 @@
 #include "kitti/box_overlap.h"
 #include "network/detector.h"
 #include "util/json_file.h"
+#include "util/statistics.h"
 
 namespace keylift::network {
 namespace {
 
-// The median; the mean of the two middle values for an even count.
-double Median(std::vector<double> values) {
-  const size_t n = values.size();
-  std::nth_element(values.begin(), values.begin() + n / 2, values.end());
-  const double upper = values[n / 2];
-  if (n % 2 == 1) return upper;
-  return 0.5 * (upper + *std::max_element(values.begin(), values.begin() + n / 2));
-}
-
-// 1.4826 times the median absolute deviation: the standard deviation of a
-// Gaussian, unmoved by a tail of gross errors (flipped or mismatched cars).
-double RobustStd(const std::vector<double>& values) {
-  const double m = Median(values);
-  std::vector<double> deviations;
-  deviations.reserve(values.size());
-  for (double v : values) deviations.push_back(std::abs(v - m));
-  return 1.4826 * Median(deviations);
-}
+using keylift::util::Median;
+using keylift::util::RobustStd;
 
 double Mean(const std::vector<double>& values) {
   return std::accumulate(values.begin(), values.end(), 0.0) / static_cast<double>(values.size());
