@@ -26,6 +26,7 @@
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
 #include "network/calibration.h"
+#include "network/data.h"
 #include "network/detector.h"
 #include "network/model_file.h"
 #include "util/file_io.h"
@@ -87,20 +88,8 @@ int RunCalibrate(int argc, char** argv) {
     for (size_t f = 0; f < ids.size(); ++f) {
       const std::string& id = ids[f];
       try {
-        const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_UNCHANGED);
-        if (image.empty()) throw std::runtime_error(dataset.ImagePath(id) + ": missing or not a readable image");
-        const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
-        const std::vector<kitti::Object> truth = kitti::ReadLabelFile(dataset.LabelPath(id));
-        if (!dataset.HasKeypoints(id)) {
-          throw std::runtime_error(dataset.KeypointsPath(id) + ": no keypoint labels (keylift label writes them)");
-        }
-        const std::vector<kitti::KeypointLabel> keypoints = kitti::ReadKeypointFile(dataset.KeypointsPath(id));
-        if (keypoints.size() != truth.size()) {
-          throw std::runtime_error(dataset.KeypointsPath(id) + ": " + std::to_string(keypoints.size()) +
-                                   " lines for the " + std::to_string(truth.size()) + " of " +
-                                   dataset.LabelPath(id));
-        }
-        accumulator.Add(detector.Detect(image, camera), truth, keypoints);
+        const network::LabelledFrame frame = network::ReadLabelledFrame(dataset, id, cv::IMREAD_UNCHANGED, true);
+        accumulator.Add(detector.Detect(frame.image, frame.calib.camera2()), frame.labels, frame.keypoints);
       } catch (const std::exception& e) {
         std::fprintf(stderr, "%skeylift calibrate: frame %s: %s\n", line_start, id.c_str(), e.what());
         ++failed;

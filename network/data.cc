@@ -72,6 +72,33 @@ TrainingSample MakeSample(const std::string& id,
   return sample;
 }
 
+LabelledFrame ReadLabelledFrame(const kitti::Dataset& dataset,
+                                const std::string& id,
+                                int imread_flags,
+                                bool require_keypoints) {
+  LabelledFrame frame;
+  frame.id = id;
+  const std::string image_path = dataset.ImagePath(id);
+  frame.image = cv::imread(image_path, imread_flags);
+  if (frame.image.empty()) throw std::runtime_error(image_path + ": missing or not a readable image");
+  frame.calib = kitti::ReadCalibFile(dataset.CalibPath(id));
+  frame.labels = kitti::ReadLabelFile(dataset.LabelPath(id));
+  frame.has_keypoints = dataset.HasKeypoints(id);
+  if (!frame.has_keypoints) {
+    if (require_keypoints) {
+      throw std::runtime_error(dataset.KeypointsPath(id) + ": no keypoint labels (keylift label writes them)");
+    }
+    return frame;
+  }
+  frame.keypoints = kitti::ReadKeypointFile(dataset.KeypointsPath(id));
+  if (frame.keypoints.size() != frame.labels.size()) {
+    throw std::runtime_error(dataset.KeypointsPath(id) + ": " + std::to_string(frame.keypoints.size()) +
+                             " lines for the " + std::to_string(frame.labels.size()) + " of " +
+                             dataset.LabelPath(id));
+  }
+  return frame;
+}
+
 void FlipSample(TrainingSample* sample) {
   const int w = sample->image.cols;
   cv::flip(sample->image, sample->image, 1);
@@ -125,13 +152,8 @@ class KittiSource : public SampleSource {
   }
   int64_t size() const override { return static_cast<int64_t>(ids_.size()); }
   TrainingSample Get(int64_t index) const override {
-    const std::string& id = ids_.at(index);
-    const std::string image_path = dataset_.ImagePath(id);
-    const cv::Mat image = cv::imread(image_path, cv::IMREAD_COLOR);
-    if (image.empty()) throw std::runtime_error(image_path + ": cannot read the image");
-    const kitti::Calib calib = kitti::ReadCalibFile(dataset_.CalibPath(id));
-    return MakeSample(id, image, calib.P2, kitti::ReadLabelFile(dataset_.LabelPath(id)),
-                      kitti::ReadKeypointFile(dataset_.KeypointsPath(id)), width_, height_);
+    const LabelledFrame frame = ReadLabelledFrame(dataset_, ids_.at(index), cv::IMREAD_COLOR, true);
+    return MakeSample(frame.id, frame.image, frame.calib.P2, frame.labels, frame.keypoints, width_, height_);
   }
   std::string Describe() const override {
     return dataset_.root() + " (" + std::to_string(ids_.size()) + " frames)";

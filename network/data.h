@@ -25,6 +25,8 @@
 #include <opencv2/core.hpp>
 
 #include "cad_models/template_library.h"
+#include "kitti/calib.h"
+#include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
 #include "kitti/label.h"
 #include "solver/box3d.h"
@@ -72,6 +74,26 @@ TrainingSample MakeSample(const std::string& id,
                           int width,
                           int height,
                           double min_box_height = 6.0);
+
+// One frame of a KITTI-layout folder with its labels, as read from disk.
+struct LabelledFrame {
+  std::string id;
+  cv::Mat image;  // as cv::imread gives it with the caller's flags
+  kitti::Calib calib;
+  std::vector<kitti::Object> labels;             // label_2
+  std::vector<kitti::KeypointLabel> keypoints;   // keypoints_2, one line per label; empty if absent
+  bool has_keypoints = false;
+};
+
+// Reads frame `id`: image_2 (cv::imread with `imread_flags`), calib, label_2
+// and, when present, keypoints_2. Throws std::runtime_error naming the file
+// for an unreadable image, a bad calib or label file, a keypoints_2 file whose
+// line count is not label_2's, or (require_keypoints) no keypoints_2 file.
+// The readers of keylift train, keylift calibrate and Validate.
+LabelledFrame ReadLabelledFrame(const kitti::Dataset& dataset,
+                                const std::string& id,
+                                int imread_flags,
+                                bool require_keypoints);
 
 // Mirrors a sample left-right: image, P2 (cx -> W - 1 - cx, t_x -> -t_x),
 // boxes, keypoints (left/right names swapped), alpha -> pi - alpha.

@@ -392,18 +392,16 @@ ValidationResult Validate(const std::string& model_path,
   double error_sum = 0.0;
   int64_t error_count = 0;
   for (const std::string& id : ids) {
-    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_UNCHANGED);
-    if (image.empty()) throw std::runtime_error(dataset.ImagePath(id) + ": cannot read the image");
-    const kitti::Calib calib = kitti::ReadCalibFile(dataset.CalibPath(id));
+    const LabelledFrame labelled = ReadLabelledFrame(dataset, id, cv::IMREAD_UNCHANGED, false);
     kitti::EvalFrame frame;
     frame.id = id;
-    frame.ground_truth = kitti::ReadLabelFile(dataset.LabelPath(id));
-    const std::vector<Detection> detections = detector.Detect(image, calib.camera2());
+    frame.ground_truth = labelled.labels;
+    const std::vector<Detection> detections = detector.Detect(labelled.image, labelled.calib.camera2());
     for (const Detection& d : detections) frame.detections.push_back(d.ToKittiObject());
-    if (dataset.HasKeypoints(id)) {
-      const std::vector<kitti::KeypointLabel> labels = kitti::ReadKeypointFile(dataset.KeypointsPath(id));
-      if (labels.size() == frame.ground_truth.size()) calibration.Add(detections, frame.ground_truth, labels);
-      for (size_t g = 0; g < labels.size() && g < frame.ground_truth.size(); ++g) {
+    if (labelled.has_keypoints) {
+      const std::vector<kitti::KeypointLabel>& labels = labelled.keypoints;
+      calibration.Add(detections, frame.ground_truth, labels);
+      for (size_t g = 0; g < labels.size(); ++g) {
         if (!labels[g].labelled()) continue;
         // The best-overlapping detection, if IoU >= 0.5.
         const Eigen::Vector4d& gt = frame.ground_truth[g].box2d;
