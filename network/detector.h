@@ -66,8 +66,15 @@ struct DetectorOptions {
   // shipped model's mean NEES of [x, y, z, yaw] from 423 to 37 (median 16.1
   // to 4.0) and, through the geometric score, AP3D at IoU 0.5 (easy, R40)
   // from 10.7 to 11.6 (models/README.md).
+  // The box term's sigma is 1 px (the solver's default is 3): the network's
+  // 2D box is better than its keypoints (top and bottom edges within a
+  // robust 1.2-1.5 px of the truth, keypoints ~7 px), and on the 200
+  // synth_val_p frames the shipped model's AP3D at IoU 0.7 (R40 easy) was
+  // 7.71 / 10.21 / 12.46 / 10.75 / 9.47 at 3 / 1.5 / 1 / 0.7 / 0.5 px
+  // (docs/NETWORK.md).
   RefineOptions refine_options = [] {
     RefineOptions o;
+    o.noise.box_sigma_px = 1.0;
     o.covariance.box_sigma_px = 1e6;
     return o;
   }();

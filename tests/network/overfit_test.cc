@@ -530,15 +530,18 @@ TEST(KeyliftNetTest, RoiGeometryIsTheBoxInTheCamera) {
 // without the cameras, and its dims loss trains the new branch.
 TEST(KeyliftNetTest, DimsGeometryStartsAsTheNetworkWithoutIt) {
   const ShippedSetup setup;
-  ASSERT_FALSE(setup.shipped.config.roi.dims_geometry);
-  NetworkConfig config = setup.shipped.config;
+  // The shipped weights without the geometry input (whether or not the
+  // shipped model has it), then the same network with it.
+  NetworkConfig plain = setup.shipped.config;
+  plain.roi.dims_geometry = false;
+  KeyliftNet shipped = setup.Net(plain);
+  NetworkConfig config = plain;
   config.roi.dims_geometry = true;
   KeyliftNet net(config, setup.shipped.templates);
-  const std::vector<std::string> added = CopyMatchingTensors(*setup.shipped.net, net.get(), "shipped");
+  const std::vector<std::string> added = CopyMatchingTensors(*shipped, net.get(), "shipped");
   ASSERT_EQ(added.size(), 4u);
   for (const std::string& name : added) EXPECT_EQ(name.rfind("dims_head.geometry.", 0), 0u) << name;
 
-  KeyliftNet shipped = setup.shipped.net;  // a handle to the same module
   net->eval();
   shipped->eval();
   std::vector<Eigen::Matrix<double, 3, 4>> projections;
@@ -571,7 +574,7 @@ TEST(KeyliftNetTest, DimsGeometryStartsAsTheNetworkWithoutIt) {
   other.roi.dims_fc *= 2;
   KeyliftNet wider(other, setup.shipped.templates);
   try {
-    CopyMatchingTensors(*setup.shipped.net, wider.get(), "shipped.pt");
+    CopyMatchingTensors(*shipped, wider.get(), "shipped.pt");
     ADD_FAILURE() << "a network of another shape was accepted";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("shipped.pt"), std::string::npos) << e.what();
