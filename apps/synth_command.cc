@@ -122,6 +122,13 @@ int RunSynth(int argc, char** argv) {
                  "of the frame's car count (0 = the scenes the shipped model was trained on)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--screens", options.scene.roadside_screen_probability,
+                 "chance per car standing off the road of a hedge or low wall between it and the "
+                 "road (side cars partly hidden, as on KITTI; with --parked-rows 0.5, 0.5 brings "
+                 "occlusion 2 to KITTI's 21 % and occlusion 3 from 1.2-1.4 % to 1.8-2.6 %, KITTI "
+                 "3.2 %; 0 = the scenes the shipped model was trained on)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--realism", options.scene.realism,
                  "realism / domain randomisation strength in [0, 1]: texture, darker facades and "
                  "foliage, exposure with clipping, contrast (0 = the style the shipped model was "

@@ -111,6 +111,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--realism", options.scene.realism, "SceneOptions::realism in [0, 1]")
       ->capture_default_str();
+  app.add_option("--parked-rows", options.scene.parked_row_probability,
+                 "SceneOptions::parked_row_probability in [0, 1]")
+      ->capture_default_str();
+  app.add_option("--screens", options.scene.roadside_screen_probability,
+                 "SceneOptions::roadside_screen_probability in [0, 1]")
+      ->capture_default_str();
   app.add_option("--out", out_dir, "scratch folder (removed at the end)")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON here");
   std::string example_path;

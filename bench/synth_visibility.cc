@@ -1,17 +1,20 @@
 // synth_visibility: how much of each synthetic car is visible, for the cars of
-// kerbside parked rows, the cars standing behind a row car, and the others,
-// with the occlusion levels they get (issue 11: which cars reach KITTI's
-// occlusion level 3).
+// kerbside parked rows, the cars standing behind a row car, the cars off the
+// road, and the others, with the occlusion levels they get (issue 11: which
+// cars reach KITTI's occlusion level 3).
 //
-//   ./build/bench/synth_visibility --parked-rows 0.5 --frames 200 --seed 1
+//   ./build/bench/synth_visibility --parked-rows 0.5 --screens 0.5 --frames 200 --seed 1
 //
-// Frames are those of `keylift synth --seed S --parked-rows P` (built-in car
-// distribution, default calib). A row car is one inside a kerb line
-// (0.15-0.5 m from it) within 3 deg of the road axis; "behind a row car" is
-// any other car whose projected 3D box overlaps, in image columns, that of a
-// row car nearer to the camera. The visible fraction f is CarLabel's; a car
-// with no visible pixel (f = 0) gets no label.
+// Frames are those of `keylift synth --seed S --parked-rows P --screens Q`
+// (built-in car distribution, default calib). A row car is one inside a kerb
+// line (0.15-0.5 m from it) within 3 deg of the road axis; "behind a row car"
+// is any other car whose projected 3D box overlaps, in image columns, that of
+// a row car nearer to the camera; "off the road" is any other car whose
+// footprint lies beyond a kerb line by 0.5 m or more (the cars that
+// SceneOptions::roadside_screen_probability may screen). The visible fraction
+// f is CarLabel's; a car with no visible pixel (f = 0) gets no label.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <optional>
@@ -29,7 +32,7 @@ using keylift::kPi;
 using keylift::WrapAngle;
 namespace synth = keylift::synth;
 
-enum Category { kRow = 0, kBehindRow = 1, kOther = 2, kNumCategories = 3 };
+enum Category { kRow = 0, kBehindRow = 1, kOffRoad = 2, kOther = 3, kNumCategories = 4 };
 
 bool InRow(const synth::Scene& scene, const keylift::Box3d& box) {
   const synth::Road& road = scene.road;
@@ -43,16 +46,30 @@ bool InRow(const synth::Scene& scene, const keylift::Box3d& box) {
          (at_kerb(right_inset) || at_kerb(left_inset));
 }
 
+// The footprint (the box's four bottom corners) beyond a kerb line by 0.5 m.
+bool OffRoad(const synth::Scene& scene, const keylift::Box3d& box) {
+  double min_lateral = 1e9, max_lateral = -1e9;
+  const std::array<Eigen::Vector3d, 8> corners = box.CornersInCamera();
+  for (const Eigen::Vector3d& c : corners) {
+    const double lateral = scene.road.Lateral(c.x(), c.z());
+    min_lateral = std::min(min_lateral, lateral);
+    max_lateral = std::max(max_lateral, lateral);
+  }
+  return min_lateral > scene.road.right_edge + 0.5 || max_lateral < scene.road.left_edge - 0.5;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"Visible fractions of synthetic cars in and behind parked rows",
                "synth_visibility"};
   double parked_rows = 0.5;
+  double screens = 0.0;
   int frames = 200;
   uint64_t seed = 1;
   app.add_option("--parked-rows", parked_rows, "keylift synth --parked-rows")
       ->capture_default_str();
+  app.add_option("--screens", screens, "keylift synth --screens")->capture_default_str();
   app.add_option("--frames", frames, "frames")->capture_default_str();
   app.add_option("--seed", seed, "keylift synth --seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -61,6 +78,7 @@ int main(int argc, char** argv) {
       keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
   synth::GeneratorOptions options;
   options.scene.parked_row_probability = parked_rows;
+  options.scene.roadside_screen_probability = screens;
   const synth::DatasetGenerator generator(templates, synth::CarDistribution::Default(),
                                           synth::DefaultSynthCalib(), {}, options);
   const keylift::Camera& camera = generator.camera();
@@ -79,6 +97,10 @@ int main(int argc, char** argv) {
     }
     for (size_t i = 0; i < n; ++i) {
       if (category[i] == kRow) continue;
+      if (OffRoad(scene, scene.cars[i].box)) {
+        category[i] = kOffRoad;
+        continue;
+      }
       const std::optional<Eigen::Vector4d> a = keylift::ProjectedRectangle(scene.cars[i].box, camera);
       for (size_t j = 0; j < n && a; ++j) {
         if (category[j] != kRow || scene.cars[j].box.location_in_cam.norm() >
@@ -105,7 +127,8 @@ int main(int argc, char** argv) {
       if (!labelled[i]) ++bins[category[i]][0];
     }
   }
-  const char* names[kNumCategories] = {"row cars", "behind a row car", "other cars"};
+  const char* names[kNumCategories] = {"row cars", "behind a row car", "off the road",
+                                       "other cars"};
   std::printf("| cars | n | f = 0 (no label) | (0, 0.1) | [0.1, 0.2) | [0.2, 0.4) | [0.4, 0.8) | "
               "[0.8, 1] | occlusion 0/1/2/3 | truncated >= 0.01: occlusion 0/1/2/3 |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|\n");

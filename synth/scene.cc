@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -325,6 +326,79 @@ void SampleDistractors(Rng* rng, const SceneOptions& options,
   }
 }
 
+// SceneOptions::roadside_screen_probability: for each car off the road, with
+// that chance, a hedge or low wall between it and the road, from its own
+// stream `rng` (a fixed number of draws per candidate car, so one car's
+// outcome does not move the next one's). Appended to the distractors in
+// pieces of at most 2.5 m, each left out where it would stand on a car.
+void SampleRoadsideScreens(Rng* rng, double probability,
+                           const std::vector<Footprint>& car_footprints, Scene* scene) {
+  DistractorPlacer placer(scene, car_footprints);
+  const Road& road = scene->road;
+  const size_t num_cars = scene->cars.size();
+  for (size_t i = 0; i < num_cars; ++i) {
+    // Road coordinates (along, lateral) of the car's four footprint corners.
+    const Box3d& box = scene->cars[i].box;
+    const Footprint f = MakeFootprint(box.location_in_cam.x(), box.location_in_cam.z(), box.yaw,
+                                      box.dims.l, box.dims.w, 0.0);
+    std::array<Eigen::Vector2d, 4> corners;  // (along, lateral)
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector2d xz = f.centre + ((k & 1) ? 1.0 : -1.0) * f.half_l * f.axis_l +
+                                 ((k & 2) ? 1.0 : -1.0) * f.half_w * f.axis_w;
+      corners[k] = Eigen::Vector2d(road.Along(xz.x(), xz.y()), road.Lateral(xz.x(), xz.y()));
+    }
+    double min_lateral = corners[0].y(), max_lateral = corners[0].y();
+    for (const Eigen::Vector2d& c : corners) {
+      min_lateral = std::min(min_lateral, c.y());
+      max_lateral = std::max(max_lateral, c.y());
+    }
+    const bool right = min_lateral > road.right_edge + 0.5;
+    const bool left = max_lateral < road.left_edge - 0.5;
+    if (!right && !left) continue;
+    // Every candidate draws the same values, used or not.
+    const bool use = rng->Bernoulli(probability);
+    const bool hedge = rng->Bernoulli(0.65);
+    const double height = hedge ? rng->Uniform(1.0, 1.9) : rng->Uniform(0.8, 1.5);
+    const double thickness = hedge ? rng->Uniform(0.4, 0.9) : rng->Uniform(0.2, 0.3);
+    const double extend_near = rng->Uniform(0.5, 2.5);
+    const double extend_far = rng->Uniform(0.5, 2.5);
+    const Eigen::Vector3f albedo =
+        hedge ? Jitter(rng, Eigen::Vector3f(0.12f, 0.22f, 0.07f), 0.3)
+              : Jitter(rng, Eigen::Vector3f(0.6f, 0.57f, 0.5f), 0.25);
+    if (!use) continue;
+    // Distances from the road's centre line towards the car's side.
+    const double sign = right ? 1.0 : -1.0;
+    const double edge = sign * (right ? road.right_edge : road.left_edge);
+    const double near_side = right ? min_lateral : -max_lateral;
+    // At the sidewalk's outer edge (a property line) where the car stands
+    // beyond it, else just in front of the car; behind the kerb stone (which
+    // spans 0-0.3 m beyond the kerb line).
+    double centre = edge + road.sidewalk_width + 0.5 * thickness;
+    // 0.6 m clear of the car: the placer keeps a margin of 0.2 m round the
+    // screen and 0.25 m round the car.
+    centre = std::min(centre, near_side - 0.6 - 0.5 * thickness);
+    if (centre - 0.5 * thickness < edge + 0.35) continue;
+    // The along range that hides the car from the camera: where the rays to
+    // its corners cross the screen's near face, extended both ways.
+    const double face = centre - 0.5 * thickness;
+    double start = std::numeric_limits<double>::max();
+    double end = std::numeric_limits<double>::lowest();
+    for (const Eigen::Vector2d& c : corners) {
+      const double along = c.x() * face / (sign * c.y());
+      start = std::min(start, along);
+      end = std::max(end, along);
+    }
+    start -= extend_near;
+    end += extend_far;
+    const int pieces = std::max(1, static_cast<int>(std::ceil((end - start) / 2.5)));
+    const double piece = (end - start) / pieces;
+    for (int k = 0; k < pieces; ++k) {
+      placer.Add(start + (k + 0.5) * piece, sign * centre,
+                 Eigen::Vector3d(piece, height, thickness), albedo, Material::kMatte);
+    }
+  }
+}
+
 }  // namespace
 
 void SceneOptions::Check() const {
@@ -350,6 +424,9 @@ void SceneOptions::Check() const {
   if (!(realism >= 0.0 && realism <= 1.0)) fail("realism", realism);
   if (!(parked_row_probability >= 0.0 && parked_row_probability <= 1.0)) {
     fail("parked_row_probability", parked_row_probability);
+  }
+  if (!(roadside_screen_probability >= 0.0 && roadside_screen_probability <= 1.0)) {
+    fail("roadside_screen_probability", roadside_screen_probability);
   }
 }
 
@@ -436,6 +513,12 @@ Scene SampleScene(const SceneOptions& options,
   }
 
   SampleDistractors(&rng, options, footprints, &scene);
+  if (options.roadside_screen_probability > 0.0) {
+    // A stream of its own, drawn only when asked, after the distractors: the
+    // rest of the scene is unchanged and the screens come last.
+    Rng screens(SplitMix64(seed ^ 0x73637265656EULL));
+    SampleRoadsideScreens(&screens, options.roadside_screen_probability, footprints, &scene);
+  }
 
   if (num_backgrounds > 0 && rng.Bernoulli(0.5)) {
     scene.background_index = rng.UniformInt(0, num_backgrounds - 1);

@@ -61,6 +61,18 @@ struct SceneOptions {
   // right), gaps 0.5-2.5 m, its first car 0-20 m ahead. 0 = the scenes the
   // shipped model was trained on (byte-identical).
   double parked_row_probability = 0.0;
+  // Chance per car standing off the road (its footprint entirely beyond a
+  // kerb line by 0.5 m or more) of a screen between it and the road: a hedge
+  // (chance 0.65; 1.0-1.9 m high, 0.4-0.9 m thick) or a low wall (0.8-1.5 m,
+  // 0.2-0.3 m), at the sidewalk's outer edge or 0.6 m in front of the car,
+  // never on the kerb stone, as long as the car looks from the camera plus
+  // 0.5-2.5 m each way (issue 11: KITTI's occlusion level 3 is almost only
+  // truncated side cars that are also hidden, 432 of its 802 by no labelled
+  // object: foliage, walls, poles). Cars stay as they are: only their
+  // occlusion (and keypoint visibility) changes. Drawn from a stream of its
+  // own after the rest of the scene and appended to `distractors`; 0 = the
+  // scenes the shipped model was trained on (byte-identical).
+  double roadside_screen_probability = 0.0;
   // Throws std::invalid_argument naming the field and value.
   void Check() const;
 };

@@ -182,6 +182,115 @@ TEST(SampleScene, ParkedRowsKeepTheShareOfCarsAlongTheRoad) {
                                              << aligned[0] << " of " << cars[0] << " without";
 }
 
+// SceneOptions::roadside_screen_probability: the screens are appended to the
+// distractors of the same scene without them (cars, the other distractors and
+// the look unchanged); each stands behind a kerb stone, along the road, clear
+// of every car, 0.8-1.9 m high; at 1, most cars off the road have one on the
+// sight line from the camera to their centre, at 0.5 about half as many, and
+// no car on the road has one in front (a screen placed behind its car, on the
+// road or at random along the kerb fails these; only a car straddling a kerb
+// line can have one in front). Measured on these 300
+// frames: 341 of the 417 off-road cars screened at 1 (0.82), 199 at 0.5
+// (0.48; a car may also stand behind another's screen); 1 of 768 on the road.
+TEST(SampleScene, RoadsideScreensStandBetweenOffRoadCarsAndTheRoad) {
+  const CarDistribution distribution = CarDistribution::Default();
+  const Camera camera = Camera::KittiDefault();
+  SceneOptions plain_options;
+  plain_options.parked_row_probability = 0.5;
+  auto off_road = [](const Scene& scene, const Box3d& box) {
+    double lo = 1e300, hi = -1e300;
+    for (const Eigen::Vector2d& c : Footprint(box)) {
+      lo = std::min(lo, scene.road.Lateral(c.x(), c.y()));
+      hi = std::max(hi, scene.road.Lateral(c.x(), c.y()));
+    }
+    return lo > scene.road.right_edge + 0.5 || hi < scene.road.left_edge - 0.5;
+  };
+  // Whether the bird's-eye segment from the camera to the car's centre
+  // crosses one of `screens`.
+  auto screened = [](const Box3d& car, const std::vector<SceneBox>& screens) {
+    const Eigen::Vector2d target(car.location_in_cam.x(), car.location_in_cam.z());
+    for (const SceneBox& s : screens) {
+      const Eigen::Vector2d centre(s.bottom_centre_in_cam.x(), s.bottom_centre_in_cam.z());
+      const Eigen::Vector2d axis_l(std::cos(s.yaw), -std::sin(s.yaw));
+      const Eigen::Vector2d axis_w(std::sin(s.yaw), std::cos(s.yaw));
+      for (double t = 0.0; t <= 1.0; t += 1e-3) {
+        const Eigen::Vector2d d = t * target - centre;
+        if (std::abs(d.dot(axis_l)) <= 0.5 * s.size.x() &&
+            std::abs(d.dot(axis_w)) <= 0.5 * s.size.z()) {
+          return true;
+        }
+      }
+    }
+    return false;
+  };
+  int off_road_cars = 0, on_road_cars = 0, on_road_screened = 0, total_screens = 0;
+  int screened_cars[2] = {0, 0};  // probability 0.5, 1
+  for (int frame = 0; frame < 300; ++frame) {
+    const uint64_t seed = FrameSeed(11, frame);
+    const Scene plain = SampleScene(plain_options, distribution, Templates(), camera, seed);
+    for (int k = 0; k < 2; ++k) {
+      SceneOptions options = plain_options;
+      options.roadside_screen_probability = k == 0 ? 0.5 : 1.0;
+      const Scene scene = SampleScene(options, distribution, Templates(), camera, seed);
+      ASSERT_EQ(scene.cars.size(), plain.cars.size());
+      for (size_t i = 0; i < plain.cars.size(); ++i) {
+        EXPECT_EQ(scene.cars[i].box.location_in_cam, plain.cars[i].box.location_in_cam);
+        EXPECT_EQ(scene.cars[i].box.yaw, plain.cars[i].box.yaw);
+        EXPECT_EQ(scene.cars[i].albedo, plain.cars[i].albedo);
+      }
+      ASSERT_GE(scene.distractors.size(), plain.distractors.size());
+      for (size_t j = 0; j < plain.distractors.size(); ++j) {
+        EXPECT_EQ(scene.distractors[j].bottom_centre_in_cam,
+                  plain.distractors[j].bottom_centre_in_cam);
+        EXPECT_EQ(scene.distractors[j].size, plain.distractors[j].size);
+      }
+      EXPECT_EQ(scene.noise_sigma, plain.noise_sigma);
+      EXPECT_EQ(scene.lighting.sun_in_cam, plain.lighting.sun_in_cam);
+      const std::vector<SceneBox> screens(scene.distractors.begin() + plain.distractors.size(),
+                                          scene.distractors.end());
+      total_screens += static_cast<int>(screens.size());
+      const Road& road = scene.road;
+      for (const SceneBox& s : screens) {
+        const Eigen::Vector3d& p = s.bottom_centre_in_cam;
+        const double lateral = road.Lateral(p.x(), p.z());
+        const double near_face = std::abs(lateral) - 0.5 * s.size.z();
+        EXPECT_GE(near_face, (lateral > 0 ? road.right_edge : -road.left_edge) + 0.35 - 1e-9);
+        EXPECT_NEAR(WrapAngle(s.yaw - (road.heading - 0.5 * kPi)), 0.0, 1e-12);
+        EXPECT_NEAR(scene.ground.up.dot(p), -scene.ground.height, 1e-9);
+        EXPECT_GE(s.size.y(), 0.8);
+        EXPECT_LE(s.size.y(), 1.9);
+        Box3d as_box;
+        as_box.location_in_cam = p;
+        as_box.yaw = s.yaw;
+        as_box.dims = Dimensions{s.size.y(), s.size.z(), s.size.x()};
+        for (const SceneCar& car : scene.cars) {
+          EXPECT_FALSE(Overlap(Footprint(car.box), Footprint(as_box))) << "frame " << frame;
+        }
+      }
+      for (const SceneCar& car : scene.cars) {
+        if (off_road(scene, car.box)) {
+          off_road_cars += k;
+          screened_cars[k] += screened(car.box, screens);
+        } else if (k == 1) {
+          ++on_road_cars;
+          on_road_screened += screened(car.box, screens);
+        }
+      }
+    }
+  }
+  ASSERT_GT(off_road_cars, 100);
+  EXPECT_GT(total_screens, off_road_cars);
+  const double share_half = static_cast<double>(screened_cars[0]) / off_road_cars;
+  const double share_all = static_cast<double>(screened_cars[1]) / off_road_cars;
+  EXPECT_GT(share_all, 0.6) << screened_cars[1] << " of " << off_road_cars;
+  EXPECT_NEAR(share_half, 0.5 * share_all, 0.12) << share_half << " vs " << share_all;
+  // Only cars that straddle a kerb line can have one in front.
+  EXPECT_LT(on_road_screened, 0.02 * on_road_cars) << on_road_screened << " of " << on_road_cars;
+  SceneOptions bad;
+  bad.roadside_screen_probability = -0.1;
+  EXPECT_THROW(SampleScene(bad, distribution, Templates(), camera, 1), std::invalid_argument);
+}
+
 TEST(SampleScene, KerbsRunAlongTheRoadEdgesAndTheCameraIsOnTheRoad) {
   const CarDistribution distribution = CarDistribution::Default();
   int kerbs = 0;
