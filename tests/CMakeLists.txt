@@ -13,3 +13,10 @@ endforeach()
 if(TARGET keylift_network AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/network/CMakeLists.txt)
   add_subdirectory(network)
 endif()
+# The Python diagnostics in scripts/ (stdlib only), where a python3 is found.
+find_program(KEYLIFT_PYTHON3 python3)
+if(KEYLIFT_PYTHON3)
+  add_test(NAME truth_substitution
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/truth_substitution_test.sh
+                   ${PROJECT_SOURCE_DIR}/scripts/truth_substitution.py)
+endif()
