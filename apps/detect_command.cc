@@ -181,7 +181,11 @@ int RunDetect(int argc, char** argv) {
                  "auto: class_geometric with --refine, else class")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
   app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
-                 "refinement: pixel sigma of the 2D-box fit term (0: no box term)")
+                 "refinement: pixel sigma of the 2D-box fit term, every side or with --box-sigma-v the left and\n"
+                 "right ones (0: no box term)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--box-sigma-v", options.refine_options.noise.box_sigma_v_px,
+                 "refinement: pixel sigma of the 2D box's top and bottom sides (0: --box-sigma)")
       ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only (0: --box-sigma)")

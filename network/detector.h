@@ -66,15 +66,17 @@ struct DetectorOptions {
   // shipped model's mean NEES of [x, y, z, yaw] from 423 to 37 (median 16.1
   // to 4.0) and, through the geometric score, AP3D at IoU 0.5 (easy, R40)
   // from 10.7 to 11.6 (models/README.md).
-  // The box term's sigma is 1 px (the solver's default is 3): the network's
-  // 2D box is better than its keypoints (top and bottom edges within a
-  // robust 1.2-1.5 px of the truth, keypoints ~7 px), and on the 200
-  // synth_val_p frames the shipped model's AP3D at IoU 0.7 (R40 easy) was
-  // 7.71 / 10.21 / 12.46 / 10.75 / 9.47 at 3 / 1.5 / 1 / 0.7 / 0.5 px
-  // (docs/NETWORK.md).
+  // The box term's sigmas are 2 px for the left and right sides and 0.7 px for
+  // the top and bottom (the solver's default is 3 px on every side): the
+  // network's 2D box is better than its keypoints (edges within a robust
+  // 1.2-1.5 px of the truth at the top and bottom, 2.8-3.4 px at the sides;
+  // keypoints ~7 px). On the 200 synth_val_p frames the shipped model's AP3D
+  // at IoU 0.7 (R40 easy) was 7.71 at 3 px, 12.46 at 1 px and 14.71 at
+  // 2 / 0.7 px (docs/NETWORK.md).
   RefineOptions refine_options = [] {
     RefineOptions o;
-    o.noise.box_sigma_px = 1.0;
+    o.noise.box_sigma_px = 2.0;
+    o.noise.box_sigma_v_px = 0.7;
     o.covariance.box_sigma_px = 1e6;
     return o;
   }();

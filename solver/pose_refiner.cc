@@ -407,7 +407,9 @@ bool RefineFromStarts(const ObjectObservation& observation,
       ResidualBlocks own_blocks;
       const ResidualBlocks* covariance_blocks = &blocks;
       if (options.covariance.box_sigma_px > 0.0 && !blocks.blocks<BoxFitError>().empty()) {
+        // One sigma for the covariance's box term, every side.
         covariance_options.noise.box_sigma_px = options.covariance.box_sigma_px;
+        covariance_options.noise.box_sigma_v_px = 0.0;
         own_blocks = BuildResidualBlocks(observation, cad_template, camera, covariance_options);
         covariance_blocks = &own_blocks;
       }
@@ -454,6 +456,8 @@ void RefineOptions::Check() const {
   positive(noise.keypoint_sigma_px, "noise.keypoint_sigma_px");
   positive(noise.keypoint_huber, "noise.keypoint_huber");
   positive(noise.box_sigma_px, "noise.box_sigma_px");
+  require(std::isfinite(noise.box_sigma_v_px) && noise.box_sigma_v_px >= 0.0, "noise.box_sigma_v_px",
+          noise.box_sigma_v_px);
   positive(noise.box_huber, "noise.box_huber");
   require(std::isfinite(noise.border_margin_px) && noise.border_margin_px >= 0.0,
           "noise.border_margin_px", noise.border_margin_px);

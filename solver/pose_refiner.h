@@ -64,7 +64,9 @@ struct RefineOptions {
     double keypoint_huber = 2.0;
     // The 8 projected corners' bounding rectangle against the 2D box.
     bool use_box_fit = true;
-    double box_sigma_px = 3.0;  // px
+    double box_sigma_px = 3.0;  // px; the left and right sides'
+    // px, the top and bottom sides' sigma; 0: box_sigma_px.
+    double box_sigma_v_px = 0.0;
     double box_huber = 2.0;     // sigmas
     // px: a box side within this distance of the border of the camera's image
     // (Camera::image_width/height) is cut by it and dropped.

@@ -140,9 +140,11 @@ struct KeypointReprojectionError {
 };
 
 // The bounding rectangle of the 8 projected box corners against a 2D box
-// (x1, y1, x2, y2). 4 residuals in that order; a side whose use_side entry is
-// false (cut by the image border) gives 0. The rectangle is a min/max over
-// corners: piecewise smooth, differentiable almost everywhere.
+// (x1, y1, x2, y2). 4 residuals in that order, the left and right sides
+// whitened by sigma_u_px, the top and bottom by sigma_v_px (a detector's
+// vertical edges may be noisier than its horizontal ones); a side whose
+// use_side entry is false (cut by the image border) gives 0. The rectangle is
+// a min/max over corners: piecewise smooth, differentiable almost everywhere.
 struct BoxFitError {
   static constexpr int kNumResiduals = 4;
   static constexpr ResidualParameters kParameters = ResidualParameters::kPoseAndDims;
@@ -151,10 +153,16 @@ struct BoxFitError {
               const Eigen::Vector4d& box2d,
               const std::array<bool, 4>& use_side,
               double sigma_px)
+      : BoxFitError(projection, box2d, use_side, sigma_px, sigma_px) {}
+  BoxFitError(const Eigen::Matrix<double, 3, 4>& projection,
+              const Eigen::Vector4d& box2d,
+              const std::array<bool, 4>& use_side,
+              double sigma_u_px,
+              double sigma_v_px)
       : projection(projection),
         box2d(box2d),
         use_side(use_side),
-        inverse_sigma(1.0 / sigma_px) {}
+        inverse_sigma{1.0 / sigma_u_px, 1.0 / sigma_v_px} {}
 
   // Which sides of a 2D box carry information: those farther than margin_px
   // from the border of an image_width x image_height image.
@@ -203,7 +211,7 @@ struct BoxFitError {
       rect[side] = uv(side % 2);
     }
     for (int s = 0; s < 4; ++s) {
-      residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma) : T(0.0);
+      residuals[s] = use_side[s] ? T((rect[s] - box2d(s)) * inverse_sigma[s % 2]) : T(0.0);
     }
     return true;
   }
@@ -218,30 +226,31 @@ struct BoxFitError {
       const int axis = side % 2;
       if (jacobian == nullptr || !use_side[side]) {
         residuals[side] =
-            use_side[side] ? (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma : 0.0;
+            use_side[side] ? (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma[axis] : 0.0;
         if (jacobian != nullptr) jacobian[side].setZero();
         continue;
       }
       const internal::ProjectedPoint corner = internal::ProjectWithDerivative(
           projection, at.location_in_cam, at.cos_yaw, at.sin_yaw,
           ScaledPointInObject(at.dims_hwl, kNormalisedBoxCorners[extreme[side]]));
-      residuals[side] = (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma;
-      jacobian[side] = (axis == 0 ? corner.du : corner.dv) * inverse_sigma;
+      residuals[side] = (uv_values[extreme[side]](axis) - box2d(side)) * inverse_sigma[axis];
+      jacobian[side] = (axis == 0 ? corner.du : corner.dv) * inverse_sigma[axis];
     }
   }
 
   static ceres::CostFunction* Create(const Eigen::Matrix<double, 3, 4>& projection,
                                      const Eigen::Vector4d& box2d,
                                      const std::array<bool, 4>& use_side,
-                                     double sigma_px) {
-    return new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(
-        new BoxFitError(projection, box2d, use_side, sigma_px));
+                                     double sigma_u_px,
+                                     double sigma_v_px = 0.0) {  // 0: sigma_u_px
+    return new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(new BoxFitError(
+        projection, box2d, use_side, sigma_u_px, sigma_v_px > 0.0 ? sigma_v_px : sigma_u_px));
   }
 
   const Eigen::Matrix<double, 3, 4> projection;
   const Eigen::Vector4d box2d;
   const std::array<bool, 4> use_side;
-  const double inverse_sigma;
+  const std::array<double, 2> inverse_sigma;  // left/right, top/bottom
 
  private:
   // Indices of the corners with the smallest u, smallest v, largest u,

@@ -32,8 +32,10 @@ ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
         *observation.box2d, camera.image_width(), camera.image_height(),
         options.noise.border_margin_px);
     if (std::any_of(sides.begin(), sides.end(), [](bool b) { return b; })) {
+      const double sigma_v =
+          options.noise.box_sigma_v_px > 0.0 ? options.noise.box_sigma_v_px : options.noise.box_sigma_px;
       blocks.Add(BoxFitError(camera.projection(), *observation.box2d, sides,
-                             options.noise.box_sigma_px),
+                             options.noise.box_sigma_px, sigma_v),
                  options.noise.box_huber);
     }
   }

@@ -77,6 +77,13 @@ TEST_F(ResidualsTest, BoxFitHandComputedAndBorderSidesDropped) {
   EXPECT_EQ(r[1], 0.0);
   EXPECT_NEAR(r[2], 3.0, 1e-9);
   EXPECT_NEAR(r[3], -4.0, 1e-9);
+  // Per-axis sigmas: left/right by the first, top/bottom by the second.
+  const BoxFitError per_axis(camera_.projection(), shifted, {true, true, true, true}, 2.0, 0.5);
+  ASSERT_TRUE(per_axis(pose_, dims_, r));
+  EXPECT_NEAR(r[0], -1.0, 1e-9);
+  EXPECT_NEAR(r[1], -8.0, 1e-9);
+  EXPECT_NEAR(r[2], 3.0, 1e-9);
+  EXPECT_NEAR(r[3], -16.0, 1e-9);
   const auto sides =
       BoxFitError::SidesInsideImage(Eigen::Vector4d(0.0, 150.0, 1241.0, 374.0), 1242, 375, 2.0);
   EXPECT_FALSE(sides[0]);
@@ -175,6 +182,8 @@ TEST_F(ResidualsTest, AnalyticJacobiansMatchAutodiffOfEachFunctor) {
                                            std::array<bool, 4>{false, true, true, false}}) {
     const BoxFitError fit(P, box, sides, 3.0);
     ExpectAnalyticMatchesAutodiff(fit, BoxFitError::Create(P, box, sides, 3.0), pose_, dims_);
+    const BoxFitError per_axis(P, box, sides, 3.0, 1.2);
+    ExpectAnalyticMatchesAutodiff(per_axis, BoxFitError::Create(P, box, sides, 3.0, 1.2), pose_, dims_);
   }
   const OrientationPriorError orientation(WrapAngle(0.6 + kPi - 0.01), 0.2);
   ExpectAnalyticMatchesAutodiff(orientation, OrientationPriorError::Create(orientation.alpha, 0.2),
