@@ -129,6 +129,12 @@ int RunSynth(int argc, char** argv) {
                  "3.2 %; 0 = the scenes the shipped model was trained on)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--angled-parking", options.scene.angled_parking_probability,
+                 "chance per frame of a parking strip beyond the kerb, bays at right angles or "
+                 "45-60 deg to the road, mostly on the left, made of the frame's own cars that do "
+                 "not move along the road (0 = the scenes the shipped model was trained on)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--realism", options.scene.realism,
                  "realism / domain randomisation strength in [0, 1]: texture, darker facades and "
                  "foliage, exposure with clipping, contrast (0 = the style the shipped model was "

@@ -117,6 +117,9 @@ int main(int argc, char** argv) {
   app.add_option("--screens", options.scene.roadside_screen_probability,
                  "SceneOptions::roadside_screen_probability in [0, 1]")
       ->capture_default_str();
+  app.add_option("--angled-parking", options.scene.angled_parking_probability,
+                 "SceneOptions::angled_parking_probability in [0, 1]")
+      ->capture_default_str();
   app.add_option("--out", out_dir, "scratch folder (removed at the end)")->capture_default_str();
   app.add_option("--json", json_path, "write the results as JSON here");
   std::string example_path;

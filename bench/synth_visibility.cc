@@ -4,6 +4,7 @@
 // cars reach KITTI's occlusion level 3).
 //
 //   ./build/bench/synth_visibility --parked-rows 0.5 --screens 0.5 --frames 200 --seed 1
+//   (--angled-parking A: keylift synth --angled-parking; its bay cars count as "off the road")
 //
 // Frames are those of `keylift synth --seed S --parked-rows P --screens Q`
 // (built-in car distribution, default calib). A row car is one inside a kerb
@@ -65,11 +66,14 @@ int main(int argc, char** argv) {
                "synth_visibility"};
   double parked_rows = 0.5;
   double screens = 0.0;
+  double angled_parking = 0.0;
   int frames = 200;
   uint64_t seed = 1;
   app.add_option("--parked-rows", parked_rows, "keylift synth --parked-rows")
       ->capture_default_str();
   app.add_option("--screens", screens, "keylift synth --screens")->capture_default_str();
+  app.add_option("--angled-parking", angled_parking, "keylift synth --angled-parking")
+      ->capture_default_str();
   app.add_option("--frames", frames, "frames")->capture_default_str();
   app.add_option("--seed", seed, "keylift synth --seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -79,6 +83,7 @@ int main(int argc, char** argv) {
   synth::GeneratorOptions options;
   options.scene.parked_row_probability = parked_rows;
   options.scene.roadside_screen_probability = screens;
+  options.scene.angled_parking_probability = angled_parking;
   const synth::DatasetGenerator generator(templates, synth::CarDistribution::Default(),
                                           synth::DefaultSynthCalib(), {}, options);
   const keylift::Camera& camera = generator.camera();

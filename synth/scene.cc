@@ -236,6 +236,77 @@ int SampleParkedRow(Rng* rng,
   return placed;
 }
 
+// SceneOptions::angled_parking_probability: the cars of `samples` (their
+// dimensions; location and yaw are the bays') side by side in a parking strip
+// beyond one kerb line, its geometry from its own stream `rng`. Each car takes
+// the first free bay (in front of the camera, clear of the ego car and of the
+// cars placed so far) at or after the previous car's. Adds them to the scene
+// and their footprints; returns how many it placed.
+int SampleAngledParking(Rng* rng,
+                        const std::vector<CarSample>& samples,
+                        const std::vector<cad::TemplateEntry>& templates,
+                        const Camera& camera,
+                        const Footprint& ego,
+                        std::vector<Footprint>* footprints,
+                        Scene* scene) {
+  const Road& road = scene->road;
+  const bool left = rng->Bernoulli(0.75);
+  const double sign = left ? -1.0 : 1.0;  // lateral, outwards
+  const double edge = left ? road.left_edge : road.right_edge;
+  const bool perpendicular = rng->Bernoulli(0.5);
+  const double angle = perpendicular ? 0.5 * kPi : rng->Uniform(45.0, 60.0) * kDeg;
+  const double lean = rng->Bernoulli(0.5) ? 1.0 : -1.0;  // angled bays open one way
+  const bool nose_in = rng->Bernoulli(0.7);
+  // The bays' near line, beyond the kerb stone (0-0.3 m) and clear of it.
+  const double near_line = rng->Uniform(0.8, road.sidewalk_width + 1.0);
+  // Across the bay; along the road a bay takes bay / sin(angle).
+  const double bay = rng->Uniform(2.4, 2.8);
+  const Eigen::Vector2d along_axis(std::sin(road.heading), std::cos(road.heading));
+  const Eigen::Vector2d lateral_axis(std::cos(road.heading), -std::sin(road.heading));
+  double along = rng->Uniform(-1.0, 8.0);
+  constexpr double kLastBay = 45.0;  // m ahead; farther bays are not tried
+  int placed = 0;
+  for (const CarSample& sample : samples) {
+    // A fixed number of draws per car, so one car's bay does not move the
+    // next one's paint.
+    const double a = angle + rng->Uniform(-3.0, 3.0) * kDeg;
+    const double setback = rng->Uniform(0.0, 0.3);
+    const double shift = rng->Uniform(-0.15, 0.15);
+    const Eigen::Vector3f paint = SampleCarPaint(rng);
+    // Nose direction in (along, lateral outwards), and in camera (x, z).
+    const double nose = nose_in ? 1.0 : -1.0;
+    const Eigen::Vector2d dir =
+        nose * (lean * std::cos(a) * along_axis + sign * std::sin(a) * lateral_axis);
+    // The footprint's depth across the road.
+    const double depth = sample.dims.l * std::sin(a) + sample.dims.w * std::abs(std::cos(a));
+    const double lateral = edge + sign * (near_line + setback + 0.5 * depth);
+    const double step = std::max(bay, sample.dims.w + 0.5) / std::sin(angle);
+    SceneCar car;
+    car.box.dims = sample.dims;
+    car.box.yaw = WrapAngle(std::atan2(-dir.y(), dir.x()));
+    car.template_id = cad::AssignTemplate(car.box.dims, templates);
+    car.albedo = paint;
+    for (; along < kLastBay; along += step) {
+      const Eigen::Vector2d xz = (along + shift) * along_axis + lateral * lateral_axis;
+      car.box.location_in_cam =
+          Eigen::Vector3d(xz.x(), scene->ground.YAt(xz.x(), xz.y()), xz.y());
+      bool in_front = true;
+      for (const Eigen::Vector3d& corner : car.box.CornersInCamera()) {
+        if (camera.ProjectiveDepth(corner) < 1.0) in_front = false;
+      }
+      const Footprint f =
+          MakeFootprint(xz.x(), xz.y(), car.box.yaw, sample.dims.l, sample.dims.w, 0.2);
+      if (!in_front || Overlap(f, ego) || OverlapsAny(f, *footprints)) continue;
+      footprints->push_back(f);
+      scene->cars.push_back(car);
+      ++placed;
+      along += step;
+      break;
+    }
+  }
+  return placed;
+}
+
 void SampleDistractors(Rng* rng, const SceneOptions& options,
                        const std::vector<Footprint>& car_footprints, Scene* scene) {
   DistractorPlacer placer(scene, car_footprints);
@@ -428,6 +499,9 @@ void SceneOptions::Check() const {
   if (!(roadside_screen_probability >= 0.0 && roadside_screen_probability <= 1.0)) {
     fail("roadside_screen_probability", roadside_screen_probability);
   }
+  if (!(angled_parking_probability >= 0.0 && angled_parking_probability <= 1.0)) {
+    fail("angled_parking_probability", angled_parking_probability);
+  }
 }
 
 double Road::Along(double x, double z) const {
@@ -471,6 +545,7 @@ Scene SampleScene(const SceneOptions& options,
   // Samples drawn before the loop below and not taken by a parked row, placed
   // first and in order.
   std::vector<CarSample> drawn;
+  size_t row_taken = 0;  // samples drawn above and taken by the row
   if (options.parked_row_probability > 0.0) {
     // A stream of its own, drawn only when asked: at 0 the scene is unchanged.
     Rng row(SplitMix64(seed ^ 0x7061726B6564ULL));
@@ -485,7 +560,28 @@ Scene SampleScene(const SceneOptions& options,
         CarSample sample = distribution.Sample(&rng);
         (MovesAlongRoad(sample.yaw, scene.road) ? row_samples : drawn).push_back(sample);
       }
+      row_taken = row_samples.size();
       SampleParkedRow(&row, row_samples, templates, camera, ego, &footprints, &scene);
+    }
+  }
+  if (options.angled_parking_probability > 0.0) {
+    // A stream of its own, drawn only when asked: at 0 the scene is unchanged.
+    Rng lot(SplitMix64(seed ^ 0x616E676C6564ULL));
+    if (wanted >= 2 && lot.Bernoulli(options.angled_parking_probability)) {
+      // The strip is made of the frame's first `wanted` samples that do not
+      // move along the road (the row took only ones that do).
+      while (static_cast<int>(row_taken + drawn.size()) < wanted) {
+        drawn.push_back(distribution.Sample(&rng));
+      }
+      std::vector<CarSample> lot_samples, rest;
+      for (const CarSample& sample : drawn) {
+        (!MovesAlongRoad(sample.yaw, scene.road) && lot_samples.size() < 6 ? lot_samples : rest)
+            .push_back(sample);
+      }
+      if (lot_samples.size() >= 2) {
+        drawn = rest;
+        SampleAngledParking(&lot, lot_samples, templates, camera, ego, &footprints, &scene);
+      }
     }
   }
   size_t next_drawn = 0;

@@ -73,6 +73,20 @@ struct SceneOptions {
   // own after the rest of the scene and appended to `distractors`; 0 = the
   // scenes the shipped model was trained on (byte-identical).
   double roadside_screen_probability = 0.0;
+  // Chance per frame (frames with >= 2 cars) of a parking strip beyond the
+  // kerb, on the left with chance 0.75: bays at right angles to the road
+  // (chance 0.5; 2.4-2.8 m wide) or at 45-60 deg, their near line 0.8 m to
+  // the sidewalk's width + 1 m beyond the kerb line, the first bay 1 m behind
+  // to 8 m ahead of the camera, so that each car hides much of the next
+  // one's flank and the nearest run out of the image (issue 11: 38 % of
+  // KITTI's truncated level-3 Cars are cross-axis, 78 % on the left). The
+  // strip is made of the frame's own sampled cars that do not move along the
+  // road (more than 20 deg off its axis; they keep their dimensions and take
+  // a bay's place and yaw, within +-3 deg), so cars per frame and the share
+  // of road-aligned cars keep the distribution's; it needs >= 2 of them.
+  // Drawn from a stream of its own; 0 = the scenes the shipped model was
+  // trained on (byte-identical).
+  double angled_parking_probability = 0.0;
   // Throws std::invalid_argument naming the field and value.
   void Check() const;
 };

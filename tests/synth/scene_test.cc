@@ -291,6 +291,133 @@ TEST(SampleScene, RoadsideScreensStandBetweenOffRoadCarsAndTheRoad) {
   EXPECT_THROW(SampleScene(bad, distribution, Templates(), camera, 1), std::invalid_argument);
 }
 
+// SceneOptions::angled_parking_probability = 1 (with the recommended rows and
+// screens): cars in bays beyond a kerb, at right angles or 45-60 deg to the
+// road, mostly on the left, side by side about a bay apart, some of them
+// running out of the image; no car overlaps another car or a distractor
+// (buildings, kerbs, screens); and the share of cars along the road, and of
+// cars along or across it, stays that of the same frames without the strip
+// (the strip takes the frame's own cars that do not move along the road). A
+// strip on the road, strips of added cars, bays closer than a car's width or
+// every car at one yaw fail these. Measured on these 300 frames: 269 cars in
+// bay poses beyond a kerb with the strip (204 left, 201 running out of the
+// image) against 54 (41, 7) without; 175 have a parallel neighbour a bay
+// away, none with less than 0.3 m between the flanks; 68.0 % of the cars
+// within 20 deg of the road against 70.1 % (the strip's cars are the ones
+// that would more often have failed to fit where they were drawn), 81.2 %
+// along or across it against 83.2 %; 1,098 cars both ways.
+TEST(SampleScene, AngledParkingStandsInBaysBeyondTheKerb) {
+  const CarDistribution distribution = CarDistribution::Default();
+  const Camera camera = Camera::KittiDefault();
+  SceneOptions plain_options;
+  plain_options.parked_row_probability = 0.5;
+  plain_options.roadside_screen_probability = 0.5;
+  SceneOptions lot_options = plain_options;
+  lot_options.angled_parking_probability = 1.0;
+  // The angle between a car's length axis and the road, in [0, 90] deg.
+  auto angle_to_road = [](const Scene& scene, const Box3d& box) {
+    const Eigen::Vector3d length_axis = box.CamFromObj().linear() * Eigen::Vector3d::UnitX();
+    const Eigen::Vector3d road_axis(std::sin(scene.road.heading), 0.0,
+                                    std::cos(scene.road.heading));
+    return std::acos(std::min(1.0, std::abs(length_axis.dot(road_axis)))) * 180.0 / kPi;
+  };
+  // -1: the car's footprint lies 0.75 m or more beyond the left kerb line,
+  // +1: beyond the right one, 0: otherwise.
+  auto side = [](const Scene& scene, const Box3d& box) {
+    double lo = 1e300, hi = -1e300;
+    for (const Eigen::Vector2d& c : Footprint(box)) {
+      lo = std::min(lo, scene.road.Lateral(c.x(), c.y()));
+      hi = std::max(hi, scene.road.Lateral(c.x(), c.y()));
+    }
+    return lo > scene.road.right_edge + 0.75 ? 1 : hi < scene.road.left_edge - 0.75 ? -1 : 0;
+  };
+  auto in_bay = [&](const Scene& scene, const Box3d& box) {
+    const double a = angle_to_road(scene, box);
+    return side(scene, box) != 0 && (a >= 87.0 - 1e-9 || (a >= 42.0 && a <= 63.0));
+  };
+  int cars[2] = {0, 0}, aligned[2] = {0, 0}, road_or_cross[2] = {0, 0};
+  int bay_cars[2] = {0, 0}, left_bay_cars[2] = {0, 0}, truncated_bay_cars[2] = {0, 0};
+  int neighbours = 0, too_close = 0;
+  for (int frame = 0; frame < 300; ++frame) {
+    const uint64_t seed = FrameSeed(13, frame);
+    for (int k = 0; k < 2; ++k) {
+      const Scene scene =
+          SampleScene(k ? lot_options : plain_options, distribution, Templates(), camera, seed);
+      for (size_t i = 0; i < scene.cars.size(); ++i) {
+        const Box3d& box = scene.cars[i].box;
+        const double a = angle_to_road(scene, box);
+        ++cars[k];
+        aligned[k] += a <= 20.0;
+        road_or_cross[k] += a <= 20.0 || a >= 70.0;
+        for (const Eigen::Vector3d& corner : box.CornersInCamera()) {
+          ASSERT_GE(camera.ProjectiveDepth(corner), 1.0) << "frame " << frame;
+        }
+        for (size_t j = 0; j < i; ++j) {
+          ASSERT_FALSE(Overlap(Footprint(box), Footprint(scene.cars[j].box)))
+              << "frame " << frame << " cars " << i << ", " << j;
+        }
+        for (const SceneBox& d : scene.distractors) {
+          Box3d as_box;
+          as_box.location_in_cam = d.bottom_centre_in_cam;
+          as_box.yaw = d.yaw;
+          as_box.dims = Dimensions{d.size.y(), d.size.z(), d.size.x()};
+          ASSERT_FALSE(Overlap(Footprint(box), Footprint(as_box))) << "frame " << frame;
+        }
+        if (!in_bay(scene, box)) continue;
+        ++bay_cars[k];
+        left_bay_cars[k] += side(scene, box) < 0;
+        for (const Eigen::Vector3d& corner : box.CornersInCamera()) {
+          const double u = camera.Project(corner).x();
+          if (u < 0.0 || u > scene.width) {
+            ++truncated_bay_cars[k];
+            break;
+          }
+        }
+        if (k == 0) continue;
+        // The nearest parallel bay car on the same side, beside this one (its
+        // centre within half a length along this car's axis): the gap between
+        // their flanks is a bay less the cars' widths, 0.5 m or more, and a
+        // bay is at most 2.8 m (with the +-3 deg yaw jitter a little less
+        // and more).
+        const Eigen::Vector3d length_axis = box.CamFromObj().linear() * Eigen::Vector3d::UnitX();
+        const Eigen::Vector3d across = box.CamFromObj().linear() * Eigen::Vector3d::UnitZ();
+        double nearest = 1e300, nearest_gap = 1e300;
+        for (size_t j = 0; j < scene.cars.size(); ++j) {
+          const Box3d& other = scene.cars[j].box;
+          const Eigen::Vector3d d = other.location_in_cam - box.location_in_cam;
+          if (j == i || !in_bay(scene, other) || side(scene, other) != side(scene, box) ||
+              std::abs(angle_to_road(scene, other) - a) > 6.5 ||
+              std::abs(d.dot(length_axis)) > 0.5 * box.dims.l) {
+            continue;
+          }
+          if (std::abs(d.dot(across)) < nearest) {
+            nearest = std::abs(d.dot(across));
+            nearest_gap = nearest - 0.5 * (box.dims.w + other.dims.w);
+          }
+        }
+        if (nearest > 3.3) continue;
+        ++neighbours;
+        too_close += nearest_gap < 0.3;
+      }
+    }
+  }
+  ASSERT_GT(cars[0], 600);
+  EXPECT_GT(bay_cars[1], 3 * bay_cars[0] + 100) << bay_cars[1] << " vs " << bay_cars[0];
+  const double added = bay_cars[1] - bay_cars[0];
+  EXPECT_GT((left_bay_cars[1] - left_bay_cars[0]) / added, 0.6);
+  EXPECT_GT(truncated_bay_cars[1] - truncated_bay_cars[0], 0.2 * added);
+  EXPECT_GT(neighbours, 0.5 * bay_cars[1]);
+  EXPECT_LT(too_close, 0.02 * neighbours) << too_close << " of " << neighbours;
+  const double aligned_share[2] = {static_cast<double>(aligned[0]) / cars[0],
+                                   static_cast<double>(aligned[1]) / cars[1]};
+  EXPECT_NEAR(aligned_share[1], aligned_share[0], 0.03) << aligned[1] << " of " << cars[1];
+  EXPECT_NEAR(static_cast<double>(road_or_cross[1]) / cars[1],
+              static_cast<double>(road_or_cross[0]) / cars[0], 0.04);
+  SceneOptions bad;
+  bad.angled_parking_probability = 1.5;
+  EXPECT_THROW(SampleScene(bad, distribution, Templates(), camera, 1), std::invalid_argument);
+}
+
 TEST(SampleScene, KerbsRunAlongTheRoadEdgesAndTheCameraIsOnTheRoad) {
   const CarDistribution distribution = CarDistribution::Default();
   int kerbs = 0;
