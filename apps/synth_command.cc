@@ -132,7 +132,9 @@ int RunSynth(int argc, char** argv) {
   app.add_option("--angled-parking", options.scene.angled_parking_probability,
                  "chance per frame of a parking strip beyond the kerb, bays at right angles or "
                  "45-60 deg to the road, mostly on the left, made of the frame's own cars that do "
-                 "not move along the road (0 = the scenes the shipped model was trained on)")
+                 "not move along the road (with --parked-rows 0.5 --screens 0.5, 0.35 brings occlusion "
+                 "3 to KITTI's 3.2 % over seeds 1 and 2; 0 = the scenes the shipped model was "
+                 "trained on)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--realism", options.scene.realism,
