@@ -180,15 +180,17 @@ int RunDetect(int argc, char** argv) {
                  "detection score: class, geometric (1/(1+sigma_z)), class_geometric (both need --refine), or\n"
                  "auto: class_geometric with --refine, else class")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
-  app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
-                 "refinement: pixel sigma of the 2D-box fit term, every side or with --box-sigma-v the left and\n"
-                 "right ones (0: no box term)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
-  app.add_option("--box-sigma-v", options.refine_options.noise.box_sigma_v_px,
-                 "refinement: pixel sigma of the 2D box's top and bottom sides (0: --box-sigma)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1000.0));
+  CLI::Option* box_sigma_option =
+      app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
+                     "refinement: pixel sigma of the 2D-box fit term on every side, or with --box-sigma-v on\n"
+                     "the left and right ones (0: no box term; default 2 px left/right, 0.7 px top/bottom)")
+          ->check(CLI::Range(0.0, 1000.0));
+  CLI::Option* box_sigma_v_option =
+      app.add_option("--box-sigma-v", options.refine_options.noise.box_sigma_v_px,
+                     "refinement: pixel sigma of the 2D box's top and bottom sides (0: --box-sigma's)")
+          ->check(CLI::Range(0.0, 1000.0));
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
-                 "refinement: the box term's sigma in the covariance only (0: --box-sigma)")
+                 "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
   app.add_flag("--refine-dims", options.refine_options.priors.refine_dimensions,
                "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma (Ceres back end;\n"
@@ -251,6 +253,14 @@ int RunDetect(int argc, char** argv) {
     if (!covariance_dims.empty() || !covariance_shift.empty()) {
       throw UsageError("--covariance-dims-sigma / --covariance-shift-sigma need dims held (not --refine-dims)");
     }
+  }
+  if (box_sigma_option->count() > 0 && box_sigma_v_option->count() == 0) {
+    options.refine_options.noise.box_sigma_v_px = 0.0;  // --box-sigma alone: every side
+  }
+  if (options.refine_options.noise.box_sigma_px == 0.0 && box_sigma_v_option->count() > 0 &&
+      options.refine_options.noise.box_sigma_v_px > 0.0) {
+    throw UsageError("--box-sigma 0 leaves the box term out: drop --box-sigma-v, or give the left and "
+                     "right sides a sigma");
   }
   if (options.refine_options.noise.box_sigma_px == 0.0) {
     options.refine_options.noise.use_box_fit = false;

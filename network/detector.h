@@ -72,7 +72,9 @@ struct DetectorOptions {
   // 1.2-1.5 px of the truth at the top and bottom, 2.8-3.4 px at the sides;
   // keypoints ~7 px). On the 200 synth_val_p frames the shipped model's AP3D
   // at IoU 0.7 (R40 easy) was 7.71 at 3 px, 12.46 at 1 px and 14.71 at
-  // 2 / 0.7 px (docs/NETWORK.md).
+  // 2 / 0.7 px (docs/NETWORK.md). For one sigma on every side set
+  // noise.box_sigma_px and noise.box_sigma_v_px = 0 (keylift detect
+  // --box-sigma S alone does that).
   RefineOptions refine_options = [] {
     RefineOptions o;
     o.noise.box_sigma_px = 2.0;

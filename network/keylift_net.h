@@ -91,8 +91,10 @@ class KeyliftNetImpl : public torch::nn::Module {
   Backbone backbone() const { return backbone_; }
 
  private:
-  // The dims head's geometry input of head RoIs `boxes` (batch_index[b]: the
-  // RoIs of image b, in order), undefined without roi.dims_geometry.
+  // The dims head's geometry input [K, kRoiGeometrySize] (RoiGeometry) of the
+  // head RoIs `boxes` [K, 4] (x1, y1, x2, y2, network pixels), image by image
+  // in order (batch_index[b]: image b's RoIs), with projections[b] image b's
+  // P2 in network pixels; undefined without roi.dims_geometry.
   torch::Tensor HeadGeometry(const torch::Tensor& boxes, const std::vector<torch::Tensor>& batch_index,
                              const std::vector<Eigen::Matrix<double, 3, 4>>& projections) const;
   torch::Tensor DimsFromOffsets(const torch::Tensor& offsets, const torch::Tensor& classes) const;

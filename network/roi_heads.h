@@ -76,7 +76,8 @@ constexpr int64_t kRoiGeometrySize = 5;
 // The geometry of RoIs [K, 4] (x1, y1, x2, y2, network pixels) in the camera
 // of their image: fx, fy, cx, cy [K, 4] of P2 in network pixels. Per RoI:
 //   log(box width / box height)            (RoIAlign's square grid drops it)
-//   log(box height / fy) + 2.5             (angular height; ~0 at 12 m)
+//   log(box height / fy) + 2.5             (angular height; 0 for a 1.5 m tall
+//                                           car at 18 m)
 //   5 (y2 - cy) / fy, 5 (y1 - cy) / fy     (rays of the bottom and the top: the
 //                                           ground below a camera at a known
 //                                           height gives the distance)

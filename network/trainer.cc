@@ -306,12 +306,26 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     architecture.train = stored.train = TrainConfig();
     architecture.loss = stored.loss = LossConfig();
     const bool same = ConfigToJson(architecture) == ConfigToJson(stored);
-    if (!same && !extend) {
+    // The one extension there is: the dims head's geometry input, added.
+    NetworkConfig extended_stored = stored;
+    extended_stored.roi.dims_geometry = architecture.roi.dims_geometry;
+    const bool extends = extend && !same && architecture.roi.dims_geometry && !stored.roi.dims_geometry &&
+                         ConfigToJson(architecture) == ConfigToJson(extended_stored);
+    if (!same && !extends) {
       throw std::runtime_error("train: " + flag + ": " + path +
                                " holds a network with another config than --config (compare " +
-                               options.out_dir + "/config.json)");
+                               options.out_dir + "/config.json" +
+                               (extend ? "; the one extension --init-model takes is roi.dims_geometry added" : "") +
+                               ")");
     }
-    if (ConfigToJson(loaded.config) != ConfigToJson(config) && !quiet) {
+    NetworkConfig stored_settings = loaded.config, run_settings = config;
+    stored_settings.backbone = run_settings.backbone;
+    stored_settings.rpn = run_settings.rpn;
+    stored_settings.roi = run_settings.roi;
+    stored_settings.input_width = run_settings.input_width;
+    stored_settings.input_height = run_settings.input_height;
+    stored_settings.num_geo_classes = run_settings.num_geo_classes;
+    if (ConfigToJson(stored_settings) != ConfigToJson(run_settings) && !quiet) {
       std::cerr << "keylift train: " << flag << ": the training settings differ from " << path
                 << "'s; using --config's\n";
     }
@@ -331,7 +345,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
                   << templates_path << "'s (--adopt-templates)\n";
       }
     }
-    if (!same) {
+    if (extends) {
       torch::manual_seed(config.train.seed);
       KeyliftNet extended(config, templates);
       const std::vector<std::string> added = CopyMatchingTensors(*loaded.net, extended.get(), flag + ": " + path);
@@ -562,8 +576,15 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       if (writer && !options.val_dir.empty() && (done % train.val_every == 0 || last)) {
         DetectorOptions detector_options;
         detector_options.threads = options.threads;
-        const ValidationResult v = Validate(checkpoint, options.val_dir, options.val_split,
-                                            train.val_frames, detector_options);
+        ValidationResult v;
+        try {
+          v = Validate(checkpoint, options.val_dir, options.val_split, train.val_frames, detector_options);
+        } catch (const std::exception& e) {
+          // A bad val frame must not end hours of training: say so, train on.
+          std::fprintf(stderr, "keylift train: validation @%ld failed, training goes on: %s\n",
+                       static_cast<long>(done), e.what());
+          continue;
+        }
         if (last) {
           final_calibration = v.calibration;
           calibration_error = v.calibration_error;

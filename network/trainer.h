@@ -41,9 +41,10 @@ struct TrainOptions {
   // A keylift model file (models/keylift_small.pt, a run's model.pt or a
   // checkpoint) whose weights a new run starts from, with a fresh optimizer at
   // iteration 0 and the config's stages: fine-tuning. Its network must be
-  // --config's (the training settings may differ) or one that --config's extends
-  // with new modules (roi.dims_geometry): the stored tensors are copied by name
-  // and shape, the new ones start at their initialisation (CopyMatchingTensors).
+  // --config's (the training settings may differ), or --config's may add
+  // roi.dims_geometry to it: the stored tensors are then copied by name and
+  // shape and the new ones start at their initialisation (CopyMatchingTensors);
+  // any other difference is refused.
   // With resume and an existing checkpoint, the checkpoint wins. Not with
   // init_backbone.
   std::string init_model;

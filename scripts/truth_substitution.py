@@ -8,9 +8,11 @@
 Reads KITTI result files (`keylift detect` OUT/data) and label_2 files, matches
 each frame's Car detections to its Cars greedily by score with 2D IoU >= 0.5,
 and writes the result files again with, for the matched ones:
-  depth     the location moved along its ray to the true depth (z);
+  depth     the location moved along its ray to the true depth (z), the ray
+            through camera 0 (P2's 6 cm baseline: ~0.4 px at 20 m);
   scale     location and dims multiplied by (true volume / predicted)^(1/3),
-            which leaves the projection the same (a perfect scale);
+            which leaves the projection the same to within that baseline
+            (a perfect scale);
   yaw       the true rotation_y and alpha;
   dims      the true (h, w, l), location kept;
   location  the true location.
@@ -18,7 +20,7 @@ Unmatched detections are written unchanged. python3, stdlib only.
 """
 import argparse, math, os, sys
 
-from detection_matching import iou
+from detection_matching import match_by_score
 
 REPLACEABLE = {"depth", "scale", "yaw", "dims", "location"}
 
@@ -50,20 +52,14 @@ def main():
         for i, f in enumerate(rows):
             if len(f) != 16:
                 sys.exit(f"{os.path.join(args.results, name)}:{i + 1}: {len(f)} columns, expected 16")
-        used, out = set(), [list(f) for f in rows]
-        for i in sorted(range(len(rows)), key=lambda i: -float(rows[i][15])):
-            f = rows[i]
+        out = [list(f) for f in rows]
+        objects = []
+        for i, f in enumerate(rows):
             v = list(map(float, f[1:16]))
-            if f[0] != "Car" or min(v[7:10]) <= 0:
-                continue  # another class, or a 2D-only row
-            best, match = 0.5, -1
-            for j, t in enumerate(truths):
-                if j not in used and iou(v[3:7], t[3:7]) >= best:
-                    best, match = iou(v[3:7], t[3:7]), j
-            if match < 0:
-                continue
-            used.add(match)
-            t = truths[match]
+            if f[0] == "Car" and min(v[7:10]) > 0:  # not another class, not a 2D-only row
+                objects.append({"score": v[14], "box2d": v[3:7], "row": i, "values": v})
+        for o, t in match_by_score(objects, truths, lambda t: t[3:7]):
+            i, f, v = o["row"], rows[o["row"]], o["values"]
             if "scale" in replace:
                 s = (t[7] * t[8] * t[9] / (v[7] * v[8] * v[9])) ** (1.0 / 3.0)
                 v[7:13] = [x * s for x in v[7:13]]

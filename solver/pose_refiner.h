@@ -121,8 +121,8 @@ struct RefineOptions {
   struct Covariance {
     // 4x4 covariance of [x, y, z, yaw] (m^2, m rad, rad^2) at the solution.
     bool compute = false;
-    // px: the box-fit term's sigma in the covariance only (0:
-    // noise.box_sigma_px). The box term fits the min/max of the 8 projected
+    // px: the box-fit term's sigma in the covariance only, every side (0:
+    // the pose's, noise.box_sigma_px and box_sigma_v_px). The box term fits the min/max of the 8 projected
     // corners, so a few pixels of error in the 2D box or in the box's shape
     // move the pose more than its sigma says, and the covariance with it
     // comes out overconfident; a larger value here lets the covariance lean

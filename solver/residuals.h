@@ -141,7 +141,7 @@ struct KeypointReprojectionError {
 
 // The bounding rectangle of the 8 projected box corners against a 2D box
 // (x1, y1, x2, y2). 4 residuals in that order, the left and right sides
-// whitened by sigma_u_px, the top and bottom by sigma_v_px (a detector's
+// whitened by sigma_u_px, the top and bottom by sigma_v_px (<= 0: sigma_u_px; a detector's
 // vertical edges may be noisier than its horizontal ones); a side whose
 // use_side entry is false (cut by the image border) gives 0. The rectangle is
 // a min/max over corners: piecewise smooth, differentiable almost everywhere.
@@ -162,7 +162,7 @@ struct BoxFitError {
       : projection(projection),
         box2d(box2d),
         use_side(use_side),
-        inverse_sigma{1.0 / sigma_u_px, 1.0 / sigma_v_px} {}
+        inverse_sigma{1.0 / sigma_u_px, 1.0 / (sigma_v_px > 0.0 ? sigma_v_px : sigma_u_px)} {}
 
   // Which sides of a 2D box carry information: those farther than margin_px
   // from the border of an image_width x image_height image.
@@ -243,8 +243,8 @@ struct BoxFitError {
                                      const std::array<bool, 4>& use_side,
                                      double sigma_u_px,
                                      double sigma_v_px = 0.0) {  // 0: sigma_u_px
-    return new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(new BoxFitError(
-        projection, box2d, use_side, sigma_u_px, sigma_v_px > 0.0 ? sigma_v_px : sigma_u_px));
+    return new ceres::AutoDiffCostFunction<BoxFitError, 4, 4, 3>(
+        new BoxFitError(projection, box2d, use_side, sigma_u_px, sigma_v_px));
   }
 
   const Eigen::Matrix<double, 3, 4> projection;

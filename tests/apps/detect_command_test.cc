@@ -359,6 +359,11 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--frame-ground"}),
                UsageError);
+  // No box term on the sides but one on the top and bottom: refused.
+  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                       dir.path(), "--refine", "--box-sigma", "0", "--box-sigma-v", "0.7"}),
+               UsageError);
+  EXPECT_EQ(run({"--refine", "--box-sigma-v", "-1"}), 2);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
                                        "0.5,0.2"}),

@@ -9,6 +9,7 @@ endif()
 keylift_add_test(lift_test.cc LINK keylift::network)
 keylift_add_test(consistency_loss_test.cc LINK keylift::network)
 keylift_add_test(config_test.cc LINK keylift::network)
+keylift_add_test(data_test.cc LINK keylift::network keylift::synth)
 find_package(nlohmann_json 3 REQUIRED)
 keylift_add_test(calibration_test.cc LINK keylift::network nlohmann_json::nlohmann_json)
 target_compile_definitions(network_config_test PRIVATE

@@ -21,8 +21,8 @@ python3 -c "import sys; v=list(map(float,sys.argv[1:])); t=[1.5,1.6,4.0,2.0,1.65
 cmp -s <(sed -n 2p "$dir/scale/000000.txt") <(sed -n 2p "$dir/res/000000.txt") || fail "the unmatched car changed"
 python3 "$script" --gt "$dir/gt" --results "$dir/res" --out "$dir/depth" --replace depth,yaw
 read -r -a b < "$dir/depth/000000.txt"
-python3 -c "import sys; v=list(map(float,sys.argv[1:])); sys.exit(0 if abs(v[0]-20)<1e-3 and abs(v[1]-2.0)<1e-3 and abs(v[2]+1.4)<1e-9 and abs(v[3]-1.8)<1e-9 else 1)" \
-  "${b[13]}" "${b[11]}" "${b[14]}" "${b[8]}" || fail "depth,yaw: ${b[*]}"
+python3 -c "import sys; v=list(map(float,sys.argv[1:])); sys.exit(0 if abs(v[0]-20)<1e-3 and abs(v[1]-2.0)<1e-3 and abs(v[2]+1.4)<1e-9 and abs(v[3]-1.8)<1e-9 and abs(v[4]+1.5)<1e-9 else 1)" \
+  "${b[13]}" "${b[11]}" "${b[14]}" "${b[8]}" "${b[3]}" || fail "depth,yaw: ${b[*]}"
 if python3 "$script" --gt "$dir/gt" --results "$dir/res" --out "$dir/bad" --replace colour 2>/dev/null; then
   fail "--replace colour was accepted"
 fi
