@@ -231,7 +231,20 @@ int RunDetect(int argc, char** argv) {
                  "K/N: only the K-th of N contiguous blocks of the frame list (0 <= K < N); writes "
                  "OUT/shards/K-of-N.json for keylift merge");
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+  app.add_option("--flip-average", options.flip_average,
+                 "auto|on|off: also run the keypoint and dims heads on the mirrored image and average "
+                 "the two passes (auto: when the model was trained with flips; off: about 1.6x faster)")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+  std::vector<int> input_size;
+  app.add_option("--input-size", input_size,
+                 "W,H: run the network at this input size (multiples of 32; default: the model's)")
+      ->expected(2)->delimiter(',')->check(CLI::Range(32, 8192));
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
+  if (!input_size.empty()) {  // DetectorOptions::Check refuses sizes that are not multiples of 32
+    options.input_width = input_size[0];
+    options.input_height = input_size[1];
+  }
   options.hidden_pair_fallback = !no_fallback;
   options.frame_ground_options.camera_height_m = options.refine_options.priors.ground_offset_m;
   options.frame_ground_options.tilt_sigma_rad = tilt_sigma_deg * M_PI / 180.0;
@@ -282,6 +295,8 @@ int RunDetect(int argc, char** argv) {
   const std::optional<ShardSpec> shard =
       shard_text.empty() ? std::nullopt : std::optional<ShardSpec>(ParseShard(shard_text));
   const network::Detector detector(model_path, options);
+  std::fprintf(stderr, "keylift detect: test-time flip %s (--flip-average %s)\n", detector.flip_average() ? "on" : "off",
+               options.flip_average.c_str());
   if (options.refine && !options.refine_options.priors.refine_dimensions) {
     const Eigen::Vector3d& d = detector.covariance_dims_sigmas();
     const Eigen::Vector2d& u = detector.covariance_shift_sigmas();

@@ -99,16 +99,18 @@ LabelledFrame ReadLabelledFrame(const kitti::Dataset& dataset,
   return frame;
 }
 
+Eigen::Matrix<double, 3, 4> MirrorProjection(const Eigen::Matrix<double, 3, 4>& projection, int width) {
+  Eigen::Matrix3d f;
+  f << -1, 0, width - 1, 0, 1, 0, 0, 0, 1;
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m(0, 0) = -1;
+  return f * projection * m;
+}
+
 void FlipSample(TrainingSample* sample) {
   const int w = sample->image.cols;
   cv::flip(sample->image, sample->image, 1);
-  // P' = F P diag(-1, 1, 1, 1), F: u -> W - 1 - u.
-  Eigen::Matrix3d f;
-  f << -1, 0, w - 1, 0, 1, 0, 0, 0, 1;
-  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  m(0, 0) = -1;
-  sample->projection = f * sample->projection * m;
-  static const int kMirror[kNumKeypoints] = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12};
+  sample->projection = MirrorProjection(sample->projection, w);
   for (TrainingObject& car : sample->cars) {
     const double x1 = car.box2d(0);
     car.box2d(0) = w - 1 - car.box2d(2);
@@ -116,10 +118,10 @@ void FlipSample(TrainingSample* sample) {
     std::array<Eigen::Vector2d, kNumKeypoints> uv;
     std::array<bool, kNumKeypoints> visible{};
     for (int j = 0; j < kNumKeypoints; ++j) {
-      uv[kMirror[j]] = car.visible[j] ? Eigen::Vector2d(w - 1 - car.uv_in_image[j].x(),
+      uv[kMirroredKeypoint[j]] = car.visible[j] ? Eigen::Vector2d(w - 1 - car.uv_in_image[j].x(),
                                                         car.uv_in_image[j].y())
                                       : car.uv_in_image[j];
-      visible[kMirror[j]] = car.visible[j];
+      visible[kMirroredKeypoint[j]] = car.visible[j];
     }
     car.uv_in_image = uv;
     car.visible = visible;

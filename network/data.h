@@ -99,6 +99,14 @@ LabelledFrame ReadLabelledFrame(const kitti::Dataset& dataset,
 // boxes, keypoints (left/right names swapped), alpha -> pi - alpha.
 void FlipSample(TrainingSample* sample);
 
+// Keypoint j of a car is keypoint kMirroredKeypoint[j] of its mirror image
+// (left and right swapped; DESIGN.md's keypoint order).
+inline constexpr int kMirroredKeypoint[kNumKeypoints] = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12};
+
+// The projection of a left-right mirrored image `width` pixels wide:
+// F P diag(-1, 1, 1, 1), F: u -> width - 1 - u (pixel centres at integers).
+Eigen::Matrix<double, 3, 4> MirrorProjection(const Eigen::Matrix<double, 3, 4>& projection, int width);
+
 // A source of samples; Get() is thread-safe and deterministic in its index.
 class SampleSource {
  public:

@@ -78,6 +78,9 @@ void DetectorOptions::Check() const {
                                 std::to_string((*covariance_shift_sigmas)(0)) + ", " +
                                 std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
+  if (flip_average != "auto" && flip_average != "on" && flip_average != "off") {
+    throw std::invalid_argument("detector: flip_average \"" + flip_average + "\" (auto, on or off)");
+  }
   refine_options.Check();
   frame_ground_options.Check();
   if (frame_ground && !refine) throw std::invalid_argument("detector: frame_ground needs refine");
@@ -138,6 +141,7 @@ struct Detector::Impl {
   torch::Device device{torch::kCPU};
   Eigen::Vector3d dims_sigmas = Eigen::Vector3d::Zero();   // resolved nuisances
   Eigen::Vector2d shift_sigmas = Eigen::Vector2d::Zero();
+  bool flip_average = false;  // resolved
 };
 
 Detector::Detector(const std::string& model_path, DetectorOptions options) : impl_(new Impl) {
@@ -149,6 +153,8 @@ Detector::Detector(const std::string& model_path, DetectorOptions options) : imp
       calibration ? calibration->dims_sigmas : Eigen::Vector3d::Zero());
   impl_->shift_sigmas = options.covariance_shift_sigmas.value_or(
       calibration ? calibration->shift_sigmas : Eigen::Vector2d::Zero());
+  impl_->flip_average = options.flip_average == "on" ||
+                        (options.flip_average == "auto" && impl_->model.config.train.flip_probability > 0.0);
   impl_->device = torch::Device(options.device);
   at::globalContext().setFlushDenormal(true);  // see trainer.cc
   impl_->model.net->to(impl_->device);
@@ -160,6 +166,7 @@ Detector::~Detector() = default;
 const NetworkConfig& Detector::config() const { return impl_->model.config; }
 const std::vector<CadTemplate>& Detector::templates() const { return impl_->model.templates; }
 const DetectorOptions& Detector::options() const { return impl_->options; }
+bool Detector::flip_average() const { return impl_->flip_average; }
 const std::optional<CovarianceCalibration>& Detector::calibration() const { return impl_->model.calibration; }
 const Eigen::Vector3d& Detector::covariance_dims_sigmas() const { return impl_->dims_sigmas; }
 const Eigen::Vector2d& Detector::covariance_shift_sigmas() const { return impl_->shift_sigmas; }
@@ -186,7 +193,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   double stage_ms[3] = {0, 0, 0};
   const double sx = static_cast<double>(w) / bgr.cols, sy = static_cast<double>(h) / bgr.rows;
   const NetworkDetections raw =
-      impl_->model.net->Detect(input, {ScaleProjection(camera.projection(), sx, sy)}, stage_ms)[0];
+      impl_->model.net->Detect(input, {ScaleProjection(camera.projection(), sx, sy)}, stage_ms,
+                               impl_->flip_average)[0];
   if (timings != nullptr) {
     timings->preprocess_ms = ms(start, network_start);
     timings->backbone_ms = stage_ms[0];

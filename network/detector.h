@@ -114,6 +114,13 @@ struct DetectorOptions {
   // size runs at another (multiples of 32).
   int input_width = 0;
   int input_height = 0;
+  // Test-time flip: the keypoint and dims heads also run on the mirrored
+  // image, and the two passes are averaged (KeyliftNet::Detect). About 1.6x
+  // the network's time; measured in docs/NETWORK.md (keypoint error -17 %,
+  // AP3D up at every difficulty on held-out frames). "auto": on when the
+  // model was trained with flips (config train.flip_probability > 0: a model
+  // that never saw a mirrored car gets worse from it), "on", "off".
+  std::string flip_average = "auto";
   void Check() const;            // throws std::invalid_argument
 };
 
@@ -174,6 +181,8 @@ class Detector {
   const DetectorOptions& options() const;
   // The model file's calibration, if it has one.
   const std::optional<CovarianceCalibration>& calibration() const;
+  // DetectorOptions::flip_average resolved for this model.
+  bool flip_average() const;
   // The nuisances Detect() uses: the options' where set, else the model's,
   // else zero.
   const Eigen::Vector3d& covariance_dims_sigmas() const;

@@ -322,7 +322,8 @@ torch::Tensor KeyliftNetImpl::HeadGeometry(const torch::Tensor& boxes,
 
 std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& images,
                                                       const std::vector<Eigen::Matrix<double, 3, 4>>& projections,
-                                                      double* stage_ms) {
+                                                      double* stage_ms,
+                                                      bool flip_average) {
   torch::NoGradGuard no_grad;
   const int64_t batch = images.size(0);
   if (config_.roi.dims_geometry && static_cast<int64_t>(projections.size()) != batch) {
@@ -373,16 +374,69 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
   }
   const torch::Tensor boxes = torch::cat(final_boxes);
   const int64_t k = boxes.size(0);
-  const torch::Tensor head_pooled = MultiLevelRoiAlign(features, boxes, torch::cat(final_batch),
-                                                       config_.roi.head_pool, config_.roi.sampling_ratio);
-  const KeypointHeadOutput kp = keypoint_head_->forward(head_pooled);
-  const auto [offsets, class_logits] =
-      dims_head_->forward(head_pooled, HeadGeometry(boxes, final_batch, projections));
-  const torch::Tensor origin = boxes.narrow(1, 0, 2).unsqueeze(1);
-  const torch::Tensor size = (boxes.narrow(1, 2, 2) - boxes.narrow(1, 0, 2)).clamp_min(1.0).unsqueeze(1);
-  const torch::Tensor kp_px = origin + kp.keypoints * size;
-  const torch::Tensor sigma_px = torch::exp(kp.log_sigma) * size.mean(2);
-  const torch::Tensor class_probs = torch::softmax(class_logits, 1);
+  const torch::Tensor head_batch = torch::cat(final_batch);
+  // The keypoint and dims heads on RoIs `head_boxes` [K, 4] of `head_features`.
+  struct HeadOutputs {
+    torch::Tensor keypoints_px;   // [K, 14, 2]
+    torch::Tensor visibility;     // [K, 14] probability
+    torch::Tensor sigma_px;       // [K, 14]
+    torch::Tensor orientation;    // [K, 72] probabilities
+    torch::Tensor offsets;        // [K, C, 3] log dims offsets
+    torch::Tensor class_probs;    // [K, C]
+  };
+  auto run_heads = [&](const std::vector<torch::Tensor>& head_features, const torch::Tensor& head_boxes,
+                       const std::vector<Eigen::Matrix<double, 3, 4>>& head_projections) {
+    const torch::Tensor head_pooled = MultiLevelRoiAlign(head_features, head_boxes, head_batch,
+                                                         config_.roi.head_pool, config_.roi.sampling_ratio);
+    const KeypointHeadOutput kp = keypoint_head_->forward(head_pooled);
+    auto [offsets, class_logits] =
+        dims_head_->forward(head_pooled, HeadGeometry(head_boxes, final_batch, head_projections));
+    const torch::Tensor origin = head_boxes.narrow(1, 0, 2).unsqueeze(1);
+    const torch::Tensor size =
+        (head_boxes.narrow(1, 2, 2) - head_boxes.narrow(1, 0, 2)).clamp_min(1.0).unsqueeze(1);
+    return HeadOutputs{origin + kp.keypoints * size, torch::sigmoid(kp.visibility_logits),
+                       torch::exp(kp.log_sigma) * size.mean(2), torch::softmax(kp.orientation_logits, 1),
+                       offsets, torch::softmax(class_logits, 1)};
+  };
+  HeadOutputs heads = run_heads(features, boxes, projections);
+  double mirrored_backbone_ms = 0.0;  // counted as backbone time
+  if (flip_average && k > 0) {
+    // The heads once more on the mirrored image at the mirrored boxes (u ->
+    // W - 1 - u), mapped back and averaged with the first pass: keypoints
+    // (left/right names swapped), visibility, sigmas, orientation (alpha ->
+    // pi - alpha: bin i <-> bin 35 - i), log dims offsets and class
+    // probabilities. The box head's boxes and scores are the first pass's.
+    const auto mirror_start = std::chrono::steady_clock::now();
+    const std::vector<torch::Tensor> mirrored_features = backbone_->forward(images.flip({3}));
+    mirrored_backbone_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - mirror_start).count();
+    const double last = static_cast<double>(width - 1);
+    const torch::Tensor mirrored_boxes =
+        torch::stack({last - boxes.select(1, 2), boxes.select(1, 1), last - boxes.select(1, 0), boxes.select(1, 3)}, 1);
+    std::vector<Eigen::Matrix<double, 3, 4>> mirrored_projections;
+    for (const Eigen::Matrix<double, 3, 4>& p : projections) {
+      mirrored_projections.push_back(MirrorProjection(p, static_cast<int>(width)));
+    }
+    const HeadOutputs m = run_heads(mirrored_features, mirrored_boxes, mirrored_projections);
+    const torch::Tensor names =
+        torch::tensor(std::vector<int64_t>(kMirroredKeypoint, kMirroredKeypoint + kNumKeypoints), torch::kLong);
+    std::vector<int64_t> bins(kNumOrientationBins);
+    for (int i = 0; i < kNumOrientationBins; ++i) {
+      bins[i] = (kNumOrientationBins / 2 - 1 - i + kNumOrientationBins) % kNumOrientationBins;
+    }
+    torch::Tensor keypoints_back = m.keypoints_px.index_select(1, names);
+    keypoints_back = torch::stack({last - keypoints_back.select(2, 0), keypoints_back.select(2, 1)}, 2);
+    heads.keypoints_px = 0.5 * (heads.keypoints_px + keypoints_back);
+    heads.visibility = 0.5 * (heads.visibility + m.visibility.index_select(1, names));
+    heads.sigma_px = 0.5 * (heads.sigma_px + m.sigma_px.index_select(1, names));
+    heads.orientation = 0.5 * (heads.orientation + m.orientation.index_select(1, torch::tensor(bins, torch::kLong)));
+    heads.offsets = 0.5 * (heads.offsets + m.offsets);
+    heads.class_probs = 0.5 * (heads.class_probs + m.class_probs);
+  }
+  const torch::Tensor& offsets = heads.offsets;
+  const torch::Tensor& kp_px = heads.keypoints_px;
+  const torch::Tensor& sigma_px = heads.sigma_px;
+  const torch::Tensor& class_probs = heads.class_probs;
   const torch::Tensor classes = k > 0 ? class_probs.argmax(1) : torch::zeros({0}, torch::kLong);
   const torch::Tensor dims = DimsFromOffsets(offsets, classes);
   const torch::Tensor dims_per_class = mean_dims_.unsqueeze(0) * torch::exp(offsets.clamp(-2.0, 2.0));
@@ -390,15 +444,19 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
   for (int64_t b = 0; b < batch; ++b) {
     const int64_t n = out[b].boxes.size(0);
     out[b].keypoints = kp_px.narrow(0, offset, n);
-    out[b].visibility = torch::sigmoid(kp.visibility_logits.narrow(0, offset, n));
+    out[b].visibility = heads.visibility.narrow(0, offset, n);
     out[b].keypoint_sigma = sigma_px.narrow(0, offset, n);
-    out[b].orientation = torch::softmax(kp.orientation_logits.narrow(0, offset, n), 1);
+    out[b].orientation = heads.orientation.narrow(0, offset, n);
     out[b].class_probs = class_probs.narrow(0, offset, n);
     out[b].dims = dims.narrow(0, offset, n);
     out[b].dims_per_class = dims_per_class.narrow(0, offset, n);
     offset += n;
   }
   lap(2);
+  if (stage_ms != nullptr) {
+    stage_ms[0] += mirrored_backbone_ms;
+    stage_ms[2] -= mirrored_backbone_ms;
+  }
   return out;
 }
 

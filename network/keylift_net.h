@@ -76,10 +76,14 @@ class KeyliftNetImpl : public torch::nn::Module {
   // each image in network pixels (ScaleProjection), needed when the config has
   // roi.dims_geometry (std::invalid_argument without), else unused. With
   // `stage_ms`, the wall time of {backbone + FPN, RPN + NMS, RoIAlign + heads}
-  // is written to stage_ms[0..2] (milliseconds).
+  // is written to stage_ms[0..2] (milliseconds). With `flip_average`, the
+  // keypoint and dims heads also run on the mirrored images at the mirrored
+  // boxes, and their outputs, mapped back, are averaged with the first pass's
+  // (boxes and scores are the first pass's; about 1.6x the time).
   std::vector<NetworkDetections> Detect(const torch::Tensor& images,
                                         const std::vector<Eigen::Matrix<double, 3, 4>>& projections = {},
-                                        double* stage_ms = nullptr);
+                                        double* stage_ms = nullptr,
+                                        bool flip_average = false);
 
   const NetworkConfig& config() const { return config_; }
   const std::vector<CadTemplate>& templates() const { return templates_; }

@@ -318,14 +318,11 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
                                (extend ? "; the one extension --init-model takes is roi.dims_geometry added" : "") +
                                ")");
     }
-    NetworkConfig stored_settings = loaded.config, run_settings = config;
-    stored_settings.backbone = run_settings.backbone;
-    stored_settings.rpn = run_settings.rpn;
-    stored_settings.roi = run_settings.roi;
-    stored_settings.input_width = run_settings.input_width;
-    stored_settings.input_height = run_settings.input_height;
-    stored_settings.num_geo_classes = run_settings.num_geo_classes;
-    if (ConfigToJson(stored_settings) != ConfigToJson(run_settings) && !quiet) {
+    // The training settings are what is left once the architecture is equal.
+    NetworkConfig stored_settings = config;
+    stored_settings.train = loaded.config.train;
+    stored_settings.loss = loaded.config.loss;
+    if (ConfigToJson(stored_settings) != ConfigToJson(config) && !quiet) {
       std::cerr << "keylift train: " << flag << ": the training settings differ from " << path
                 << "'s; using --config's\n";
     }

@@ -364,6 +364,17 @@ TEST(DetectCommand, UsageErrors) {
                                        dir.path(), "--refine", "--box-sigma", "0", "--box-sigma-v", "0.7"}),
                UsageError);
   EXPECT_EQ(run({"--refine", "--box-sigma-v", "-1"}), 2);
+  EXPECT_EQ(run({"--flip-average", "sideways"}), 2);
+  EXPECT_NE(run({"--flip-average", "off"}), 2);
+  EXPECT_EQ(run({"--input-size", "640"}), 2);
+  EXPECT_NE(run({"--input-size", "960,288"}), 2);
+  try {  // not multiples of 32: the detector's options name the size
+    RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out", dir.path() + "/out",
+                            "--input-size", "100,64"});
+    ADD_FAILURE() << "--input-size 100,64 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("100x64"), std::string::npos) << e.what();
+  }
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                        dir.path(), "--refine", "--refine-dims", "--covariance-shift-sigma",
                                        "0.5,0.2"}),

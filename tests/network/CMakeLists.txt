@@ -21,7 +21,7 @@ keylift_add_test(torchvision_test.cc LINK keylift::network)
 # 2-thread torch processes on 2 cores spend most of their time in OpenMP's
 # spin-waits (measured: 2.5x the CPU time for the same work).
 add_executable(network_overfit_test overfit_test.cc)
-target_link_libraries(network_overfit_test PRIVATE keylift::network keylift::synth GTest::gtest GTest::gtest_main)
+target_link_libraries(network_overfit_test PRIVATE keylift::network keylift::synth keylift::util GTest::gtest GTest::gtest_main)
 target_compile_options(network_overfit_test PRIVATE -Wall -Wextra)
 gtest_discover_tests(network_overfit_test DISCOVERY_TIMEOUT 60
   PROPERTIES RUN_SERIAL TRUE ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")

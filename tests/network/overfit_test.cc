@@ -28,7 +28,9 @@
 #include "network/model_file.h"
 #include "network/roi_heads.h"
 #include "network/trainer.h"
+#include "solver/geometry.h"
 #include "synth/dataset_generator.h"
+#include "util/statistics.h"
 #include "tests/synth/synth_test_util.h"
 
 namespace keylift::network {
@@ -332,6 +334,68 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
   EXPECT_THROW(options.Check(), std::invalid_argument);
 }
 
+// DetectorOptions::flip_average: the boxes and scores are the first pass's,
+// the keypoints and the orientation move by a little (the mirrored pass of a
+// model trained with flips agrees with the first), and the keypoints get
+// closer to the truth. A name swap left out moves keypoints by about a car's
+// width, a mirror left out by hundreds of pixels, an orientation bin map left
+// out turns alpha into pi - alpha. Measured with the shipped model on these
+// 16 frames (38 cars): median keypoint move 2.9 px, mean u move -0.99 px (the
+// mirrored pass alone sits about 2 px left of the first, more than a mirror
+// one network pixel off would explain; on 200 validation frames it is 0.7 px),
+// median orientation move 0.7 deg, mean keypoint error 7.32 -> 6.67 px.
+TEST(DetectorTest, FlipAverageKeepsTheBoxesAndMovesTheKeypointsTowardsTheTruth) {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const TempDir dir("flip_average");
+  WriteFrames(dir.path(), 16, 1242, 375, 29);
+  DetectorOptions plain;
+  plain.threads = 1;
+  plain.flip_average = "off";
+  DetectorOptions flip = plain;
+  flip.flip_average = "auto";  // the shipped model was trained with flips
+  const Detector a(model, plain), b(model, flip);
+  ASSERT_FALSE(a.flip_average());
+  ASSERT_TRUE(b.flip_average());
+  const kitti::Dataset dataset(dir.path());
+  std::vector<double> moves, alpha_moves;
+  double du_sum = 0.0;
+  for (const std::string& id : dataset.IdsIn("label_2")) {
+    const cv::Mat image = cv::imread(dataset.ImagePath(id), cv::IMREAD_COLOR);
+    const Camera camera = kitti::ReadCalibFile(dataset.CalibPath(id)).camera2();
+    const std::vector<Detection> da = a.Detect(image, camera), db = b.Detect(image, camera);
+    ASSERT_EQ(da.size(), db.size()) << id;
+    for (size_t i = 0; i < da.size(); ++i) {
+      EXPECT_EQ(da[i].box2d, db[i].box2d) << id;
+      EXPECT_EQ(da[i].class_score, db[i].class_score) << id;
+      if (da[i].class_score < 0.5) continue;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        moves.push_back((db[i].keypoints[j] - da[i].keypoints[j]).norm());
+        du_sum += db[i].keypoints[j].x() - da[i].keypoints[j].x();
+      }
+      alpha_moves.push_back(std::abs(WrapAngle(db[i].orientation.alpha - da[i].orientation.alpha)) * 180.0 / kPi);
+    }
+  }
+  ASSERT_GT(alpha_moves.size(), 10u) << "too few cars: the test compares little";
+  const double median_move = util::Median(moves), mean_du = du_sum / moves.size();
+  const double median_alpha_move = util::Median(alpha_moves);
+  std::cout << "flip average: " << alpha_moves.size() << " cars, median keypoint move " << median_move
+            << " px, mean u move " << mean_du << " px, median orientation move " << median_alpha_move << " deg\n";
+  EXPECT_GT(median_move, 0.05);  // the second pass did something
+  EXPECT_LT(median_move, 5.0);
+  EXPECT_LT(std::abs(mean_du), 2.0);
+  EXPECT_LT(median_alpha_move, 6.0);
+  const ValidationResult va = Validate(model, dir.path(), "", 0, plain);
+  const ValidationResult vb = Validate(model, dir.path(), "", 0, flip);
+  std::cout << "flip average: keypoint error " << va.mean_keypoint_error_px << " -> " << vb.mean_keypoint_error_px
+            << " px\n";
+  EXPECT_LT(vb.mean_keypoint_error_px, va.mean_keypoint_error_px);
+  DetectorOptions bad;
+  bad.flip_average = "yes";
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
 // DetectorOptions::frame_ground corrects refined boxes by the plane of the
 // frame's other cars: dims and location scale together, the class score does
 // not move, and the depth variance does not grow.
@@ -400,6 +464,7 @@ TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
   // model.pt carries the calibration of the trainer's last validation (the
   // same frames and detections as v), or none when that found too few cars.
   const Detector trained(summary.model_path);
+  EXPECT_FALSE(trained.flip_average()) << "trained without flips: flip_average auto must be off";
   std::cout << "calibration: " << (v.calibration ? "measured" : v.calibration_error) << "\n";
   ASSERT_EQ(trained.calibration().has_value(), v.calibration.has_value());
   if (v.calibration) {

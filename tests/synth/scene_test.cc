@@ -37,6 +37,13 @@ bool Overlap(const std::array<Eigen::Vector2d, 4>& a, const std::array<Eigen::Ve
   return true;
 }
 
+// The angle between a car's length axis and the road, in [0, 90] deg.
+double AngleToRoadDeg(const Scene& scene, const Box3d& box) {
+  const Eigen::Vector3d length_axis = box.CamFromObj().linear() * Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d road_axis(std::sin(scene.road.heading), 0.0, std::cos(scene.road.heading));
+  return std::acos(std::min(1.0, std::abs(length_axis.dot(road_axis)))) * 180.0 / kPi;
+}
+
 TEST(SampleScene, CarsStandOnTheGroundInFrontOfTheCameraWithoutOverlapping) {
   const CarDistribution distribution = CarDistribution::Default();
   const Camera camera = Camera::KittiDefault();
@@ -158,10 +165,6 @@ TEST(SampleScene, ParkedRowsKeepTheShareOfCarsAlongTheRoad) {
   const Camera camera = Camera::KittiDefault();
   SceneOptions rows;
   rows.parked_row_probability = 1.0;
-  auto along_road = [](const Scene& scene, const SceneCar& car) {
-    const double off = std::abs(WrapAngle(car.box.yaw - (scene.road.heading - 0.5 * kPi)));
-    return std::min(off, kPi - off) <= 20.0 * kPi / 180.0;
-  };
   int cars[2] = {0, 0}, aligned[2] = {0, 0};
   for (int frame = 0; frame < 2000; ++frame) {
     const uint64_t seed = FrameSeed(9, frame);
@@ -170,7 +173,7 @@ TEST(SampleScene, ParkedRowsKeepTheShareOfCarsAlongTheRoad) {
           SampleScene(with_rows ? rows : SceneOptions(), distribution, Templates(), camera, seed);
       for (const SceneCar& car : scene.cars) {
         ++cars[with_rows];
-        aligned[with_rows] += along_road(scene, car);
+        aligned[with_rows] += AngleToRoadDeg(scene, car.box) <= 20.0;
       }
     }
   }
@@ -314,13 +317,6 @@ TEST(SampleScene, AngledParkingStandsInBaysBeyondTheKerb) {
   plain_options.roadside_screen_probability = 0.5;
   SceneOptions lot_options = plain_options;
   lot_options.angled_parking_probability = 1.0;
-  // The angle between a car's length axis and the road, in [0, 90] deg.
-  auto angle_to_road = [](const Scene& scene, const Box3d& box) {
-    const Eigen::Vector3d length_axis = box.CamFromObj().linear() * Eigen::Vector3d::UnitX();
-    const Eigen::Vector3d road_axis(std::sin(scene.road.heading), 0.0,
-                                    std::cos(scene.road.heading));
-    return std::acos(std::min(1.0, std::abs(length_axis.dot(road_axis)))) * 180.0 / kPi;
-  };
   // -1: the car's footprint lies 0.75 m or more beyond the left kerb line,
   // +1: beyond the right one, 0: otherwise.
   auto side = [](const Scene& scene, const Box3d& box) {
@@ -332,7 +328,7 @@ TEST(SampleScene, AngledParkingStandsInBaysBeyondTheKerb) {
     return lo > scene.road.right_edge + 0.75 ? 1 : hi < scene.road.left_edge - 0.75 ? -1 : 0;
   };
   auto in_bay = [&](const Scene& scene, const Box3d& box) {
-    const double a = angle_to_road(scene, box);
+    const double a = AngleToRoadDeg(scene, box);
     return side(scene, box) != 0 && (a >= 87.0 - 1e-9 || (a >= 42.0 && a <= 63.0));
   };
   int cars[2] = {0, 0}, aligned[2] = {0, 0}, road_or_cross[2] = {0, 0};
@@ -345,7 +341,7 @@ TEST(SampleScene, AngledParkingStandsInBaysBeyondTheKerb) {
           SampleScene(k ? lot_options : plain_options, distribution, Templates(), camera, seed);
       for (size_t i = 0; i < scene.cars.size(); ++i) {
         const Box3d& box = scene.cars[i].box;
-        const double a = angle_to_road(scene, box);
+        const double a = AngleToRoadDeg(scene, box);
         ++cars[k];
         aligned[k] += a <= 20.0;
         road_or_cross[k] += a <= 20.0 || a >= 70.0;
@@ -386,7 +382,7 @@ TEST(SampleScene, AngledParkingStandsInBaysBeyondTheKerb) {
           const Box3d& other = scene.cars[j].box;
           const Eigen::Vector3d d = other.location_in_cam - box.location_in_cam;
           if (j == i || !in_bay(scene, other) || side(scene, other) != side(scene, box) ||
-              std::abs(angle_to_road(scene, other) - a) > 6.5 ||
+              std::abs(AngleToRoadDeg(scene, other) - a) > 6.5 ||
               std::abs(d.dot(length_axis)) > 0.5 * box.dims.l) {
             continue;
           }
