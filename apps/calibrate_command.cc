@@ -73,7 +73,7 @@ int RunCalibrate(int argc, char** argv) {
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   app.add_option("--flip-average", options.flip_average,
                  "auto|on|off: also run the keypoint and dims heads on the mirrored image and average "
-                 "the two passes (auto: when the model was trained with flips; off: about 1.6x faster)")
+                 "the two passes (auto: when the model was trained with flips; off: the network about 1.5x faster)")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;

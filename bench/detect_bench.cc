@@ -67,6 +67,10 @@ int main(int argc, char** argv) {
                "covariance_shift_sigmas = 0), to time what they cost");
   bool frame_ground = false;
   app.add_flag("--frame-ground", frame_ground, "also fit one ground plane per frame (DetectorOptions::frame_ground)");
+  std::string flip_average = "auto";
+  app.add_option("--flip-average", flip_average, "auto|on|off (DetectorOptions::flip_average)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "on", "off"}));
   CLI11_PARSE(app, argc, argv);
 
   const auto templates = keylift::cad::LoadTemplates(keylift::cad::DefaultTemplatesPath());
@@ -89,6 +93,7 @@ int main(int argc, char** argv) {
     options.covariance_shift_sigmas = Eigen::Vector2d::Zero();
   }
   options.frame_ground = frame_ground;
+  options.flip_average = flip_average;
   const keylift::network::Detector detector(model_path, options);
 
   std::vector<double> decode, network, lift, refine, draw, total, pnp, cars;
@@ -136,9 +141,11 @@ int main(int argc, char** argv) {
     pnp.push_back(pnp_ms);
     cars.push_back(static_cast<double>(detections.size()));
   }
-  std::printf("keylift detect_bench: %d frames of %dx%d (seed %llu), %d threads, model %s (input %dx%d)\n\n",
+  std::printf("keylift detect_bench: %d frames of %dx%d (seed %llu), %d threads, model %s (input %dx%d), "
+              "test-time flip %s\n\n",
               frames, frame.render.image.cols, frame.render.image.rows, static_cast<unsigned long long>(seed), threads,
-              model_path.c_str(), detector.config().input_width, detector.config().input_height);
+              model_path.c_str(), detector.config().input_width, detector.config().input_height,
+              detector.flip_average() ? "on" : "off");
   std::printf("%-22s %9s %9s %9s\n", "stage (ms per frame)", "mean", "median", "p90");
   nlohmann::json stages;
   const auto row = [&](const char* name, const std::vector<double>& v) {
@@ -161,6 +168,7 @@ int main(int argc, char** argv) {
                                 {"threads", threads},
                                 {"model", model_path},
                                 {"input", {detector.config().input_width, detector.config().input_height}},
+                                {"flip_average", detector.flip_average()},
                                 {"detections_per_frame", Mean(cars)},
                                 {"stages", stages},
                                 {"refine_over_sqpnp", ratio},

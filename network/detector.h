@@ -115,7 +115,7 @@ struct DetectorOptions {
   int input_width = 0;
   int input_height = 0;
   // Test-time flip: the keypoint and dims heads also run on the mirrored
-  // image, and the two passes are averaged (KeyliftNet::Detect). About 1.6x
+  // image, and the two passes are averaged (KeyliftNet::Detect). About 1.5x
   // the network's time; measured in docs/NETWORK.md (keypoint error -17 %,
   // AP3D up at every difficulty on held-out frames). "auto": on when the
   // model was trained with flips (config train.flip_probability > 0: a model

@@ -79,7 +79,7 @@ class KeyliftNetImpl : public torch::nn::Module {
   // is written to stage_ms[0..2] (milliseconds). With `flip_average`, the
   // keypoint and dims heads also run on the mirrored images at the mirrored
   // boxes, and their outputs, mapped back, are averaged with the first pass's
-  // (boxes and scores are the first pass's; about 1.6x the time).
+  // (boxes and scores are the first pass's; the network takes about 1.5x the time).
   std::vector<NetworkDetections> Detect(const torch::Tensor& images,
                                         const std::vector<Eigen::Matrix<double, 3, 4>>& projections = {},
                                         double* stage_ms = nullptr,
