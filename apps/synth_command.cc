@@ -165,6 +165,14 @@ int RunSynth(int argc, char** argv) {
                  "as on KITTI; 1 = level 2, as keylift wrote before")
       ->capture_default_str()
       ->check(CLI::Range(0.01, 1.0));
+  app.add_option("--fully-visible-fraction", options.labels.fully_visible_fraction,
+                 "occlusion 0 (fully visible) from this share of a car's pixels visible")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--partly-visible-fraction", options.labels.partly_visible_fraction,
+                 "occlusion 1 (partly occluded) from this share visible, below it 2 (largely occluded)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
   app.add_option("--png-compression", options.png_compression,

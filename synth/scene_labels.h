@@ -19,7 +19,11 @@
 //   occlusion   from the visible fraction f = visible pixels / pixels of the
 //               car rendered alone (clipped to the image, so truncation does
 //               not count as occlusion):
-//                 f >= 0.80 -> 0 (fully visible),
+//                 f >= 0.98 -> 0 (fully visible; 0.80 before 2026-12-22:
+//                                 on 600 frames of the recommended scenes
+//                                 0.98 gives levels 0 / 1 of 49.2 / 27.3 %
+//                                 against KITTI train's 46.8 / 28.5 %, 0.80
+//                                 gave 58.6 / 18.0; docs/REALISM.md),
 //                 f >= 0.40 -> 1 (partly occluded),
 //                 f >  0    -> 2 (largely occluded),
 //               and 3 (unknown) when fewer than min_visible_pixels pixels are
@@ -66,7 +70,7 @@ Box2dConvention ParseBox2dConvention(const std::string& name);
 
 struct LabelOptions {
   Box2dConvention box2d = Box2dConvention::kProjected3dBox;
-  double fully_visible_fraction = 0.80;   // f >= this: occlusion 0
+  double fully_visible_fraction = 0.98;   // f >= this: occlusion 0
   double partly_visible_fraction = 0.40;  // f >= this: occlusion 1, else 2
   int min_visible_pixels = 10;            // fewer (but > 0): occlusion 3
   // Level 2 on a car truncated by this or more is 3 (KITTI's "unknown", see

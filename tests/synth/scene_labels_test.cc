@@ -108,7 +108,7 @@ TEST(SceneLabels, BoxConventionsInSampledScenes) {
       // Occlusion levels follow the documented thresholds.
       const LabelOptions thresholds;
       const int expected = label.visible_pixels < thresholds.min_visible_pixels ? 3
-                           : label.visible_fraction >= 0.8                        ? 0
+                           : label.visible_fraction >= 0.98                       ? 0
                            : label.visible_fraction >= 0.4                        ? 1
                            : label.object.truncation >= 0.01                      ? 3
                                                                                   : 2;
@@ -254,7 +254,7 @@ TEST(SceneLabels, RejectsBadOptionsAndMismatchedBuffers) {
   Scene scene = EmptyScene();
   const RenderedScene render = renderer.Render(scene);
   LabelOptions bad;
-  bad.partly_visible_fraction = 0.9;  // above fully_visible_fraction
+  bad.partly_visible_fraction = 0.99;  // above fully_visible_fraction (0.98)
   EXPECT_THROW(ComputeCarLabels(scene, renderer, render.buffers, bad), std::invalid_argument);
   Scene smaller = EmptyScene(620, 188);
   EXPECT_THROW(ComputeCarLabels(smaller, renderer, render.buffers), std::invalid_argument);
