@@ -71,11 +71,7 @@ int RunCalibrate(int argc, char** argv) {
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->capture_default_str()->check(CLI::Range(0.0, 0.999999));
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
-  app.add_option("--flip-average", options.flip_average,
-                 "auto|on|off: also run the keypoint and dims heads on the mirrored image and average "
-                 "the two passes (auto: when the model was trained with flips; off: the network about 1.5x faster)")
-      ->check(CLI::IsMember({"auto", "on", "off"}))
-      ->capture_default_str();
+  AddFlipAverageOption(&app, &options.flip_average);
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   if (fs::is_directory(out_path)) throw UsageError("--out " + out_path + " is a folder; give the model file to write");
 
@@ -103,7 +99,8 @@ int RunCalibrate(int argc, char** argv) {
     }
   }
   const std::string source = kitti_root + (split.empty() ? "" : " split " + split) + ", " +
-                             std::to_string(accumulator.frames()) + " frames";
+                             std::to_string(accumulator.frames()) + " frames, test-time flip " +
+                             (detector.flip_average() ? "on" : "off");
   const network::CovarianceCalibration c = accumulator.Finish(source);
 
   std::printf("keylift calibrate: %s on %s\n", model_path.c_str(), source.c_str());

@@ -5,6 +5,14 @@
 
 namespace keylift {
 
+void AddFlipAverageOption(CLI::App* app, std::string* mode) {
+  app->add_option("--flip-average", *mode,
+                  "auto|on|off: also run the keypoint and dims heads on the mirrored image and average the "
+                  "two passes (auto: when the model was trained with flips; off: the network about 1.5x faster)")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+}
+
 std::optional<int> ParseCommandLine(CLI::App* app, int argc, char** argv) {
   try {
     app->parse(argc, argv);

@@ -42,6 +42,10 @@ class UsageError : public std::invalid_argument {
 // command should go on.
 std::optional<int> ParseCommandLine(CLI::App* app, int argc, char** argv);
 
+// --flip-average auto|on|off (network::DetectorOptions::flip_average) of
+// keylift detect and keylift calibrate.
+void AddFlipAverageOption(CLI::App* app, std::string* mode);
+
 // Calls command(argc, argv) (argv[0] = the sub-command's name) the way
 // keylift_main does: an exception becomes one line "keylift <name>: error:
 // <what>" on `err` (newlines in <what> become spaces) and exit 1 (kExitUsage

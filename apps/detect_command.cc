@@ -231,11 +231,7 @@ int RunDetect(int argc, char** argv) {
                  "K/N: only the K-th of N contiguous blocks of the frame list (0 <= K < N); writes "
                  "OUT/shards/K-of-N.json for keylift merge");
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
-  app.add_option("--flip-average", options.flip_average,
-                 "auto|on|off: also run the keypoint and dims heads on the mirrored image and average "
-                 "the two passes (auto: when the model was trained with flips; off: the network about 1.5x faster)")
-      ->check(CLI::IsMember({"auto", "on", "off"}))
-      ->capture_default_str();
+  AddFlipAverageOption(&app, &options.flip_average);
   std::vector<int> input_size;
   app.add_option("--input-size", input_size,
                  "W,H: run the network at this input size (multiples of 32; default: the model's)")

@@ -118,9 +118,9 @@ void FlipSample(TrainingSample* sample) {
     std::array<Eigen::Vector2d, kNumKeypoints> uv;
     std::array<bool, kNumKeypoints> visible{};
     for (int j = 0; j < kNumKeypoints; ++j) {
-      uv[kMirroredKeypoint[j]] = car.visible[j] ? Eigen::Vector2d(w - 1 - car.uv_in_image[j].x(),
-                                                        car.uv_in_image[j].y())
-                                      : car.uv_in_image[j];
+      uv[kMirroredKeypoint[j]] = car.visible[j]
+                                     ? Eigen::Vector2d(w - 1 - car.uv_in_image[j].x(), car.uv_in_image[j].y())
+                                     : car.uv_in_image[j];
       visible[kMirroredKeypoint[j]] = car.visible[j];
     }
     car.uv_in_image = uv;

@@ -418,18 +418,21 @@ std::vector<NetworkDetections> KeyliftNetImpl::Detect(const torch::Tensor& image
       mirrored_projections.push_back(MirrorProjection(p, static_cast<int>(width)));
     }
     const HeadOutputs m = run_heads(mirrored_features, mirrored_boxes, mirrored_projections);
+    // Index tensors on the network's device (index_select needs both on one).
     const torch::Tensor names =
-        torch::tensor(std::vector<int64_t>(kMirroredKeypoint, kMirroredKeypoint + kNumKeypoints), torch::kLong);
-    std::vector<int64_t> bins(kNumOrientationBins);
+        torch::tensor(std::vector<int64_t>(kMirroredKeypoint, kMirroredKeypoint + kNumKeypoints), torch::kLong)
+            .to(boxes.device());
+    std::vector<int64_t> bin_list(kNumOrientationBins);
     for (int i = 0; i < kNumOrientationBins; ++i) {
-      bins[i] = (kNumOrientationBins / 2 - 1 - i + kNumOrientationBins) % kNumOrientationBins;
+      bin_list[i] = (kNumOrientationBins / 2 - 1 - i + kNumOrientationBins) % kNumOrientationBins;
     }
+    const torch::Tensor bins = torch::tensor(bin_list, torch::kLong).to(boxes.device());
     torch::Tensor keypoints_back = m.keypoints_px.index_select(1, names);
     keypoints_back = torch::stack({last - keypoints_back.select(2, 0), keypoints_back.select(2, 1)}, 2);
     heads.keypoints_px = 0.5 * (heads.keypoints_px + keypoints_back);
     heads.visibility = 0.5 * (heads.visibility + m.visibility.index_select(1, names));
     heads.sigma_px = 0.5 * (heads.sigma_px + m.sigma_px.index_select(1, names));
-    heads.orientation = 0.5 * (heads.orientation + m.orientation.index_select(1, torch::tensor(bins, torch::kLong)));
+    heads.orientation = 0.5 * (heads.orientation + m.orientation.index_select(1, bins));
     heads.offsets = 0.5 * (heads.offsets + m.offsets);
     heads.class_probs = 0.5 * (heads.class_probs + m.class_probs);
   }

@@ -571,6 +571,10 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         PlotLosses(log_rows, (fs::path(options.out_dir) / "loss.png").string());
       }
       if (writer && !options.val_dir.empty() && (done % train.val_every == 0 || last)) {
+        // The detector's defaults, so the validation (and the calibration it
+        // stores in model.pt) is what keylift detect will see; that includes
+        // the test-time flip for a run with train.flip_probability > 0 (on
+        // since 2026-12-22: val.csv rows before that date are single-pass).
         DetectorOptions detector_options;
         detector_options.threads = options.threads;
         ValidationResult v;

@@ -340,10 +340,11 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
 // closer to the truth. A name swap left out moves keypoints by about a car's
 // width, a mirror left out by hundreds of pixels, an orientation bin map left
 // out turns alpha into pi - alpha. Measured with the shipped model on these
-// 16 frames (38 cars): median keypoint move 2.9 px, mean u move -0.99 px (the
-// mirrored pass alone sits about 2 px left of the first, more than a mirror
-// one network pixel off would explain; on 200 validation frames it is 0.7 px),
-// median orientation move 0.7 deg, mean keypoint error 7.32 -> 6.67 px.
+// 16 frames (38 cars): median keypoint move 2.9 px, mean u move -0.99 px,
+// median orientation move 0.7 deg, mean keypoint error 7.32 -> 6.67 px. The
+// mean u move does not settle the mirror's constant (a network pixel is 1.94
+// image pixels here): on synth_val_p, u -> W - 1 - u gives the lowest error,
+// W - u and W - 2 - u more (docs/NETWORK.md).
 TEST(DetectorTest, FlipAverageKeepsTheBoxesAndMovesTheKeypointsTowardsTheTruth) {
   const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
   ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";

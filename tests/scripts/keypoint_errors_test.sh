@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # scripts/keypoint_errors.py on a hand-made frame: one car whose detected
 # keypoints sit 3 px right and 4 px below the truth (error 5 px) and whose
-# refined depth is 15 % too far; a low-score detection and a hidden keypoint
-# off by 100 px count nothing.
+# refined depth is 15 % too far; a low-score detection, a higher-scored one
+# elsewhere in the image (no overlap) and a hidden keypoint off by 100 px
+# count nothing.
 set -euo pipefail
 script="$1"
 dir=$(mktemp -d)
@@ -21,7 +22,8 @@ def obj(score, dx, dy, z, far):
            for j, (u, v, _) in enumerate(truth)]
     return {"box2d": [101 + far, 151, 199 + far, 219], "class_score": score, "score": score,
             "keypoints": kps, "refined": {"location_in_cam": [2.0, 1.65, z], "yaw": -1.4, "dims_hwl": [1.5, 1.6, 4.0]}}
-json.dump({"id": "000000", "objects": [obj(0.9, 3.0, 4.0, 23.0, 0), obj(0.2, 50.0, 50.0, 40.0, 0)]},
+json.dump({"id": "000000", "objects": [obj(0.9, 3.0, 4.0, 23.0, 0), obj(0.2, 50.0, 50.0, 40.0, 0),
+                                       obj(0.95, 9.0, 9.0, 60.0, 400)]},
           open(f"{d}/json/000000.json", "w"))
 PY
 out=$(python3 "$script" --root "$dir/root" --json "$dir/json")

@@ -257,6 +257,44 @@ TEST(SynthCommand, UnknownTruncationChangesOnlyTruncatedLargelyOccludedCars) {
   EXPECT_EQ(RunSynthWith({"--out", old, "--frames", "1", "--unknown-truncation", "0"}), 2);
 }
 
+// --fully-visible-fraction moves the 0/1 boundary of the occlusion levels and
+// nothing else: at 0.80 (the rule before 2026-12-22) a car is level 0 where
+// the default (0.98) gives 0 or 1, and some of the default's level-1 cars
+// become 0; levels 2 and 3, boxes and keypoints stay. A threshold below the
+// partly visible one is refused.
+TEST(SynthCommand, FullyVisibleFractionMovesOnlyTheZeroOneBoundary) {
+  TempDir dir("fully_visible");
+  const std::string strict = dir.path() + "/strict", lenient = dir.path() + "/lenient";
+  ASSERT_EQ(RunSynthWith({"--out", strict, "--frames", "8", "--seed", "3", "--threads", "1"}), 0);
+  ASSERT_EQ(RunSynthWith({"--out", lenient, "--frames", "8", "--seed", "3", "--threads", "1",
+                          "--fully-visible-fraction", "0.8"}),
+            0);
+  int num_cars = 0, num_moved = 0;
+  for (int f = 0; f < 8; ++f) {
+    char id[16];
+    std::snprintf(id, sizeof(id), "%06d", f);
+    const std::vector<kitti::Object> a = kitti::ReadLabelFile(strict + "/training/label_2/" + id + ".txt");
+    const std::vector<kitti::Object> b = kitti::ReadLabelFile(lenient + "/training/label_2/" + id + ".txt");
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].box2d, b[i].box2d);
+      if (a[i].occlusion != b[i].occlusion) {
+        EXPECT_EQ(a[i].occlusion, 1) << id << " car " << i;
+        EXPECT_EQ(b[i].occlusion, 0) << id << " car " << i;
+        ++num_moved;
+      }
+      ++num_cars;
+    }
+    EXPECT_EQ(util::ReadWholeFile(strict + "/training/keypoints_2/" + id + ".txt"),
+              util::ReadWholeFile(lenient + "/training/keypoints_2/" + id + ".txt"));
+  }
+  EXPECT_GT(num_cars, 10);
+  EXPECT_GT(num_moved, 0) << "of " << num_cars << " cars: the test compares nothing";
+  // Below --partly-visible-fraction (0.4).
+  EXPECT_THROW(RunSynthWith({"--out", lenient, "--frames", "1", "--fully-visible-fraction", "0.3"}),
+               std::invalid_argument);
+}
+
 TEST(SynthCommand, MissingInputsNameTheFile) {
   TempDir dir("missing");
   const std::string out = dir.path() + "/data";
