@@ -339,9 +339,10 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
 // model trained with flips agrees with the first), and the keypoints get
 // closer to the truth. A name swap left out moves keypoints by about a car's
 // width, a mirror left out by hundreds of pixels, an orientation bin map left
-// out turns alpha into pi - alpha. Measured with the shipped model on these
-// 16 frames (38 cars): median keypoint move 2.9 px, mean u move -0.99 px,
-// median orientation move 0.7 deg, mean keypoint error 7.32 -> 6.67 px. The
+// out turns alpha into pi - alpha. Measured on these 16 frames (38 cars)
+// with the shipped model of 2026-12-22: median keypoint move 2.5 px, mean u
+// move -0.38 px, median orientation move 1.5 deg, mean keypoint error 7.71 ->
+// 6.87 px (the model before it: 2.9, -0.99, 0.7, 7.32 -> 6.67). The
 // mean u move does not settle the mirror's constant (a network pixel is 1.94
 // image pixels here): on synth_val_p, u -> W - 1 - u gives the lowest error,
 // W - u and W - 2 - u more (docs/NETWORK.md).
