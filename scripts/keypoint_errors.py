@@ -13,21 +13,7 @@ signed and absolute relative depth error (z) and the share within 10 %.
 """
 import argparse, glob, json, math, os, statistics as st
 
-from detection_matching import match_by_score
-
-
-def ground_truth(root, frame):
-    labels = open(os.path.join(root, "training/label_2", frame + ".txt")).read().splitlines()
-    keypoints = open(os.path.join(root, "training/keypoints_2", frame + ".txt")).read().splitlines()
-    if len(labels) != len(keypoints):
-        raise SystemExit(f"{frame}: label_2 has {len(labels)} lines, keypoints_2 {len(keypoints)}")
-    cars = []
-    for label, kp in zip(labels, keypoints):
-        t, k = label.split(), kp.split()[2:]
-        if t and t[0] == "Car":
-            cars.append({"box2d": [float(x) for x in t[4:8]], "z": float(t[13]),
-                         "keypoints": [(float(k[3 * i]), float(k[3 * i + 1]), int(k[3 * i + 2])) for i in range(14)]})
-    return cars
+from detection_matching import cars_with_keypoints, match_by_score
 
 
 def main():
@@ -40,7 +26,7 @@ def main():
     for path in sorted(glob.glob(os.path.join(args.json, "*.json"))):
         d = json.load(open(path))
         objects = [o for o in d["objects"] if o["class_score"] >= args.min_class_score]
-        for o, gt in match_by_score(objects, ground_truth(args.root, d["id"]), lambda g: g["box2d"]):
+        for o, gt in match_by_score(objects, cars_with_keypoints(args.root, d["id"]), lambda g: g["box2d"]):
             for predicted, (u, v, visible) in zip(o["keypoints"], gt["keypoints"]):
                 if visible:
                     du.append(predicted["uv"][0] - u)

@@ -15,24 +15,10 @@ of 0.87 means lifted cars land about 15 % too far.
 """
 import argparse, glob, json, os, statistics as st
 
-from detection_matching import match_by_score
+from detection_matching import cars_with_keypoints, match_by_score
 
 PAIRS = [("windshield_top_l", "windshield_bottom_l"), ("windshield_top_r", "windshield_bottom_r"),
          ("rearwindow_top_l", "rearwindow_bottom_l"), ("rearwindow_top_r", "rearwindow_bottom_r")]
-
-
-def ground_truth(root, frame):
-    labels = open(os.path.join(root, "training/label_2", frame + ".txt")).read().splitlines()
-    keypoints = open(os.path.join(root, "training/keypoints_2", frame + ".txt")).read().splitlines()
-    if len(labels) != len(keypoints):
-        raise SystemExit(f"{frame}: label_2 has {len(labels)} lines, keypoints_2 {len(keypoints)}")
-    cars = []
-    for label, kp in zip(labels, keypoints):
-        t, k = label.split(), kp.split()[2:]
-        if t and t[0] == "Car":
-            cars.append(([float(x) for x in t[4:8]],
-                         [(float(k[3 * i]), float(k[3 * i + 1]), int(k[3 * i + 2])) for i in range(14)]))
-    return cars
 
 
 def main():
@@ -43,11 +29,11 @@ def main():
     rows = []  # (true height px, ratio)
     for path in sorted(glob.glob(os.path.join(args.json, "*.json"))):
         d = json.load(open(path))
-        for o, gt in match_by_score(d["objects"], ground_truth(args.root, d["id"]), lambda g: g[0]):
+        for o, gt in match_by_score(d["objects"], cars_with_keypoints(args.root, d["id"]), lambda g: g["box2d"]):
             names = [k["name"] for k in o["keypoints"]]
             for top, bottom in PAIRS:
                 it, ib = names.index(top), names.index(bottom)
-                t, b = gt[1][it], gt[1][ib]
+                t, b = gt["keypoints"][it], gt["keypoints"][ib]
                 pt, pb = o["keypoints"][it], o["keypoints"][ib]
                 true_height = abs(b[1] - t[1])
                 if t[2] and b[2] and pt["visibility"] >= 0.5 and pb["visibility"] >= 0.5 and true_height >= 4:
