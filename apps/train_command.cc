@@ -51,7 +51,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--init-model", options.init_model,
                  "start from this keylift model file's weights (e.g. models/keylift_small.pt) with a fresh\n"
                  "optimizer and the config's stages from iteration 0: fine-tuning (its network must be\n"
-                 "--config's, or --config's may add roi.dims_geometry; an existing checkpoint with --resume wins)");
+                 "--config's, or --config's may add roi.dims_geometry and set another input size; an existing\n"
+                 "checkpoint with --resume wins)");
   app.add_option("--templates", options.templates_path, "templates.json (default: the built-in one)");
   app.add_flag("--adopt-templates", options.adopt_templates,
                "with --resume or --init-model: replace the model's template table by --templates' (or the "

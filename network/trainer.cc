@@ -306,17 +306,26 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
     architecture.train = stored.train = TrainConfig();
     architecture.loss = stored.loss = LossConfig();
     const bool same = ConfigToJson(architecture) == ConfigToJson(stored);
-    // The one extension there is: the dims head's geometry input, added.
+    // What --init-model may change: the dims head's geometry input, added,
+    // and the input size (every weight is size-free: convolutions and
+    // RoI-pooled heads; the network then learns the new object scales).
     NetworkConfig extended_stored = stored;
-    extended_stored.roi.dims_geometry = architecture.roi.dims_geometry;
-    const bool extends = extend && !same && architecture.roi.dims_geometry && !stored.roi.dims_geometry &&
-                         ConfigToJson(architecture) == ConfigToJson(extended_stored);
+    if (architecture.roi.dims_geometry) extended_stored.roi.dims_geometry = true;
+    extended_stored.input_width = architecture.input_width;
+    extended_stored.input_height = architecture.input_height;
+    const bool extends = extend && !same && ConfigToJson(architecture) == ConfigToJson(extended_stored);
     if (!same && !extends) {
       throw std::runtime_error("train: " + flag + ": " + path +
                                " holds a network with another config than --config (compare " +
                                options.out_dir + "/config.json" +
-                               (extend ? "; the one extension --init-model takes is roi.dims_geometry added" : "") +
+                               (extend ? "; --init-model takes roi.dims_geometry added and another input size" : "") +
                                ")");
+    }
+    if (extends && !quiet &&
+        (stored.input_width != architecture.input_width || stored.input_height != architecture.input_height)) {
+      std::cerr << "keylift train: " << flag << ": " << path << " was trained at " << stored.input_width << "x"
+                << stored.input_height << "; this run trains it at " << architecture.input_width << "x"
+                << architecture.input_height << "\n";
     }
     // The training settings are what is left once the architecture is equal.
     NetworkConfig stored_settings = config;
@@ -346,7 +355,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
       torch::manual_seed(config.train.seed);
       KeyliftNet extended(config, templates);
       const std::vector<std::string> added = CopyMatchingTensors(*loaded.net, extended.get(), flag + ": " + path);
-      if (!quiet) {
+      if (!quiet && !added.empty()) {
         std::cerr << "keylift train: " << flag << ": --config extends " << path << "'s network; "
                   << added.size() << " new tensors start at their initialisation:";
         for (const std::string& name : added) std::cerr << " " << name;

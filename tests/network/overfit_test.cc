@@ -577,6 +577,27 @@ TEST(TrainerTest, InitModelStartsFromItsWeights) {
     }
   }
   EXPECT_EQ(added, 4);  // two linear layers
+  // Another input size: the same weights, the new size in the model file;
+  // a run that resumes at another size is refused.
+  NetworkConfig larger = config;
+  larger.input_width = width + 64;
+  larger.input_height = height + 32;
+  options.out_dir = dir.path() + "/larger";
+  const LoadedModel l = LoadModelFile(Train(larger, options).model_path);
+  EXPECT_EQ(l.config.input_width, width + 64);
+  EXPECT_EQ(l.config.input_height, height + 32);
+  for (const auto& p : l.net->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pa[p.key()])) << p.key();
+  options.init_model.clear();
+  options.resume = true;
+  options.out_dir = dir.path() + "/base";
+  try {
+    Train(larger, options);
+    ADD_FAILURE() << "--resume at another input size was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("--resume"), std::string::npos) << e.what();
+  }
+  options.resume = false;
+  options.init_model = base.model_path;
   options.init_backbone = dir.path() + "/resnet.pth";
   EXPECT_THROW(Train(config, options), std::invalid_argument);
 }
