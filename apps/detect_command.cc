@@ -75,6 +75,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
                       {"lift_status", LiftStatusName(d.lift.status)}};
   if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
   if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
+  if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
   if (d.refined) {
     j["refined"] = BoxJson(d.refinement.box);
     j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
@@ -174,6 +175,11 @@ int RunDetect(int argc, char** argv) {
   app.add_flag("--no-hidden-pair-fallback", no_fallback,
                "no 3D box when no vertical keypoint pair is visible (default: lift from the most visible pair)");
   app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
+  app.add_option("--cut-side-margin", options.cut_side_margin,
+                 "leave out keypoints within this fraction of the box of a side the image border cuts\n"
+                 "(the network squeezes a truncated car's keypoints beyond the border inside; 0: off)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.5));
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,

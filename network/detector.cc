@@ -78,6 +78,10 @@ void DetectorOptions::Check() const {
                                 std::to_string((*covariance_shift_sigmas)(0)) + ", " +
                                 std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
+  if (!(cut_side_margin >= 0.0 && cut_side_margin <= 0.5)) {
+    throw std::invalid_argument("detector: cut_side_margin = " + std::to_string(cut_side_margin) +
+                                " (a fraction of the box in [0, 0.5])");
+  }
   if (flip_average != "auto" && flip_average != "on" && flip_average != "off") {
     throw std::invalid_argument("detector: flip_average \"" + flip_average + "\" (auto, on or off)");
   }
@@ -248,8 +252,25 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     auto confidence = [&](int j) {
       return std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
     };
+    // The sides of the box that the image border cuts, and the keypoints
+    // predicted next to them (DetectorOptions::cut_side_margin).
+    const double border = refine_options.noise.border_margin_px, margin = impl_->options.cut_side_margin;
+    const double bw = d.box2d(2) - d.box2d(0), bh = d.box2d(3) - d.box2d(1);
+    const bool cut_left = d.box2d(0) <= border, cut_top = d.box2d(1) <= border;
+    const bool cut_right = d.box2d(2) >= bgr.cols - 1 - border, cut_bottom = d.box2d(3) >= bgr.rows - 1 - border;
+    auto next_to_cut_side = [&](const Eigen::Vector2d& uv) {
+      return margin > 0.0 && ((cut_left && uv.x() < d.box2d(0) + margin * bw) ||
+                              (cut_right && uv.x() > d.box2d(2) - margin * bw) ||
+                              (cut_top && uv.y() < d.box2d(1) + margin * bh) ||
+                              (cut_bottom && uv.y() > d.box2d(3) - margin * bh));
+    };
     for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.visibility[j] >= impl_->options.visibility_threshold) observation.confidence[j] = confidence(j);
+      if (d.visibility[j] < impl_->options.visibility_threshold) continue;
+      if (next_to_cut_side(d.keypoints[j])) {
+        ++d.cut_side_keypoints;
+      } else {
+        observation.confidence[j] = confidence(j);
+      }
     }
     d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
                               orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);

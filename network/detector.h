@@ -121,6 +121,18 @@ struct DetectorOptions {
   // model was trained with flips (config train.flip_probability > 0: a model
   // that never saw a mirrored car gets worse from it), "on", "off".
   std::string flip_average = "auto";
+  // A box side that the image border cuts (within
+  // refine_options.noise.border_margin_px of it) belongs to a car that runs
+  // out of the image. The network puts that car's keypoints beyond the border
+  // inside the image, next to the cut side, and often calls them visible:
+  // keypoints predicted within cut_side_margin of the box's width (height,
+  // for the top and bottom sides) of a cut side are left out of the lift and
+  // the refinement (Detection::cut_side_keypoints counts them; their
+  // positions and visibilities are reported as predicted). 0: off. On the
+  // 200 synth_val_p frames 0 / 0.1 / 0.2 / 0.3 / 0.5 gave AP3D R40 IoU 0.5 easy
+  // 44.55 / 45.34 / 45.59 / 45.76 / 46.14 and IoU 0.7 hard 7.84 / 7.94 / 7.76 /
+  // 7.85 / 7.23 (docs/NETWORK.md).
+  double cut_side_margin = 0.3;
   void Check() const;            // throws std::invalid_argument
 };
 
@@ -139,6 +151,7 @@ struct Detection {
   Dimensions dims;                       // (h, w, l), metres
   LiftResult lift;                       // the closed-form lift
   bool lift_from_hidden_pair = false;    // lifted by DetectorOptions::hidden_pair_fallback
+  int cut_side_keypoints = 0;            // visible ones left out by DetectorOptions::cut_side_margin
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
   // DetectorOptions::frame_ground corrected the refined box (and its

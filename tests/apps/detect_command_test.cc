@@ -366,6 +366,9 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_EQ(run({"--refine", "--box-sigma-v", "-1"}), 2);
   EXPECT_EQ(run({"--flip-average", "sideways"}), 2);
   EXPECT_NE(run({"--flip-average", "off"}), 2);
+  EXPECT_EQ(run({"--cut-side-margin", "0.7"}), 2);
+  EXPECT_EQ(run({"--cut-side-margin", "-0.1"}), 2);
+  EXPECT_NE(run({"--cut-side-margin", "0"}), 2);
   EXPECT_EQ(run({"--input-size", "640"}), 2);
   EXPECT_NE(run({"--input-size", "960,288"}), 2);
   try {  // not multiples of 32: the detector's options name the size

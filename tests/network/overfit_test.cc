@@ -264,6 +264,64 @@ std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> ShippedMo
   return out;
 }
 
+// DetectorOptions::cut_side_margin: a box that the image border cuts loses
+// the keypoints predicted next to the cut side (and only those) from its lift
+// and refinement; a box inside the image keeps the very same 3D box.
+TEST(DetectorTest, CutSideMarginLeavesOutTheKeypointsNextToTheBorder) {
+  DetectorOptions off;
+  off.threads = 1;
+  off.refine = true;
+  off.cut_side_margin = 0.0;
+  DetectorOptions on = off;
+  on.cut_side_margin = 0.3;
+  int cut_boxes = 0, left_out = 0, inside = 0, moved = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("cut_side", 30, 41, off, on)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].box2d, b[i].box2d);
+      EXPECT_EQ(a[i].class_score, b[i].class_score);
+      EXPECT_EQ(a[i].cut_side_keypoints, 0);
+      const Eigen::Vector4d& box = b[i].box2d;
+      const double w = box(2) - box(0), h = box(3) - box(1), border = 2.0;  // the solver's border_margin_px
+      const bool left = box(0) <= border, right = box(2) >= 1242 - 1 - border;
+      const bool top = box(1) <= border, bottom = box(3) >= 375 - 1 - border;
+      int expected = 0;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        EXPECT_EQ(a[i].keypoints[j], b[i].keypoints[j]);
+        const Eigen::Vector2d& uv = b[i].keypoints[j];
+        expected += b[i].visibility[j] >= 0.5 &&
+                    ((left && uv.x() < box(0) + 0.3 * w) || (right && uv.x() > box(2) - 0.3 * w) ||
+                     (top && uv.y() < box(1) + 0.3 * h) || (bottom && uv.y() > box(3) - 0.3 * h));
+      }
+      EXPECT_EQ(b[i].cut_side_keypoints, expected);
+      if (!(left || right || top || bottom)) {
+        ++inside;
+        EXPECT_EQ(a[i].has_box3d, b[i].has_box3d);
+        if (a[i].has_box3d) {
+          EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+        }
+        continue;
+      }
+      ++cut_boxes;
+      left_out += b[i].cut_side_keypoints;
+      if (b[i].cut_side_keypoints > 0 && a[i].has_box3d && b[i].has_box3d) {
+        moved += a[i].box.location_in_cam != b[i].box.location_in_cam;
+      }
+    }
+  }
+  std::cout << "cut side: " << cut_boxes << " cut boxes, " << left_out << " keypoints left out, " << moved
+            << " 3D boxes moved; " << inside << " boxes inside\n";
+  EXPECT_GT(cut_boxes, 2) << "too few cut boxes: the test compares little";
+  EXPECT_GT(left_out, 0);
+  EXPECT_GT(moved, 0);
+  EXPECT_GT(inside, 20);
+  DetectorOptions bad;
+  bad.cut_side_margin = 0.6;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+  bad.cut_side_margin = std::nan("");
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
 // DetectorOptions::hidden_pair_fallback: at a visibility threshold of 0.99
 // most detections have no visible vertical pair. Without the fallback those
 // are 2D-only; with it they are lifted from their most visible pair (and say
