@@ -175,6 +175,10 @@ int RunDetect(int argc, char** argv) {
   app.add_flag("--no-hidden-pair-fallback", no_fallback,
                "no 3D box when no vertical keypoint pair is visible (default: lift from the most visible pair)");
   app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
+  app.add_option("--visibility-threshold", options.visibility_threshold,
+                 "a keypoint takes part in the lift and refinement above this visibility probability")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 0.99));
   app.add_option("--cut-side-margin", options.cut_side_margin,
                  "leave out keypoints within this fraction of the box of a side the image border cuts\n"
                  "(the network squeezes a truncated car's keypoints beyond the border inside; 0: off)")

@@ -366,6 +366,7 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_EQ(run({"--refine", "--box-sigma-v", "-1"}), 2);
   EXPECT_EQ(run({"--flip-average", "sideways"}), 2);
   EXPECT_NE(run({"--flip-average", "off"}), 2);
+  EXPECT_EQ(run({"--visibility-threshold", "1.5"}), 2);
   EXPECT_EQ(run({"--cut-side-margin", "0.7"}), 2);
   EXPECT_EQ(run({"--cut-side-margin", "-0.1"}), 2);
   EXPECT_NE(run({"--cut-side-margin", "0"}), 2);
