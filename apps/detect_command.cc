@@ -219,6 +219,10 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--frame-ground-sigma", options.frame_ground_options.height_sigma_m,
                  "--frame-ground: sigma of the ground's height under a car beyond what the fitted tilt explains, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+  app.add_option("--frame-ground-covariance-sigma", options.frame_ground_options.covariance_height_sigma_m,
+                 "--frame-ground: the ground height sigma the reported covariance assumes, m (the boxes keep\n"
+                 "--frame-ground-sigma's update; 0: --frame-ground-sigma)")
+      ->capture_default_str()->check(CLI::Range(0.0, 10.0));
   double tilt_sigma_deg = options.frame_ground_options.tilt_sigma_rad * 180.0 / M_PI;
   app.add_option("--frame-ground-tilt", tilt_sigma_deg, "--frame-ground: prior sigma of the plane's pitch and roll, degrees")
       ->capture_default_str()->check(CLI::Range(0.01, 45.0));

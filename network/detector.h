@@ -107,7 +107,15 @@ struct DetectorOptions {
   // refine and the covariance (refine_options.covariance.compute, which the
   // geometric scores imply).
   bool frame_ground = false;
-  FrameGroundOptions frame_ground_options;
+  // The covariance assumes a plane height sigma of 0.1 m where the update
+  // weighs it at 0.05 m: on the 200 synth_val_p frames the frame ground's
+  // x and z errors were 1.44 and 1.84 of their reported variances with 0.05,
+  // 1.04 and 1.14 with 0.1 (same boxes; docs/NETWORK.md).
+  FrameGroundOptions frame_ground_options = [] {
+    FrameGroundOptions o;
+    o.covariance_height_sigma_m = 0.1;
+    return o;
+  }();
   double frame_ground_min_class_score = 0.5;
   // Network input size; 0 = the model's (config.input_width/height). The
   // network is fully convolutional up to RoIAlign, so a model trained at one

@@ -38,6 +38,10 @@ void FrameGroundOptions::Check() const {
   positive(tilt_sigma_rad, "tilt_sigma_rad");
   positive(height_sigma_m, "height_sigma_m");
   positive(max_distance_m, "max_distance_m");
+  if (!(covariance_height_sigma_m >= 0.0 && std::isfinite(covariance_height_sigma_m))) {
+    throw std::invalid_argument("frame ground: covariance_height_sigma_m = " +
+                                std::to_string(covariance_height_sigma_m) + " (must be >= 0; 0: height_sigma_m)");
+  }
   if (min_others < 1) {
     throw std::invalid_argument("frame ground: min_others = " + std::to_string(min_others) + " (must be >= 1)");
   }
@@ -111,10 +115,15 @@ FrameGroundResult ApplyFrameGround(const std::vector<FrameGroundObject>& objects
     if (!(denominator > 0.1 * h)) continue;  // the ray runs (nearly) parallel to the plane, or above it
     const double s_star = h / denominator;
     // A plane height error delta at the car moves s* by delta / denominator.
-    const double plane_variance = xz.dot(tilt_covariance * xz) + options.height_sigma_m * options.height_sigma_m;
+    const double tilt_variance = xz.dot(tilt_covariance * xz);
+    const double covariance_sigma =
+        options.covariance_height_sigma_m > 0.0 ? options.covariance_height_sigma_m : options.height_sigma_m;
     const double distance = p.norm();
     const double measurement = s_star * distance;
-    const double measurement_variance = distance * distance * plane_variance / (denominator * denominator);
+    // Height variance at the car -> variance of the distance along the ray.
+    const double to_distance = distance * distance / (denominator * denominator);
+    const double measurement_variance = to_distance * (tilt_variance + options.height_sigma_m * options.height_sigma_m);
+    const double real_measurement_variance = to_distance * (tilt_variance + covariance_sigma * covariance_sigma);
     Eigen::Matrix<double, 1, 4> row = Eigen::Matrix<double, 1, 4>::Zero();
     row.head<3>() = p.normalized().transpose();
     const Eigen::Matrix4d& c = o.covariance;
@@ -123,7 +132,12 @@ FrameGroundResult ApplyFrameGround(const std::vector<FrameGroundObject>& objects
     Eigen::Vector4d state;
     state << p, o.box.yaw;
     state += gain * (measurement - distance);
-    const Eigen::Matrix4d updated = c - gain * row * c;
+    // Joseph form: the covariance of this update when the measurement's
+    // variance is real_measurement_variance (c - K H c when it equals the
+    // variance the gain assumed).
+    const Eigen::Matrix4d i_kh = Eigen::Matrix4d::Identity() - gain * row;
+    const Eigen::Matrix4d updated =
+        i_kh * c * i_kh.transpose() + real_measurement_variance * gain * gain.transpose();
     const double scale = row.head<3>().dot(state.head<3>()) / distance;
     if (!(scale > 0.5 && scale < 2.0) || !updated.allFinite()) continue;
     Box3d& box = result.boxes[i];

@@ -41,6 +41,12 @@ struct FrameGroundOptions {
   double camera_height_m = 1.65;      // KITTI
   double tilt_sigma_rad = 0.0175;     // prior on a and b (about 1 degree)
   double height_sigma_m = 0.05;       // ground roughness, suspension, camera height
+  // The plane's height sigma that the reported covariance assumes; 0: height_sigma_m.
+  // The update (the box) weighs the plane by height_sigma_m; the covariance is
+  // that of this update when the plane's real error has this sigma (Joseph
+  // form, (I - K H) C (I - K H)' + K R K'), so a sigma measured on labelled
+  // frames makes it honest without moving the boxes.
+  double covariance_height_sigma_m = 0.0;
   int min_others = 2;                 // cars besides this one that the plane needs
   double max_distance_m = 60.0;       // cars farther than this neither fit nor take the plane
   void Check() const;                 // throws std::invalid_argument naming the field

@@ -5,6 +5,7 @@
 #include "solver/frame_ground.h"
 
 #include <gtest/gtest.h>
+#include <Eigen/Eigenvalues>
 
 #include <cmath>
 #include <iostream>
@@ -161,6 +162,49 @@ TEST(FrameGround, ACarOnThePlaneStaysAndItsCovarianceShrinksAlongTheRay) {
     EXPECT_LT(u.dot(after * u), 0.85 * u.dot(before * u));
     EXPECT_NEAR(across.dot(after * across), across.dot(before * across), 1e-9);
   }
+}
+
+// FrameGroundOptions::covariance_height_sigma_m: the boxes are those of the
+// update with height_sigma_m; the covariance is the Joseph form's, wider along
+// the ray the worse the plane is said to be, by a rank-one term (it may then
+// exceed the covariance before the ground: the gain trusts the plane more than
+// it deserves). With the two sigmas equal it is the plain update's, which the
+// other tests check.
+TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
+  std::mt19937 rng(5);
+  Frame f = MakeFrame(&rng, 6, 0.005, 0.008, 0.0);
+  for (FrameGroundObject& o : f.objects) {
+    const Eigen::Vector3d u = o.box.location_in_cam.normalized();
+    const double along = 0.07 * o.box.location_in_cam.norm();
+    o.covariance.topLeftCorner<3, 3>() += along * along * u * u.transpose();
+  }
+  FrameGroundOptions wider;
+  wider.covariance_height_sigma_m = 0.2;
+  const FrameGroundResult a = ApplyFrameGround(f.objects, FrameGroundOptions());
+  const FrameGroundResult c = ApplyFrameGround(f.objects, wider);
+  for (size_t k = 0; k < f.objects.size(); ++k) {
+    ASSERT_TRUE(a.applied[k] && c.applied[k]);
+    EXPECT_EQ(a.boxes[k].location_in_cam, c.boxes[k].location_in_cam);
+    EXPECT_EQ(a.boxes[k].dims.h, c.boxes[k].dims.h);
+    const Eigen::Vector3d u = f.objects[k].box.location_in_cam.normalized();
+    const double narrow = u.dot(a.covariances[k].topLeftCorner<3, 3>() * u);
+    const double wide = u.dot(c.covariances[k].topLeftCorner<3, 3>() * u);
+    EXPECT_GT(wide, 1.2 * narrow) << k;
+    // What the worse plane adds is K K' (R' - R): rank one, positive.
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> added(c.covariances[k] - a.covariances[k]);
+    EXPECT_GT(added.eigenvalues()(3), 0.0) << k;
+    EXPECT_LT(added.eigenvalues().head<3>().cwiseAbs().maxCoeff(), 1e-9 * added.eigenvalues()(3)) << k;
+  }
+  FrameGroundOptions middle;
+  middle.covariance_height_sigma_m = 0.1;
+  const FrameGroundResult m = ApplyFrameGround(f.objects, middle);
+  const Eigen::Vector3d u = f.objects[0].box.location_in_cam.normalized();
+  const auto along = [&](const FrameGroundResult& r) { return u.dot(r.covariances[0].topLeftCorner<3, 3>() * u); };
+  EXPECT_GT(along(m), along(a));
+  EXPECT_LT(along(m), along(c));
+  FrameGroundOptions bad;
+  bad.covariance_height_sigma_m = -0.1;
+  EXPECT_THROW(ApplyFrameGround(f.objects, bad), std::invalid_argument);
 }
 
 }  // namespace
