@@ -81,7 +81,7 @@ int RunCalibrate(int argc, char** argv) {
   if (max_frames > 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
   if (ids.empty()) throw std::runtime_error(kitti_root + ": no labelled frames (training/label_2)");
 
-  network::CalibrationAccumulator accumulator(options.visibility_threshold);
+  network::CalibrationAccumulator accumulator;  // over the keypoints the detector used
   int failed = 0;
   const char* line_start = isatty(fileno(stderr)) ? "\n" : "";  // below the progress line
   {

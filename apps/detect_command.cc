@@ -61,7 +61,8 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
     keypoints.push_back({{"name", kKeypointNames[j]},
                          {"uv", {d.keypoints[j].x(), d.keypoints[j].y()}},
                          {"visibility", d.visibility[j]},
-                         {"sigma_px", d.keypoint_sigma_px[j]}});
+                         {"sigma_px", d.keypoint_sigma_px[j]},
+                         {"used", d.keypoint_used[j]}});
   }
   nlohmann::json j = {{"box2d", {d.box2d(0), d.box2d(1), d.box2d(2), d.box2d(3)}},
                       {"score", d.score},
@@ -176,7 +177,7 @@ int RunDetect(int argc, char** argv) {
                "no 3D box when no vertical keypoint pair is visible (default: lift from the most visible pair)");
   app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
   app.add_option("--visibility-threshold", options.visibility_threshold,
-                 "a keypoint takes part in the lift and refinement above this visibility probability")
+                 "a keypoint takes part in the lift and refinement at this visibility probability or above")
       ->capture_default_str()
       ->check(CLI::Range(0.01, 0.99));
   app.add_option("--cut-side-margin", options.cut_side_margin,
@@ -220,8 +221,8 @@ int RunDetect(int argc, char** argv) {
                  "--frame-ground: sigma of the ground's height under a car beyond what the fitted tilt explains, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   app.add_option("--frame-ground-covariance-sigma", options.frame_ground_options.covariance_height_sigma_m,
-                 "--frame-ground: the ground height sigma the reported covariance assumes, m (the boxes keep\n"
-                 "--frame-ground-sigma's update; 0: --frame-ground-sigma)")
+                 "--frame-ground: the ground height sigma the reported covariance assumes, m, an absolute\n"
+                 "value (the boxes keep --frame-ground-sigma's update; 0: --frame-ground-sigma)")
       ->capture_default_str()->check(CLI::Range(0.0, 10.0));
   double tilt_sigma_deg = options.frame_ground_options.tilt_sigma_rad * 180.0 / M_PI;
   app.add_option("--frame-ground-tilt", tilt_sigma_deg, "--frame-ground: prior sigma of the plane's pitch and roll, degrees")

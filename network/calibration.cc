@@ -101,13 +101,6 @@ CovarianceCalibration CalibrationFromJson(const std::string& text, const std::st
   return c;
 }
 
-CalibrationAccumulator::CalibrationAccumulator(double visibility_threshold)
-    : visibility_threshold_(visibility_threshold) {
-  if (!(visibility_threshold > 0.0 && visibility_threshold < 1.0)) {
-    throw std::invalid_argument("calibration: visibility_threshold = " + std::to_string(visibility_threshold) +
-                                " (must be in (0, 1))");
-  }
-}
 
 void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
                                  const std::vector<kitti::Object>& ground_truth,
@@ -156,7 +149,7 @@ void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
     std::vector<std::pair<Eigen::Vector2d, double>> errors;  // (pixels, sigma)
     for (int j = 0; j < kNumKeypoints; ++j) {
       const double sigma = d.keypoint_sigma_px[j];
-      if (!(d.visibility[j] >= visibility_threshold_) || !(sigma > 0.0 && std::isfinite(sigma))) continue;
+      if (!d.keypoint_used[j] || !(sigma > 0.0 && std::isfinite(sigma))) continue;
       visible_sigmas.push_back(sigma);
       const Eigen::Vector2d e = d.keypoints[j] - label.uv_in_image[j];
       if (label.visible[j] && e.allFinite()) errors.push_back({e, sigma});

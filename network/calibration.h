@@ -17,10 +17,10 @@
 // - dims: log(predicted / true) of h, w, l; dims_sigmas is its robust
 //   standard deviation (1.4826 MAD) over the cars;
 // - shared shift: the detector adds a shift of shift_sigmas * m pixels shared
-//   by all of an object's keypoints, m the median predicted sigma of its
-//   visible keypoints (visibility >= visibility_threshold). So per car, over
-//   the keypoints visible in both the prediction and the label (at least
-//   kMinShiftKeypoints), the inverse-variance weighted mean pixel error,
+//   by all of an object's keypoints, m the median predicted sigma of the
+//   keypoints its geometry uses (Detection::keypoint_used: visible, and not
+//   next to a cut side). So per car, over those of them visible in the label
+//   too (at least kMinShiftKeypoints), the inverse-variance weighted mean pixel error,
 //   over m, in u and in v; measured_shift is its robust standard deviation
 //   over the cars. Independent errors alone give that mean a variance of
 //   s^2 / (m^2 sum_j 1/sigma_j^2), s^2 the sigmas' scale measured from the
@@ -81,7 +81,6 @@ class CalibrationAccumulator {
   // robust standard deviation of fewer is mostly noise.
   static constexpr int kMinCars = 10;
 
-  explicit CalibrationAccumulator(double visibility_threshold = 0.5);
 
   // One frame: the detector's output and the frame's label_2 objects with
   // their keypoints_2 labels (one per object, same order; throws
@@ -98,7 +97,6 @@ class CalibrationAccumulator {
   CovarianceCalibration Finish(const std::string& source) const;
 
  private:
-  double visibility_threshold_;
   int frames_ = 0;
   std::vector<double> log_ratio_[3];
   std::vector<double> shift_[2];            // per car: normalised mean error

@@ -21,6 +21,7 @@
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "solver/geometry.h"
+#include "solver/residuals.h"
 #include "solver/plausibility.h"
 
 namespace keylift::network {
@@ -235,14 +236,34 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     const Eigen::Vector2d a = back(b[0], b[1]), c = back(b[2], b[3]);
     d.box2d << a.x(), a.y(), c.x(), c.y();
     ObjectObservation observation;
-    double min_sigma = 1e30;
     for (int j = 0; j < kNumKeypoints; ++j) {
       const double* k = keypoints.data_ptr<double>() + (i * kNumKeypoints + j) * 2;
       d.keypoints[j] = back(k[0], k[1]);
       d.visibility[j] = visibility.data_ptr<double>()[i * kNumKeypoints + j];
       d.keypoint_sigma_px[j] = std::max(0.05, sigma.data_ptr<double>()[i * kNumKeypoints + j] * scale);
       observation.uv_in_image[j] = d.keypoints[j];
-      if (d.visibility[j] >= impl_->options.visibility_threshold) {
+    }
+    // The sides of the box that the image border cuts (those the box fit
+    // drops), and the keypoints predicted next to them
+    // (DetectorOptions::cut_side_margin).
+    const double margin = impl_->options.cut_side_margin;
+    const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
+        d.box2d, bgr.cols, bgr.rows, refine_options.noise.border_margin_px);
+    const double bw = d.box2d(2) - d.box2d(0), bh = d.box2d(3) - d.box2d(1);
+    auto next_to_cut_side = [&](int j) {
+      const Eigen::Vector2d& uv = d.keypoints[j];
+      return margin > 0.0 && ((!inside[0] && uv.x() < d.box2d(0) + margin * bw) ||
+                              (!inside[1] && uv.y() < d.box2d(1) + margin * bh) ||
+                              (!inside[2] && uv.x() > d.box2d(2) - margin * bw) ||
+                              (!inside[3] && uv.y() > d.box2d(3) - margin * bh));
+    };
+    double min_sigma = 1e30;  // over the keypoints the geometry uses
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      if (!(d.visibility[j] >= impl_->options.visibility_threshold)) continue;
+      if (next_to_cut_side(j)) {
+        ++d.cut_side_keypoints;
+      } else {
+        d.keypoint_used[j] = true;
         min_sigma = std::min(min_sigma, d.keypoint_sigma_px[j]);
       }
     }
@@ -252,25 +273,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     auto confidence = [&](int j) {
       return std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
     };
-    // The sides of the box that the image border cuts, and the keypoints
-    // predicted next to them (DetectorOptions::cut_side_margin).
-    const double border = refine_options.noise.border_margin_px, margin = impl_->options.cut_side_margin;
-    const double bw = d.box2d(2) - d.box2d(0), bh = d.box2d(3) - d.box2d(1);
-    const bool cut_left = d.box2d(0) <= border, cut_top = d.box2d(1) <= border;
-    const bool cut_right = d.box2d(2) >= bgr.cols - 1 - border, cut_bottom = d.box2d(3) >= bgr.rows - 1 - border;
-    auto next_to_cut_side = [&](const Eigen::Vector2d& uv) {
-      return margin > 0.0 && ((cut_left && uv.x() < d.box2d(0) + margin * bw) ||
-                              (cut_right && uv.x() > d.box2d(2) - margin * bw) ||
-                              (cut_top && uv.y() < d.box2d(1) + margin * bh) ||
-                              (cut_bottom && uv.y() > d.box2d(3) - margin * bh));
-    };
     for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.visibility[j] < impl_->options.visibility_threshold) continue;
-      if (next_to_cut_side(d.keypoints[j])) {
-        ++d.cut_side_keypoints;
-      } else {
-        observation.confidence[j] = confidence(j);
-      }
+      if (d.keypoint_used[j]) observation.confidence[j] = confidence(j);
     }
     d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
                               orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
@@ -297,29 +301,34 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     const auto lift_start = Clock::now();
     bool lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
     if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
-      // The pair whose less visible point is the most visible: its points
-      // count as visible, weighted by their own sigmas.
+      // The pair whose less visible point is the most visible, of those
+      // with no point next to a cut side (those stay out): its points count
+      // as visible, weighted by their own sigmas.
       int best = -1;
       double best_visibility = -1.0;
       for (int p = 0; p < kNumVerticalPairs; ++p) {
         const VerticalPair& pair = cad.vertical_pairs[p];
+        if (next_to_cut_side(pair.top) || next_to_cut_side(pair.bottom)) continue;
         const double v = std::min(d.visibility[pair.top], d.visibility[pair.bottom]);
         if (v > best_visibility) {
           best_visibility = v;
           best = p;
         }
       }
-      const VerticalPair& pair = cad.vertical_pairs[best];
-      if (min_sigma >= 1e30) {
-        min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
-      }
-      for (int j : {pair.top, pair.bottom}) {
-        if (observation.confidence[j] == 0.0) {
-          observation.confidence[j] = confidence(j);
+      if (best >= 0) {
+        const VerticalPair& pair = cad.vertical_pairs[best];
+        if (min_sigma >= 1e30) {
+          min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
         }
+        for (int j : {pair.top, pair.bottom}) {
+          if (!d.keypoint_used[j]) {
+            d.keypoint_used[j] = true;
+            observation.confidence[j] = confidence(j);
+          }
+        }
+        lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
+        d.lift_from_hidden_pair = lifted;
       }
-      lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
-      d.lift_from_hidden_pair = lifted;
     }
     if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
@@ -339,7 +348,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       o.covariance.keypoint_shift_sigma_px.setZero();
       std::vector<double> sigmas;
       for (int j = 0; j < kNumKeypoints; ++j) {
-        if (observation.confidence[j] > 0.0) sigmas.push_back(d.keypoint_sigma_px[j]);
+        if (d.keypoint_used[j]) sigmas.push_back(d.keypoint_sigma_px[j]);
       }
       if (nuisances && !sigmas.empty()) {  // a lifted box has >= 2 visible keypoints
         std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
@@ -417,7 +426,7 @@ ValidationResult Validate(const std::string& model_path,
       split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(dataset.ImageSetPath(split));
   if (max_frames > 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
   std::vector<kitti::EvalFrame> frames;
-  CalibrationAccumulator calibration(options.visibility_threshold);
+  CalibrationAccumulator calibration;
   double error_sum = 0.0;
   int64_t error_count = 0;
   for (const std::string& id : ids) {

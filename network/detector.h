@@ -40,7 +40,7 @@ struct DetectorOptions {
   int threads = 2;               // torch intra-op threads
   std::string device = "cpu";    // "cpu" or "cuda"
   double score_threshold = 0.05; // detections with a lower box score are dropped
-  double visibility_threshold = 0.5;  // a keypoint counts as visible above this probability
+  double visibility_threshold = 0.5;  // a keypoint counts as visible at this probability or above
   // When no vertical pair is visible, lift from the pair whose less visible
   // point is the most visible (its two points then count as visible, with
   // their own sigmas); Detection::lift_from_hidden_pair says so. Off: such a
@@ -160,6 +160,11 @@ struct Detection {
   LiftResult lift;                       // the closed-form lift
   bool lift_from_hidden_pair = false;    // lifted by DetectorOptions::hidden_pair_fallback
   int cut_side_keypoints = 0;            // visible ones left out by DetectorOptions::cut_side_margin
+  // The keypoints the lift and the refinement use: visible by
+  // DetectorOptions::visibility_threshold and not next to a cut side, plus
+  // the hidden pair's when lift_from_hidden_pair. A user who reads the
+  // keypoints the geometry rests on reads these.
+  std::array<bool, kNumKeypoints> keypoint_used{};
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
   // DetectorOptions::frame_ground corrected the refined box (and its

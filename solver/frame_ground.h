@@ -22,7 +22,8 @@
 // itself) as a measurement of its distance along its own ray, fused with its
 // covariance by a Kalman update: the location moves along the ray (with
 // whatever the covariance correlates with it), the dims scale with it, and
-// the covariance shrinks by what the ground adds.
+// the covariance shrinks by what the ground adds (less, or not at all, when
+// covariance_height_sigma_m says the plane is worse than the update weighs it).
 //
 //   std::vector<FrameGroundObject> cars = ...;    // refined boxes + covariances
 //   const FrameGroundResult r = ApplyFrameGround(cars, FrameGroundOptions());
@@ -43,9 +44,12 @@ struct FrameGroundOptions {
   double height_sigma_m = 0.05;       // ground roughness, suspension, camera height
   // The plane's height sigma that the reported covariance assumes; 0: height_sigma_m.
   // The update (the box) weighs the plane by height_sigma_m; the covariance is
-  // that of this update when the plane's real error has this sigma (Joseph
-  // form, (I - K H) C (I - K H)' + K R K'), so a sigma measured on labelled
-  // frames makes it honest without moving the boxes.
+  // that of this update when the plane's height error at this car has this
+  // sigma (Joseph form, (I - K H) C (I - K H)' + K R K'), so a sigma measured
+  // on labelled frames makes it more honest without moving the boxes. It is
+  // an absolute value, not a factor: one below height_sigma_m reports a
+  // covariance narrower than the update's own. The plane's tilt covariance
+  // still comes from the fit, which weighs the other cars by height_sigma_m.
   double covariance_height_sigma_m = 0.0;
   int min_others = 2;                 // cars besides this one that the plane needs
   double max_distance_m = 60.0;       // cars farther than this neither fit nor take the plane

@@ -66,6 +66,7 @@ Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const
     const double sigma = KeypointSigma(j);
     d.keypoint_sigma_px[j] = sigma;
     d.visibility[j] = 0.9;
+    d.keypoint_used[j] = true;
     d.keypoints[j] =
         s.keypoints[0].uv_in_image[j] + car_shift + sigma_scale * sigma * Eigen::Vector2d(n(*rng), n(*rng));
   }
@@ -156,7 +157,6 @@ TEST(CalibrationAccumulator, RefusesTooLittleDataAndMismatchedLabels) {
   }
   const Scene s = ErroneousFrame(&rng, Eigen::Vector3d::Constant(0.05), Eigen::Vector2d::Constant(0.3));
   EXPECT_THROW(acc.Add(s.detections, s.truth, {}), std::invalid_argument);
-  EXPECT_THROW(CalibrationAccumulator(0.0), std::invalid_argument);
   // Non-finite dims (a broken detection) are skipped, not poison the medians.
   CalibrationAccumulator broken;
   Scene zero = s;
@@ -169,9 +169,10 @@ TEST(CalibrationAccumulator, RefusesTooLittleDataAndMismatchedLabels) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("20 skipped"), std::string::npos) << e.what();
   }
-  // Fewer than 4 shared visible keypoints: dims only.
+  // Fewer than 4 keypoints that the geometry used (Detection::keypoint_used;
+  // the others stay predicted visible, as next to a cut side): dims only.
   Scene few = s;
-  for (int j = 3; j < kNumKeypoints; ++j) few.detections[0].visibility[j] = 0.1;
+  for (int j = 3; j < kNumKeypoints; ++j) few.detections[0].keypoint_used[j] = false;
   CalibrationAccumulator dims_only;
   for (int f = 0; f < 20; ++f) dims_only.Add(few.detections, few.truth, few.keypoints);
   EXPECT_EQ(dims_only.matched_cars(), 20);

@@ -289,9 +289,15 @@ TEST(DetectorTest, CutSideMarginLeavesOutTheKeypointsNextToTheBorder) {
       for (int j = 0; j < kNumKeypoints; ++j) {
         EXPECT_EQ(a[i].keypoints[j], b[i].keypoints[j]);
         const Eigen::Vector2d& uv = b[i].keypoints[j];
-        expected += b[i].visibility[j] >= 0.5 &&
-                    ((left && uv.x() < box(0) + 0.3 * w) || (right && uv.x() > box(2) - 0.3 * w) ||
-                     (top && uv.y() < box(1) + 0.3 * h) || (bottom && uv.y() > box(3) - 0.3 * h));
+        const bool visible = b[i].visibility[j] >= 0.5;
+        const bool near_cut = (left && uv.x() < box(0) + 0.3 * w) || (right && uv.x() > box(2) - 0.3 * w) ||
+                              (top && uv.y() < box(1) + 0.3 * h) || (bottom && uv.y() > box(3) - 0.3 * h);
+        expected += visible && near_cut;
+        // Detection::keypoint_used: what the geometry used (the hidden-pair
+        // fallback adds a pair, never one next to a cut side).
+        if (near_cut) EXPECT_FALSE(b[i].keypoint_used[j]) << i << " " << j;
+        if (!b[i].lift_from_hidden_pair) EXPECT_EQ(b[i].keypoint_used[j], visible && !near_cut) << i << " " << j;
+        if (!a[i].lift_from_hidden_pair) EXPECT_EQ(a[i].keypoint_used[j], visible) << i << " " << j;
       }
       EXPECT_EQ(b[i].cut_side_keypoints, expected);
       if (!(left || right || top || bottom)) {
@@ -315,6 +321,33 @@ TEST(DetectorTest, CutSideMarginLeavesOutTheKeypointsNextToTheBorder) {
   EXPECT_GT(left_out, 0);
   EXPECT_GT(moved, 0);
   EXPECT_GT(inside, 20);
+  // At a visibility threshold of 0.99 most boxes have no visible vertical
+  // pair and take the hidden-pair fallback; on a cut box it must not bring
+  // back the points the margin left out.
+  DetectorOptions strict = on;
+  strict.visibility_threshold = 0.99;
+  strict.cut_side_margin = 0.5;
+  DetectorOptions strict_off = strict;
+  strict_off.cut_side_margin = 0.0;
+  int cut_fallbacks = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("cut_side_fallback", 30, 41, strict_off, strict)) {
+    for (const Detection& d : b) {
+      const Eigen::Vector4d& box = d.box2d;
+      const double w = box(2) - box(0), h = box(3) - box(1), border = 2.0;
+      const bool left = box(0) <= border, right = box(2) >= 1242 - 1 - border;
+      const bool top = box(1) <= border, bottom = box(3) >= 375 - 1 - border;
+      if (!d.lift_from_hidden_pair || !(left || right || top || bottom)) continue;
+      ++cut_fallbacks;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        const Eigen::Vector2d& uv = d.keypoints[j];
+        const bool near_cut = (left && uv.x() < box(0) + 0.5 * w) || (right && uv.x() > box(2) - 0.5 * w) ||
+                              (top && uv.y() < box(1) + 0.5 * h) || (bottom && uv.y() > box(3) - 0.5 * h);
+        if (near_cut) EXPECT_FALSE(d.keypoint_used[j]) << j;
+      }
+    }
+  }
+  std::cout << "cut side with the hidden-pair fallback: " << cut_fallbacks << " cut boxes lifted from a pair\n";
+  EXPECT_GT(cut_fallbacks, 0) << "no cut box took the fallback: the check above compares nothing";
   DetectorOptions bad;
   bad.cut_side_margin = 0.6;
   EXPECT_THROW(bad.Check(), std::invalid_argument);

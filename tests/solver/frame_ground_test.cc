@@ -173,10 +173,16 @@ TEST(FrameGround, ACarOnThePlaneStaysAndItsCovarianceShrinksAlongTheRay) {
 TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
   std::mt19937 rng(5);
   Frame f = MakeFrame(&rng, 6, 0.005, 0.008, 0.0);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
   for (FrameGroundObject& o : f.objects) {
     const Eigen::Vector3d u = o.box.location_in_cam.normalized();
     const double along = 0.07 * o.box.location_in_cam.norm();
     o.covariance.topLeftCorner<3, 3>() += along * along * u * u.transpose();
+    // Correlations (lateral with depth, depth with yaw), so that the ray is
+    // not an eigenvector of the covariance and K H is not symmetric.
+    Eigen::Matrix4d a;
+    for (int i = 0; i < 16; ++i) a(i) = 0.15 * uniform(rng);
+    o.covariance += a * a.transpose();
   }
   FrameGroundOptions wider;
   wider.covariance_height_sigma_m = 0.2;
@@ -189,7 +195,7 @@ TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
     const Eigen::Vector3d u = f.objects[k].box.location_in_cam.normalized();
     const double narrow = u.dot(a.covariances[k].topLeftCorner<3, 3>() * u);
     const double wide = u.dot(c.covariances[k].topLeftCorner<3, 3>() * u);
-    EXPECT_GT(wide, 1.2 * narrow) << k;
+    EXPECT_GT(wide, 1.05 * narrow) << k;
     // What the worse plane adds is K K' (R' - R): rank one, positive.
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> added(c.covariances[k] - a.covariances[k]);
     EXPECT_GT(added.eigenvalues()(3), 0.0) << k;
@@ -205,6 +211,24 @@ TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
   FrameGroundOptions bad;
   bad.covariance_height_sigma_m = -0.1;
   EXPECT_THROW(ApplyFrameGround(f.objects, bad), std::invalid_argument);
+  bad.covariance_height_sigma_m = std::nan("");
+  EXPECT_THROW(ApplyFrameGround(f.objects, bad), std::invalid_argument);
+  // With the two sigmas equal the Joseph form is the plain update C - K H C:
+  // in information form it adds h h' / r (h = the ray's direction, yaw 0) to
+  // C^-1 and nothing else. A Joseph form with K or H misplaced fails this.
+  FrameGroundOptions same;
+  same.covariance_height_sigma_m = same.height_sigma_m;
+  const FrameGroundResult e = ApplyFrameGround(f.objects, same);
+  for (size_t k = 0; k < f.objects.size(); ++k) {
+    ASSERT_TRUE(e.applied[k]);
+    EXPECT_TRUE(e.covariances[k].isApprox(a.covariances[k], 1e-12)) << k;
+    Eigen::Vector4d h = Eigen::Vector4d::Zero();
+    h.head<3>() = f.objects[k].box.location_in_cam.normalized();
+    const Eigen::Matrix4d added = e.covariances[k].inverse() - f.objects[k].covariance.inverse();
+    const double along = h.dot(added * h);
+    EXPECT_GT(along, 0.0) << k;
+    EXPECT_LT((added - along * h * h.transpose()).norm(), 1e-6 * added.norm()) << k;
+  }
 }
 
 }  // namespace
