@@ -88,6 +88,11 @@ TEST(DetectCommand, SynthToDetectToEval) {
     ASSERT_TRUE(in.good()) << json_path;
     const nlohmann::json doc = nlohmann::json::parse(in);
     for (const auto& o : doc.at("objects")) {
+      // Each keypoint says whether the geometry used it; a car without
+      // keypoints in use has no lifted box (the lift needs a vertical pair).
+      int used = 0;
+      for (const auto& k : o.at("keypoints")) used += k.at("used").get<bool>();
+      if (o.contains("lifted")) EXPECT_GE(used, 2) << json_path;
       if (!o.contains("refined")) continue;
       ++refined;
       EXPECT_EQ(o.at("covariance_xyz_yaw").size(), 16u);
@@ -370,6 +375,10 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_EQ(run({"--cut-side-margin", "0.7"}), 2);
   EXPECT_EQ(run({"--cut-side-margin", "-0.1"}), 2);
   EXPECT_NE(run({"--cut-side-margin", "0"}), 2);
+  EXPECT_NE(run({"--visibility-threshold", "0.7"}), 2);
+  EXPECT_EQ(run({"--refine", "--frame-ground", "--frame-ground-covariance-sigma", "-0.1"}), 2);
+  EXPECT_NE(run({"--refine", "--frame-ground", "--frame-ground-covariance-sigma", "0"}), 2);
+  EXPECT_NE(run({"--refine", "--frame-ground", "--frame-ground-covariance-sigma", "0.2"}), 2);
   EXPECT_EQ(run({"--input-size", "640"}), 2);
   EXPECT_NE(run({"--input-size", "960,288"}), 2);
   try {  // not multiples of 32: the detector's options name the size
