@@ -264,6 +264,23 @@ std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> ShippedMo
   return out;
 }
 
+// The test's own statement of the cut-side rule on a 1242x375 image: the
+// box's sides within the solver's border margin (2 px) of the border, and
+// whether uv lies within margin of the box's width (height) of one of them.
+struct CutSides {
+  explicit CutSides(const Eigen::Vector4d& box)
+      : box(box), left(box(0) <= 2.0), top(box(1) <= 2.0), right(box(2) >= 1242 - 1 - 2.0),
+        bottom(box(3) >= 375 - 1 - 2.0) {}
+  bool any() const { return left || right || top || bottom; }
+  bool Near(const Eigen::Vector2d& uv, double margin) const {
+    const double w = box(2) - box(0), h = box(3) - box(1);
+    return (left && uv.x() < box(0) + margin * w) || (right && uv.x() > box(2) - margin * w) ||
+           (top && uv.y() < box(1) + margin * h) || (bottom && uv.y() > box(3) - margin * h);
+  }
+  Eigen::Vector4d box;
+  bool left, top, right, bottom;
+};
+
 // DetectorOptions::cut_side_margin: a box that the image border cuts loses
 // the keypoints predicted next to the cut side (and only those) from its lift
 // and refinement; a box inside the image keeps the very same 3D box.
@@ -281,26 +298,27 @@ TEST(DetectorTest, CutSideMarginLeavesOutTheKeypointsNextToTheBorder) {
       EXPECT_EQ(a[i].box2d, b[i].box2d);
       EXPECT_EQ(a[i].class_score, b[i].class_score);
       EXPECT_EQ(a[i].cut_side_keypoints, 0);
-      const Eigen::Vector4d& box = b[i].box2d;
-      const double w = box(2) - box(0), h = box(3) - box(1), border = 2.0;  // the solver's border_margin_px
-      const bool left = box(0) <= border, right = box(2) >= 1242 - 1 - border;
-      const bool top = box(1) <= border, bottom = box(3) >= 375 - 1 - border;
+      const CutSides cut(b[i].box2d);
       int expected = 0;
       for (int j = 0; j < kNumKeypoints; ++j) {
         EXPECT_EQ(a[i].keypoints[j], b[i].keypoints[j]);
-        const Eigen::Vector2d& uv = b[i].keypoints[j];
         const bool visible = b[i].visibility[j] >= 0.5;
-        const bool near_cut = (left && uv.x() < box(0) + 0.3 * w) || (right && uv.x() > box(2) - 0.3 * w) ||
-                              (top && uv.y() < box(1) + 0.3 * h) || (bottom && uv.y() > box(3) - 0.3 * h);
+        const bool near_cut = cut.Near(b[i].keypoints[j], 0.3);
         expected += visible && near_cut;
         // Detection::keypoint_used: what the geometry used (the hidden-pair
         // fallback adds a pair, never one next to a cut side).
-        if (near_cut) EXPECT_FALSE(b[i].keypoint_used[j]) << i << " " << j;
-        if (!b[i].lift_from_hidden_pair) EXPECT_EQ(b[i].keypoint_used[j], visible && !near_cut) << i << " " << j;
-        if (!a[i].lift_from_hidden_pair) EXPECT_EQ(a[i].keypoint_used[j], visible) << i << " " << j;
+        if (near_cut) {
+          EXPECT_FALSE(b[i].keypoint_used[j]) << i << " " << j;
+        }
+        if (!b[i].lift_from_hidden_pair) {
+          EXPECT_EQ(b[i].keypoint_used[j], visible && !near_cut) << i << " " << j;
+        }
+        if (!a[i].lift_from_hidden_pair) {
+          EXPECT_EQ(a[i].keypoint_used[j], visible) << i << " " << j;
+        }
       }
       EXPECT_EQ(b[i].cut_side_keypoints, expected);
-      if (!(left || right || top || bottom)) {
+      if (!cut.any()) {
         ++inside;
         EXPECT_EQ(a[i].has_box3d, b[i].has_box3d);
         if (a[i].has_box3d) {
@@ -332,17 +350,13 @@ TEST(DetectorTest, CutSideMarginLeavesOutTheKeypointsNextToTheBorder) {
   int cut_fallbacks = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("cut_side_fallback", 30, 41, strict_off, strict)) {
     for (const Detection& d : b) {
-      const Eigen::Vector4d& box = d.box2d;
-      const double w = box(2) - box(0), h = box(3) - box(1), border = 2.0;
-      const bool left = box(0) <= border, right = box(2) >= 1242 - 1 - border;
-      const bool top = box(1) <= border, bottom = box(3) >= 375 - 1 - border;
-      if (!d.lift_from_hidden_pair || !(left || right || top || bottom)) continue;
+      const CutSides cut(d.box2d);
+      if (!d.lift_from_hidden_pair || !cut.any()) continue;
       ++cut_fallbacks;
       for (int j = 0; j < kNumKeypoints; ++j) {
-        const Eigen::Vector2d& uv = d.keypoints[j];
-        const bool near_cut = (left && uv.x() < box(0) + 0.5 * w) || (right && uv.x() > box(2) - 0.5 * w) ||
-                              (top && uv.y() < box(1) + 0.5 * h) || (bottom && uv.y() > box(3) - 0.5 * h);
-        if (near_cut) EXPECT_FALSE(d.keypoint_used[j]) << j;
+        if (cut.Near(d.keypoints[j], 0.5)) {
+          EXPECT_FALSE(d.keypoint_used[j]) << j;
+        }
       }
     }
   }
