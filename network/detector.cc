@@ -320,14 +320,22 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         if (min_sigma >= 1e30) {
           min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
         }
+        std::vector<int> added;
         for (int j : {pair.top, pair.bottom}) {
           if (!d.keypoint_used[j]) {
-            d.keypoint_used[j] = true;
+            added.push_back(j);
             observation.confidence[j] = confidence(j);
           }
         }
         lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
         d.lift_from_hidden_pair = lifted;
+        for (int j : added) {
+          if (lifted) {
+            d.keypoint_used[j] = true;
+          } else {
+            observation.confidence[j] = 0.0;
+          }
+        }
       }
     }
     if (lifted && Plausible(d.lift.box)) {
