@@ -320,21 +320,14 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         if (min_sigma >= 1e30) {
           min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
         }
-        std::vector<int> added;
-        for (int j : {pair.top, pair.bottom}) {
-          if (!d.keypoint_used[j]) {
-            added.push_back(j);
-            observation.confidence[j] = confidence(j);
-          }
-        }
-        lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
+        // Tried on a copy: the pair counts as used only if it lifts.
+        ObjectObservation with_pair = observation;
+        for (int j : {pair.top, pair.bottom}) with_pair.confidence[j] = confidence(j);
+        lifted = Lift(with_pair, cad, image_camera, refine_options.lift, &d.lift);
         d.lift_from_hidden_pair = lifted;
-        for (int j : added) {
-          if (lifted) {
-            d.keypoint_used[j] = true;
-          } else {
-            observation.confidence[j] = 0.0;
-          }
+        if (lifted) {
+          observation = with_pair;
+          d.keypoint_used[pair.top] = d.keypoint_used[pair.bottom] = true;
         }
       }
     }
