@@ -75,6 +75,8 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
                       {"template_probs", d.template_probs},
                       {"lift_status", LiftStatusName(d.lift.status)}};
   if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
+  if (d.lift_depth_sigma_m > 0.0) j["lift_depth_sigma_m"] = d.lift_depth_sigma_m;
+  if (d.has_box3d) j["geometric_confidence"] = d.geometric_confidence;
   if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
   if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
   if (d.refined) {
@@ -86,7 +88,6 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
         for (int c = 0; c < 4; ++c) cov.push_back((*d.refinement.covariance)(r, c));
       }
       j["covariance_xyz_yaw"] = cov;
-      j["geometric_confidence"] = d.geometric_confidence;
     }
     if (d.ground_corrected) j["ground_scale"] = d.ground_scale;  // --frame-ground moved "refined"
   }
@@ -185,11 +186,16 @@ int RunDetect(int argc, char** argv) {
                  "(the network squeezes a truncated car's keypoints beyond the border inside; 0: off)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.5));
+  std::string lift_pairs = options.refine_options.lift.combine_pairs ? "combined" : "tallest";
+  app.add_option("--lift-pairs", lift_pairs,
+                 "lift depth from the tallest visible vertical keypoint pair (the paper's) or from every\n"
+                 "visible pair combined, weighted by its depth's predicted variance")
+      ->capture_default_str()->check(CLI::IsMember({"tallest", "combined"}));
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,
-                 "detection score: class, geometric (1/(1+sigma_z)), class_geometric (both need --refine), or\n"
-                 "auto: class_geometric with --refine, else class")
+                 "detection score: class, geometric (1/(1+sigma_z), sigma_z the refined depth's sigma, or the\n"
+                 "lift's without --refine), class_geometric (their product), auto (= class_geometric)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
   CLI::Option* box_sigma_option =
       app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
@@ -264,6 +270,7 @@ int RunDetect(int argc, char** argv) {
     throw UsageError("--frame-ground and --ground both use the ground: give one (the frame's plane would count "
                      "each car's ground prior twice)");
   }
+  options.refine_options.lift.combine_pairs = lift_pairs == "combined";
   options.refine_options.covariance.compute = options.refine;
   if (!covariance_dims.empty()) {
     options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);
@@ -289,9 +296,6 @@ int RunDetect(int argc, char** argv) {
   if (options.refine_options.noise.box_sigma_px == 0.0) {
     options.refine_options.noise.use_box_fit = false;
     options.refine_options.noise.box_sigma_px = 1.0;  // unused
-  }
-  if (options.score_mode != "class" && options.score_mode != "auto" && !options.refine) {
-    throw UsageError("--score " + options.score_mode + " needs --refine");
   }
   std::optional<Camera> fixed_camera;
   if (!intrinsics.empty()) {

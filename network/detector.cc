@@ -63,9 +63,6 @@ void DetectorOptions::Check() const {
     throw std::invalid_argument("detector: score_mode = '" + score_mode +
                                 "' (auto, class, geometric or class_geometric)");
   }
-  if (score_mode != "class" && score_mode != "auto" && !refine) {
-    throw std::invalid_argument("detector: score_mode = '" + score_mode + "' needs refine");
-  }
   if (covariance_dims_sigmas &&
       !(covariance_dims_sigmas->allFinite() && (covariance_dims_sigmas->array() >= 0.0).all())) {
     throw std::invalid_argument("detector: covariance_dims_sigmas = (" +
@@ -98,7 +95,7 @@ void DetectorOptions::Check() const {
 
 std::string DetectorOptions::ResolvedScoreMode() const {
   if (score_mode != "auto") return score_mode;
-  return refine ? "class_geometric" : "class";
+  return "class_geometric";
 }
 
 kitti::Object Detection::ToKittiObject() const {
@@ -317,23 +314,36 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       }
       if (best >= 0) {
         const VerticalPair& pair = cad.vertical_pairs[best];
-        if (min_sigma >= 1e30) {
-          min_sigma = std::min(d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]);
-        }
-        // Tried on a copy: the pair counts as used only if it lifts.
+        // Tried on a copy: the pair counts as used only if it lifts. A pair
+        // point surer than every keypoint in use lowers the smallest sigma,
+        // and every confidence follows.
+        const double kept_min_sigma = min_sigma;
+        min_sigma = std::min({min_sigma, d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]});
         ObjectObservation with_pair = observation;
-        for (int j : {pair.top, pair.bottom}) with_pair.confidence[j] = confidence(j);
+        for (int j = 0; j < kNumKeypoints; ++j) {
+          if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.confidence[j] = confidence(j);
+        }
         lifted = Lift(with_pair, cad, image_camera, refine_options.lift, &d.lift);
         d.lift_from_hidden_pair = lifted;
         if (lifted) {
           observation = with_pair;
           d.keypoint_used[pair.top] = d.keypoint_used[pair.bottom] = true;
+        } else {
+          min_sigma = kept_min_sigma;
         }
       }
     }
     if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
+      // The lift's depth D = f * dk_y * h / h_p (+ t_z): its relative error
+      // is that of the pairs' image heights (their points' sigmas,
+      // min_sigma / sqrt(confidence)) and of the height h (the calibrated
+      // dims sigma, log space).
+      const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * std::min(min_sigma, 1e3),
+                                         impl_->dims_sigmas(0));
+      d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
+      d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
     }
     const auto refine_start = Clock::now();
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);

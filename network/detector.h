@@ -52,12 +52,14 @@ struct DetectorOptions {
   // class (the template is always the most likely class's).
   std::string dims_mode = "mixture";
   // Detection::score: "class" = the box head's car probability; "geometric"
-  // = 1 / (1 + sigma_z) with sigma_z (m) the refined depth's standard
-  // deviation from the solver's covariance; "class_geometric" = their
-  // product; "auto" = class_geometric with refine, else class. The
-  // geometric modes need refine (covariance is then computed); a detection
-  // without a refined covariance keeps its class score times the smallest
-  // geometric confidence of the frame's refined ones.
+  // = 1 / (1 + sigma_z) with sigma_z (m) the reported box's depth standard
+  // deviation (the refined covariance's with refine, else the lift's,
+  // Detection::lift_depth_sigma_m); "class_geometric" = their product;
+  // "auto" = class_geometric. A detection without a 3D box (or, refined,
+  // without a covariance) keeps its class score times the smallest geometric
+  // confidence of the frame's others. Without refine, on the 200 synth_val_p
+  // frames, class_geometric took AP3D R11 IoU 0.5 from 26.66 / 23.33 / 21.75
+  // (class) to 30.06 / 26.26 / 23.48 (geometric alone 29.50 / 25.55 / 22.66).
   std::string score_mode = "auto";
   // score_mode with "auto" resolved.
   std::string ResolvedScoreMode() const;
@@ -148,7 +150,13 @@ struct Detection {
   Eigen::Vector4d box2d = Eigen::Vector4d::Zero();  // x1, y1, x2, y2, image pixels
   double score = 0.0;             // ranking score, DetectorOptions::score_mode
   double class_score = 0.0;       // the box head's car probability
-  double geometric_confidence = 0.0;  // 1 / (1 + sigma_z) when refined with covariance, else 0
+  // 1 / (1 + sigma_z), sigma_z (m) the reported box's depth standard
+  // deviation: the refined covariance's when refined with one, else the
+  // lift's (lift_depth_sigma_m); 0 without a 3D box.
+  double geometric_confidence = 0.0;
+  // The lift's depth sigma (m): |Z| * hypot(hypot(sigma_top, sigma_bottom) /
+  // h_p, dims sigma of h) over the pair it lifted from; 0 without a lift.
+  double lift_depth_sigma_m = 0.0;
   std::array<Eigen::Vector2d, kNumKeypoints> keypoints;  // image pixels
   std::array<double, kNumKeypoints> visibility{};        // probability
   std::array<double, kNumKeypoints> keypoint_sigma_px{}; // predicted uncertainty

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include "solver/geometry.h"
 #include "solver/internal/lifting_steps.h"
@@ -95,43 +96,100 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
         << best_height << " px)";
     return Fail(result, LiftStatus::kDegeneratePair, msg.str());
   }
-  const VerticalPair& pair = cad_template.vertical_pairs[best];
-  const Eigen::Vector3d& k_top = cad_template.keypoints[pair.top];
-  const Eigen::Vector3d& k_bottom = cad_template.keypoints[pair.bottom];
-  const double metric_height = (k_bottom.y() - k_top.y()) * dims.h;
-  if (!(metric_height > 0.0)) {
+
+  // One pair's line: its depth from the pinhole model (step 2), its image
+  // midpoint back-projected at that depth (step 3), and its relative depth
+  // error per pixel of keypoint sigma at confidence 1.
+  struct PairLine {
+    double depth = 0.0;
+    Eigen::Vector3d mid_in_cam, mid_in_obj;
+    double relative_sigma_per_px = 0.0;
+  };
+  auto line_of = [&](int p, double height, PairLine* line) -> bool {
+    const VerticalPair& pair = cad_template.vertical_pairs[p];
+    const Eigen::Vector3d& k_top = cad_template.keypoints[pair.top];
+    const Eigen::Vector3d& k_bottom = cad_template.keypoints[pair.bottom];
+    const double metric_height = (k_bottom.y() - k_top.y()) * dims.h;
+    if (!(metric_height > 0.0)) return false;
+    // |Δv| = |K11| ΔY / (K22 (z + t_z)) for a segment parallel to camera y
+    // (|K11|: a camera whose image v axis points up has K11 < 0).
+    const double projective_depth = std::abs(camera.fy()) * metric_height /
+                                    (camera.intrinsics()(2, 2) * height);
+    line->depth = projective_depth - camera.translation().z();
+    const Eigen::Vector2d uv_mid =
+        0.5 * (observation.uv_in_image[pair.top] + observation.uv_in_image[pair.bottom]);
+    line->mid_in_cam = camera.BackProject(uv_mid, line->depth);
+    line->mid_in_obj = ScaledPointInObject<double>(dims.AsHwl(), 0.5 * (k_top + k_bottom));
+    line->relative_sigma_per_px =
+        std::sqrt(1.0 / observation.confidence[pair.top] + 1.0 / observation.confidence[pair.bottom]) /
+        height;
+    return true;
+  };
+  PairLine tallest;
+  if (!line_of(best, best_height, &tallest)) {
     return Fail(result, LiftStatus::kInvalidInput,
                 "template '" + cad_template.name + "' vertical pair has no height");
   }
-  // |Δv| = |K11| ΔY / (K22 (z + t_z)) for a segment parallel to camera y
-  // (|K11|: a camera whose image v axis points up has K11 < 0).
-  const double projective_depth = std::abs(camera.fy()) * metric_height /
-                                  (camera.intrinsics()(2, 2) * best_height);
-  const double depth = projective_depth - camera.translation().z();
   result->vertical_pair = best;
   result->pair_height_px = best_height;
-  result->pair_depth_m = depth;
-  if (!(depth > options.min_depth_m)) {
+  result->pair_depth_m = tallest.depth;
+  if (!(tallest.depth > options.min_depth_m)) {
     std::ostringstream msg;
-    msg << "lifted depth " << depth << " m is not in front of the camera";
+    msg << "lifted depth " << tallest.depth << " m is not in front of the camera";
     return Fail(result, LiftStatus::kBehindCamera, msg.str());
   }
-
-  // Step 3: back-project the pair's image midpoint at that depth.
-  const Eigen::Vector2d uv_mid =
-      0.5 * (observation.uv_in_image[pair.top] + observation.uv_in_image[pair.bottom]);
-  const Eigen::Vector3d mid_in_cam = camera.BackProject(uv_mid, depth);
-  const Eigen::Vector3d k_mid = 0.5 * (k_top + k_bottom);
-  const Eigen::Vector3d mid_in_obj = ScaledPointInObject<double>(dims.AsHwl(), k_mid);
-
-  // Steps 4-5: yaw from the ray of the keypoint first, then of the centre.
+  // LiftOptions::combine_pairs: every visible pair at least
+  // min_pair_height_px tall and in front of the camera, weighted by the
+  // inverse variance of its depth, 1 / (depth * relative sigma)^2.
+  std::vector<PairLine> lines = {tallest};
+  if (options.combine_pairs) {
+    for (int p = 0; p < static_cast<int>(cad_template.vertical_pairs.size()); ++p) {
+      const VerticalPair& pair = cad_template.vertical_pairs[p];
+      if (p == best || !observation.IsVisible(pair.top) || !observation.IsVisible(pair.bottom)) continue;
+      const double height = std::abs(observation.uv_in_image[pair.top].y() -
+                                     observation.uv_in_image[pair.bottom].y());
+      PairLine line;
+      if (height >= options.min_pair_height_px && line_of(p, height, &line) &&
+          line.depth > options.min_depth_m) {
+        lines.push_back(line);
+      }
+    }
+  }
+  std::vector<double> weights;
+  double weight_sum = 0.0, depth_sum = 0.0;
+  for (const PairLine& line : lines) {
+    weights.push_back(1.0 / std::pow(line.depth * line.relative_sigma_per_px, 2));
+    weight_sum += weights.back();
+    depth_sum += weights.back() * line.depth;
+  }
+  const double depth = lines.size() == 1 ? tallest.depth : depth_sum / weight_sum;
+  result->pairs_combined = static_cast<int>(lines.size());
+  result->depth_m = depth;
+  result->relative_depth_sigma_per_px = 1.0 / (std::sqrt(weight_sum) * depth);
+  // Steps 4-5 for the weighted mean of the lines' locations: yaw from the
+  // ray of the (mean) keypoint midpoint first, then of the centre.
+  auto location_at = [&](double yaw) {
+    const Eigen::Matrix3d rotation = RotationY(yaw);
+    if (lines.size() == 1) return Eigen::Vector3d(lines[0].mid_in_cam - rotation * lines[0].mid_in_obj);
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (size_t k = 0; k < lines.size(); ++k) {
+      sum += weights[k] * (lines[k].mid_in_cam - rotation * lines[k].mid_in_obj);
+    }
+    return Eigen::Vector3d(sum / weight_sum);
+  };
+  Eigen::Vector3d mid_in_cam = lines[0].mid_in_cam;
+  if (lines.size() > 1) {
+    mid_in_cam.setZero();
+    for (size_t k = 0; k < lines.size(); ++k) mid_in_cam += weights[k] * lines[k].mid_in_cam;
+    mid_in_cam /= weight_sum;
+  }
   double yaw = YawFromAlpha(alpha, mid_in_cam.x(), mid_in_cam.z());
-  Eigen::Vector3d location_in_cam = mid_in_cam - RotationY(yaw) * mid_in_obj;
+  Eigen::Vector3d location_in_cam = location_at(yaw);
   for (int iteration = 0; iteration < 20; ++iteration) {
     const double next_yaw = YawFromAlpha(alpha, location_in_cam.x(), location_in_cam.z());
     const double change = std::abs(WrapAngle(next_yaw - yaw));
     yaw = next_yaw;
-    location_in_cam = mid_in_cam - RotationY(yaw) * mid_in_obj;
+    location_in_cam = location_at(yaw);
     if (change < 1e-10) break;
   }
   if (!location_in_cam.allFinite() || !std::isfinite(yaw)) {

@@ -50,6 +50,12 @@ struct LiftOptions {
   double min_pair_height_px = 1.0;
   // m: camera-0 depth below which a lifted point counts as behind the camera.
   double min_depth_m = 0.1;
+  // false: the paper's step 2, the tallest visible pair alone. true: every
+  // visible pair at least min_pair_height_px tall gives its line's location
+  // (steps 2, 3, 5), and the lift is their mean weighted by the inverse
+  // variance of each depth, 1 / (Z_p * hypot(sigma_top, sigma_bottom) /
+  // h_p)^2 with sigma_j = 1 / sqrt(confidence_j); yaw (step 4) from the mean.
+  bool combine_pairs = false;
   void Check() const;  // throws std::invalid_argument
 };
 
@@ -59,7 +65,15 @@ struct LiftResult {
   Box3d box;               // valid only when status == kOk
   int vertical_pair = -1;  // index into CadTemplate::vertical_pairs
   double pair_height_px = 0.0;
-  double pair_depth_m = 0.0;
+  double pair_depth_m = 0.0;  // the tallest pair's depth
+  // The depth the lift used (pair_depth_m, or the weighted mean with
+  // combine_pairs), the number of pairs in it, and its relative standard
+  // deviation per pixel of keypoint sigma at confidence 1 (multiply by the
+  // keypoint sigma of RefineOptions::noise for the relative depth sigma the
+  // keypoints give).
+  double depth_m = 0.0;
+  int pairs_combined = 0;
+  double relative_depth_sigma_per_px = 0.0;
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };

@@ -92,7 +92,14 @@ TEST(DetectCommand, SynthToDetectToEval) {
       // keypoints in use has no lifted box (the lift needs a vertical pair).
       int used = 0;
       for (const auto& k : o.at("keypoints")) used += k.at("used").get<bool>();
-      if (o.contains("lifted")) EXPECT_GE(used, 2) << json_path;
+      if (o.contains("lifted")) {
+        EXPECT_GE(used, 2) << json_path;
+        // The ranking's geometric confidence is in (0, 1); the lift's depth
+        // sigma is positive.
+        EXPECT_GT(o.at("lift_depth_sigma_m").get<double>(), 0.0) << json_path;
+        const double g = o.at("geometric_confidence").get<double>();
+        EXPECT_TRUE(g > 0.0 && g < 1.0) << json_path << ": " << g;
+      }
       if (!o.contains("refined")) continue;
       ++refined;
       EXPECT_EQ(o.at("covariance_xyz_yaw").size(), 16u);
@@ -335,9 +342,9 @@ TEST(CalibrateCommand, WritesTheModelTheDetectorUses) {
 
 TEST(DetectCommand, UsageErrors) {
   synth::testing::TempDir dir("detect_usage");
-  EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
-                                       dir.path(), "--score", "geometric"}),
-               UsageError);
+  EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                     dir.path(), "--lift-pairs", "median"}),
+            2);
   EXPECT_EQ(RunCommand(&RunDetect, {"detect", "--no-such-flag"}), 2);
   // The covariance nuisances: three and two values, not negative, dims held.
   // Every other argument is valid, so exit code 2 is the flag's doing (the

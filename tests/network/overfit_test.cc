@@ -402,6 +402,53 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
   EXPECT_GT(fallbacks, 0) << "of " << total << " detections: the test compares nothing";
 }
 
+// Without refinement the default score is the class score times
+// 1 / (1 + sigma_z), sigma_z the lift's depth sigma from its pair's keypoint
+// sigmas and the calibrated height sigma; the boxes are those of the class
+// score's run.
+TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
+  DetectorOptions by_class;
+  by_class.threads = 1;
+  by_class.score_mode = "class";
+  DetectorOptions by_default = by_class;
+  by_default.score_mode = "auto";
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
+  const double h_sigma =
+      Detector(std::string(source_dir) + "/models/keylift_small.pt", by_class).covariance_dims_sigmas()(0);
+  ASSERT_GT(h_sigma, 0.0);  // the shipped model is calibrated
+  int lifted = 0, reordered = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("lift_score", 4, 51, by_class, by_default)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].score, a[i].class_score);
+      EXPECT_EQ(a[i].box2d, b[i].box2d);
+      ASSERT_EQ(a[i].has_box3d, b[i].has_box3d);
+      if (!b[i].has_box3d) continue;
+      ++lifted;
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      // Each point's sigma as the refiner weighs it: at most 1000 times the
+      // smallest of the keypoints in use (its confidence floor, 1e-6).
+      double smallest = 1e30;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
+      }
+      const VerticalPair& pair = kVerticalPairs[b[i].lift.vertical_pair];
+      const double top = std::min(b[i].keypoint_sigma_px[pair.top], 1e3 * smallest);
+      const double bottom = std::min(b[i].keypoint_sigma_px[pair.bottom], 1e3 * smallest);
+      const double sigma =
+          b[i].lift.depth_m * std::hypot(std::hypot(top, bottom) / b[i].lift.pair_height_px, h_sigma);
+      EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
+      EXPECT_NEAR(b[i].score, b[i].class_score / (1.0 + sigma), 1e-12);
+      for (size_t k = 0; k < i; ++k) {
+        if (b[k].has_box3d && (a[k].score > a[i].score) != (b[k].score > b[i].score)) ++reordered;
+      }
+    }
+  }
+  EXPECT_GT(lifted, 10);
+  EXPECT_GT(reordered, 0) << "the geometric confidence never changed the ranking";
+}
+
 // DetectorOptions::covariance_dims_sigmas / covariance_shift_sigmas change
 // the refined covariance only: the same boxes, and no refined detection's
 // depth variance shrinks (the nuisances add a positive semi-definite term).

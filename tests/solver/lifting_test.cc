@@ -114,6 +114,69 @@ TEST(Lift, PicksTheTallestVisiblePair) {
   EXPECT_NEAR(lifted.pair_height_px, best, 1e-9);
 }
 
+TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
+  const Camera camera = Camera::KittiDefault();
+  const CadTemplate t = SedanTemplate(true);
+  const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, t, camera, all);
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  LiftOptions combined;
+  combined.combine_pairs = true;
+  LiftResult tallest, mean;
+  // Noise-free: every line is exact, so is their mean, and the four pairs
+  // together are surer than the tallest alone.
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &tallest));
+  ASSERT_TRUE(Lift(obs, t, camera, combined, &mean)) << mean.message;
+  EXPECT_EQ(tallest.pairs_combined, 1);
+  EXPECT_EQ(mean.pairs_combined, kNumVerticalPairs);
+  EXPECT_LT((mean.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
+  EXPECT_LT(std::abs(WrapAngle(mean.box.yaw - truth.yaw)), 1e-9);
+  EXPECT_LT(mean.relative_depth_sigma_per_px, tallest.relative_depth_sigma_per_px);
+  const VerticalPair& top_pair = kVerticalPairs[tallest.vertical_pair];
+  EXPECT_NEAR(tallest.relative_depth_sigma_per_px, std::sqrt(2.0) / tallest.pair_height_px, 1e-12);
+
+  // Two pairs, each stretched by a different amount, one with less sure
+  // points: the combined depth is the mean of the two lines' depths
+  // weighted by 1 / (Z_p * sigma_rel_p)^2, each computed alone.
+  ObjectObservation two = obs;
+  two.confidence.fill(0.0);
+  const int other = (tallest.vertical_pair + 1) % kNumVerticalPairs;
+  const VerticalPair& other_pair = kVerticalPairs[other];
+  for (int j : {top_pair.top, top_pair.bottom, other_pair.top, other_pair.bottom}) two.confidence[j] = 1.0;
+  two.confidence[other_pair.bottom] = 0.25;
+  two.uv_in_image[top_pair.top].y() -= 1.5;
+  two.uv_in_image[other_pair.top].y() -= 4.0;
+  double weight_sum = 0.0, depth_sum = 0.0, plain_sum = 0.0;
+  for (int p : {tallest.vertical_pair, other}) {
+    ObjectObservation alone = two;
+    for (int q = 0; q < kNumVerticalPairs; ++q) {
+      if (q == p) continue;
+      alone.confidence[kVerticalPairs[q].top] = alone.confidence[kVerticalPairs[q].bottom] = 0.0;
+    }
+    LiftResult one;
+    ASSERT_TRUE(Lift(alone, t, camera, LiftOptions(), &one));
+    ASSERT_EQ(one.vertical_pair, p);
+    const VerticalPair& pair = kVerticalPairs[p];
+    const double relative = std::sqrt(1.0 / alone.confidence[pair.top] + 1.0 / alone.confidence[pair.bottom]) /
+                            one.pair_height_px;
+    EXPECT_NEAR(one.relative_depth_sigma_per_px, relative, 1e-12);
+    const double w = 1.0 / std::pow(one.depth_m * relative, 2);
+    weight_sum += w;
+    depth_sum += w * one.depth_m;
+    plain_sum += one.depth_m;
+  }
+  LiftResult both;
+  ASSERT_TRUE(Lift(two, t, camera, combined, &both));
+  EXPECT_EQ(both.pairs_combined, 2);
+  EXPECT_NEAR(both.depth_m, depth_sum / weight_sum, 1e-9);
+  EXPECT_NEAR(both.relative_depth_sigma_per_px, 1.0 / (std::sqrt(weight_sum) * both.depth_m), 1e-12);
+  // The two lines disagree enough for the weights to matter: their plain
+  // mean is elsewhere.
+  EXPECT_GT(std::abs(both.depth_m - 0.5 * plain_sum), 1e-3);
+}
+
 TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);
