@@ -22,4 +22,9 @@ if(KEYLIFT_PYTHON3)
   add_test(NAME keypoint_errors
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/keypoint_errors_test.sh
                    ${PROJECT_SOURCE_DIR}/scripts/keypoint_errors.py)
+  if(TARGET keylift)
+    add_test(NAME table1
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/table1_test.sh $<TARGET_FILE:keylift>
+                     ${PROJECT_SOURCE_DIR}/scripts/table1.py)
+  endif()
 endif()
