@@ -54,7 +54,8 @@ int RunCalibrate(int argc, char** argv) {
   CLI::App app{"Measures a model's covariance calibration on labelled frames (KITTI layout with\n"
                "label_2 and keypoints_2) and writes the model with it: the relative error of its\n"
                "dimensions and the keypoint shift its cars share, which keylift detect --refine adds\n"
-               "to the covariance (network/calibration.h). Use frames the model was not trained on,\n"
+               "to the covariance (the height's also widens the lift's depth sigma that ranks unrefined\n"
+               "detections; network/calibration.h). Use frames the model was not trained on,\n"
                "and not the frames you report on.",
                "keylift calibrate"};
   std::string model_path = network::DefaultModelPath(), kitti_root, split, out_path, report_path;

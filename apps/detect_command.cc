@@ -194,8 +194,8 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,
-                 "detection score: class, geometric (1/(1+sigma_z), sigma_z the refined depth's sigma, or the\n"
-                 "lift's without --refine), class_geometric (their product), auto (= class_geometric)")
+                 "detection score: class, geometric (1/(1+sigma_z), sigma_z the refined depth's sigma with\n"
+                 "--refine, else the lift's), class_geometric (their product), auto (= class_geometric)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
   CLI::Option* box_sigma_option =
       app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
@@ -238,8 +238,9 @@ int RunDetect(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
   std::vector<double> covariance_dims, covariance_shift;
   app.add_option("--covariance-dims-sigma", covariance_dims,
-                 "refinement: H,W,L relative uncertainty of the held dimensions, added to the covariance\n"
-                 "(0,0,0: left out; default: the model file's calibration, see keylift calibrate)")
+                 "H,W,L relative uncertainty of the held dimensions, added to the refined covariance (H also\n"
+                 "to the lift's depth sigma; 0,0,0: left out; default: the model file's calibration, see\n"
+                 "keylift calibrate)")
       ->expected(3)->delimiter(',')->check(CLI::Range(0.0, 10.0));
   app.add_option("--covariance-shift-sigma", covariance_shift,
                  "refinement: U,V sigma of a shift shared by an object's keypoints, in its median predicted\n"

@@ -112,8 +112,10 @@ void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
   ++frames_;
   std::vector<size_t> order(detections.size());
   std::iota(order.begin(), order.end(), 0);
+  // By class score: the ranking score reads the dims sigma that this
+  // calibration estimates, and the matching must not depend on it.
   std::stable_sort(order.begin(), order.end(),
-                   [&](size_t a, size_t b) { return detections[a].score > detections[b].score; });
+                   [&](size_t a, size_t b) { return detections[a].class_score > detections[b].class_score; });
   std::vector<bool> used(ground_truth.size(), false);
   for (size_t i : order) {
     const Detection& d = detections[i];

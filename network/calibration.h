@@ -12,7 +12,7 @@
 //   CovarianceCalibration c = acc.Finish("data/val");   // throws when too few cars matched
 //
 // Matching (as scripts' and keylift eval's pose errors): detections in
-// decreasing score each take the still unmatched ground-truth Car of highest
+// decreasing class score each take the still unmatched ground-truth Car of highest
 // 2D IoU >= 0.5. For each matched car:
 // - dims: log(predicted / true) of h, w, l; dims_sigmas is its robust
 //   standard deviation (1.4826 MAD) over the cars;

@@ -336,10 +336,10 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
-      // The lift's depth D = f * dk_y * h / h_p (+ t_z): its relative error
-      // is that of the pairs' image heights (their points' sigmas,
-      // min_sigma / sqrt(confidence)) and of the height h (the calibrated
-      // dims sigma, log space).
+      // The lift's depth Z = f * dk_y * h / h_p - t_z: its relative error is
+      // that of the pairs' image heights (their points' sigmas, min_sigma /
+      // sqrt(confidence)) and of the height h (the calibrated dims sigma, log
+      // space).
       const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * std::min(min_sigma, 1e3),
                                          impl_->dims_sigmas(0));
       d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
@@ -348,6 +348,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     const auto refine_start = Clock::now();
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
+      // With refinement only a refined covariance gives a geometric
+      // confidence: the lift's sigmas are of another scale.
+      d.geometric_confidence = 0.0;
       RefineOptions o = refine_options;
       o.noise.keypoint_sigma_px = std::min(min_sigma, 1e3);
       // The nuisances replace refine_options.covariance's; they apply to the

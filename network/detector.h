@@ -53,13 +53,13 @@ struct DetectorOptions {
   std::string dims_mode = "mixture";
   // Detection::score: "class" = the box head's car probability; "geometric"
   // = 1 / (1 + sigma_z) with sigma_z (m) the reported box's depth standard
-  // deviation (the refined covariance's with refine, else the lift's,
+  // deviation (with refine the refined covariance's, else the lift's,
   // Detection::lift_depth_sigma_m); "class_geometric" = their product;
-  // "auto" = class_geometric. A detection without a 3D box (or, refined,
-  // without a covariance) keeps its class score times the smallest geometric
-  // confidence of the frame's others. Without refine, on the 200 synth_val_p
-  // frames, class_geometric took AP3D R11 IoU 0.5 from 26.66 / 23.33 / 21.75
-  // (class) to 30.06 / 26.26 / 23.48 (geometric alone 29.50 / 25.55 / 22.66).
+  // "auto" = class_geometric. A detection with no geometric confidence (no
+  // 3D box, or with refine no refined covariance) takes the smallest of its
+  // frame's others. Without refine, on the 200 synth_val_p frames, AP3D IoU
+  // 0.5 R11 / R40 (easy): class 26.66 / 22.42, geometric 29.50 / 26.11,
+  // class_geometric 30.06 / 26.91 (docs/NETWORK.md).
   std::string score_mode = "auto";
   // score_mode with "auto" resolved.
   std::string ResolvedScoreMode() const;
@@ -91,7 +91,9 @@ struct DetectorOptions {
   // dimension prior is in that covariance) or the kCeresProblem back end
   // (they need TinySolver's).
   //   covariance_dims_sigmas: relative error of (h, w, l), the robust std of
-  //     log(predicted / true) -> dims_sigma_fraction.
+  //     log(predicted / true) -> dims_sigma_fraction; its h also enters the
+  //     lift's depth sigma (Detection::lift_depth_sigma_m), with or without
+  //     refine.
   //   covariance_shift_sigmas: a shift (u, v) shared by an object's
   //     keypoints, in units of the median predicted sigma of its visible
   //     keypoints -> keypoint_shift_sigma_px of each object.
@@ -151,11 +153,14 @@ struct Detection {
   double score = 0.0;             // ranking score, DetectorOptions::score_mode
   double class_score = 0.0;       // the box head's car probability
   // 1 / (1 + sigma_z), sigma_z (m) the reported box's depth standard
-  // deviation: the refined covariance's when refined with one, else the
-  // lift's (lift_depth_sigma_m); 0 without a 3D box.
+  // deviation: with DetectorOptions::refine the refined covariance's (0 when
+  // the refinement failed or has none), without it the lift's
+  // (lift_depth_sigma_m); 0 without a 3D box.
   double geometric_confidence = 0.0;
-  // The lift's depth sigma (m): |Z| * hypot(hypot(sigma_top, sigma_bottom) /
-  // h_p, dims sigma of h) over the pair it lifted from; 0 without a lift.
+  // The lift's depth sigma (m): |Z| * hypot(relative sigma of its pair
+  // heights, dims sigma of h); one pair's relative sigma is
+  // hypot(sigma_top, sigma_bottom) / h_p (LiftResult::relative_depth_sigma_per_px,
+  // which covers every pair with LiftOptions::combine_pairs). 0 without a 3D box.
   double lift_depth_sigma_m = 0.0;
   std::array<Eigen::Vector2d, kNumKeypoints> keypoints;  // image pixels
   std::array<double, kNumKeypoints> visibility{};        // probability

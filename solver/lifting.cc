@@ -104,6 +104,10 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
     double depth = 0.0;
     Eigen::Vector3d mid_in_cam, mid_in_obj;
     double relative_sigma_per_px = 0.0;
+    // The weight of the line in a combination: the inverse variance of its
+    // inverse projective depth, h_p / A_p with A_p = |K11| dY / K22 (a
+    // constant of the template), in pixels of keypoint sigma at confidence 1.
+    double weight = 0.0;
   };
   auto line_of = [&](int p, double height, PairLine* line) -> bool {
     const VerticalPair& pair = cad_template.vertical_pairs[p];
@@ -120,9 +124,13 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
         0.5 * (observation.uv_in_image[pair.top] + observation.uv_in_image[pair.bottom]);
     line->mid_in_cam = camera.BackProject(uv_mid, line->depth);
     line->mid_in_obj = ScaledPointInObject<double>(dims.AsHwl(), 0.5 * (k_top + k_bottom));
-    line->relative_sigma_per_px =
-        std::sqrt(1.0 / observation.confidence[pair.top] + 1.0 / observation.confidence[pair.bottom]) /
-        height;
+    // A confidence far below 1 (a subnormal one passes validation) is
+    // floored so that its sigma stays finite.
+    const double variance = 1.0 / std::max(observation.confidence[pair.top], 1e-12) +
+                            1.0 / std::max(observation.confidence[pair.bottom], 1e-12);
+    line->relative_sigma_per_px = std::sqrt(variance) / height;
+    const double a = projective_depth * height;
+    line->weight = a * a / variance;
     return true;
   };
   PairLine tallest;
@@ -139,10 +147,12 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
     return Fail(result, LiftStatus::kBehindCamera, msg.str());
   }
   // LiftOptions::combine_pairs: every visible pair at least
-  // min_pair_height_px tall and in front of the camera, weighted by the
-  // inverse variance of its depth, 1 / (depth * relative sigma)^2.
+  // min_pair_height_px tall, with a finite line in front of the camera,
+  // weighted by PairLine::weight. The weights do not depend on the measured
+  // heights (1 / (Z_p * sigma_rel_p)^2 would: it favours the pairs measured
+  // too tall, and so too near), only on the template and the confidences.
   std::vector<PairLine> lines = {tallest};
-  if (options.combine_pairs) {
+  if (options.combine_pairs && std::isfinite(tallest.weight) && tallest.weight > 0.0) {
     for (int p = 0; p < static_cast<int>(cad_template.vertical_pairs.size()); ++p) {
       const VerticalPair& pair = cad_template.vertical_pairs[p];
       if (p == best || !observation.IsVisible(pair.top) || !observation.IsVisible(pair.bottom)) continue;
@@ -150,7 +160,8 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
                                      observation.uv_in_image[pair.bottom].y());
       PairLine line;
       if (height >= options.min_pair_height_px && line_of(p, height, &line) &&
-          line.depth > options.min_depth_m) {
+          line.depth > options.min_depth_m && std::isfinite(line.depth) && line.mid_in_cam.allFinite() &&
+          std::isfinite(line.weight) && line.weight > 0.0) {
         lines.push_back(line);
       }
     }
@@ -158,14 +169,18 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   std::vector<double> weights;
   double weight_sum = 0.0, depth_sum = 0.0;
   for (const PairLine& line : lines) {
-    weights.push_back(1.0 / std::pow(line.depth * line.relative_sigma_per_px, 2));
-    weight_sum += weights.back();
-    depth_sum += weights.back() * line.depth;
+    weights.push_back(line.weight);
+    weight_sum += line.weight;
+    depth_sum += line.weight * line.depth;
   }
   const double depth = lines.size() == 1 ? tallest.depth : depth_sum / weight_sum;
   result->pairs_combined = static_cast<int>(lines.size());
   result->depth_m = depth;
-  result->relative_depth_sigma_per_px = 1.0 / (std::sqrt(weight_sum) * depth);
+  // sigma(D) / D = D * sigma(1 / D) = D / sqrt(sum of weights), D the
+  // projective depth (s_p / h_p for one line).
+  result->relative_depth_sigma_per_px =
+      lines.size() == 1 ? tallest.relative_sigma_per_px
+                        : (depth + camera.translation().z()) / std::sqrt(weight_sum);
   // Steps 4-5 for the weighted mean of the lines' locations: yaw from the
   // ray of the (mean) keypoint midpoint first, then of the centre.
   auto location_at = [&](double yaw) {

@@ -51,10 +51,13 @@ struct LiftOptions {
   // m: camera-0 depth below which a lifted point counts as behind the camera.
   double min_depth_m = 0.1;
   // false: the paper's step 2, the tallest visible pair alone. true: every
-  // visible pair at least min_pair_height_px tall gives its line's location
-  // (steps 2, 3, 5), and the lift is their mean weighted by the inverse
-  // variance of each depth, 1 / (Z_p * hypot(sigma_top, sigma_bottom) /
-  // h_p)^2 with sigma_j = 1 / sqrt(confidence_j); yaw (step 4) from the mean.
+  // visible pair at least min_pair_height_px tall whose line lies in front
+  // of the camera gives that line's location (steps 2, 3, 5), and the lift
+  // is their mean weighted by the inverse variance of each line's inverse
+  // depth, (|K11| dY_p / K22)^2 / (sigma_top^2 + sigma_bottom^2), dY_p the
+  // pair's metric height and sigma_j = 1 / sqrt(confidence_j): weights that
+  // do not depend on the measured heights, so the mean is not pulled
+  // towards the pairs measured too tall. Yaw (step 4) follows from the mean.
   bool combine_pairs = false;
   void Check() const;  // throws std::invalid_argument
 };
@@ -67,10 +70,11 @@ struct LiftResult {
   double pair_height_px = 0.0;
   double pair_depth_m = 0.0;  // the tallest pair's depth
   // The depth the lift used (pair_depth_m, or the weighted mean with
-  // combine_pairs), the number of pairs in it, and its relative standard
-  // deviation per pixel of keypoint sigma at confidence 1 (multiply by the
-  // keypoint sigma of RefineOptions::noise for the relative depth sigma the
-  // keypoints give).
+  // combine_pairs), the number of pairs in it, and the relative standard
+  // deviation of the (projective) depth per pixel of keypoint sigma at
+  // confidence 1: hypot(sigma_top, sigma_bottom) / h_p for one pair, D /
+  // sqrt(sum of the weights) combined. Multiply by the keypoint sigma of
+  // RefineOptions::noise for the relative depth sigma the keypoints give.
   double depth_m = 0.0;
   int pairs_combined = 0;
   double relative_depth_sigma_per_px = 0.0;

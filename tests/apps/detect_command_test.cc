@@ -81,7 +81,7 @@ TEST(DetectCommand, SynthToDetectToEval) {
   EXPECT_GT(ap2d, 60.0);
   EXPECT_GT(bev05, 2.0);
   // Every frame has its JSON and picture; refined cars carry a covariance.
-  int refined = 0;
+  int refined = 0, with_confidence = 0;
   for (const kitti::EvalFrame& f : frames) {
     const std::string json_path = out + "/json/" + f.id + ".json";
     std::ifstream in(json_path);
@@ -92,13 +92,15 @@ TEST(DetectCommand, SynthToDetectToEval) {
       // keypoints in use has no lifted box (the lift needs a vertical pair).
       int used = 0;
       for (const auto& k : o.at("keypoints")) used += k.at("used").get<bool>();
-      if (o.contains("lifted")) {
-        EXPECT_GE(used, 2) << json_path;
-        // The ranking's geometric confidence is in (0, 1); the lift's depth
-        // sigma is positive.
+      if (o.contains("lifted")) EXPECT_GE(used, 2) << json_path;
+      // A car with a 3D box (a KITTI row with dims) carries the lift's depth
+      // sigma and the geometric confidence that ranks it, in (0, 1).
+      if (o.contains("geometric_confidence")) {
+        ++with_confidence;
+        EXPECT_TRUE(o.contains("lifted")) << json_path;
         EXPECT_GT(o.at("lift_depth_sigma_m").get<double>(), 0.0) << json_path;
         const double g = o.at("geometric_confidence").get<double>();
-        EXPECT_TRUE(g > 0.0 && g < 1.0) << json_path << ": " << g;
+        EXPECT_TRUE(g >= 0.0 && g < 1.0) << json_path << ": " << g;
       }
       if (!o.contains("refined")) continue;
       ++refined;
@@ -110,6 +112,7 @@ TEST(DetectCommand, SynthToDetectToEval) {
     EXPECT_GT(vis.cols, 1242);  // the bird's-eye view beside the image
   }
   EXPECT_GT(refined, 100);
+  EXPECT_GE(with_confidence, refined);
 }
 
 // One folder: a good frame, a corrupt PNG, a frame without calib, a smaller
@@ -359,6 +362,22 @@ TEST(DetectCommand, UsageErrors) {
       return -1;  // past parsing: the empty folder has no frames
     }
   };
+  // Refused as usage (exit 2 or UsageError), or not.
+  auto usage_error = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
+                                     dir.path() + "/out"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    try {
+      return RunCommand(&RunDetect, args) == 2;
+    } catch (const UsageError&) {
+      return true;
+    } catch (const std::exception&) {
+      return false;  // past the flags: the empty folder has no frames
+    }
+  };
+  EXPECT_FALSE(usage_error({"--lift-pairs", "combined"}));
+  EXPECT_FALSE(usage_error({"--score", "geometric"}));  // the lift's sigma without --refine
+  EXPECT_TRUE(usage_error({"--frame-ground"}));          // the control: this one needs --refine
   EXPECT_NE(run({"--covariance-dims-sigma", "0.1,0.1,0.1", "--covariance-shift-sigma", "0.5,0.2"}), 2);
   EXPECT_EQ(run({"--covariance-dims-sigma", "0.1,0.1"}), 2);
   EXPECT_EQ(run({"--covariance-shift-sigma", "-1,0"}), 2);

@@ -66,7 +66,9 @@ void WriteFrames(const std::string& dir, int frames, int width, int height, uint
 // ignores boxes below its minimum size: a detection on one is neither a true
 // nor a false positive.
 double AllCarsAp2d(const std::string& model, const std::string& root, double iou) {
-  const Detector detector(model);
+  DetectorOptions by_class;  // Detect() returns its detections in class-score order
+  by_class.score_mode = "class";
+  const Detector detector(model, by_class);
   std::vector<std::pair<double, bool>> scored;  // (score, true positive)
   int num_gt = 0;
   for (const std::string& id : kitti::Dataset(root).IdsIn("label_2")) {
@@ -410,6 +412,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
   DetectorOptions by_class;
   by_class.threads = 1;
   by_class.score_mode = "class";
+  by_class.visibility_threshold = 0.9;  // more hidden-pair fallbacks
   DetectorOptions by_default = by_class;
   by_default.score_mode = "auto";
   const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
@@ -417,7 +420,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
   const double h_sigma =
       Detector(std::string(source_dir) + "/models/keylift_small.pt", by_class).covariance_dims_sigmas()(0);
   ASSERT_GT(h_sigma, 0.0);  // the shipped model is calibrated
-  int lifted = 0, reordered = 0;
+  int lifted = 0, reordered = 0, fallbacks = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("lift_score", 4, 51, by_class, by_default)) {
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) {
@@ -426,6 +429,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
       ASSERT_EQ(a[i].has_box3d, b[i].has_box3d);
       if (!b[i].has_box3d) continue;
       ++lifted;
+      fallbacks += b[i].lift_from_hidden_pair;
       EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
       // Each point's sigma as the refiner weighs it: at most 1000 times the
       // smallest of the keypoints in use (its confidence floor, 1e-6).
@@ -446,6 +450,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
     }
   }
   EXPECT_GT(lifted, 10);
+  EXPECT_GT(fallbacks, 0) << "the hidden-pair fallback's sigmas are not tested";
   EXPECT_GT(reordered, 0) << "the geometric confidence never changed the ranking";
 }
 

@@ -138,8 +138,10 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   EXPECT_NEAR(tallest.relative_depth_sigma_per_px, std::sqrt(2.0) / tallest.pair_height_px, 1e-12);
 
   // Two pairs, each stretched by a different amount, one with less sure
-  // points: the combined depth is the mean of the two lines' depths
-  // weighted by 1 / (Z_p * sigma_rel_p)^2, each computed alone.
+  // points. Each line alone, and the combination: the depth and the location
+  // are the means of the lines' weighted by (|K11| dY_p / K22)^2 /
+  // (1 / c_top + 1 / c_bottom) = (D_p h_p)^2 / (...), D_p the projective
+  // depth, and yaw is the fixed point at the mean location.
   ObjectObservation two = obs;
   two.confidence.fill(0.0);
   const int other = (tallest.vertical_pair + 1) % kNumVerticalPairs;
@@ -148,33 +150,63 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   two.confidence[other_pair.bottom] = 0.25;
   two.uv_in_image[top_pair.top].y() -= 1.5;
   two.uv_in_image[other_pair.top].y() -= 4.0;
+  const double t_z = camera.translation().z();
   double weight_sum = 0.0, depth_sum = 0.0, plain_sum = 0.0;
+  std::vector<std::pair<double, int>> lines;  // (weight, pair)
   for (int p : {tallest.vertical_pair, other}) {
     ObjectObservation alone = two;
     for (int q = 0; q < kNumVerticalPairs; ++q) {
       if (q == p) continue;
       alone.confidence[kVerticalPairs[q].top] = alone.confidence[kVerticalPairs[q].bottom] = 0.0;
     }
-    LiftResult one;
+    LiftResult one, one_combined;
     ASSERT_TRUE(Lift(alone, t, camera, LiftOptions(), &one));
     ASSERT_EQ(one.vertical_pair, p);
+    // One line: combine_pairs changes nothing, bit for bit.
+    ASSERT_TRUE(Lift(alone, t, camera, combined, &one_combined));
+    EXPECT_EQ(one_combined.pairs_combined, 1);
+    EXPECT_EQ(one_combined.box.location_in_cam, one.box.location_in_cam);
+    EXPECT_EQ(one_combined.box.yaw, one.box.yaw);
     const VerticalPair& pair = kVerticalPairs[p];
-    const double relative = std::sqrt(1.0 / alone.confidence[pair.top] + 1.0 / alone.confidence[pair.bottom]) /
-                            one.pair_height_px;
-    EXPECT_NEAR(one.relative_depth_sigma_per_px, relative, 1e-12);
-    const double w = 1.0 / std::pow(one.depth_m * relative, 2);
+    const double variance = 1.0 / alone.confidence[pair.top] + 1.0 / alone.confidence[pair.bottom];
+    EXPECT_NEAR(one.relative_depth_sigma_per_px, std::sqrt(variance) / one.pair_height_px, 1e-12);
+    const double w = std::pow((one.depth_m + t_z) * one.pair_height_px, 2) / variance;
     weight_sum += w;
     depth_sum += w * one.depth_m;
     plain_sum += one.depth_m;
+    lines.emplace_back(w, p);
   }
   LiftResult both;
   ASSERT_TRUE(Lift(two, t, camera, combined, &both));
   EXPECT_EQ(both.pairs_combined, 2);
   EXPECT_NEAR(both.depth_m, depth_sum / weight_sum, 1e-9);
-  EXPECT_NEAR(both.relative_depth_sigma_per_px, 1.0 / (std::sqrt(weight_sum) * both.depth_m), 1e-12);
+  EXPECT_NEAR(both.relative_depth_sigma_per_px, (both.depth_m + t_z) / std::sqrt(weight_sum), 1e-12);
+  Eigen::Vector3d location = Eigen::Vector3d::Zero();
+  for (const auto& [w, p] : lines) {
+    const VerticalPair& pair = kVerticalPairs[p];
+    const double h_p = std::abs(two.uv_in_image[pair.top].y() - two.uv_in_image[pair.bottom].y());
+    const double depth = std::abs(camera.fy()) * (t.keypoints[pair.bottom].y() - t.keypoints[pair.top].y()) *
+                             truth.dims.h / (camera.intrinsics()(2, 2) * h_p) - t_z;
+    const Eigen::Vector3d mid = camera.BackProject(0.5 * (two.uv_in_image[pair.top] + two.uv_in_image[pair.bottom]), depth);
+    const Eigen::Vector3d k_mid = 0.5 * (t.keypoints[pair.top] + t.keypoints[pair.bottom]);
+    location += w * (mid - RotationY(both.box.yaw) * ScaledPointInObject<double>(truth.dims.AsHwl(), k_mid));
+  }
+  location /= weight_sum;
+  EXPECT_LT((both.box.location_in_cam - location).norm(), 1e-9);
+  EXPECT_LT(std::abs(WrapAngle(YawFromAlpha(truth.Alpha(), location.x(), location.z()) - both.box.yaw)), 1e-9);
   // The two lines disagree enough for the weights to matter: their plain
   // mean is elsewhere.
   EXPECT_GT(std::abs(both.depth_m - 0.5 * plain_sum), 1e-3);
+
+  // A second pair too short (or behind the camera) is left out: the lift is
+  // the first line's alone.
+  ObjectObservation flat = two;
+  flat.uv_in_image[other_pair.top].y() = flat.uv_in_image[other_pair.bottom].y() + 0.5;
+  LiftResult flat_tallest, flat_combined;
+  ASSERT_TRUE(Lift(flat, t, camera, LiftOptions(), &flat_tallest));
+  ASSERT_TRUE(Lift(flat, t, camera, combined, &flat_combined));
+  EXPECT_EQ(flat_combined.pairs_combined, 1);
+  EXPECT_EQ(flat_combined.box.location_in_cam, flat_tallest.box.location_in_cam);
 }
 
 TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
