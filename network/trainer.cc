@@ -584,9 +584,9 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         // stores in model.pt) is what keylift detect will see; that includes
         // the test-time flip for a run with train.flip_probability > 0 (on
         // since 2026-12-22: val.csv rows before that date are single-pass),
-        // and since 2026-12-23 the lift's geometric score, whose height sigma
-        // is the checkpoint's calibration (none before the last validation
-        // stores one) rather than the final model's.
+        // and since 2026-12-23 the lift's geometric score; a checkpoint has
+        // no calibration, so that score leaves out the height sigma that
+        // model.pt's calibration gives keylift detect.
         DetectorOptions detector_options;
         detector_options.threads = options.threads;
         ValidationResult v;
