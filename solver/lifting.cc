@@ -166,14 +166,17 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
       }
     }
   }
-  std::vector<double> weights;
-  double weight_sum = 0.0, depth_sum = 0.0;
-  for (const PairLine& line : lines) {
-    weights.push_back(line.weight);
-    weight_sum += line.weight;
-    depth_sum += line.weight * line.depth;
-  }
-  const double depth = lines.size() == 1 ? tallest.depth : depth_sum / weight_sum;
+  // The weighted mean of a quantity of the lines; one line's own value, bit
+  // for bit, when it is alone (the paper's lift).
+  double weight_sum = 0.0;
+  for (const PairLine& line : lines) weight_sum += line.weight;
+  auto mean_of = [&](auto value_of) {
+    if (lines.size() == 1) return value_of(lines[0]);
+    decltype(value_of(lines[0])) sum = lines[0].weight * value_of(lines[0]);
+    for (size_t k = 1; k < lines.size(); ++k) sum = sum + lines[k].weight * value_of(lines[k]);
+    return decltype(value_of(lines[0]))(sum / weight_sum);
+  };
+  const double depth = mean_of([](const PairLine& line) { return line.depth; });
   result->pairs_combined = static_cast<int>(lines.size());
   result->depth_m = depth;
   // sigma(D) / D = D * sigma(1 / D) = D / sqrt(sum of weights), D the
@@ -185,19 +188,11 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   // ray of the (mean) keypoint midpoint first, then of the centre.
   auto location_at = [&](double yaw) {
     const Eigen::Matrix3d rotation = RotationY(yaw);
-    if (lines.size() == 1) return Eigen::Vector3d(lines[0].mid_in_cam - rotation * lines[0].mid_in_obj);
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (size_t k = 0; k < lines.size(); ++k) {
-      sum += weights[k] * (lines[k].mid_in_cam - rotation * lines[k].mid_in_obj);
-    }
-    return Eigen::Vector3d(sum / weight_sum);
+    return mean_of([&](const PairLine& line) -> Eigen::Vector3d {
+      return line.mid_in_cam - rotation * line.mid_in_obj;
+    });
   };
-  Eigen::Vector3d mid_in_cam = lines[0].mid_in_cam;
-  if (lines.size() > 1) {
-    mid_in_cam.setZero();
-    for (size_t k = 0; k < lines.size(); ++k) mid_in_cam += weights[k] * lines[k].mid_in_cam;
-    mid_in_cam /= weight_sum;
-  }
+  const Eigen::Vector3d mid_in_cam = mean_of([](const PairLine& line) { return line.mid_in_cam; });
   double yaw = YawFromAlpha(alpha, mid_in_cam.x(), mid_in_cam.z());
   Eigen::Vector3d location_in_cam = location_at(yaw);
   for (int iteration = 0; iteration < 20; ++iteration) {

@@ -90,15 +90,21 @@ TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
   EXPECT_EQ(tested + without_pair, 200);
 }
 
+// Every keypoint of truth observed exactly, with its true alpha.
+ObjectObservation ObserveAll(const Box3d& truth, const CadTemplate& t, const Camera& camera) {
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  ObjectObservation obs = Observe(truth, t, camera, all);
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  return obs;
+}
+
 TEST(Lift, PicksTheTallestVisiblePair) {
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);
   // Seen from the front left: the windshield's left side is the closest.
   const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
-  std::vector<int> all(kNumKeypoints);
-  std::iota(all.begin(), all.end(), 0);
-  ObjectObservation obs = Observe(truth, t, camera, all);
-  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  const ObjectObservation obs = ObserveAll(truth, t, camera);
   LiftResult lifted;
   ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &lifted));
   double best = 0;
@@ -118,10 +124,7 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);
   const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
-  std::vector<int> all(kNumKeypoints);
-  std::iota(all.begin(), all.end(), 0);
-  ObjectObservation obs = Observe(truth, t, camera, all);
-  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  const ObjectObservation obs = ObserveAll(truth, t, camera);
   LiftOptions combined;
   combined.combine_pairs = true;
   LiftResult tallest, mean;
