@@ -343,14 +343,13 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * std::min(min_sigma, 1e3),
                                          impl_->dims_sigmas(0));
       d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
-      d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
+      // With refinement only a refined covariance gives a geometric
+      // confidence: the lift's sigma is of another scale.
+      if (!impl_->options.refine) d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
     }
     const auto refine_start = Clock::now();
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
-      // With refinement only a refined covariance gives a geometric
-      // confidence: the lift's sigmas are of another scale.
-      d.geometric_confidence = 0.0;
       RefineOptions o = refine_options;
       o.noise.keypoint_sigma_px = std::min(min_sigma, 1e3);
       // The nuisances replace refine_options.covariance's; they apply to the

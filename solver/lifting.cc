@@ -69,22 +69,23 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   result->alpha_guessed = alpha_guessed;
   const Dimensions& dims = observation.dims;
 
-  // Step 2: the visible vertical pair with the largest image height.
+  // Step 2: the visible vertical pair with the largest image height (the
+  // visible pairs and their heights are kept for combine_pairs).
+  std::vector<std::pair<int, double>> visible_pairs;  // (pair, h_p)
   int best = -1;
   double best_height = 0.0;
-  bool any_visible = false;
   for (int p = 0; p < static_cast<int>(cad_template.vertical_pairs.size()); ++p) {
     const VerticalPair& pair = cad_template.vertical_pairs[p];
     if (!observation.IsVisible(pair.top) || !observation.IsVisible(pair.bottom)) continue;
-    any_visible = true;
     const double height = std::abs(observation.uv_in_image[pair.top].y() -
                                    observation.uv_in_image[pair.bottom].y());
+    visible_pairs.emplace_back(p, height);
     if (height > best_height) {
       best_height = height;
       best = p;
     }
   }
-  if (!any_visible) {
+  if (visible_pairs.empty()) {
     return Fail(result, LiftStatus::kNoVisiblePair,
                 "needs >= 1 vertical pair (windshield or rear-window side) with both "
                 "keypoints visible");
@@ -153,11 +154,8 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   // too tall, and so too near), only on the template and the confidences.
   std::vector<PairLine> lines = {tallest};
   if (options.combine_pairs && std::isfinite(tallest.weight) && tallest.weight > 0.0) {
-    for (int p = 0; p < static_cast<int>(cad_template.vertical_pairs.size()); ++p) {
-      const VerticalPair& pair = cad_template.vertical_pairs[p];
-      if (p == best || !observation.IsVisible(pair.top) || !observation.IsVisible(pair.bottom)) continue;
-      const double height = std::abs(observation.uv_in_image[pair.top].y() -
-                                     observation.uv_in_image[pair.bottom].y());
+    for (const auto& [p, height] : visible_pairs) {
+      if (p == best) continue;
       PairLine line;
       if (height >= options.min_pair_height_px && line_of(p, height, &line) &&
           line.depth > options.min_depth_m && std::isfinite(line.depth) && line.mid_in_cam.allFinite() &&

@@ -352,23 +352,23 @@ TEST(DetectCommand, UsageErrors) {
   // The covariance nuisances: three and two values, not negative, dims held.
   // Every other argument is valid, so exit code 2 is the flag's doing (the
   // same command with good values gets past parsing).
-  auto run = [&](std::vector<std::string> extra) {
+  auto args_with = [&](std::vector<std::string> extra) {
     std::vector<std::string> args = {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
                                      dir.path() + "/out"};
     args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  };
+  auto run = [&](std::vector<std::string> extra) {
     try {
-      return RunCommand(&RunDetect, args);
+      return RunCommand(&RunDetect, args_with(std::move(extra)));
     } catch (const std::exception&) {
       return -1;  // past parsing: the empty folder has no frames
     }
   };
   // Refused as usage (exit 2 or UsageError), or not.
   auto usage_error = [&](std::vector<std::string> extra) {
-    std::vector<std::string> args = {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
-                                     dir.path() + "/out"};
-    args.insert(args.end(), extra.begin(), extra.end());
     try {
-      return RunCommand(&RunDetect, args) == 2;
+      return RunCommand(&RunDetect, args_with(std::move(extra))) == 2;
     } catch (const UsageError&) {
       return true;
     } catch (const std::exception&) {

@@ -90,21 +90,24 @@ TEST(Lift, NoiseFreeIsExactWithVerticalPairs) {
   EXPECT_EQ(tested + without_pair, 200);
 }
 
-// Every keypoint of truth observed exactly, with its true alpha.
-ObjectObservation ObserveAll(const Box3d& truth, const CadTemplate& t, const Camera& camera) {
-  std::vector<int> all(kNumKeypoints);
-  std::iota(all.begin(), all.end(), 0);
-  ObjectObservation obs = Observe(truth, t, camera, all);
-  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
-  return obs;
-}
-
-TEST(Lift, PicksTheTallestVisiblePair) {
+// A sedan seen from the front left (the windshield's left side is the
+// closest pair), every keypoint observed exactly, with its true alpha.
+struct FrontLeftCar {
+  FrontLeftCar() {
+    std::vector<int> all(kNumKeypoints);
+    std::iota(all.begin(), all.end(), 0);
+    obs = Observe(truth, t, camera, all);
+    obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  }
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);
-  // Seen from the front left: the windshield's left side is the closest.
   const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
-  const ObjectObservation obs = ObserveAll(truth, t, camera);
+  ObjectObservation obs;
+};
+
+TEST(Lift, PicksTheTallestVisiblePair) {
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
   LiftResult lifted;
   ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &lifted));
   double best = 0;
@@ -121,10 +124,8 @@ TEST(Lift, PicksTheTallestVisiblePair) {
 }
 
 TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
-  const Camera camera = Camera::KittiDefault();
-  const CadTemplate t = SedanTemplate(true);
-  const Box3d truth = MakeBox(-4.0, 12.0, kPi / 2 + 0.5);
-  const ObjectObservation obs = ObserveAll(truth, t, camera);
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
   LiftOptions combined;
   combined.combine_pairs = true;
   LiftResult tallest, mean;
