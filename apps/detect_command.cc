@@ -191,6 +191,11 @@ int RunDetect(int argc, char** argv) {
                  "lift depth from the tallest visible vertical keypoint pair (the paper's) or from every\n"
                  "visible pair combined, weighted by its depth's predicted variance")
       ->capture_default_str()->check(CLI::IsMember({"tallest", "combined"}));
+  app.add_option("--lift-fit", options.lift_fit,
+                 "the lift's location: from its vertical pair(s) alone (pair, the paper's), then fitted to every\n"
+                 "visible keypoint (keypoints) or to them and the 2D box's sides at --box-sigma(-v) (keypoints_box),\n"
+                 "by weighted linear least squares at the lift's yaw (closed form, no solver)")
+      ->capture_default_str()->check(CLI::IsMember({"pair", "keypoints", "keypoints_box"}));
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,

@@ -58,6 +58,9 @@ void DetectorOptions::Check() const {
   if (dims_mode != "mixture" && dims_mode != "argmax") {
     throw std::invalid_argument("detector: dims_mode = '" + dims_mode + "' (mixture or argmax)");
   }
+  if (lift_fit != "pair" && lift_fit != "keypoints" && lift_fit != "keypoints_box") {
+    throw std::invalid_argument("detector: lift_fit = '" + lift_fit + "' (pair, keypoints or keypoints_box)");
+  }
   if (score_mode != "auto" && score_mode != "class" && score_mode != "geometric" &&
       score_mode != "class_geometric") {
     throw std::invalid_argument("detector: score_mode = '" + score_mode +
@@ -296,7 +299,17 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    bool lifted = Lift(observation, cad, image_camera, refine_options.lift, &d.lift);
+    // The box sides' sigmas in the lift's unit, a confidence-1 keypoint's.
+    LiftOptions lift_options = refine_options.lift;
+    lift_options.fit_keypoints = lift_options.fit_keypoints || impl_->options.lift_fit != "pair";
+    if (impl_->options.lift_fit == "keypoints_box" && refine_options.noise.use_box_fit) {
+      const auto& noise = refine_options.noise;
+      lift_options.fit_box_sigma = noise.box_sigma_px / std::min(min_sigma, 1e3);
+      lift_options.fit_box_sigma_v =
+          (noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px) / std::min(min_sigma, 1e3);
+      lift_options.fit_box_border_margin_px = noise.border_margin_px;
+    }
+    bool lifted = Lift(observation, cad, image_camera, lift_options, &d.lift);
     if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
       // The pair whose less visible point is the most visible, of those
       // with no point next to a cut side (those stay out): its points count
@@ -323,7 +336,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         for (int j = 0; j < kNumKeypoints; ++j) {
           if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.confidence[j] = confidence(j);
         }
-        lifted = Lift(with_pair, cad, image_camera, refine_options.lift, &d.lift);
+        lifted = Lift(with_pair, cad, image_camera, lift_options, &d.lift);
         d.lift_from_hidden_pair = lifted;
         if (lifted) {
           observation = with_pair;

@@ -47,6 +47,14 @@ struct DetectorOptions {
   // detection has no 3D box (a 2D-only result row).
   bool hidden_pair_fallback = true;
   bool refine = false;           // Ceres refinement after the closed-form lift
+  // The lift's location (LiftOptions::fit_keypoints): "pair" = from its
+  // vertical pair(s) alone (the paper's); "keypoints" = then fitted to every
+  // visible keypoint at its sigma, by linear least squares at the lift's yaw;
+  // "keypoints_box" = also to the 2D box's sides at the refinement's box
+  // sigmas (refine_options.noise, when its box fit is on). Either fit sets
+  // refine_options.lift.fit_keypoints, and its depth sigma ranks unrefined
+  // detections.
+  std::string lift_fit = "keypoints_box";
   // Dimensions: "mixture" = the geometric mean of every class's (h, w, l)
   // weighted by the class probabilities; "argmax" = those of the most likely
   // class (the template is always the most likely class's).

@@ -1,10 +1,13 @@
 #include "solver/lifting.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
 
+#include "solver/box3d.h"
 #include "solver/geometry.h"
 #include "solver/internal/lifting_steps.h"
 
@@ -15,6 +18,117 @@ LiftStatus Fail(LiftResult* result, LiftStatus status, const std::string& messag
   result->status = status;
   result->message = message;
   return status;
+}
+
+// LiftOptions::fit_keypoints: from the pair lift's pose, the location that
+// minimises the visible keypoints' reprojection error at the yaw of its own
+// ray, by iterated weighted linear least squares. A keypoint j at
+// X_j = t + R k_j projects to u_j when (P_0 - u_j P_2) [X_j; 1] = 0 (and the
+// same with P_1, v_j): two equations linear in t. Dividing each by the
+// point's projective depth w_j = P_2 [X_j; 1] (at the previous location) and
+// by sigma_j = 1 / sqrt(confidence_j) makes it the whitened image residual.
+// Leaves the pair lift as it is (keypoints_fitted = 0) when fewer than two
+// keypoints are visible, the normal matrix is singular, or the fit leaves
+// the front of the camera.
+void FitKeypoints(const ObjectObservation& observation,
+                  const CadTemplate& cad_template,
+                  const Camera& camera,
+                  double alpha,
+                  const LiftOptions& options,
+                  Eigen::Vector3d* location_in_cam,
+                  double* yaw,
+                  LiftResult* result) {
+  struct Point {
+    Eigen::Vector3d in_obj;
+    Eigen::Vector2d uv;
+    double sigma;
+  };
+  std::vector<Point> points;
+  for (int j = 0; j < static_cast<int>(cad_template.keypoints.size()); ++j) {
+    if (!observation.IsVisible(j)) continue;
+    points.push_back({ScaledPointInObject<double>(observation.dims.AsHwl(), cad_template.keypoints[j]),
+                      observation.uv_in_image[j],
+                      1.0 / std::sqrt(std::max(observation.confidence[j], 1e-12))});
+  }
+  if (points.size() < 2) return;
+  const bool use_box = options.fit_box_sigma > 0.0 && options.fit_box_sigma_v > 0.0 &&
+                       observation.box2d.has_value() && camera.has_image_size();
+  const Eigen::Matrix<double, 3, 4>& projection = camera.projection();
+  Eigen::Vector3d location = *location_in_cam;
+  double fitted_yaw = *yaw;
+  Eigen::Matrix3d normal, keypoint_normal;  // the second without the box sides
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    const Eigen::Matrix3d rotation = RotationY(fitted_yaw);
+    normal.setZero();
+    Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+    // One equation: image coordinate `axis` of the point at `offset` from
+    // the location is `target`, at `sigma`.
+    auto add = [&](const Eigen::Vector3d& offset, int axis, double target, double sigma) {
+      const double w = projection.row(2).head<3>().dot(location + offset) + projection(2, 3);
+      if (!(w > 0.0)) return false;
+      const double weight = 1.0 / (sigma * sigma * w * w);
+      const Eigen::Vector4d row = projection.row(axis).transpose() - target * projection.row(2).transpose();
+      const Eigen::Vector3d a = row.head<3>();
+      normal += weight * a * a.transpose();
+      rhs -= weight * a * (a.dot(offset) + row(3));
+      return true;
+    };
+    for (const Point& point : points) {
+      const Eigen::Vector3d offset = rotation * point.in_obj;
+      if (!add(offset, 0, point.uv.x(), point.sigma) || !add(offset, 1, point.uv.y(), point.sigma)) return;
+    }
+    keypoint_normal = normal;
+    if (use_box) {
+      // Each side of the 2D box the image border does not cut against the
+      // corner that is extreme on that side at the current pose.
+      std::array<Eigen::Vector3d, 8> offsets;
+      std::array<Eigen::Vector2d, 8> uv;
+      bool in_front = true;
+      for (int c = 0; c < 8; ++c) {
+        offsets[c] = rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]);
+        const Eigen::Vector3d x = projection * (location + offsets[c]).homogeneous();
+        in_front = in_front && x.z() > 0.0;
+        uv[c] = x.head<2>() / x.z();
+      }
+      if (in_front) {
+        const Eigen::Vector4d& box = *observation.box2d;
+        const double margin = options.fit_box_border_margin_px;
+        const std::array<bool, 4> inside = {box(0) > margin, box(1) > margin,
+                                            box(2) < camera.image_width() - 1 - margin,
+                                            box(3) < camera.image_height() - 1 - margin};
+        for (int side = 0; side < 4; ++side) {
+          if (!inside[side]) continue;
+          const int axis = side % 2;
+          int extreme = 0;
+          for (int c = 1; c < 8; ++c) {
+            if (side < 2 ? uv[c](axis) < uv[extreme](axis) : uv[c](axis) > uv[extreme](axis)) extreme = c;
+          }
+          add(offsets[extreme], axis, box(side), axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v);
+        }
+      }
+    }
+    const Eigen::LDLT<Eigen::Matrix3d> solver(normal);
+    if (solver.info() != Eigen::Success || !(solver.vectorD().minCoeff() > 1e-12 * solver.vectorD().maxCoeff())) {
+      return;
+    }
+    const Eigen::Vector3d next = solver.solve(rhs);
+    if (!next.allFinite() || !(next.z() > options.min_depth_m)) return;
+    const double next_yaw = YawFromAlpha(alpha, next.x(), next.z());
+    const double change = std::abs(WrapAngle(next_yaw - fitted_yaw)) + (next - location).norm() / next.norm();
+    location = next;
+    fitted_yaw = next_yaw;
+    if (change < 1e-10) break;
+  }
+  // The depth sigma from the keypoints alone, as the refiner's covariance
+  // leaves its box term out (network/detector.h): the box corners' min/max
+  // make it overconfident.
+  const Eigen::Matrix3d covariance = keypoint_normal.inverse();
+  if (!covariance.allFinite() || !(covariance(2, 2) > 0.0)) return;
+  *location_in_cam = location;
+  *yaw = fitted_yaw;
+  result->keypoints_fitted = static_cast<int>(points.size());
+  result->depth_m = location.z();
+  result->relative_depth_sigma_per_px = std::sqrt(covariance(2, 2)) / location.z();
 }
 
 }  // namespace
@@ -36,6 +150,12 @@ void LiftOptions::Check() const {
   }
   if (!(min_depth_m > 0.0) || !std::isfinite(min_depth_m)) {
     throw std::invalid_argument("LiftOptions.min_depth_m must be > 0");
+  }
+  if (!(fit_box_sigma >= 0.0) || !(fit_box_sigma_v >= 0.0) || !std::isfinite(fit_box_sigma) ||
+      !std::isfinite(fit_box_sigma_v) || !(fit_box_border_margin_px >= 0.0) ||
+      !std::isfinite(fit_box_border_margin_px)) {
+    throw std::invalid_argument("LiftOptions.fit_box_sigma, fit_box_sigma_v and fit_box_border_margin_px must be "
+                                "finite and >= 0");
   }
 }
 
@@ -208,6 +328,9 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
     msg << "lifted box centre depth " << location_in_cam.z()
         << " m is not in front of the camera";
     return Fail(result, LiftStatus::kBehindCamera, msg.str());
+  }
+  if (options.fit_keypoints) {
+    FitKeypoints(observation, cad_template, camera, alpha, options, &location_in_cam, &yaw, result);
   }
   result->box.location_in_cam = location_in_cam;
   result->box.dims = dims;

@@ -59,6 +59,23 @@ struct LiftOptions {
   // do not depend on the measured heights, so the mean is not pulled
   // towards the pairs measured too tall. Yaw (step 4) follows from the mean.
   bool combine_pairs = false;
+  // true: after steps 2-5, the location is fitted to every visible keypoint
+  // (not the pairs alone): the t minimising sum_j confidence_j |pi(t + R k_j)
+  // - uv_j|^2 at the yaw of t's own ray (step 4), by weighted linear least
+  // squares iterated from the pair lift's pose (a closed form per iteration,
+  // no solver; 3-6 iterations). Dims and alpha stay as given. The pair lift
+  // is kept (keypoints_fitted = 0) when fewer than two keypoints are visible,
+  // the fit is singular or it leaves the front of the camera.
+  bool fit_keypoints = false;
+  // > 0 (both): the fit also holds each side of the observation's 2D box
+  // that the image border does not cut (within fit_box_border_margin_px of
+  // it; needs a camera with an image size) against the box corner extreme on
+  // that side at the current pose, at this sigma (left and right; _v: top and
+  // bottom), in units of a confidence-1 keypoint's sigma: the refiner's box
+  // term (solver/residuals.h BoxFitError), linear at a fixed extreme corner.
+  double fit_box_sigma = 0.0;
+  double fit_box_sigma_v = 0.0;
+  double fit_box_border_margin_px = 2.0;
   void Check() const;  // throws std::invalid_argument
 };
 
@@ -75,9 +92,13 @@ struct LiftResult {
   // confidence 1: hypot(sigma_top, sigma_bottom) / h_p for one pair, D /
   // sqrt(sum of the weights) combined. Multiply by the keypoint sigma of
   // RefineOptions::noise for the relative depth sigma the keypoints give.
+  // With fit_keypoints, depth_m is the fitted location's z and the sigma
+  // sqrt(C_zz) / z, C the fit's (J^T W J)^-1; keypoints_fitted the keypoints
+  // in it (0: not fitted).
   double depth_m = 0.0;
   int pairs_combined = 0;
   double relative_depth_sigma_per_px = 0.0;
+  int keypoints_fitted = 0;
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };

@@ -413,6 +413,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
   by_class.threads = 1;
   by_class.score_mode = "class";
   by_class.visibility_threshold = 0.9;  // more hidden-pair fallbacks
+  by_class.lift_fit = "pair";           // the paper's lift, whose sigma this states
   DetectorOptions by_default = by_class;
   by_default.score_mode = "auto";
   const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
@@ -452,6 +453,69 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
   EXPECT_GT(lifted, 10);
   EXPECT_GT(fallbacks, 0) << "the hidden-pair fallback's sigmas are not tested";
   EXPECT_GT(reordered, 0) << "the geometric confidence never changed the ranking";
+}
+
+// DetectorOptions::lift_fit: the fits move the lift only (the same 2D
+// boxes and scores by class; with refine the same refined boxes, which start
+// from the pair lift), the box fit brings the lifted box's projected
+// rectangle onto the 2D box, and the lift's depth sigma is the fit's.
+TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
+  DetectorOptions pair;
+  pair.threads = 1;
+  pair.score_mode = "class";
+  pair.lift_fit = "pair";
+  DetectorOptions boxed = pair;
+  boxed.lift_fit = "keypoints_box";
+  EXPECT_EQ(DetectorOptions().lift_fit, "keypoints_box");
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
+  const double h_sigma =
+      Detector(std::string(source_dir) + "/models/keylift_small.pt", pair).covariance_dims_sigmas()(0);
+  int lifted = 0, fitted = 0;
+  double pair_gap = 0.0, fit_gap = 0.0;
+  const Camera camera = Camera::KittiDefault();
+  for (const auto& [a, b] : ShippedModelWithBoth("lift_fit", 4, 61, pair, boxed)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].box2d, b[i].box2d);
+      EXPECT_EQ(a[i].score, b[i].score);
+      ASSERT_EQ(a[i].has_box3d, b[i].has_box3d);
+      if (!b[i].has_box3d) continue;
+      ++lifted;
+      EXPECT_EQ(a[i].lift.keypoints_fitted, 0);
+      fitted += b[i].lift.keypoints_fitted > 0;
+      double smallest = 1e30;
+      for (int j = 0; j < kNumKeypoints; ++j) {
+        if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
+      }
+      const double sigma =
+          std::abs(b[i].lift.depth_m) * std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3), h_sigma);
+      EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
+      if (b[i].lift.keypoints_fitted > 0) EXPECT_EQ(b[i].lift.depth_m, b[i].box.location_in_cam.z());
+      const CutSides cut(b[i].box2d);
+      const auto rect_a = ProjectedRectangle(a[i].box, camera), rect_b = ProjectedRectangle(b[i].box, camera);
+      if (cut.any() || !rect_a || !rect_b) continue;
+      pair_gap += (*rect_a - a[i].box2d).cwiseAbs().sum();
+      fit_gap += (*rect_b - b[i].box2d).cwiseAbs().sum();
+    }
+  }
+  EXPECT_GT(lifted, 10);
+  EXPECT_GT(fitted, 0.9 * lifted);
+  EXPECT_LT(fit_gap, 0.5 * pair_gap) << "the box sides did not pull the fit";
+  // With refinement the refined boxes do not depend on the lift's fit.
+  pair.refine = boxed.refine = true;
+  int refined = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("lift_fit_refined", 3, 61, pair, boxed)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a[i].refined, b[i].refined);
+      if (!a[i].refined) continue;
+      ++refined;
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      EXPECT_EQ(a[i].box.yaw, b[i].box.yaw);
+    }
+  }
+  EXPECT_GT(refined, 5);
 }
 
 // DetectorOptions::covariance_dims_sigmas / covariance_shift_sigmas change

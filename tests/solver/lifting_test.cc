@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <iostream>
+#include <limits>
+#include <numeric>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -211,6 +213,151 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   ASSERT_TRUE(Lift(flat, t, camera, combined, &flat_combined));
   EXPECT_EQ(flat_combined.pairs_combined, 1);
   EXPECT_EQ(flat_combined.box.location_in_cam, flat_tallest.box.location_in_cam);
+}
+
+// The whitened reprojection error of the visible keypoints at a box.
+double KeypointResidual(const ObjectObservation& obs, const CadTemplate& t, const Camera& camera, const Box3d& box) {
+  double sum = 0.0;
+  for (int j = 0; j < kNumKeypoints; ++j) {
+    if (!obs.IsVisible(j)) continue;
+    sum += obs.confidence[j] * (camera.Project(box.PointInCamera(t.keypoints[j])) - obs.uv_in_image[j]).squaredNorm();
+  }
+  return sum;
+}
+
+TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
+  LiftOptions fit;
+  fit.fit_keypoints = true;
+  LiftOptions fit_box = fit;
+  fit_box.fit_box_sigma = 2.0;
+  fit_box.fit_box_sigma_v = 0.7;
+  LiftResult pair, fitted, boxed;
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &pair));
+  ASSERT_TRUE(Lift(obs, t, camera, fit, &fitted)) << fitted.message;
+  ASSERT_TRUE(Lift(obs, t, camera, fit_box, &boxed)) << boxed.message;
+  EXPECT_EQ(pair.keypoints_fitted, 0);
+  EXPECT_EQ(fitted.keypoints_fitted, kNumKeypoints);
+  EXPECT_EQ(boxed.keypoints_fitted, kNumKeypoints);
+  for (const LiftResult* r : {&fitted, &boxed}) {
+    EXPECT_LT((r->box.location_in_cam - truth.location_in_cam).norm(), 1e-8);
+    EXPECT_LT(std::abs(WrapAngle(r->box.yaw - truth.yaw)), 1e-9);
+    EXPECT_NEAR(r->depth_m, truth.location_in_cam.z(), 1e-8);
+  }
+  // The depth sigma is the keypoints' alone, with or without the box
+  // sides, and 14 keypoints are surer than one pair.
+  EXPECT_NEAR(boxed.relative_depth_sigma_per_px, fitted.relative_depth_sigma_per_px, 1e-12);
+  EXPECT_LT(fitted.relative_depth_sigma_per_px, 0.5 * pair.relative_depth_sigma_per_px);
+
+  // 1 px noise on every keypoint, 400 seeded draws at the same pose: the fit
+  // has a lower reprojection error than the pair lift in every draw, a
+  // smaller depth error on average, and its depth spread is its predicted
+  // sigma (per px of keypoint sigma at confidence 1, times the depth).
+  std::mt19937 rng(11);
+  std::vector<int> all(kNumKeypoints);
+  std::iota(all.begin(), all.end(), 0);
+  double pair_error = 0.0, fit_error = 0.0, fit_z2 = 0.0, predicted = 0.0;
+  const int draws = 400;
+  for (int i = 0; i < draws; ++i) {
+    ObjectObservation noisy = Observe(truth, t, camera, all, 1.0, &rng);
+    noisy.orientation = obs.orientation;
+    ASSERT_TRUE(Lift(noisy, t, camera, LiftOptions(), &pair));
+    ASSERT_TRUE(Lift(noisy, t, camera, fit, &fitted));
+    EXPECT_LT(KeypointResidual(noisy, t, camera, fitted.box), KeypointResidual(noisy, t, camera, pair.box));
+    const double dz = fitted.box.location_in_cam.z() - truth.location_in_cam.z();
+    pair_error += std::abs(pair.box.location_in_cam.z() - truth.location_in_cam.z());
+    fit_error += std::abs(dz);
+    fit_z2 += dz * dz;
+    predicted += fitted.relative_depth_sigma_per_px * fitted.depth_m;
+  }
+  EXPECT_LT(fit_error, 0.5 * pair_error);
+  const double spread = std::sqrt(fit_z2 / draws);
+  EXPECT_NEAR(spread / (predicted / draws), 1.0, 0.15) << spread << " m against " << predicted / draws;
+}
+
+TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
+  // Every keypoint 3 px too low (a shared shift the keypoints cannot see):
+  // the surer the exact 2D box's sides, the closer the fitted box's
+  // projected rectangle is to the 2D box, and the nearer the truth.
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
+  ObjectObservation shifted = obs;
+  for (Eigen::Vector2d& uv : shifted.uv_in_image) uv.y() += 3.0;
+  LiftOptions fit;
+  fit.fit_keypoints = true;
+  double previous_gap = std::numeric_limits<double>::infinity(), first_error = 0.0, last_error = 0.0;
+  for (double sigma : {0.0, 1.0, 0.25, 0.05}) {
+    LiftOptions o = fit;
+    o.fit_box_sigma = o.fit_box_sigma_v = sigma;
+    LiftResult r;
+    ASSERT_TRUE(Lift(shifted, t, camera, o, &r)) << r.message;
+    const double gap = (*ProjectedRectangle(r.box, camera) - *obs.box2d).cwiseAbs().maxCoeff();
+    EXPECT_LT(gap, previous_gap) << "box sigma " << sigma;
+    previous_gap = gap;
+    last_error = (r.box.location_in_cam - truth.location_in_cam).norm();
+    if (sigma == 0.0) first_error = last_error;
+  }
+  EXPECT_LT(previous_gap, 0.1);
+  EXPECT_LT(last_error, 0.5 * first_error);
+  // Without an image size the border cannot be checked: no box sides.
+  const Camera no_size(camera.projection());
+  LiftOptions o = fit;
+  o.fit_box_sigma = o.fit_box_sigma_v = 0.25;
+  LiftResult with_box, without_size, keypoints_only;
+  ASSERT_TRUE(Lift(shifted, t, no_size, o, &without_size));
+  ASSERT_TRUE(Lift(shifted, t, no_size, fit, &keypoints_only));
+  EXPECT_EQ(without_size.box.location_in_cam, keypoints_only.box.location_in_cam);
+  o.fit_box_sigma = -1.0;
+  EXPECT_THROW(Lift(shifted, t, camera, o, &with_box), std::invalid_argument);
+  o.fit_box_sigma = std::nan("");
+  EXPECT_THROW(Lift(shifted, t, camera, o, &with_box), std::invalid_argument);
+}
+
+TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
+  // Only the tallest pair visible: two keypoints, four equations, exact.
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
+  LiftResult pair;
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &pair));
+  const VerticalPair& tallest = kVerticalPairs[pair.vertical_pair];
+  ObjectObservation two = obs;
+  two.confidence.fill(0.0);
+  two.confidence[tallest.top] = two.confidence[tallest.bottom] = 1.0;
+  LiftOptions fit;
+  fit.fit_keypoints = true;
+  LiftResult fitted;
+  ASSERT_TRUE(Lift(two, t, camera, fit, &fitted));
+  EXPECT_EQ(fitted.keypoints_fitted, 2);
+  EXPECT_LT((fitted.box.location_in_cam - truth.location_in_cam).norm(), 1e-8);
+  // Every vertical pair 40 % too short: the tallest one's line is 67 % too
+  // far (beyond the box centre's true depth), the fit to every keypoint
+  // nearer (the wheels and headlights are exact). With
+  // min_depth_m between the fitted centre's depth and the pair lift's line
+  // and centre the fit leaves the allowed depths, and the pair lift is kept
+  // as it is.
+  ObjectObservation short_pair = obs;
+  for (const VerticalPair& p : kVerticalPairs) {
+    const Eigen::Vector2d mid = 0.5 * (obs.uv_in_image[p.top] + obs.uv_in_image[p.bottom]);
+    for (int j : {p.top, p.bottom}) short_pair.uv_in_image[j] = mid + 0.6 * (obs.uv_in_image[j] - mid);
+  }
+  LiftResult far, near;
+  ASSERT_TRUE(Lift(short_pair, t, camera, LiftOptions(), &far));
+  ASSERT_TRUE(Lift(short_pair, t, camera, fit, &near));
+  ASSERT_GT(near.keypoints_fitted, 0);
+  const double far_z = std::min(far.pair_depth_m, far.box.location_in_cam.z());
+  ASSERT_LT(near.box.location_in_cam.z() + 0.5, far_z);
+  LiftOptions deep = fit;
+  deep.min_depth_m = far_z - 0.25;
+  LiftResult kept, kept_pair;
+  deep.fit_keypoints = false;
+  ASSERT_TRUE(Lift(short_pair, t, camera, deep, &kept_pair));
+  deep.fit_keypoints = true;
+  ASSERT_TRUE(Lift(short_pair, t, camera, deep, &kept)) << kept.message;
+  EXPECT_EQ(kept.keypoints_fitted, 0);
+  EXPECT_EQ(kept.box.location_in_cam, kept_pair.box.location_in_cam);
+  EXPECT_EQ(kept.depth_m, kept_pair.depth_m);
+  EXPECT_EQ(kept.relative_depth_sigma_per_px, kept_pair.relative_depth_sigma_per_px);
 }
 
 TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
