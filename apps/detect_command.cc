@@ -76,19 +76,26 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
                       {"lift_status", LiftStatusName(d.lift.status)}};
   if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
   if (d.lift_depth_sigma_m > 0.0) j["lift_depth_sigma_m"] = d.lift_depth_sigma_m;
+  if (d.lift.status == LiftStatus::kOk) j["lift_keypoints_fitted"] = d.lift.keypoints_fitted;  // 0: pair lift
   if (d.has_box3d) j["geometric_confidence"] = d.geometric_confidence;
   if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
   if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
+  auto matrix_json = [](const Eigen::Matrix4d& m) {
+    nlohmann::json values = nlohmann::json::array();
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 4; ++c) values.push_back(m(r, c));
+    }
+    return values;
+  };
+  if (d.lift_covariance) j["lift_covariance_xyz_yaw"] = matrix_json(*d.lift_covariance);
+  if (!d.refined && d.ground_corrected) {  // --frame-ground without --refine moved the lifted box
+    j["ground_corrected"] = BoxJson(d.box);
+    j["ground_scale"] = d.ground_scale;
+  }
   if (d.refined) {
     j["refined"] = BoxJson(d.refinement.box);
     j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
-    if (d.refinement.covariance) {
-      nlohmann::json cov = nlohmann::json::array();
-      for (int r = 0; r < 4; ++r) {
-        for (int c = 0; c < 4; ++c) cov.push_back((*d.refinement.covariance)(r, c));
-      }
-      j["covariance_xyz_yaw"] = cov;
-    }
+    if (d.refinement.covariance) j["covariance_xyz_yaw"] = matrix_json(*d.refinement.covariance);
     if (d.ground_corrected) j["ground_scale"] = d.ground_scale;  // --frame-ground moved "refined"
   }
   return j;
@@ -226,8 +233,9 @@ int RunDetect(int argc, char** argv) {
                  "refinement: camera height above the ground, m (KITTI 1.65)")
       ->capture_default_str()->check(CLI::Range(0.1, 100.0));
   app.add_flag("--frame-ground", options.frame_ground,
-               "refinement: fit one ground plane per frame to its cars (--camera-height below the camera,\n"
-               "tilt fitted) and correct each car's scale towards the plane of the others (solver/frame_ground.h)");
+               "fit one ground plane per frame to its refined cars (without --refine, its fitted lifts;\n"
+               "--camera-height below the camera, tilt fitted) and correct each car's scale towards the plane\n"
+               "of the others (solver/frame_ground.h)");
   app.add_option("--frame-ground-sigma", options.frame_ground_options.height_sigma_m,
                  "--frame-ground: sigma of the ground's height under a car beyond what the fitted tilt explains, m")
       ->capture_default_str()->check(CLI::Range(0.001, 10.0));
@@ -271,7 +279,9 @@ int RunDetect(int argc, char** argv) {
   options.hidden_pair_fallback = !no_fallback;
   options.frame_ground_options.camera_height_m = options.refine_options.priors.ground_offset_m;
   options.frame_ground_options.tilt_sigma_rad = tilt_sigma_deg * M_PI / 180.0;
-  if (options.frame_ground && !options.refine) throw UsageError("--frame-ground needs --refine");
+  if (options.frame_ground && !options.refine && options.lift_fit == "pair") {
+    throw UsageError("--frame-ground needs --refine or a lift fit (--lift-fit keypoints or keypoints_box)");
+  }
   if (options.frame_ground && options.refine_options.priors.use_ground_plane) {
     throw UsageError("--frame-ground and --ground both use the ground: give one (the frame's plane would count "
                      "each car's ground prior twice)");

@@ -88,7 +88,9 @@ void DetectorOptions::Check() const {
   }
   refine_options.Check();
   frame_ground_options.Check();
-  if (frame_ground && !refine) throw std::invalid_argument("detector: frame_ground needs refine");
+  if (frame_ground && !refine && lift_fit == "pair") {
+    throw std::invalid_argument("detector: frame_ground needs refine or a lift fit (lift_fit keypoints or keypoints_box)");
+  }
   const bool custom = input_width != 0 || input_height != 0;
   if (custom && (input_width < 32 || input_height < 32 || input_width % 32 != 0 || input_height % 32 != 0)) {
     throw std::invalid_argument("detector: input size " + std::to_string(input_width) + "x" +
@@ -359,6 +361,15 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // With refinement only a refined covariance gives a geometric
       // confidence: the lift's sigma is of another scale.
       if (!impl_->options.refine) d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
+      if (!impl_->options.refine && d.lift.keypoints_fitted > 0) {
+        const double s = std::min(min_sigma, 1e3);
+        const Eigen::Vector3d& t = d.box.location_in_cam;
+        Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
+        c.topLeftCorner<3, 3>() = s * s * d.lift.location_covariance_per_px2 +
+                                  impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
+        c(3, 3) = d.orientation.sigma * d.orientation.sigma;
+        d.lift_covariance = c;
+      }
     }
     const auto refine_start = Clock::now();
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
@@ -399,18 +410,21 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     const auto ground_start = Clock::now();
     std::vector<FrameGroundObject> objects;
     std::vector<Detection*> owners;
+    // The refined cars, or without refinement the fitted lifts.
+    const bool refined = impl_->options.refine;
     for (Detection& d : detections) {
-      if (!d.refined || !d.refinement.covariance) continue;
-      objects.push_back({d.box, *d.refinement.covariance,
-                         d.class_score >= impl_->options.frame_ground_min_class_score});
+      const std::optional<Eigen::Matrix4d>& covariance = refined ? d.refinement.covariance : d.lift_covariance;
+      if ((refined && !d.refined) || !d.has_box3d || !covariance) continue;
+      objects.push_back({d.box, *covariance, d.class_score >= impl_->options.frame_ground_min_class_score});
       owners.push_back(&d);
     }
     const FrameGroundResult ground = ApplyFrameGround(objects, impl_->options.frame_ground_options);
     for (size_t k = 0; k < owners.size(); ++k) {
       if (!ground.applied[k] || !Plausible(ground.boxes[k])) continue;
       Detection& d = *owners[k];
-      d.box = d.refinement.box = ground.boxes[k];
-      d.refinement.covariance = ground.covariances[k];
+      d.box = ground.boxes[k];
+      (refined ? d.refinement.covariance : d.lift_covariance) = ground.covariances[k];
+      if (refined) d.refinement.box = ground.boxes[k];
       d.ground_corrected = true;
       d.ground_scale = ground.scale[k];
       if (ground.covariances[k](2, 2) >= 0.0) {

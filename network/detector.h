@@ -117,7 +117,9 @@ struct DetectorOptions {
   // (those with class score >= frame_ground_min_class_score) as a measurement
   // of its scale, which corrects its location, dims and covariance. Needs
   // refine and the covariance (refine_options.covariance.compute, which the
-  // geometric scores imply).
+  // geometric scores imply), or, without refine, a lift fit (lift_fit !=
+  // "pair"): then the cars are the fitted lifts, with the covariance
+  // Detection::lift_covariance.
   bool frame_ground = false;
   // The covariance assumes a plane height sigma of 0.1 m where the update
   // weighs it at 0.05 m: on the 200 synth_val_p frames the frame ground's
@@ -188,8 +190,14 @@ struct Detection {
   std::array<bool, kNumKeypoints> keypoint_used{};
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
-  // DetectorOptions::frame_ground corrected the refined box (and its
-  // covariance) by this factor of scale.
+  // Without refine, with a lift fit: the covariance of the fitted lift's
+  // [x, y, z, yaw], the fit's (keypoints at their sigmas, no box sides) plus
+  // a scale error of the calibrated height sigma along the location's ray,
+  // and the orientation's sigma for yaw (uncorrelated). What frame_ground
+  // weighs; unset otherwise.
+  std::optional<Eigen::Matrix4d> lift_covariance;
+  // DetectorOptions::frame_ground corrected the refined box (without refine,
+  // the lifted one; and its covariance) by this factor of scale.
   bool ground_corrected = false;
   double ground_scale = 1.0;
   bool has_box3d = false;                // lift (or refinement) succeeded

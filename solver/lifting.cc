@@ -129,6 +129,7 @@ void FitKeypoints(const ObjectObservation& observation,
   result->keypoints_fitted = static_cast<int>(points.size());
   result->depth_m = location.z();
   result->relative_depth_sigma_per_px = std::sqrt(covariance(2, 2)) / location.z();
+  result->location_covariance_per_px2 = covariance;
 }
 
 }  // namespace

@@ -99,6 +99,10 @@ struct LiftResult {
   int pairs_combined = 0;
   double relative_depth_sigma_per_px = 0.0;
   int keypoints_fitted = 0;
+  // With keypoints_fitted > 0: the fitted location's covariance from the
+  // keypoints alone, (J^T W J)^-1 in m^2 per px^2 of keypoint sigma at
+  // confidence 1 (zero otherwise).
+  Eigen::Matrix3d location_covariance_per_px2 = Eigen::Matrix3d::Zero();
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };

@@ -81,7 +81,7 @@ TEST(DetectCommand, SynthToDetectToEval) {
   EXPECT_GT(ap2d, 60.0);
   EXPECT_GT(bev05, 2.0);
   // Every frame has its JSON and picture; refined cars carry a covariance.
-  int refined = 0, with_confidence = 0;
+  int refined = 0, with_confidence = 0, fitted_cars = 0;
   for (const kitti::EvalFrame& f : frames) {
     const std::string json_path = out + "/json/" + f.id + ".json";
     std::ifstream in(json_path);
@@ -92,7 +92,13 @@ TEST(DetectCommand, SynthToDetectToEval) {
       // keypoints in use has no lifted box (the lift needs a vertical pair).
       int used = 0;
       for (const auto& k : o.at("keypoints")) used += k.at("used").get<bool>();
-      if (o.contains("lifted")) EXPECT_GE(used, 2) << json_path;
+      if (o.contains("lifted")) {
+        EXPECT_GE(used, 2) << json_path;
+        // The default lift fit uses every keypoint in use, or none (kept the pair lift).
+        const int fitted = o.at("lift_keypoints_fitted").get<int>();
+        EXPECT_TRUE(fitted == 0 || fitted == used) << json_path << ": " << fitted << " of " << used;
+        fitted_cars += fitted > 0;
+      }
       // A car with a 3D box (a KITTI row with dims) carries the lift's depth
       // sigma and the geometric confidence that ranks it, in (0, 1).
       if (o.contains("geometric_confidence")) {
@@ -113,6 +119,7 @@ TEST(DetectCommand, SynthToDetectToEval) {
   }
   EXPECT_GT(refined, 100);
   EXPECT_GE(with_confidence, refined);
+  EXPECT_GT(fitted_cars, 0);
 }
 
 // One folder: a good frame, a corrupt PNG, a frame without calib, a smaller
@@ -376,8 +383,12 @@ TEST(DetectCommand, UsageErrors) {
     }
   };
   EXPECT_FALSE(usage_error({"--lift-pairs", "combined"}));
+  EXPECT_FALSE(usage_error({"--lift-fit", "pair"}));
+  EXPECT_FALSE(usage_error({"--lift-fit", "keypoints"}));
+  EXPECT_TRUE(usage_error({"--lift-fit", "box"}));
   EXPECT_FALSE(usage_error({"--score", "geometric"}));  // the lift's sigma without --refine
-  EXPECT_TRUE(usage_error({"--frame-ground"}));          // the control: this one needs --refine
+  EXPECT_FALSE(usage_error({"--frame-ground"}));  // the default lift fit gives it a covariance
+  EXPECT_TRUE(usage_error({"--frame-ground", "--lift-fit", "pair"}));  // the control: this needs --refine
   EXPECT_NE(run({"--covariance-dims-sigma", "0.1,0.1,0.1", "--covariance-shift-sigma", "0.5,0.2"}), 2);
   EXPECT_EQ(run({"--covariance-dims-sigma", "0.1,0.1"}), 2);
   EXPECT_EQ(run({"--covariance-shift-sigma", "-1,0"}), 2);
@@ -388,7 +399,7 @@ TEST(DetectCommand, UsageErrors) {
                                        dir.path(), "--refine", "--frame-ground", "--ground"}),
                UsageError);
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",
-                                       dir.path(), "--frame-ground"}),
+                                       dir.path(), "--frame-ground", "--lift-fit", "pair"}),
                UsageError);
   // No box term on the sides but one on the top and bottom: refused.
   EXPECT_THROW(RunCommand(&RunDetect, {"detect", "--images", dir.path(), "--calib", dir.path(), "--out",

@@ -650,7 +650,63 @@ TEST(DetectorTest, FrameGroundRescalesRefinedBoxesAndNarrowsTheirDepth) {
   EXPECT_GT(corrected, 0) << "no detection was corrected: the test compares nothing";
   EXPECT_GT(moved, 0);
   options.refine = false;
+  options.lift_fit = "pair";  // no covariance to weigh the cars by
   EXPECT_THROW(options.Check(), std::invalid_argument);
+  options.lift_fit = "keypoints";
+  EXPECT_NO_THROW(options.Check());
+}
+
+// Without refinement the frame ground corrects the fitted lifts, weighed by
+// Detection::lift_covariance: the fit's keypoint covariance at the smallest
+// keypoint sigma, a scale error of the calibrated height sigma along the
+// ray, and the orientation's sigma.
+TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
+  DetectorOptions plain;
+  plain.threads = 1;
+  DetectorOptions options = plain;
+  options.frame_ground = true;
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
+  const double h_sigma =
+      Detector(std::string(source_dir) + "/models/keylift_small.pt", plain).covariance_dims_sigmas()(0);
+  int corrected = 0, moved = 0, with_covariance = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("frame_ground_lift", 3, 31, options, plain)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].class_score, b[i].class_score);
+      EXPECT_FALSE(b[i].ground_corrected);
+      ASSERT_EQ(b[i].lift_covariance.has_value(), b[i].has_box3d && b[i].lift.keypoints_fitted > 0);
+      if (b[i].lift_covariance) {
+        ++with_covariance;
+        double smallest = 1e30;
+        for (int j = 0; j < kNumKeypoints; ++j) {
+          if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
+        }
+        const Eigen::Vector3d& t = b[i].box.location_in_cam;
+        const Eigen::Matrix3d expected = std::pow(std::min(smallest, 1e3), 2) * b[i].lift.location_covariance_per_px2 +
+                                         h_sigma * h_sigma * t * t.transpose();
+        EXPECT_LT((b[i].lift_covariance->topLeftCorner<3, 3>() - expected).norm(), 1e-9 * expected.norm());
+        EXPECT_NEAR((*b[i].lift_covariance)(3, 3), std::pow(b[i].orientation.sigma, 2), 1e-15);
+        EXPECT_TRUE((b[i].lift_covariance->topRightCorner<3, 1>().isZero(0.0)));
+      }
+      if (!a[i].ground_corrected) {
+        if (a[i].has_box3d) {
+          EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+        }
+        continue;
+      }
+      ++corrected;
+      EXPECT_FALSE(a[i].refined);
+      EXPECT_EQ(a[i].lift.box.location_in_cam, b[i].box.location_in_cam);  // the lift itself stays
+      EXPECT_NEAR(a[i].box.dims.h, b[i].box.dims.h * a[i].ground_scale, 1e-9);
+      EXPECT_NEAR(a[i].box.dims.l, b[i].box.dims.l * a[i].ground_scale, 1e-9);
+      EXPECT_LE((*a[i].lift_covariance)(2, 2), (*b[i].lift_covariance)(2, 2) * (1 + 1e-9));
+      moved += std::abs(a[i].ground_scale - 1.0) > 0.01;
+    }
+  }
+  EXPECT_GT(with_covariance, 10);
+  EXPECT_GT(corrected, 0) << "no detection was corrected: the test compares nothing";
+  EXPECT_GT(moved, 0);
 }
 
 TEST(OverfitTest, FourFramesFitBelowTwoPixelsAndAbove90Ap) {
