@@ -304,6 +304,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     // The box sides' sigmas in the lift's unit, a confidence-1 keypoint's.
     LiftOptions lift_options = refine_options.lift;
     lift_options.fit_keypoints = lift_options.fit_keypoints || impl_->options.lift_fit != "pair";
+    if (impl_->options.lift_fit != "pair") lift_options.fit_huber = refine_options.noise.keypoint_huber;
     if (impl_->options.lift_fit == "keypoints_box" && refine_options.noise.use_box_fit) {
       const auto& noise = refine_options.noise;
       lift_options.fit_box_sigma = noise.box_sigma_px / std::min(min_sigma, 1e3);

@@ -63,19 +63,33 @@ void FitKeypoints(const ObjectObservation& observation,
     Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
     // One equation: image coordinate `axis` of the point at `offset` from
     // the location is `target`, at `sigma`.
-    auto add = [&](const Eigen::Vector3d& offset, int axis, double target, double sigma) {
+    // `robust`: the weight of the point's robust loss at the current location.
+    auto add = [&](const Eigen::Vector3d& offset, int axis, double target, double sigma, double robust) {
       const double w = projection.row(2).head<3>().dot(location + offset) + projection(2, 3);
       if (!(w > 0.0)) return false;
-      const double weight = 1.0 / (sigma * sigma * w * w);
+      const double weight = robust / (sigma * sigma * w * w);
       const Eigen::Vector4d row = projection.row(axis).transpose() - target * projection.row(2).transpose();
       const Eigen::Vector3d a = row.head<3>();
       normal += weight * a * a.transpose();
       rhs -= weight * a * (a.dot(offset) + row(3));
       return true;
     };
+    // Huber's weight (iteratively reweighted least squares) at a whitened
+    // residual norm; none in the first iteration, which starts from the pair lift.
+    auto huber = [&](double residual) {
+      return options.fit_huber > 0.0 && iteration > 0 && residual > options.fit_huber ? options.fit_huber / residual
+                                                                                        : 1.0;
+    };
+    auto project = [&](const Eigen::Vector3d& offset) {
+      const Eigen::Vector3d x = projection * (location + offset).homogeneous();
+      return Eigen::Vector2d(x.head<2>() / x.z());
+    };
     for (const Point& point : points) {
       const Eigen::Vector3d offset = rotation * point.in_obj;
-      if (!add(offset, 0, point.uv.x(), point.sigma) || !add(offset, 1, point.uv.y(), point.sigma)) return;
+      const double robust = huber((project(offset) - point.uv).norm() / point.sigma);
+      if (!add(offset, 0, point.uv.x(), point.sigma, robust) || !add(offset, 1, point.uv.y(), point.sigma, robust)) {
+        return;
+      }
     }
     keypoint_normal = normal;
     if (use_box) {
@@ -103,7 +117,8 @@ void FitKeypoints(const ObjectObservation& observation,
           for (int c = 1; c < 8; ++c) {
             if (side < 2 ? uv[c](axis) < uv[extreme](axis) : uv[c](axis) > uv[extreme](axis)) extreme = c;
           }
-          add(offsets[extreme], axis, box(side), axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v);
+          const double sigma = axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v;
+          add(offsets[extreme], axis, box(side), sigma, huber(std::abs(uv[extreme](axis) - box(side)) / sigma));
         }
       }
     }
@@ -154,9 +169,9 @@ void LiftOptions::Check() const {
   }
   if (!(fit_box_sigma >= 0.0) || !(fit_box_sigma_v >= 0.0) || !std::isfinite(fit_box_sigma) ||
       !std::isfinite(fit_box_sigma_v) || !(fit_box_border_margin_px >= 0.0) ||
-      !std::isfinite(fit_box_border_margin_px)) {
-    throw std::invalid_argument("LiftOptions.fit_box_sigma, fit_box_sigma_v and fit_box_border_margin_px must be "
-                                "finite and >= 0");
+      !std::isfinite(fit_box_border_margin_px) || !(fit_huber >= 0.0) || !std::isfinite(fit_huber)) {
+    throw std::invalid_argument("LiftOptions.fit_box_sigma, fit_box_sigma_v, fit_box_border_margin_px and fit_huber "
+                                "must be finite and >= 0");
   }
 }
 

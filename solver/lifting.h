@@ -76,6 +76,11 @@ struct LiftOptions {
   double fit_box_sigma = 0.0;
   double fit_box_sigma_v = 0.0;
   double fit_box_border_margin_px = 2.0;
+  // > 0: Huber's loss at this many sigmas on each keypoint's (2D) and each
+  // box side's whitened residual, by iteratively reweighted least squares
+  // from the second iteration on (the refiner's RefineOptions::Noise
+  // keypoint_huber and box_huber, 2, in keylift detect); 0: plain least squares.
+  double fit_huber = 0.0;
   void Check() const;  // throws std::invalid_argument
 };
 

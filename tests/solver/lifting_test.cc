@@ -314,6 +314,37 @@ TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
   EXPECT_THROW(Lift(shifted, t, camera, o, &with_box), std::invalid_argument);
 }
 
+TEST(Lift, KeypointFitWithHuberResistsAnOutlier) {
+  // One keypoint 40 px off: plain least squares follows it, Huber's loss at
+  // 2 sigmas (the refiner's) much less; noise-free, both are exact.
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
+  LiftOptions plain;
+  plain.fit_keypoints = true;
+  LiftOptions robust = plain;
+  robust.fit_huber = 2.0;
+  LiftResult exact;
+  ASSERT_TRUE(Lift(obs, t, camera, robust, &exact));
+  EXPECT_LT((exact.box.location_in_cam - truth.location_in_cam).norm(), 1e-8);
+  LiftResult pair;
+  ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &pair));
+  ObjectObservation outlier = obs;
+  int far_off = 0;  // a keypoint outside the tallest pair
+  while (far_off == kVerticalPairs[pair.vertical_pair].top || far_off == kVerticalPairs[pair.vertical_pair].bottom) {
+    ++far_off;
+  }
+  outlier.uv_in_image[far_off] += Eigen::Vector2d(40.0, 0.0);
+  LiftResult followed, resisted;
+  ASSERT_TRUE(Lift(outlier, t, camera, plain, &followed));
+  ASSERT_TRUE(Lift(outlier, t, camera, robust, &resisted));
+  const double plain_error = (followed.box.location_in_cam - truth.location_in_cam).norm();
+  const double robust_error = (resisted.box.location_in_cam - truth.location_in_cam).norm();
+  EXPECT_GT(plain_error, 0.05);
+  EXPECT_LT(robust_error, 0.4 * plain_error) << plain_error;
+  robust.fit_huber = -1.0;
+  EXPECT_THROW(Lift(obs, t, camera, robust, &resisted), std::invalid_argument);
+}
+
 TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
   // Only the tallest pair visible: two keypoints, four equations, exact.
   const FrontLeftCar car;
