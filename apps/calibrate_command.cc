@@ -55,7 +55,8 @@ int RunCalibrate(int argc, char** argv) {
                "label_2 and keypoints_2) and writes the model with it: the relative error of its\n"
                "dimensions and the keypoint shift its cars share, which keylift detect --refine adds\n"
                "to the covariance (the height's also widens the lift's depth sigma that ranks unrefined\n"
-               "detections; network/calibration.h). Use frames the model was not trained on,\n"
+               "detections), and the scale of its orientation spreads, which the detector applies\n"
+               "(network/calibration.h). Use frames the model was not trained on,\n"
                "and not the frames you report on.",
                "keylift calibrate"};
   std::string model_path = network::DefaultModelPath(), kitti_root, split, out_path, report_path;
@@ -76,6 +77,9 @@ int RunCalibrate(int argc, char** argv) {
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
   if (fs::is_directory(out_path)) throw UsageError("--out " + out_path + " is a folder; give the model file to write");
 
+  // The orientation spreads as the heads give them: the calibration
+  // measures their scale (a model calibrated before keeps no say in it).
+  options.orientation_sigma_scale = 1.0;
   const network::Detector detector(model_path, options);
   const kitti::Dataset dataset(kitti_root);
   std::vector<std::string> ids = split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(split);
@@ -114,9 +118,11 @@ int RunCalibrate(int argc, char** argv) {
               Pair(c.measured_shift).c_str(), Pair(c.independent_shift).c_str(), Pair(c.shift_sigmas).c_str());
   std::printf("  keypoint sigmas: spread about each car's mean / sigma^2 = %.3f (1 = calibrated, < 1 too wide)\n",
               c.keypoint_sigma_ratio);
+  std::printf("  orientation: median |alpha error| / spread / 0.6745 = %.3f, the spreads' scale (1 = calibrated)\n",
+              c.orientation_sigma_scale);
   if (const auto& previous = detector.calibration()) {
-    std::printf("  replaces dims %s, shift %s (%s)\n", Triple(previous->dims_sigmas).c_str(),
-                Pair(previous->shift_sigmas).c_str(), previous->source.c_str());
+    std::printf("  replaces dims %s, shift %s, orientation scale %.3f (%s)\n", Triple(previous->dims_sigmas).c_str(),
+                Pair(previous->shift_sigmas).c_str(), previous->orientation_sigma_scale, previous->source.c_str());
   }
   network::WriteCalibratedModel(model_path, c, out_path);
   if (!report_path.empty()) {

@@ -9,6 +9,7 @@
 
 #include "kitti/box_overlap.h"
 #include "network/detector.h"
+#include "solver/geometry.h"
 #include "util/json_file.h"
 #include "util/statistics.h"
 
@@ -60,6 +61,9 @@ void CovarianceCalibration::Check() const {
   if (!dims_log_bias.allFinite() || !measured_shift.allFinite() || !independent_shift.allFinite() || !std::isfinite(keypoint_sigma_ratio)) {
     fail("dims_log_bias, independent_shift and keypoint_sigma_ratio must be finite");
   }
+  if (!(orientation_sigma_scale > 0.0) || !std::isfinite(orientation_sigma_scale)) {
+    fail("orientation_sigma_scale must be finite and > 0");
+  }
   if (frames < 0 || matched_cars < 0 || shift_cars < 0 || shift_cars > matched_cars) {
     fail("counts must be >= 0, with shift_cars <= matched_cars");
   }
@@ -75,7 +79,8 @@ std::string CalibrationToJson(const CovarianceCalibration& c) {
                          {"dims_log_bias", Array<3>(c.dims_log_bias)},
                          {"measured_shift", Array<2>(c.measured_shift)},
                          {"independent_shift", Array<2>(c.independent_shift)},
-                         {"keypoint_sigma_ratio", c.keypoint_sigma_ratio}})
+                         {"keypoint_sigma_ratio", c.keypoint_sigma_ratio},
+                         {"orientation_sigma_scale", c.orientation_sigma_scale}})
       .dump();
 }
 
@@ -94,6 +99,9 @@ CovarianceCalibration CalibrationFromJson(const std::string& text, const std::st
     c.measured_shift = FromArray<2>(root, "measured_shift");
     c.independent_shift = FromArray<2>(root, "independent_shift");
     c.keypoint_sigma_ratio = root.at("keypoint_sigma_ratio").get<double>();
+    if (root.contains("orientation_sigma_scale")) {
+      c.orientation_sigma_scale = root.at("orientation_sigma_scale").get<double>();
+    }
     c.Check();
   } catch (const std::exception& e) {
     throw std::runtime_error(where + ": bad covariance calibration: " + e.what());
@@ -140,6 +148,10 @@ void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
       continue;
     }
     for (int k = 0; k < 3; ++k) log_ratio_[k].push_back(log_ratio(k));
+    const double alpha_error = std::abs(WrapAngle(d.orientation.alpha - ground_truth[best].alpha));
+    if (d.orientation.sigma > 0.0 && std::isfinite(alpha_error)) {
+      orientation_z_.push_back(alpha_error / d.orientation.sigma);
+    }
     const kitti::KeypointLabel& label = keypoints[best];
     if (!label.labelled()) continue;
     // The detector's shift is keypoint_shift_sigma_px = shift_sigmas * the
@@ -208,6 +220,11 @@ CovarianceCalibration CalibrationAccumulator::Finish(const std::string& source) 
     c.shift_sigmas(k) = std::sqrt(std::max(0.0, measured * measured - c.independent_shift(k) * c.independent_shift(k)));
   }
   c.keypoint_sigma_ratio = 0.5 * (scale2(0) + scale2(1));
+  // The median of |z| of a unit Gaussian is 0.6745; a scale of 0 (every
+  // alpha exact) is floored so that the detector's sigmas stay positive.
+  if (static_cast<int>(orientation_z_.size()) >= kMinCars) {
+    c.orientation_sigma_scale = std::max(Median(orientation_z_) / 0.6744897501960817, 1e-3);
+  }
   c.Check();
   return c;
 }

@@ -28,6 +28,11 @@
 //   the cars is independent_shift^2, and the keypoint sigmas already put it
 //   in the covariance, so the shared part is
 //   shift_sigmas = sqrt(max(0, measured_shift^2 - independent_shift^2)).
+// - orientation: |wrap(alpha_hat - alpha)| / sigma of the orientation head's
+//   circular mean and spread (OrientationPrior::FromBins, before any
+//   calibration); orientation_sigma_scale = its median / 0.6745 (1 when the
+//   spread is a calibrated Gaussian sigma; the median ignores the front/back
+//   flips' tail). The detector multiplies each spread by it.
 // Cars whose predicted dims are not finite and positive are skipped.
 // Use frames the model was not trained on, and not the frames you report on.
 // No torch in this header.
@@ -63,13 +68,17 @@ struct CovarianceCalibration {
   // sum (error - car's mean)^2 / sigma^2 over (n - 1) per car, 1 when they are
   // calibrated (the shared shift does not enter it; above 1: too narrow).
   double keypoint_sigma_ratio = 0.0;
+  // -> DetectorOptions::orientation_sigma_scale (see the file comment); 1
+  // for a calibration written before it was measured.
+  double orientation_sigma_scale = 1.0;
   void Check() const;  // finite, sigmas >= 0; throws std::invalid_argument
 };
 
 // The JSON stored in model files:
 // {"dims_sigmas": [h, w, l], "shift_sigmas": [u, v], "source": ..., "frames": ...,
 //  "matched_cars": ..., "shift_cars": ..., "dims_log_bias": [...],
-//  "measured_shift": [...], "independent_shift": [...], "keypoint_sigma_ratio": ...}.
+//  "measured_shift": [...], "independent_shift": [...], "keypoint_sigma_ratio": ...,
+//  "orientation_sigma_scale": ...} (the last optional, 1 when absent).
 // FromJson throws std::runtime_error("where: bad covariance calibration: ...").
 std::string CalibrationToJson(const CovarianceCalibration& calibration);
 CovarianceCalibration CalibrationFromJson(const std::string& text, const std::string& where);
@@ -101,6 +110,7 @@ class CalibrationAccumulator {
   std::vector<double> log_ratio_[3];
   std::vector<double> shift_[2];            // per car: normalised mean error
   std::vector<double> inverse_information_; // per car: 1 / (m^2 sum 1/sigma_j^2)
+  std::vector<double> orientation_z_;       // per car: |alpha error| / sigma
   double chi2_[2] = {0.0, 0.0};             // spread about each car's mean
   int dof_ = 0;
   int skipped_ = 0;

@@ -66,6 +66,10 @@ void DetectorOptions::Check() const {
     throw std::invalid_argument("detector: score_mode = '" + score_mode +
                                 "' (auto, class, geometric or class_geometric)");
   }
+  if (orientation_sigma_scale && !(*orientation_sigma_scale > 0.0 && std::isfinite(*orientation_sigma_scale))) {
+    throw std::invalid_argument("detector: orientation_sigma_scale = " + std::to_string(*orientation_sigma_scale) +
+                                " (must be finite and > 0)");
+  }
   if (covariance_dims_sigmas &&
       !(covariance_dims_sigmas->allFinite() && (covariance_dims_sigmas->array() >= 0.0).all())) {
     throw std::invalid_argument("detector: covariance_dims_sigmas = (" +
@@ -148,6 +152,7 @@ struct Detector::Impl {
   torch::Device device{torch::kCPU};
   Eigen::Vector3d dims_sigmas = Eigen::Vector3d::Zero();   // resolved nuisances
   Eigen::Vector2d shift_sigmas = Eigen::Vector2d::Zero();
+  double orientation_sigma_scale = 1.0;
   bool flip_average = false;  // resolved
 };
 
@@ -160,6 +165,8 @@ Detector::Detector(const std::string& model_path, DetectorOptions options) : imp
       calibration ? calibration->dims_sigmas : Eigen::Vector3d::Zero());
   impl_->shift_sigmas = options.covariance_shift_sigmas.value_or(
       calibration ? calibration->shift_sigmas : Eigen::Vector2d::Zero());
+  impl_->orientation_sigma_scale =
+      options.orientation_sigma_scale.value_or(calibration ? calibration->orientation_sigma_scale : 1.0);
   impl_->flip_average = options.flip_average == "on" ||
                         (options.flip_average == "auto" && impl_->model.config.train.flip_probability > 0.0);
   impl_->device = torch::Device(options.device);
@@ -177,6 +184,7 @@ bool Detector::flip_average() const { return impl_->flip_average; }
 const std::optional<CovarianceCalibration>& Detector::calibration() const { return impl_->model.calibration; }
 const Eigen::Vector3d& Detector::covariance_dims_sigmas() const { return impl_->dims_sigmas; }
 const Eigen::Vector2d& Detector::covariance_shift_sigmas() const { return impl_->shift_sigmas; }
+double Detector::orientation_sigma_scale() const { return impl_->orientation_sigma_scale; }
 
 std::vector<Detection> Detector::Detect(const cv::Mat& image,
                                         const Camera& camera,
@@ -281,6 +289,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
                               orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
     d.orientation = OrientationPrior::FromBins(d.orientation_bins);
+    d.orientation.sigma *= impl_->orientation_sigma_scale;
     d.template_probs.assign(class_probs.data_ptr<double>() + i * classes,
                             class_probs.data_ptr<double>() + (i + 1) * classes);
     d.template_id = static_cast<int>(std::max_element(d.template_probs.begin(), d.template_probs.end()) -
@@ -461,7 +470,10 @@ ValidationResult Validate(const std::string& model_path,
                           const std::string& split,
                           int max_frames,
                           const DetectorOptions& options) {
-  const Detector detector(model_path, options);
+  // The calibration below measures the orientation heads' own spreads.
+  DetectorOptions raw = options;
+  raw.orientation_sigma_scale = 1.0;
+  const Detector detector(model_path, raw);
   const kitti::Dataset dataset(root);
   std::vector<std::string> ids =
       split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(dataset.ImageSetPath(split));

@@ -50,10 +50,14 @@ struct DetectorOptions {
   // The lift's location (LiftOptions::fit_keypoints): "pair" = from its
   // vertical pair(s) alone (the paper's); "keypoints" = then fitted to every
   // visible keypoint at its sigma, by linear least squares at the lift's yaw;
-  // "keypoints_box" = also to the 2D box's sides at the refinement's box
-  // sigmas (refine_options.noise, when its box fit is on). Either fit sets
-  // refine_options.lift.fit_keypoints, and its depth sigma ranks unrefined
-  // detections.
+  // "keypoints_box" (default) = also to the 2D box's sides at the
+  // refinement's box sigmas (refine_options.noise, when its box fit is on).
+  // Either fit sets refine_options.lift.fit_keypoints and takes the
+  // refinement's Huber threshold (noise.keypoint_huber), and its depth sigma
+  // ranks unrefined detections. The refinement still starts from the pair
+  // lift. On the 200 synth_val_p frames, lift only, AP3D R40 IoU 0.5: pair
+  // 26.91 / 22.40 / 19.82, keypoints 35.40 / 24.39 / 21.72 (no Huber),
+  // keypoints_box 52.67 / 41.55 / 35.21 (docs/NETWORK.md "Lift fit").
   std::string lift_fit = "keypoints_box";
   // Dimensions: "mixture" = the geometric mean of every class's (h, w, l)
   // weighted by the class probabilities; "argmax" = those of the most likely
@@ -66,8 +70,10 @@ struct DetectorOptions {
   // "auto" = class_geometric. A detection with no geometric confidence (no
   // 3D box, or with refine no refined covariance) takes the smallest of its
   // frame's others. Without refine, on the 200 synth_val_p frames, AP3D IoU
-  // 0.5 R11 / R40 (easy): class 26.66 / 22.42, geometric 29.50 / 26.11,
-  // class_geometric 30.06 / 26.91 (docs/NETWORK.md).
+  // 0.5 R11 / R40 (easy) with the pair lift: class 26.66 / 22.42, geometric
+  // 29.50 / 26.11, class_geometric 30.06 / 26.91; with the keypoints_box fit
+  // (no Huber) class 43.26 / 43.52, class_geometric 48.34 / 47.31
+  // (docs/NETWORK.md).
   std::string score_mode = "auto";
   // score_mode with "auto" resolved.
   std::string ResolvedScoreMode() const;
@@ -112,6 +118,13 @@ struct DetectorOptions {
   // 11.4 to 5.0 (median 5.6 to 2.5; models/README.md).
   std::optional<Eigen::Vector3d> covariance_dims_sigmas;
   std::optional<Eigen::Vector2d> covariance_shift_sigmas;
+  // The factor on the orientation head's spread (OrientationPrior::sigma:
+  // the refiner's yaw prior, its yaw starts, the lift's yaw variance). Unset:
+  // the model's calibration (CovarianceCalibration::orientation_sigma_scale),
+  // or 1. The shipped model's, on the 200 synth_val_p frames, is 0.41: its
+  // spreads are 2.4 times too wide, and refinement at the calibrated prior
+  // (docs/NETWORK.md "Orientation") is better at IoU 0.7.
+  std::optional<double> orientation_sigma_scale;
   // One ground plane per frame from all its refined cars (solver/frame_ground.h):
   // each refined car with a covariance takes the plane fitted to the others
   // (those with class score >= frame_ground_min_class_score) as a measurement
@@ -242,6 +255,7 @@ class Detector {
   // else zero.
   const Eigen::Vector3d& covariance_dims_sigmas() const;
   const Eigen::Vector2d& covariance_shift_sigmas() const;
+  double orientation_sigma_scale() const;  // resolved
 
  private:
   struct Impl;

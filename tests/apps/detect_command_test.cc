@@ -306,6 +306,18 @@ TEST(CalibrateCommand, WritesTheModelTheDetectorUses) {
   std::ifstream in(report);
   const nlohmann::json saved = nlohmann::json::parse(in);
   EXPECT_EQ(saved.at("dims_sigmas").at(2).get<double>(), c.dims_sigmas(2));
+  // The orientation spreads' scale: measured, applied, and measured on the
+  // heads' own spreads (calibrating the calibrated model again gives the same
+  // scale, not its square).
+  EXPECT_GT(c.orientation_sigma_scale, 0.1);
+  EXPECT_LT(c.orientation_sigma_scale, 1.5);
+  EXPECT_EQ(saved.at("orientation_sigma_scale").get<double>(), c.orientation_sigma_scale);
+  EXPECT_EQ(detector.orientation_sigma_scale(), c.orientation_sigma_scale);
+  const std::string again = dir.path() + "/again.pt";
+  ASSERT_EQ(RunCommand(&RunCalibrate, {"calibrate", "--model", out, "--kitti-root", root, "--out", again,
+                                       "--threads", "2"}),
+            0);
+  EXPECT_EQ(network::Detector(again).orientation_sigma_scale(), c.orientation_sigma_scale);
   // keylift train's validation (which calibrates the final model.pt) measures the same.
   network::DetectorOptions options;
   options.threads = 2;
@@ -314,6 +326,7 @@ TEST(CalibrateCommand, WritesTheModelTheDetectorUses) {
   EXPECT_EQ(v.calibration->dims_sigmas, c.dims_sigmas);
   EXPECT_EQ(v.calibration->shift_sigmas, c.shift_sigmas);
   EXPECT_EQ(v.calibration->matched_cars, c.matched_cars);
+  EXPECT_EQ(v.calibration->orientation_sigma_scale, c.orientation_sigma_scale);
 
   // keylift train --val stores the last validation's calibration in model.pt:
   // one iteration from the shipped model's weights at a negligible rate.

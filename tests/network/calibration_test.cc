@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "network/detector.h"
+#include "solver/geometry.h"
 
 namespace keylift::network {
 namespace {
@@ -48,9 +49,10 @@ constexpr double kMedianSigma = 0.5 * (4.7 + 5.4);    // of the 14 above
 
 // One car per frame: dims = truth * exp(dims_sigma * n); keypoints = truth +
 // one pixel shift for all of them, shared * kMedianSigma * n_car (what the
-// detector's nuisance adds), + sigma_scale * sigma_j * n_j.
+// detector's nuisance adds), + sigma_scale * sigma_j * n_j; alpha = truth +
+// orientation_scale * spread * n, the truth's alpha across the pi seam.
 Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const Eigen::Vector2d& shared,
-                     double sigma_scale = 1.0) {
+                     double sigma_scale = 1.0, double orientation_scale = 1.0) {
   std::normal_distribution<double> n(0.0, 1.0);
   Scene s;
   s.truth.push_back(TruthCar(100));
@@ -70,6 +72,9 @@ Scene ErroneousFrame(std::mt19937* rng, const Eigen::Vector3d& dims_sigma, const
     d.keypoints[j] =
         s.keypoints[0].uv_in_image[j] + car_shift + sigma_scale * sigma * Eigen::Vector2d(n(*rng), n(*rng));
   }
+  s.truth[0].alpha = 3.1;
+  d.orientation.sigma = 0.05 + 0.1 * std::uniform_real_distribution<double>(0.0, 1.0)(*rng);
+  d.orientation.alpha = WrapAngle(s.truth[0].alpha + orientation_scale * d.orientation.sigma * n(*rng));
   s.detections.push_back(d);
   return s;
 }
@@ -78,10 +83,11 @@ TEST(CalibrationAccumulator, RecoversDimsSpreadSharedShiftAndSigmaRatio) {
   const Eigen::Vector3d dims_sigma(0.05, 0.08, 0.12);
   const Eigen::Vector2d shared(0.5, 0.2);
   const double sigma_scale = 1.2;  // the predicted sigmas are 1.2 times too narrow
+  const double orientation_scale = 0.4;  // the orientation spreads 2.5 times too wide
   std::mt19937 rng(7);
   CalibrationAccumulator acc;
   for (int f = 0; f < 20000; ++f) {
-    const Scene s = ErroneousFrame(&rng, dims_sigma, shared, sigma_scale);
+    const Scene s = ErroneousFrame(&rng, dims_sigma, shared, sigma_scale, orientation_scale);
     acc.Add(s.detections, s.truth, s.keypoints);
   }
   const CovarianceCalibration c = acc.Finish("test frames");
@@ -106,6 +112,18 @@ TEST(CalibrationAccumulator, RecoversDimsSpreadSharedShiftAndSigmaRatio) {
   }
   // The sigmas' scale, without the shared shift in it.
   EXPECT_NEAR(c.keypoint_sigma_ratio, sigma_scale * sigma_scale, 0.02);
+  // The orientation spreads' scale, the wrap across pi included.
+  EXPECT_NEAR(c.orientation_sigma_scale, orientation_scale, 0.03 * orientation_scale);
+  // A tail of front/back flips (10 % of the cars off by pi, some 20 spreads)
+  // moves the median only to the 0.556 quantile of |n|, 0.765 / 0.674 = 1.13
+  // times the scale (an RMS would be some 6 times).
+  CalibrationAccumulator flipped;
+  for (int f = 0; f < 5000; ++f) {
+    Scene s = ErroneousFrame(&rng, dims_sigma, shared, sigma_scale, orientation_scale);
+    if (f % 10 == 0) s.detections[0].orientation.alpha = WrapAngle(s.detections[0].orientation.alpha + kPi);
+    flipped.Add(s.detections, s.truth, s.keypoints);
+  }
+  EXPECT_NEAR(flipped.Finish("flips").orientation_sigma_scale, 1.13 * orientation_scale, 0.04 * orientation_scale);
 }
 
 TEST(CalibrationAccumulator, MatchesByScoreToCarsAndSkipsTheRest) {
@@ -191,7 +209,13 @@ TEST(CovarianceCalibration, JsonRoundTripAndErrorsNameTheSource) {
   c.measured_shift = Eigen::Vector2d(0.54, 0.24);
   c.independent_shift = Eigen::Vector2d(0.3, 0.12);
   c.keypoint_sigma_ratio = 0.94;
+  c.orientation_sigma_scale = 0.42;
   const CovarianceCalibration back = CalibrationFromJson(CalibrationToJson(c), "m.pt");
+  EXPECT_EQ(back.orientation_sigma_scale, 0.42);
+  // A calibration written before the orientation was measured reads as 1.
+  nlohmann::json old = nlohmann::json::parse(CalibrationToJson(c));
+  old.erase("orientation_sigma_scale");
+  EXPECT_EQ(CalibrationFromJson(old.dump(), "old.pt").orientation_sigma_scale, 1.0);
   EXPECT_EQ(back.dims_sigmas, c.dims_sigmas);
   EXPECT_EQ(back.shift_sigmas, c.shift_sigmas);
   EXPECT_EQ(back.source, c.source);
@@ -200,7 +224,10 @@ TEST(CovarianceCalibration, JsonRoundTripAndErrorsNameTheSource) {
   EXPECT_EQ(back.keypoint_sigma_ratio, 0.94);
   nlohmann::json negative = nlohmann::json::parse(CalibrationToJson(c));
   negative["dims_sigmas"][0] = -0.5;
-  for (const std::string& bad : {std::string("[]"), std::string("{\"dims_sigmas\": [1, 2]}"), negative.dump()}) {
+  nlohmann::json zero_scale = nlohmann::json::parse(CalibrationToJson(c));
+  zero_scale["orientation_sigma_scale"] = 0.0;
+  for (const std::string& bad :
+       {std::string("[]"), std::string("{\"dims_sigmas\": [1, 2]}"), negative.dump(), zero_scale.dump()}) {
     try {
       CalibrationFromJson(bad, "m.pt");
       ADD_FAILURE() << "accepted " << bad;

@@ -518,6 +518,37 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
   EXPECT_GT(refined, 5);
 }
 
+// DetectorOptions::orientation_sigma_scale multiplies every orientation
+// spread (unset: the model's calibration) and nothing else of the heads'.
+TEST(DetectorTest, OrientationSigmaScaleScalesTheSpreadsOnly) {
+  DetectorOptions unit;
+  unit.threads = 1;
+  unit.orientation_sigma_scale = 1.0;
+  DetectorOptions half = unit;
+  half.orientation_sigma_scale = 0.5;
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
+  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const Detector shipped(model, DetectorOptions());
+  ASSERT_TRUE(shipped.calibration().has_value());
+  EXPECT_EQ(shipped.orientation_sigma_scale(), shipped.calibration()->orientation_sigma_scale);
+  EXPECT_LT(shipped.orientation_sigma_scale(), 1.0);  // the shipped model's spreads are too wide
+  int compared = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("orientation_scale", 2, 71, unit, half)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].orientation.alpha, b[i].orientation.alpha);
+      EXPECT_NEAR(b[i].orientation.sigma, 0.5 * a[i].orientation.sigma, 1e-15);
+      EXPECT_EQ(a[i].keypoints, b[i].keypoints);
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);  // the lift does not read the spread
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 3);
+  half.orientation_sigma_scale = 0.0;
+  EXPECT_THROW(half.Check(), std::invalid_argument);
+}
+
 // DetectorOptions::covariance_dims_sigmas / covariance_shift_sigmas change
 // the refined covariance only: the same boxes, and no refined detection's
 // depth variance shrinks (the nuisances add a positive semi-definite term).
