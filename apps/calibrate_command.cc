@@ -118,7 +118,7 @@ int RunCalibrate(int argc, char** argv) {
               Pair(c.measured_shift).c_str(), Pair(c.independent_shift).c_str(), Pair(c.shift_sigmas).c_str());
   std::printf("  keypoint sigmas: spread about each car's mean / sigma^2 = %.3f (1 = calibrated, < 1 too wide)\n",
               c.keypoint_sigma_ratio);
-  std::printf("  orientation: median |alpha error| / spread / 0.6745 = %.3f, the spreads' scale (1 = calibrated)\n",
+  std::printf("  orientation: rms of |alpha error| / spread (errors < 90 deg) = %.3f, the spreads' scale (1 = calibrated)\n",
               c.orientation_sigma_scale);
   if (const auto& previous = detector.calibration()) {
     std::printf("  replaces dims %s, shift %s, orientation scale %.3f (%s)\n", Triple(previous->dims_sigmas).c_str(),

@@ -259,6 +259,11 @@ int RunDetect(int argc, char** argv) {
                  "refinement: U,V sigma of a shift shared by an object's keypoints, in its median predicted\n"
                  "keypoint sigma, added to the covariance (0,0: left out; default: the model file's calibration)")
       ->expected(2)->delimiter(',')->check(CLI::Range(0.0, 100.0));
+  double orientation_scale = 0.0;
+  app.add_option("--orientation-sigma-scale", orientation_scale,
+                 "factor on the orientation head's spread (the refiner's yaw prior, its yaw starts, the lift's\n"
+                 "yaw variance; default: the model file's calibration, or 1)")
+      ->check(CLI::Range(1e-3, 100.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
       ->check(CLI::Range(0.0, 0.999999));
@@ -291,6 +296,7 @@ int RunDetect(int argc, char** argv) {
   if (!covariance_dims.empty()) {
     options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);
   }
+  if (orientation_scale > 0.0) options.orientation_sigma_scale = orientation_scale;
   if (!covariance_shift.empty()) {
     options.covariance_shift_sigmas = Eigen::Vector2d(covariance_shift[0], covariance_shift[1]);
   }

@@ -148,8 +148,10 @@ void CalibrationAccumulator::Add(const std::vector<Detection>& detections,
       continue;
     }
     for (int k = 0; k < 3; ++k) log_ratio_[k].push_back(log_ratio(k));
+    // Front/back flips (errors beyond 90 degrees) are a mode of their own that
+    // a Gaussian spread does not describe; they are left out.
     const double alpha_error = std::abs(WrapAngle(d.orientation.alpha - ground_truth[best].alpha));
-    if (d.orientation.sigma > 0.0 && std::isfinite(alpha_error)) {
+    if (d.orientation.sigma > 0.0 && alpha_error < 0.5 * kPi) {
       orientation_z_.push_back(alpha_error / d.orientation.sigma);
     }
     const kitti::KeypointLabel& label = keypoints[best];
@@ -220,10 +222,13 @@ CovarianceCalibration CalibrationAccumulator::Finish(const std::string& source) 
     c.shift_sigmas(k) = std::sqrt(std::max(0.0, measured * measured - c.independent_shift(k) * c.independent_shift(k)));
   }
   c.keypoint_sigma_ratio = 0.5 * (scale2(0) + scale2(1));
-  // The median of |z| of a unit Gaussian is 0.6745; a scale of 0 (every
-  // alpha exact) is floored so that the detector's sigmas stay positive.
+  // The root mean square of z: the spread a Gaussian needs for the errors'
+  // second moment, which the covariance reports. A scale of 0 (every alpha
+  // exact) is floored so that the detector's sigmas stay positive.
   if (static_cast<int>(orientation_z_.size()) >= kMinCars) {
-    c.orientation_sigma_scale = std::max(Median(orientation_z_) / 0.6744897501960817, 1e-3);
+    double sum = 0.0;
+    for (double z : orientation_z_) sum += z * z;
+    c.orientation_sigma_scale = std::max(std::sqrt(sum / orientation_z_.size()), 1e-3);
   }
   c.Check();
   return c;

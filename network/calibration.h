@@ -28,11 +28,12 @@
 //   the cars is independent_shift^2, and the keypoint sigmas already put it
 //   in the covariance, so the shared part is
 //   shift_sigmas = sqrt(max(0, measured_shift^2 - independent_shift^2)).
-// - orientation: |wrap(alpha_hat - alpha)| / sigma of the orientation head's
-//   circular mean and spread (OrientationPrior::FromBins, before any
-//   calibration); orientation_sigma_scale = its median / 0.6745 (1 when the
-//   spread is a calibrated Gaussian sigma; the median ignores the front/back
-//   flips' tail). The detector multiplies each spread by it.
+// - orientation: z = |wrap(alpha_hat - alpha)| / sigma of the orientation
+//   head's circular mean and spread (OrientationPrior::FromBins, before any
+//   calibration), over the cars whose error is below 90 degrees (front/back
+//   flips are a mode of their own); orientation_sigma_scale = the root mean
+//   square of z (1 when the spread is a calibrated sigma). The detector
+//   multiplies each spread by it.
 // Cars whose predicted dims are not finite and positive are skipped.
 // Use frames the model was not trained on, and not the frames you report on.
 // No torch in this header.

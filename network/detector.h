@@ -121,8 +121,8 @@ struct DetectorOptions {
   // The factor on the orientation head's spread (OrientationPrior::sigma:
   // the refiner's yaw prior, its yaw starts, the lift's yaw variance). Unset:
   // the model's calibration (CovarianceCalibration::orientation_sigma_scale),
-  // or 1. The shipped model's, on the 200 synth_val_p frames, is 0.41: its
-  // spreads are 2.4 times too wide, and refinement at the calibrated prior
+  // or 1. The shipped model's, on the 200 synth_val_p frames, is 0.591: its
+  // spreads are 1.7 times too wide, and refinement at the calibrated prior
   // (docs/NETWORK.md "Orientation") is better at IoU 0.7.
   std::optional<double> orientation_sigma_scale;
   // One ground plane per frame from all its refined cars (solver/frame_ground.h):

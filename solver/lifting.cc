@@ -21,15 +21,18 @@ LiftStatus Fail(LiftResult* result, LiftStatus status, const std::string& messag
 }
 
 // LiftOptions::fit_keypoints: from the pair lift's pose, the location that
-// minimises the visible keypoints' reprojection error at the yaw of its own
-// ray, by iterated weighted linear least squares. A keypoint j at
-// X_j = t + R k_j projects to u_j when (P_0 - u_j P_2) [X_j; 1] = 0 (and the
-// same with P_1, v_j): two equations linear in t. Dividing each by the
-// point's projective depth w_j = P_2 [X_j; 1] (at the previous location) and
-// by sigma_j = 1 / sqrt(confidence_j) makes it the whitened image residual.
-// Leaves the pair lift as it is (keypoints_fitted = 0) when fewer than two
-// keypoints are visible, the normal matrix is singular, or the fit leaves
-// the front of the camera.
+// minimises the visible keypoints' reprojection error (and with
+// fit_box_sigma(_v) the 2D box sides') at the yaw of its own ray, by
+// iterated weighted linear least squares. A keypoint j at X_j = t + R k_j
+// projects to u_j when (P_0 - u_j P_2) [X_j; 1] = 0 (and the same with P_1,
+// v_j): two equations linear in t. Dividing each by the point's projective
+// depth w_j = P_2 [X_j; 1] (at the previous location) and by sigma_j =
+// 1 / sqrt(confidence_j) makes it the whitened image residual; a box side is
+// one such equation for the box corner extreme on that side, and fit_huber
+// reweights each point (each side) by Huber's weight at its residual. Leaves
+// the pair lift as it is (keypoints_fitted = 0) when fewer than two
+// keypoints are visible, a normal matrix is singular, or the fit leaves the
+// front of the camera.
 void FitKeypoints(const ObjectObservation& observation,
                   const CadTemplate& cad_template,
                   const Camera& camera,

@@ -13,6 +13,8 @@
 //      from step 5 until it moves less than 1e-10 rad (a contraction by
 //      ~offset / depth per iteration: 4-8 iterations).
 //   5. location = midpoint_in_cam - R_y(yaw) * diag(l, h, w) * k_mid.
+//   6. (LiftOptions::fit_keypoints, not the paper's) the location refitted to
+//      every visible keypoint, and the 2D box's sides, at the yaw of step 4.
 //
 // Example:
 //   keylift::LiftResult lifted;

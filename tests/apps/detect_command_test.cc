@@ -399,6 +399,8 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_FALSE(usage_error({"--lift-fit", "pair"}));
   EXPECT_FALSE(usage_error({"--lift-fit", "keypoints"}));
   EXPECT_TRUE(usage_error({"--lift-fit", "box"}));
+  EXPECT_FALSE(usage_error({"--orientation-sigma-scale", "0.5"}));
+  EXPECT_TRUE(usage_error({"--orientation-sigma-scale", "0"}));
   EXPECT_FALSE(usage_error({"--score", "geometric"}));  // the lift's sigma without --refine
   EXPECT_FALSE(usage_error({"--frame-ground"}));  // the default lift fit gives it a covariance
   EXPECT_TRUE(usage_error({"--frame-ground", "--lift-fit", "pair"}));  // the control: this needs --refine

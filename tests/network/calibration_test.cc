@@ -114,16 +114,16 @@ TEST(CalibrationAccumulator, RecoversDimsSpreadSharedShiftAndSigmaRatio) {
   EXPECT_NEAR(c.keypoint_sigma_ratio, sigma_scale * sigma_scale, 0.02);
   // The orientation spreads' scale, the wrap across pi included.
   EXPECT_NEAR(c.orientation_sigma_scale, orientation_scale, 0.03 * orientation_scale);
-  // A tail of front/back flips (10 % of the cars off by pi, some 20 spreads)
-  // moves the median only to the 0.556 quantile of |n|, 0.765 / 0.674 = 1.13
-  // times the scale (an RMS would be some 6 times).
+  // Front/back flips (10 % of the cars off by pi, some 20 spreads) are left
+  // out: the same scale (with them, the root mean square would be some 6
+  // times it).
   CalibrationAccumulator flipped;
   for (int f = 0; f < 5000; ++f) {
     Scene s = ErroneousFrame(&rng, dims_sigma, shared, sigma_scale, orientation_scale);
     if (f % 10 == 0) s.detections[0].orientation.alpha = WrapAngle(s.detections[0].orientation.alpha + kPi);
     flipped.Add(s.detections, s.truth, s.keypoints);
   }
-  EXPECT_NEAR(flipped.Finish("flips").orientation_sigma_scale, 1.13 * orientation_scale, 0.04 * orientation_scale);
+  EXPECT_NEAR(flipped.Finish("flips").orientation_sigma_scale, orientation_scale, 0.05 * orientation_scale);
 }
 
 TEST(CalibrationAccumulator, MatchesByScoreToCarsAndSkipsTheRest) {
