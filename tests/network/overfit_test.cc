@@ -491,7 +491,9 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
       const double sigma =
           std::abs(b[i].lift.depth_m) * std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3), h_sigma);
       EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
-      if (b[i].lift.keypoints_fitted > 0) EXPECT_EQ(b[i].lift.depth_m, b[i].box.location_in_cam.z());
+      if (b[i].lift.keypoints_fitted > 0) {
+        EXPECT_EQ(b[i].lift.depth_m, b[i].box.location_in_cam.z());
+      }
       const CutSides cut(b[i].box2d);
       const auto rect_a = ProjectedRectangle(a[i].box, camera), rect_b = ProjectedRectangle(b[i].box, camera);
       if (cut.any() || !rect_a || !rect_b) continue;
