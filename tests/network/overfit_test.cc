@@ -141,6 +141,23 @@ NetworkConfig TinyConfig(int width, int height) {
   return config;
 }
 
+// The shipped model in the source tree (KEYLIFT_SOURCE_DIR).
+std::string ShippedModelPath() {
+  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
+  if (source_dir == nullptr) throw std::runtime_error("KEYLIFT_SOURCE_DIR is not set");
+  return std::string(source_dir) + "/models/keylift_small.pt";
+}
+
+// The smallest predicted sigma of the keypoints a detection's geometry used
+// (the detector's min_sigma).
+double SmallestUsedSigma(const Detection& d) {
+  double smallest = 1e30;
+  for (int j = 0; j < kNumKeypoints; ++j) {
+    if (d.keypoint_used[j]) smallest = std::min(smallest, d.keypoint_sigma_px[j]);
+  }
+  return smallest;
+}
+
 // loss.consistency_dims_grad scales only what the consistency loss sends into
 // the dimension head: same loss value, same keypoint-head gradient, and a
 // dims-head gradient of exactly zero at 0 and non-zero at 1.
@@ -151,9 +168,7 @@ struct ShippedSetup {
   torch::Tensor images;
   std::vector<ImageTargets> targets;
   ShippedSetup() {
-    const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-    if (source_dir == nullptr) throw std::runtime_error("KEYLIFT_SOURCE_DIR is not set");
-    shipped = LoadModelFile(std::string(source_dir) + "/models/keylift_small.pt");
+    shipped = LoadModelFile(ShippedModelPath());
     const int width = shipped.config.input_width, height = shipped.config.input_height;
     const std::unique_ptr<SampleSource> source = MakeSynthSource(Templates(), 5, 6, width, height);
     std::vector<TrainingSample> samples;
@@ -250,9 +265,7 @@ TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
 // on `frames` full-size synthetic frames of `seed`: (a, b) per frame.
 std::vector<std::pair<std::vector<Detection>, std::vector<Detection>>> ShippedModelWithBoth(
     const std::string& name, int frames, uint64_t seed, const DetectorOptions& a, const DetectorOptions& b) {
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  if (source_dir == nullptr) throw std::runtime_error("KEYLIFT_SOURCE_DIR is not set");
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const std::string model = ShippedModelPath();
   const TempDir dir(name);
   WriteFrames(dir.path(), frames, 1242, 375, seed);
   const Detector detector_a(model, a), detector_b(model, b);
@@ -416,10 +429,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
   by_class.lift_fit = "pair";           // the paper's lift, whose sigma this states
   DetectorOptions by_default = by_class;
   by_default.score_mode = "auto";
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
-  const double h_sigma =
-      Detector(std::string(source_dir) + "/models/keylift_small.pt", by_class).covariance_dims_sigmas()(0);
+  const double h_sigma = Detector(ShippedModelPath(), by_class).covariance_dims_sigmas()(0);
   ASSERT_GT(h_sigma, 0.0);  // the shipped model is calibrated
   int lifted = 0, reordered = 0, fallbacks = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("lift_score", 4, 51, by_class, by_default)) {
@@ -434,10 +444,7 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
       EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
       // Each point's sigma as the refiner weighs it: at most 1000 times the
       // smallest of the keypoints in use (its confidence floor, 1e-6).
-      double smallest = 1e30;
-      for (int j = 0; j < kNumKeypoints; ++j) {
-        if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
-      }
+      const double smallest = SmallestUsedSigma(b[i]);
       const VerticalPair& pair = kVerticalPairs[b[i].lift.vertical_pair];
       const double top = std::min(b[i].keypoint_sigma_px[pair.top], 1e3 * smallest);
       const double bottom = std::min(b[i].keypoint_sigma_px[pair.bottom], 1e3 * smallest);
@@ -467,10 +474,7 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
   DetectorOptions boxed = pair;
   boxed.lift_fit = "keypoints_box";
   EXPECT_EQ(DetectorOptions().lift_fit, "keypoints_box");
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
-  const double h_sigma =
-      Detector(std::string(source_dir) + "/models/keylift_small.pt", pair).covariance_dims_sigmas()(0);
+  const double h_sigma = Detector(ShippedModelPath(), pair).covariance_dims_sigmas()(0);
   int lifted = 0, fitted = 0;
   double pair_gap = 0.0, fit_gap = 0.0;
   const Camera camera = Camera::KittiDefault();
@@ -484,10 +488,7 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
       ++lifted;
       EXPECT_EQ(a[i].lift.keypoints_fitted, 0);
       fitted += b[i].lift.keypoints_fitted > 0;
-      double smallest = 1e30;
-      for (int j = 0; j < kNumKeypoints; ++j) {
-        if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
-      }
+      const double smallest = SmallestUsedSigma(b[i]);
       const double sigma =
           std::abs(b[i].lift.depth_m) * std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3), h_sigma);
       EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
@@ -528,10 +529,7 @@ TEST(DetectorTest, OrientationSigmaScaleScalesTheSpreadsOnly) {
   unit.orientation_sigma_scale = 1.0;
   DetectorOptions half = unit;
   half.orientation_sigma_scale = 0.5;
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
-  const Detector shipped(model, DetectorOptions());
+  const Detector shipped(ShippedModelPath(), DetectorOptions());
   ASSERT_TRUE(shipped.calibration().has_value());
   EXPECT_EQ(shipped.orientation_sigma_scale(), shipped.calibration()->orientation_sigma_scale);
   EXPECT_LT(shipped.orientation_sigma_scale(), 1.0);  // the shipped model's spreads are too wide
@@ -601,9 +599,7 @@ TEST(DetectorTest, CovarianceNuisancesWidenTheCovarianceOnly) {
 // image pixels here): on synth_val_p, u -> W - 1 - u gives the lowest error,
 // W - u and W - 2 - u more (docs/NETWORK.md).
 TEST(DetectorTest, FlipAverageKeepsTheBoxesAndMovesTheKeypointsTowardsTheTruth) {
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
-  const std::string model = std::string(source_dir) + "/models/keylift_small.pt";
+  const std::string model = ShippedModelPath();
   const TempDir dir("flip_average");
   WriteFrames(dir.path(), 16, 1242, 375, 29);
   DetectorOptions plain;
@@ -698,10 +694,7 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
   plain.threads = 1;
   DetectorOptions options = plain;
   options.frame_ground = true;
-  const char* source_dir = std::getenv("KEYLIFT_SOURCE_DIR");
-  ASSERT_NE(source_dir, nullptr) << "KEYLIFT_SOURCE_DIR is not set";
-  const double h_sigma =
-      Detector(std::string(source_dir) + "/models/keylift_small.pt", plain).covariance_dims_sigmas()(0);
+  const double h_sigma = Detector(ShippedModelPath(), plain).covariance_dims_sigmas()(0);
   int corrected = 0, moved = 0, with_covariance = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("frame_ground_lift", 3, 31, options, plain)) {
     ASSERT_EQ(a.size(), b.size());
@@ -711,10 +704,7 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
       ASSERT_EQ(b[i].lift_covariance.has_value(), b[i].has_box3d && b[i].lift.keypoints_fitted > 0);
       if (b[i].lift_covariance) {
         ++with_covariance;
-        double smallest = 1e30;
-        for (int j = 0; j < kNumKeypoints; ++j) {
-          if (b[i].keypoint_used[j]) smallest = std::min(smallest, b[i].keypoint_sigma_px[j]);
-        }
+        const double smallest = SmallestUsedSigma(b[i]);
         const Eigen::Vector3d& t = b[i].box.location_in_cam;
         const Eigen::Matrix3d expected = std::pow(std::min(smallest, 1e3), 2) * b[i].lift.location_covariance_per_px2 +
                                          h_sigma * h_sigma * t * t.transpose();
