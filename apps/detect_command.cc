@@ -91,6 +91,7 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   if (!d.refined && d.ground_corrected) {  // --frame-ground without --refine moved the lifted box
     j["ground_corrected"] = BoxJson(d.box);
     j["ground_scale"] = d.ground_scale;
+    if (d.ground_covariance) j["ground_covariance_xyz_yaw"] = matrix_json(*d.ground_covariance);
   }
   if (d.refined) {
     j["refined"] = BoxJson(d.refinement.box);

@@ -58,6 +58,10 @@ void DetectorOptions::Check() const {
   if (dims_mode != "mixture" && dims_mode != "argmax") {
     throw std::invalid_argument("detector: dims_mode = '" + dims_mode + "' (mixture or argmax)");
   }
+  if (!(lift_fit_huber >= 0.0) || !std::isfinite(lift_fit_huber)) {
+    throw std::invalid_argument("detector: lift_fit_huber = " + std::to_string(lift_fit_huber) +
+                                " (must be finite and >= 0)");
+  }
   if (lift_fit != "pair" && lift_fit != "keypoints" && lift_fit != "keypoints_box") {
     throw std::invalid_argument("detector: lift_fit = '" + lift_fit + "' (pair, keypoints or keypoints_box)");
   }
@@ -310,18 +314,24 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    // The box sides' sigmas in the lift's unit, a confidence-1 keypoint's.
-    LiftOptions lift_options = refine_options.lift;
-    lift_options.fit_keypoints = lift_options.fit_keypoints || impl_->options.lift_fit != "pair";
-    if (impl_->options.lift_fit != "pair") lift_options.fit_huber = refine_options.noise.keypoint_huber;
-    if (impl_->options.lift_fit == "keypoints_box" && refine_options.noise.use_box_fit) {
+    // The lift fit's options in the lift's unit, the sigma of a keypoint of
+    // confidence 1 (the smallest in use, min_sigma px): the refiner's box
+    // sigmas over it, and the Huber threshold (sigmas) times it.
+    auto lift_options_at = [&](double smallest_sigma) {
+      LiftOptions o = refine_options.lift;
+      if (impl_->options.lift_fit == "pair") return o;
       const auto& noise = refine_options.noise;
-      lift_options.fit_box_sigma = noise.box_sigma_px / std::min(min_sigma, 1e3);
-      lift_options.fit_box_sigma_v =
-          (noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px) / std::min(min_sigma, 1e3);
-      lift_options.fit_box_border_margin_px = noise.border_margin_px;
-    }
-    bool lifted = Lift(observation, cad, image_camera, lift_options, &d.lift);
+      const double unit = std::min(smallest_sigma, 1e3);
+      o.fit_keypoints = true;
+      o.fit_huber = impl_->options.lift_fit_huber * unit;
+      if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
+        o.fit_box_sigma = noise.box_sigma_px / unit;
+        o.fit_box_sigma_v = (noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px) / unit;
+        o.fit_box_border_margin_px = noise.border_margin_px;
+      }
+      return o;
+    };
+    bool lifted = Lift(observation, cad, image_camera, lift_options_at(min_sigma), &d.lift);
     if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
       // The pair whose less visible point is the most visible, of those
       // with no point next to a cut side (those stay out): its points count
@@ -348,7 +358,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         for (int j = 0; j < kNumKeypoints; ++j) {
           if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.confidence[j] = confidence(j);
         }
-        lifted = Lift(with_pair, cad, image_camera, lift_options, &d.lift);
+        lifted = Lift(with_pair, cad, image_camera, lift_options_at(min_sigma), &d.lift);
         d.lift_from_hidden_pair = lifted;
         if (lifted) {
           observation = with_pair;
@@ -433,7 +443,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       if (!ground.applied[k] || !Plausible(ground.boxes[k])) continue;
       Detection& d = *owners[k];
       d.box = ground.boxes[k];
-      (refined ? d.refinement.covariance : d.lift_covariance) = ground.covariances[k];
+      (refined ? d.refinement.covariance : d.ground_covariance) = ground.covariances[k];
       if (refined) d.refinement.box = ground.boxes[k];
       d.ground_corrected = true;
       d.ground_scale = ground.scale[k];

@@ -52,13 +52,20 @@ struct DetectorOptions {
   // visible keypoint at its sigma, by linear least squares at the lift's yaw;
   // "keypoints_box" (default) = also to the 2D box's sides at the
   // refinement's box sigmas (refine_options.noise, when its box fit is on).
-  // Either fit sets refine_options.lift.fit_keypoints and takes the
-  // refinement's Huber threshold (noise.keypoint_huber), and its depth sigma
-  // ranks unrefined detections. The refinement still starts from the pair
+  // Either fit sets the lift's LiftOptions::fit_keypoints (a copy of
+  // refine_options.lift) with Huber's loss at lift_fit_huber predicted
+  // sigmas (keypoints and box sides; 0: none), and its depth sigma ranks
+  // unrefined detections. The refinement still starts from the pair
   // lift. On the 200 synth_val_p frames, lift only, AP3D R40 IoU 0.5: pair
   // 26.91 / 22.40 / 19.82, keypoints 35.40 / 24.39 / 21.72 (no Huber),
-  // keypoints_box 52.67 / 41.55 / 35.21 (docs/NETWORK.md "Lift fit").
+  // keypoints_box 51.39 / 40.54 / 35.45 (docs/NETWORK.md "Lift fit").
   std::string lift_fit = "keypoints_box";
+  // Chosen on the 200 synth_val_p frames by the rule that chose lift_fit,
+  // among 0, 0.5, 1 and 2 (the refiner's): AP3D R40 IoU 0.5 moderate 36.09,
+  // 40.54, 39.82, 36.36, IoU 0.7 moderate 14.75, 12.64, 12.51, 14.03
+  // (docs/NETWORK.md "Lift fit"). The predicted sigmas are wide (the
+  // calibration's keypoint_sigma_ratio, 0.48 for the shipped model).
+  double lift_fit_huber = 0.5;
   // Dimensions: "mixture" = the geometric mean of every class's (h, w, l)
   // weighted by the class probabilities; "argmax" = those of the most likely
   // class (the template is always the most likely class's).
@@ -206,9 +213,11 @@ struct Detection {
   // Without refine, with a lift fit: the covariance of the fitted lift's
   // [x, y, z, yaw], the fit's (keypoints at their sigmas, no box sides) plus
   // a scale error of the calibrated height sigma along the location's ray,
-  // and the orientation's sigma for yaw (uncorrelated). What frame_ground
-  // weighs; unset otherwise.
+  // and the orientation's sigma for yaw (uncorrelated); what frame_ground
+  // weighs. Unset otherwise. When frame_ground corrects the lift,
+  // ground_covariance is the corrected box's.
   std::optional<Eigen::Matrix4d> lift_covariance;
+  std::optional<Eigen::Matrix4d> ground_covariance;
   // DetectorOptions::frame_ground corrected the refined box (without refine,
   // the lifted one; and its covariance) by this factor of scale.
   bool ground_corrected = false;

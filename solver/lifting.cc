@@ -9,6 +9,7 @@
 
 #include "solver/box3d.h"
 #include "solver/geometry.h"
+#include "solver/residuals.h"
 #include "solver/internal/lifting_steps.h"
 
 namespace keylift {
@@ -30,9 +31,9 @@ LiftStatus Fail(LiftResult* result, LiftStatus status, const std::string& messag
 // 1 / sqrt(confidence_j) makes it the whitened image residual; a box side is
 // one such equation for the box corner extreme on that side, and fit_huber
 // reweights each point (each side) by Huber's weight at its residual. Leaves
-// the pair lift as it is (keypoints_fitted = 0) when fewer than two
-// keypoints are visible, a normal matrix is singular, or the fit leaves the
-// front of the camera.
+// the pair lift as it is (keypoints_fitted = 0) when a normal matrix is
+// singular or the fit leaves the front of the camera (the pair lift's
+// visible pair gives at least two points).
 void FitKeypoints(const ObjectObservation& observation,
                   const CadTemplate& cad_template,
                   const Camera& camera,
@@ -53,7 +54,6 @@ void FitKeypoints(const ObjectObservation& observation,
                       observation.uv_in_image[j],
                       1.0 / std::sqrt(std::max(observation.confidence[j], 1e-12))});
   }
-  if (points.size() < 2) return;
   const bool use_box = options.fit_box_sigma > 0.0 && options.fit_box_sigma_v > 0.0 &&
                        observation.box2d.has_value() && camera.has_image_size();
   const Eigen::Matrix<double, 3, 4>& projection = camera.projection();
@@ -109,10 +109,8 @@ void FitKeypoints(const ObjectObservation& observation,
       }
       if (in_front) {
         const Eigen::Vector4d& box = *observation.box2d;
-        const double margin = options.fit_box_border_margin_px;
-        const std::array<bool, 4> inside = {box(0) > margin, box(1) > margin,
-                                            box(2) < camera.image_width() - 1 - margin,
-                                            box(3) < camera.image_height() - 1 - margin};
+        const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
+            box, camera.image_width(), camera.image_height(), options.fit_box_border_margin_px);
         for (int side = 0; side < 4; ++side) {
           if (!inside[side]) continue;
           const int axis = side % 2;
@@ -140,7 +138,12 @@ void FitKeypoints(const ObjectObservation& observation,
   // The depth sigma from the keypoints alone, as the refiner's covariance
   // leaves its box term out (network/detector.h): the box corners' min/max
   // make it overconfident.
-  const Eigen::Matrix3d covariance = keypoint_normal.inverse();
+  const Eigen::LDLT<Eigen::Matrix3d> keypoint_solver(keypoint_normal);
+  if (keypoint_solver.info() != Eigen::Success ||
+      !(keypoint_solver.vectorD().minCoeff() > 1e-12 * keypoint_solver.vectorD().maxCoeff())) {
+    return;
+  }
+  const Eigen::Matrix3d covariance = keypoint_solver.solve(Eigen::Matrix3d::Identity());
   if (!covariance.allFinite() || !(covariance(2, 2) > 0.0)) return;
   *location_in_cam = location;
   *yaw = fitted_yaw;

@@ -62,12 +62,16 @@ struct LiftOptions {
   // towards the pairs measured too tall. Yaw (step 4) follows from the mean.
   bool combine_pairs = false;
   // true: after steps 2-5, the location is fitted to every visible keypoint
-  // (not the pairs alone): the t minimising sum_j confidence_j |pi(t + R k_j)
-  // - uv_j|^2 at the yaw of t's own ray (step 4), by weighted linear least
-  // squares iterated from the pair lift's pose (a closed form per iteration,
-  // no solver; 3-6 iterations). Dims and alpha stay as given. The pair lift
-  // is kept (keypoints_fitted = 0) when fewer than two keypoints are visible,
-  // the fit is singular or it leaves the front of the camera.
+  // (not the pairs alone) at the yaw of its own ray (step 4), by weighted
+  // linear least squares iterated from the pair lift's pose (a closed form
+  // per iteration, no solver; at most 20 iterations, the last one kept):
+  // each iteration solves for t with every residual divided by its point's
+  // projective depth at the previous t, so the fixed point has the
+  // whitened reprojection residuals sum_j confidence_j |pi(t + R k_j) -
+  // uv_j|^2 (exact without noise), though not their minimiser in t (the
+  // depths' and yaw's derivatives are left out). Dims and alpha stay as
+  // given. The pair lift is kept (keypoints_fitted = 0) when a normal matrix
+  // is singular or the fit leaves the front of the camera.
   bool fit_keypoints = false;
   // > 0 (both): the fit also holds each side of the observation's 2D box
   // that the image border does not cut (within fit_box_border_margin_px of
@@ -78,10 +82,13 @@ struct LiftOptions {
   double fit_box_sigma = 0.0;
   double fit_box_sigma_v = 0.0;
   double fit_box_border_margin_px = 2.0;
-  // > 0: Huber's loss at this many sigmas on each keypoint's (2D) and each
-  // box side's whitened residual, by iteratively reweighted least squares
-  // from the second iteration on (the refiner's RefineOptions::Noise
-  // keypoint_huber and box_huber, 2, in keylift detect); 0: plain least squares.
+  // > 0: Huber's loss on each keypoint's (2D) and each box side's residual,
+  // by iteratively reweighted least squares from the second iteration on,
+  // with this threshold in pixels of a confidence-1 keypoint (a point of
+  // confidence c is whitened by 1 / sqrt(c)): k sigmas of keypoints whose
+  // confidence-1 sigma is s px is k * s (keylift detect: the refiner's
+  // noise.keypoint_huber, 2, times its smallest keypoint sigma, for the
+  // keypoints and the box sides alike); 0: plain least squares.
   double fit_huber = 0.0;
   void Check() const;  // throws std::invalid_argument
 };

@@ -723,7 +723,9 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
       EXPECT_EQ(a[i].lift.box.location_in_cam, b[i].box.location_in_cam);  // the lift itself stays
       EXPECT_NEAR(a[i].box.dims.h, b[i].box.dims.h * a[i].ground_scale, 1e-9);
       EXPECT_NEAR(a[i].box.dims.l, b[i].box.dims.l * a[i].ground_scale, 1e-9);
-      EXPECT_LE((*a[i].lift_covariance)(2, 2), (*b[i].lift_covariance)(2, 2) * (1 + 1e-9));
+      EXPECT_EQ(*a[i].lift_covariance, *b[i].lift_covariance);  // the lift's own stays
+      ASSERT_TRUE(a[i].ground_covariance.has_value());
+      EXPECT_LE((*a[i].ground_covariance)(2, 2), (*b[i].lift_covariance)(2, 2) * (1 + 1e-9));
       moved += std::abs(a[i].ground_scale - 1.0) > 0.01;
     }
   }

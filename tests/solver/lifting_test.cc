@@ -316,7 +316,8 @@ TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
 
 TEST(Lift, KeypointFitWithHuberResistsAnOutlier) {
   // One keypoint 40 px off: plain least squares follows it, Huber's loss at
-  // 2 sigmas (the refiner's) much less; noise-free, both are exact.
+  // 2 px (2 sigmas of these confidence-1 keypoints) much less; noise-free,
+  // both are exact.
   const FrontLeftCar car;
   const auto& [camera, t, truth, obs] = car;
   LiftOptions plain;
