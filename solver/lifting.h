@@ -86,9 +86,9 @@ struct LiftOptions {
   // by iteratively reweighted least squares from the second iteration on,
   // with this threshold in pixels of a confidence-1 keypoint (a point of
   // confidence c is whitened by 1 / sqrt(c)): k sigmas of keypoints whose
-  // confidence-1 sigma is s px is k * s (keylift detect: the refiner's
-  // noise.keypoint_huber, 2, times its smallest keypoint sigma, for the
-  // keypoints and the box sides alike); 0: plain least squares.
+  // confidence-1 sigma is s px is k * s (keylift detect: its
+  // DetectorOptions::lift_fit_huber, 0.5, times its smallest keypoint sigma,
+  // for the keypoints and the box sides alike); 0: plain least squares.
   double fit_huber = 0.0;
   void Check() const;  // throws std::invalid_argument
 };
