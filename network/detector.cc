@@ -287,6 +287,10 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     auto confidence = [&](int j) {
       return std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
     };
+    // The pixel sigma of a confidence-1 keypoint, the unit of the lift's and
+    // the refiner's whitened residuals (capped: no keypoint in use leaves
+    // min_sigma at 1e30).
+    auto sigma_unit = [&] { return std::min(min_sigma, 1e3); };
     for (int j = 0; j < kNumKeypoints; ++j) {
       if (d.keypoint_used[j]) observation.confidence[j] = confidence(j);
     }
@@ -314,14 +318,14 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    // The lift fit's options in the lift's unit, the sigma of a keypoint of
-    // confidence 1 (the smallest in use, min_sigma px): the refiner's box
-    // sigmas over it, and the Huber threshold (sigmas) times it.
-    auto lift_options_at = [&](double smallest_sigma) {
+    // The lift fit's options in the lift's unit, sigma_unit() (which the
+    // hidden-pair fallback may lower): the refiner's box sigmas over it, and
+    // the Huber threshold (sigmas) times it.
+    auto lift_options = [&] {
       LiftOptions o = refine_options.lift;
       if (impl_->options.lift_fit == "pair") return o;
       const auto& noise = refine_options.noise;
-      const double unit = std::min(smallest_sigma, 1e3);
+      const double unit = sigma_unit();
       o.fit_keypoints = true;
       o.fit_huber = impl_->options.lift_fit_huber * unit;
       if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
@@ -331,7 +335,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       }
       return o;
     };
-    bool lifted = Lift(observation, cad, image_camera, lift_options_at(min_sigma), &d.lift);
+    bool lifted = Lift(observation, cad, image_camera, lift_options(), &d.lift);
     if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
       // The pair whose less visible point is the most visible, of those
       // with no point next to a cut side (those stay out): its points count
@@ -358,7 +362,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         for (int j = 0; j < kNumKeypoints; ++j) {
           if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.confidence[j] = confidence(j);
         }
-        lifted = Lift(with_pair, cad, image_camera, lift_options_at(min_sigma), &d.lift);
+        lifted = Lift(with_pair, cad, image_camera, lift_options(), &d.lift);
         d.lift_from_hidden_pair = lifted;
         if (lifted) {
           observation = with_pair;
@@ -375,27 +379,29 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // that of the pairs' image heights (their points' sigmas, min_sigma /
       // sqrt(confidence)) and of the height h (the calibrated dims sigma, log
       // space).
-      const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * std::min(min_sigma, 1e3),
-                                         impl_->dims_sigmas(0));
+      const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * sigma_unit(), impl_->dims_sigmas(0));
       d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
       // With refinement only a refined covariance gives a geometric
-      // confidence: the lift's sigma is of another scale.
-      if (!impl_->options.refine) d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
-      if (!impl_->options.refine && d.lift.keypoints_fitted > 0) {
-        const double s = std::min(min_sigma, 1e3);
-        const Eigen::Vector3d& t = d.box.location_in_cam;
-        Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
-        c.topLeftCorner<3, 3>() = s * s * d.lift.location_covariance_per_px2 +
-                                  impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
-        c(3, 3) = d.orientation.sigma * d.orientation.sigma;
-        d.lift_covariance = c;
+      // confidence (the lift's sigma is of another scale) and frame_ground
+      // weighs the refined cars.
+      if (!impl_->options.refine) {
+        d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
+        if (d.lift.keypoints_fitted > 0) {
+          const double s = sigma_unit();
+          const Eigen::Vector3d& t = d.box.location_in_cam;
+          Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
+          c.topLeftCorner<3, 3>() = s * s * d.lift.location_covariance_per_px2 +
+                                    impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
+          c(3, 3) = d.orientation.sigma * d.orientation.sigma;
+          d.lift_covariance = c;
+        }
       }
     }
     const auto refine_start = Clock::now();
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
-      o.noise.keypoint_sigma_px = std::min(min_sigma, 1e3);
+      o.noise.keypoint_sigma_px = sigma_unit();
       // The nuisances replace refine_options.covariance's; they apply to the
       // TinySolver back end only (held dims), and are zero otherwise.
       const bool nuisances = !o.priors.refine_dimensions &&

@@ -65,17 +65,14 @@ void FitKeypoints(const ObjectObservation& observation,
     normal.setZero();
     Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
     // One equation: image coordinate `axis` of the point at `offset` from
-    // the location is `target`, at `sigma`.
-    // `robust`: the weight of the point's robust loss at the current location.
-    auto add = [&](const Eigen::Vector3d& offset, int axis, double target, double sigma, double robust) {
-      const double w = projection.row(2).head<3>().dot(location + offset) + projection(2, 3);
-      if (!(w > 0.0)) return false;
+    // the location, at projective depth w there, is `target`, at `sigma`;
+    // `robust` is the weight of the point's robust loss at the location.
+    auto add = [&](const Eigen::Vector3d& offset, double w, int axis, double target, double sigma, double robust) {
       const double weight = robust / (sigma * sigma * w * w);
       const Eigen::Vector4d row = projection.row(axis).transpose() - target * projection.row(2).transpose();
       const Eigen::Vector3d a = row.head<3>();
       normal += weight * a * a.transpose();
       rhs -= weight * a * (a.dot(offset) + row(3));
-      return true;
     };
     // Huber's weight (iteratively reweighted least squares) at a whitened
     // residual norm; none in the first iteration, which starts from the pair lift.
@@ -83,16 +80,13 @@ void FitKeypoints(const ObjectObservation& observation,
       return options.fit_huber > 0.0 && iteration > 0 && residual > options.fit_huber ? options.fit_huber / residual
                                                                                         : 1.0;
     };
-    auto project = [&](const Eigen::Vector3d& offset) {
-      const Eigen::Vector3d x = projection * (location + offset).homogeneous();
-      return Eigen::Vector2d(x.head<2>() / x.z());
-    };
     for (const Point& point : points) {
       const Eigen::Vector3d offset = rotation * point.in_obj;
-      const double robust = huber((project(offset) - point.uv).norm() / point.sigma);
-      if (!add(offset, 0, point.uv.x(), point.sigma, robust) || !add(offset, 1, point.uv.y(), point.sigma, robust)) {
-        return;
-      }
+      const Eigen::Vector3d x = projection * (location + offset).homogeneous();
+      if (!(x.z() > 0.0)) return;
+      const double robust = huber((x.head<2>() / x.z() - point.uv).norm() / point.sigma);
+      add(offset, x.z(), 0, point.uv.x(), point.sigma, robust);
+      add(offset, x.z(), 1, point.uv.y(), point.sigma, robust);
     }
     keypoint_normal = normal;
     if (use_box) {
@@ -100,11 +94,13 @@ void FitKeypoints(const ObjectObservation& observation,
       // corner that is extreme on that side at the current pose.
       std::array<Eigen::Vector3d, 8> offsets;
       std::array<Eigen::Vector2d, 8> uv;
+      std::array<double, 8> depth;  // projective
       bool in_front = true;
       for (int c = 0; c < 8; ++c) {
         offsets[c] = rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]);
         const Eigen::Vector3d x = projection * (location + offsets[c]).homogeneous();
         in_front = in_front && x.z() > 0.0;
+        depth[c] = x.z();
         uv[c] = x.head<2>() / x.z();
       }
       if (in_front) {
@@ -119,7 +115,8 @@ void FitKeypoints(const ObjectObservation& observation,
             if (side < 2 ? uv[c](axis) < uv[extreme](axis) : uv[c](axis) > uv[extreme](axis)) extreme = c;
           }
           const double sigma = axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v;
-          add(offsets[extreme], axis, box(side), sigma, huber(std::abs(uv[extreme](axis) - box(side)) / sigma));
+          add(offsets[extreme], depth[extreme], axis, box(side), sigma,
+              huber(std::abs(uv[extreme](axis) - box(side)) / sigma));
         }
       }
     }

@@ -215,6 +215,13 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   EXPECT_EQ(flat_combined.box.location_in_cam, flat_tallest.box.location_in_cam);
 }
 
+// The lift with its location fitted to every visible keypoint.
+LiftOptions KeypointFit() {
+  LiftOptions options;
+  options.fit_keypoints = true;
+  return options;
+}
+
 // The whitened reprojection error of the visible keypoints at a box.
 double KeypointResidual(const ObjectObservation& obs, const CadTemplate& t, const Camera& camera, const Box3d& box) {
   double sum = 0.0;
@@ -228,8 +235,7 @@ double KeypointResidual(const ObjectObservation& obs, const CadTemplate& t, cons
 TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
   const FrontLeftCar car;
   const auto& [camera, t, truth, obs] = car;
-  LiftOptions fit;
-  fit.fit_keypoints = true;
+  const LiftOptions fit = KeypointFit();
   LiftOptions fit_box = fit;
   fit_box.fit_box_sigma = 2.0;
   fit_box.fit_box_sigma_v = 0.7;
@@ -284,8 +290,7 @@ TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
   const auto& [camera, t, truth, obs] = car;
   ObjectObservation shifted = obs;
   for (Eigen::Vector2d& uv : shifted.uv_in_image) uv.y() += 3.0;
-  LiftOptions fit;
-  fit.fit_keypoints = true;
+  const LiftOptions fit = KeypointFit();
   double previous_gap = std::numeric_limits<double>::infinity(), first_error = 0.0, last_error = 0.0;
   for (double sigma : {0.0, 1.0, 0.25, 0.05}) {
     LiftOptions o = fit;
@@ -320,8 +325,7 @@ TEST(Lift, KeypointFitWithHuberResistsAnOutlier) {
   // both are exact.
   const FrontLeftCar car;
   const auto& [camera, t, truth, obs] = car;
-  LiftOptions plain;
-  plain.fit_keypoints = true;
+  const LiftOptions plain = KeypointFit();
   LiftOptions robust = plain;
   robust.fit_huber = 2.0;
   LiftResult exact;
@@ -356,8 +360,7 @@ TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
   ObjectObservation two = obs;
   two.confidence.fill(0.0);
   two.confidence[tallest.top] = two.confidence[tallest.bottom] = 1.0;
-  LiftOptions fit;
-  fit.fit_keypoints = true;
+  const LiftOptions fit = KeypointFit();
   LiftResult fitted;
   ASSERT_TRUE(Lift(two, t, camera, fit, &fitted));
   EXPECT_EQ(fitted.keypoints_fitted, 2);
