@@ -77,6 +77,9 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxJson(d.lift.box);
   if (d.lift_depth_sigma_m > 0.0) j["lift_depth_sigma_m"] = d.lift_depth_sigma_m;
   if (d.lift.status == LiftStatus::kOk) j["lift_keypoints_fitted"] = d.lift.keypoints_fitted;  // 0: pair lift
+  if (d.lift.status == LiftStatus::kOk && d.lift.keypoints_fitted > 0) {
+    j["lift_fit"] = {{"chi2", d.lift_chi2}, {"dof", d.lift_dof}, {"residual_scale", d.lift_residual_scale}};
+  }
   if (d.has_box3d) j["geometric_confidence"] = d.geometric_confidence;
   if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
   if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
@@ -95,6 +98,9 @@ nlohmann::json DetectionJson(const network::Detection& d, const std::vector<CadT
   }
   if (d.refined) {
     j["refined"] = BoxJson(d.refinement.box);
+    if (d.refinement.covariance) {
+      j["refine_fit"] = {{"chi2", d.refine_chi2}, {"dof", d.refine_dof}, {"residual_scale", d.refine_residual_scale}};
+    }
     j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
     if (d.refinement.covariance) j["covariance_xyz_yaw"] = matrix_json(*d.refinement.covariance);
     if (d.ground_corrected) j["ground_scale"] = d.ground_scale;  // --frame-ground moved "refined"
@@ -219,6 +225,17 @@ int RunDetect(int argc, char** argv) {
       app.add_option("--box-sigma-v", options.refine_options.noise.box_sigma_v_px,
                      "refinement: pixel sigma of the 2D box's top and bottom sides (0: --box-sigma's)")
           ->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--residual-scale", options.residual_scale,
+                 "widen each car's covariance (the fitted lift's, the refined one's; and the depth sigma that\n"
+                 "ranks it) by its fit's reduced chi-square where that is above 1")
+      ->capture_default_str();
+  app.add_option("--box-sigma-relative", options.box_sigma_relative,
+                 "lift fit and refinement: the left and right sides' sigma grows with the box, hypot(--box-sigma,\n"
+                 "this fraction of the box's height)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  app.add_option("--box-sigma-v-relative", options.box_sigma_v_relative,
+                 "lift fit and refinement: the same for the top and bottom sides, with --box-sigma-v")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));

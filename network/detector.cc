@@ -87,6 +87,12 @@ void DetectorOptions::Check() const {
                                 std::to_string((*covariance_shift_sigmas)(0)) + ", " +
                                 std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
+  for (const double r : {box_sigma_relative, box_sigma_v_relative}) {
+    if (!(r >= 0.0 && r <= 1.0)) {
+      throw std::invalid_argument("detector: box_sigma_relative = " + std::to_string(r) +
+                                  " (a fraction of the box's height in [0, 1])");
+    }
+  }
   if (!(cut_side_margin >= 0.0 && cut_side_margin <= 0.5)) {
     throw std::invalid_argument("detector: cut_side_margin = " + std::to_string(cut_side_margin) +
                                 " (a fraction of the box in [0, 0.5])");
@@ -242,8 +248,12 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   // The box fit drops the sides that this image's border cuts.
   const Camera image_camera = camera.WithImageSize(bgr.cols, bgr.rows);
   std::vector<Detection> detections;
+  // Per detection: the fitted lift's covariance at the fit's own sigmas,
+  // which the frame ground weighs (unset without a fit).
+  std::vector<std::optional<Eigen::Matrix4d>> ground_weights;
   for (int64_t i = 0; i < n; ++i) {
     Detection d;
+    std::optional<Eigen::Matrix4d> ground_weight;
     d.class_score = d.score = scores.data_ptr<double>()[i];
     if (d.score < impl_->options.score_threshold) continue;
     const double* b = boxes.data_ptr<double>() + 4 * i;
@@ -271,6 +281,11 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
                               (!inside[2] && uv.x() > d.box2d(2) - margin * bw) ||
                               (!inside[3] && uv.y() > d.box2d(3) - margin * bh));
     };
+    // This box's side sigmas (DetectorOptions::box_sigma_relative).
+    RefineOptions::NoiseModel box_noise = refine_options.noise;
+    if (box_noise.box_sigma_v_px <= 0.0) box_noise.box_sigma_v_px = box_noise.box_sigma_px;
+    box_noise.box_sigma_px = std::hypot(box_noise.box_sigma_px, impl_->options.box_sigma_relative * bh);
+    box_noise.box_sigma_v_px = std::hypot(box_noise.box_sigma_v_px, impl_->options.box_sigma_v_relative * bh);
     double min_sigma = 1e30;  // over the keypoints the geometry uses
     for (int j = 0; j < kNumKeypoints; ++j) {
       if (!(d.visibility[j] >= impl_->options.visibility_threshold)) continue;
@@ -324,13 +339,13 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     auto lift_options = [&] {
       LiftOptions o = refine_options.lift;
       if (impl_->options.lift_fit == "pair") return o;
-      const auto& noise = refine_options.noise;
+      const auto& noise = box_noise;
       const double unit = sigma_unit();
       o.fit_keypoints = true;
       o.fit_huber = impl_->options.lift_fit_huber * unit;
       if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
         o.fit_box_sigma = noise.box_sigma_px / unit;
-        o.fit_box_sigma_v = (noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px) / unit;
+        o.fit_box_sigma_v = noise.box_sigma_v_px / unit;
         o.fit_box_border_margin_px = noise.border_margin_px;
       }
       return o;
@@ -379,7 +394,17 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // that of the pairs' image heights (their points' sigmas, min_sigma /
       // sqrt(confidence)) and of the height h (the calibrated dims sigma, log
       // space).
-      const double relative = std::hypot(d.lift.relative_depth_sigma_per_px * sigma_unit(), impl_->dims_sigmas(0));
+      if (d.lift.keypoints_fitted > 0) {
+        const double unit2 = sigma_unit() * sigma_unit();
+        d.lift_chi2 = (d.lift.fit_keypoint_chi2_per_px2 + d.lift.fit_box_chi2_per_px2) / unit2;
+        d.lift_dof = 2 * d.lift.keypoints_fitted + d.lift.fit_box_sides - 3;
+        if (impl_->options.residual_scale && d.lift_dof > 0) {
+          d.lift_residual_scale = std::max(1.0, d.lift_chi2 / d.lift_dof);
+        }
+      }
+      const double relative =
+          std::hypot(d.lift.relative_depth_sigma_per_px * sigma_unit() * std::sqrt(d.lift_residual_scale),
+                     impl_->dims_sigmas(0));
       d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
       // With refinement only a refined covariance gives a geometric
       // confidence (the lift's sigma is of another scale) and frame_ground
@@ -393,6 +418,11 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
           c.topLeftCorner<3, 3>() = s * s * d.lift.location_covariance_per_px2 +
                                     impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
           c(3, 3) = d.orientation.sigma * d.orientation.sigma;
+          // The frame ground's update weighs the fit at its sigmas
+          // (DetectorOptions::residual_scale); the reported covariance
+          // is widened by the residuals.
+          ground_weight = c;
+          c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * s * s * d.lift.location_covariance_per_px2;
           d.lift_covariance = c;
         }
       }
@@ -401,6 +431,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
+      o.noise.box_sigma_px = box_noise.box_sigma_px;
+      o.noise.box_sigma_v_px = box_noise.box_sigma_v_px;
       o.noise.keypoint_sigma_px = sigma_unit();
       // The nuisances replace refine_options.covariance's; they apply to the
       // TinySolver back end only (held dims), and are zero otherwise.
@@ -424,12 +456,41 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
           !(d.refinement.quality_flags & kQualityBehindCamera) && Plausible(d.refinement.box)) {
         d.refined = true;
         d.box = d.refinement.box;
+        if (d.refinement.covariance) {
+          // The refined fit's chi-square: the used keypoints at their
+          // sigmas, the uncut box sides at theirs (the yaw prior left out).
+          double chi2 = 0.0;
+          int residuals = 0;
+          for (int j = 0; j < kNumKeypoints; ++j) {
+            const double r = d.refinement.summary.keypoint_residual_px[j];
+            if (!d.keypoint_used[j] || r < 0.0) continue;
+            chi2 += r * r * observation.confidence[j] / (sigma_unit() * sigma_unit());
+            residuals += 2;
+          }
+          const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(d.box, image_camera);
+          if (rect && refine_options.noise.use_box_fit) {
+            for (int side = 0; side < 4; ++side) {
+              if (!inside[side]) continue;
+              const double sigma = side % 2 == 0 ? box_noise.box_sigma_px : box_noise.box_sigma_v_px;
+              chi2 += std::pow(((*rect)(side) - d.box2d(side)) / sigma, 2);
+              ++residuals;
+            }
+          }
+          d.refine_chi2 = chi2;
+          d.refine_dof = residuals - 4;
+          if (impl_->options.residual_scale && d.refine_dof > 0) {
+            d.refine_residual_scale = std::max(1.0, chi2 / d.refine_dof);
+          }
+          ground_weight = *d.refinement.covariance;
+          *d.refinement.covariance *= d.refine_residual_scale;
+        }
         if (d.refinement.covariance && (*d.refinement.covariance)(2, 2) >= 0.0) {
           d.geometric_confidence = 1.0 / (1.0 + std::sqrt((*d.refinement.covariance)(2, 2)));
         }
       }
       if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
     }
+    ground_weights.push_back(ground_weight);
     detections.push_back(std::move(d));
   }
   if (impl_->options.frame_ground) {  // timed as part of the refinement
@@ -441,7 +502,12 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     for (Detection& d : detections) {
       const std::optional<Eigen::Matrix4d>& covariance = refined ? d.refinement.covariance : d.lift_covariance;
       if ((refined && !d.refined) || !d.has_box3d || !covariance) continue;
-      objects.push_back({d.box, *covariance, d.class_score >= impl_->options.frame_ground_min_class_score});
+      FrameGroundObject o{d.box, *covariance, d.class_score >= impl_->options.frame_ground_min_class_score, {}};
+      if (ground_weights[&d - detections.data()]) {
+        o.covariance = *ground_weights[&d - detections.data()];
+        o.reported_covariance = *covariance;
+      }
+      objects.push_back(o);
       owners.push_back(&d);
     }
     const FrameGroundResult ground = ApplyFrameGround(objects, impl_->options.frame_ground_options);

@@ -105,6 +105,26 @@ struct DetectorOptions {
     o.covariance.box_sigma_px = 1e6;
     return o;
   }();
+  // The covariances assume the keypoints' predicted sigmas (and the box
+  // sides' above). Where a car's residuals say they were too narrow for it
+  // (reduced chi-square above 1), its covariance is widened by that ratio:
+  // the fitted lift's keypoint part (Detection::lift_covariance and the
+  // depth sigma that ranks the detections; Detection::lift_residual_scale)
+  // and, with refine, the refined covariance (Detection::refine_residual_scale). The
+  // frame ground's update still weighs the unwidened ones (its boxes do not
+  // change) and reports the widened ones through it. On the 200 synth_val_p
+  // frames AP3D R40 lift-only rose in every cell, IoU 0.5 51.39 / 40.54 /
+  // 35.45 -> 52.88 / 41.37 / 35.88, IoU 0.7 17.47 / 12.64 / 11.30 -> 20.12 /
+  // 14.12 / 12.45, and the lift's NEES (no flip) fell from 6.02 to 4.67;
+  // refined IoU 0.5 50.79 / 37.99 / 32.93 -> 51.73 / 38.50 / 33.53, NEES 5.60
+  // -> 4.65 (docs/NETWORK.md "Residual scale").
+  bool residual_scale = true;
+  // The 2D box's edge error grows with the box: each side's sigma is
+  // hypot(the refine_options.noise sigma above, box_sigma_relative times the
+  // box's height) for the left and right sides, box_sigma_v_relative for the
+  // top and bottom, in the lift fit and in the refinement. 0: fixed sigmas.
+  double box_sigma_relative = 0.0;
+  double box_sigma_v_relative = 0.0;
   // The covariance's nuisances (RefineOptions::Covariance), errors of the
   // network that the per-keypoint sigmas do not describe. They replace
   // refine_options.covariance's nuisance fields; zeros leave them out, and
@@ -192,6 +212,22 @@ struct Detection {
   // hypot(sigma_top, sigma_bottom) / h_p (LiftResult::relative_depth_sigma_per_px,
   // which covers every pair with LiftOptions::combine_pairs). 0 without a 3D box.
   double lift_depth_sigma_m = 0.0;
+  // With a lift fit: its chi-square at the fitted pose (keypoints and box
+  // sides whitened by their sigmas, LiftResult::fit_*_chi2_per_px2 over the
+  // keypoint sigma unit squared), its degrees of freedom (2 per keypoint,
+  // 1 per box side, less the 3 of the location; 0 without a fit) and the
+  // factor on the fit's keypoint covariance, max(1, chi2 / dof) with
+  // DetectorOptions::residual_scale, else 1.
+  double lift_chi2 = 0.0;
+  int lift_dof = 0;
+  double lift_residual_scale = 1.0;
+  // With refine and a refined covariance: the same for the refined pose
+  // (keypoints and box sides at the refined box, the yaw prior left out;
+  // 4 parameters), and the factor on its covariance
+  // (DetectorOptions::residual_scale).
+  double refine_chi2 = 0.0;
+  int refine_dof = 0;
+  double refine_residual_scale = 1.0;
   std::array<Eigen::Vector2d, kNumKeypoints> keypoints;  // image pixels
   std::array<double, kNumKeypoints> visibility{};        // probability
   std::array<double, kNumKeypoints> keypoint_sigma_px{}; // predicted uncertainty

@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Mean NEES of refined [x, y, z, yaw] against ground truth (python3, stdlib only).
 
-    python3 scripts/nees.py --gt ROOT/training/label_2 --json OUT/json [--max-depth 60]
+    python3 scripts/nees.py --gt ROOT/training/label_2 --json OUT/json [--max-depth 60] [--lifted]
 
 Reads `keylift detect --refine` JSON (objects with "refined" and
-"covariance_xyz_yaw") and KITTI label_2 files; matches each frame's detections
+"covariance_xyz_yaw"; with --lifted, a run without --refine: "lifted" and
+"lift_covariance_xyz_yaw", the lift fit's) and KITTI label_2 files; matches each frame's detections
 to the ground-truth Cars greedily by score with 2D IoU >= 0.5 (as keylift
 eval's pose errors), and prints the NEES e^T C^-1 e of e = refined - truth
 (yaw wrapped to (-pi, pi]): mean, median, the share beyond the 95 % chi-square
@@ -57,6 +58,7 @@ def main():
     ap.add_argument("--gt", required=True, help="label_2 folder")
     ap.add_argument("--json", required=True, help="keylift detect's OUT/json folder")
     ap.add_argument("--max-depth", type=float, default=1e9, help="only ground truth nearer than this (m)")
+    ap.add_argument("--lifted", action="store_true", help="the fitted lifts and their covariance (no --refine)")
     args = ap.parse_args()
     all_nees, no_flip = [], []
     singular = 0
@@ -68,12 +70,13 @@ def main():
             objects = json.load(f)["objects"]
         truth = read_labels(os.path.join(args.gt, frame_id + ".txt"))
         for o, car in match_by_score(objects, truth, lambda car: car["box2d"]):
-            if "refined" not in o or "covariance_xyz_yaw" not in o or car["loc"][2] > args.max_depth:
+            box, cov = ("lifted", "lift_covariance_xyz_yaw") if args.lifted else ("refined", "covariance_xyz_yaw")
+            if box not in o or cov not in o or car["loc"][2] > args.max_depth:
                 continue
-            r = o["refined"]
+            r = o[box]
             dyaw = math.atan2(math.sin(r["yaw"] - car["yaw"]), math.cos(r["yaw"] - car["yaw"]))
             e = [r["location_in_cam"][i] - car["loc"][i] for i in range(3)] + [dyaw]
-            c = [o["covariance_xyz_yaw"][4 * i:4 * i + 4] for i in range(4)]
+            c = [o[cov][4 * i:4 * i + 4] for i in range(4)]
             x = solve(c, e)
             if x is None:
                 singular += 1
@@ -82,7 +85,7 @@ def main():
             all_nees.append(nees)
             if abs(dyaw) < math.pi / 2:
                 no_flip.append(nees)
-    print("NEES of refined [x, y, z, yaw] (4 is perfect)")
+    print(f"NEES of {'lifted' if args.lifted else 'refined'} [x, y, z, yaw] (4 is perfect)")
     print("  all matched cars:", summary(all_nees))
     print("  yaw error < 90 deg:", summary(no_flip))
     if singular:

@@ -97,7 +97,7 @@ FrameGroundResult ApplyFrameGround(const std::vector<FrameGroundObject>& objects
   FrameGroundResult result;
   for (const FrameGroundObject& o : objects) {
     result.boxes.push_back(o.box);
-    result.covariances.push_back(o.covariance);
+    result.covariances.push_back(o.reported_covariance ? *o.reported_covariance : o.covariance);
   }
   result.applied.assign(objects.size(), false);
   result.scale.assign(objects.size(), 1.0);
@@ -133,11 +133,12 @@ FrameGroundResult ApplyFrameGround(const std::vector<FrameGroundObject>& objects
     state << p, o.box.yaw;
     state += gain * (measurement - distance);
     // Joseph form: the covariance of this update when the measurement's
-    // variance is real_measurement_variance (c - K H c when it equals the
-    // variance the gain assumed).
+    // variance is real_measurement_variance and the car's covariance the
+    // reported one (c - K H c when both equal what the gain assumed).
     const Eigen::Matrix4d i_kh = Eigen::Matrix4d::Identity() - gain * row;
+    const Eigen::Matrix4d& reported = o.reported_covariance ? *o.reported_covariance : c;
     const Eigen::Matrix4d updated =
-        i_kh * c * i_kh.transpose() + real_measurement_variance * gain * gain.transpose();
+        i_kh * reported * i_kh.transpose() + real_measurement_variance * gain * gain.transpose();
     const double scale = row.head<3>().dot(state.head<3>()) / distance;
     if (!(scale > 0.5 && scale < 2.0) || !updated.allFinite()) continue;
     Box3d& box = result.boxes[i];

@@ -30,6 +30,7 @@
 //   for (size_t i = 0; i < cars.size(); ++i) if (r.applied[i]) use(r.boxes[i], r.covariances[i]);
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -60,6 +61,12 @@ struct FrameGroundObject {
   Box3d box;                          // location = bottom centre, camera 0
   Eigen::Matrix4d covariance;         // of [x, y, z, yaw]
   bool fit = true;                    // may help fit the plane (e.g. confident detections only)
+  // The covariance the result reports, when the one above only weighs the
+  // update (the plane fit and the gain): the result's is then this one
+  // through the same update (Joseph form, as covariance_height_sigma_m). For
+  // a car whose measured residuals widen its covariance but whose update is
+  // better at the narrower weights (network/detector.h lift_residual_scale).
+  std::optional<Eigen::Matrix4d> reported_covariance;
 };
 
 struct FrameGroundResult {

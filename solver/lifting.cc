@@ -142,8 +142,46 @@ void FitKeypoints(const ObjectObservation& observation,
   }
   const Eigen::Matrix3d covariance = keypoint_solver.solve(Eigen::Matrix3d::Identity());
   if (!covariance.allFinite() || !(covariance(2, 2) > 0.0)) return;
+  // The whitened squared residuals at the fixed point, keypoints and box
+  // sides apart (no Huber weights): how well the template at this pose
+  // explains the measurements.
+  const Eigen::Matrix3d rotation = RotationY(fitted_yaw);
+  double keypoint_chi2 = 0.0;
+  for (const Point& point : points) {
+    const Eigen::Vector3d x = projection * (location + rotation * point.in_obj).homogeneous();
+    if (!(x.z() > 0.0)) return;
+    keypoint_chi2 += ((x.head<2>() / x.z() - point.uv) / point.sigma).squaredNorm();
+  }
+  double box_chi2 = 0.0;
+  int box_sides = 0;
+  if (use_box) {
+    std::array<Eigen::Vector2d, 8> uv;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3d x =
+          projection *
+          (location + rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]))
+              .homogeneous();
+      if (!(x.z() > 0.0)) return;
+      uv[c] = x.head<2>() / x.z();
+    }
+    const Eigen::Vector4d& box = *observation.box2d;
+    const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
+        box, camera.image_width(), camera.image_height(), options.fit_box_border_margin_px);
+    for (int side = 0; side < 4; ++side) {
+      if (!inside[side]) continue;
+      const int axis = side % 2;
+      double extreme = uv[0](axis);
+      for (int c = 1; c < 8; ++c) extreme = side < 2 ? std::min(extreme, uv[c](axis)) : std::max(extreme, uv[c](axis));
+      const double sigma = axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v;
+      box_chi2 += std::pow((extreme - box(side)) / sigma, 2);
+      ++box_sides;
+    }
+  }
   *location_in_cam = location;
   *yaw = fitted_yaw;
+  result->fit_keypoint_chi2_per_px2 = keypoint_chi2;
+  result->fit_box_chi2_per_px2 = box_chi2;
+  result->fit_box_sides = box_sides;
   result->keypoints_fitted = static_cast<int>(points.size());
   result->depth_m = location.z();
   result->relative_depth_sigma_per_px = std::sqrt(covariance(2, 2)) / location.z();

@@ -117,6 +117,13 @@ struct LiftResult {
   // keypoints alone, (J^T W J)^-1 in m^2 per px^2 of keypoint sigma at
   // confidence 1 (zero otherwise).
   Eigen::Matrix3d location_covariance_per_px2 = Eigen::Matrix3d::Zero();
+  // With keypoints_fitted > 0: the sums of squared whitened residuals at the
+  // fitted pose (no Huber weights), in px^2 of keypoint sigma at confidence
+  // 1 (divide by that sigma squared for chi-square): over the fitted
+  // keypoints (2 per keypoint) and over the fit_box_sides box sides used.
+  double fit_keypoint_chi2_per_px2 = 0.0;
+  double fit_box_chi2_per_px2 = 0.0;
+  int fit_box_sides = 0;
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };

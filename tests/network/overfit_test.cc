@@ -489,8 +489,13 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
       EXPECT_EQ(a[i].lift.keypoints_fitted, 0);
       fitted += b[i].lift.keypoints_fitted > 0;
       const double smallest = SmallestUsedSigma(b[i]);
-      const double sigma =
-          std::abs(b[i].lift.depth_m) * std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3), h_sigma);
+      // The fit's keypoint part widened by its residuals (lift_residual_scale).
+      EXPECT_EQ(a[i].lift_residual_scale, 1.0);
+      EXPECT_GE(b[i].lift_residual_scale, 1.0);
+      const double sigma = std::abs(b[i].lift.depth_m) *
+                           std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3) *
+                                          std::sqrt(b[i].lift_residual_scale),
+                                      h_sigma);
       EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
       if (b[i].lift.keypoints_fitted > 0) {
         EXPECT_EQ(b[i].lift.depth_m, b[i].box.location_in_cam.z());
@@ -648,6 +653,45 @@ TEST(DetectorTest, FlipAverageKeepsTheBoxesAndMovesTheKeypointsTowardsTheTruth) 
   EXPECT_THROW(bad.Check(), std::invalid_argument);
 }
 
+// DetectorOptions::residual_scale widens each refined covariance by the
+// refined fit's reduced chi-square where that is above 1, and moves nothing:
+// the same boxes, and covariances that differ by that factor alone.
+TEST(DetectorTest, ResidualScaleWidensTheRefinedCovarianceOnly) {
+  DetectorOptions off;
+  off.threads = 1;
+  off.refine = true;
+  off.residual_scale = false;
+  DetectorOptions on = off;
+  on.residual_scale = true;
+  EXPECT_TRUE(DetectorOptions().residual_scale);
+  int refined = 0, widened = 0;
+  for (const auto& [a, b] : ShippedModelWithBoth("residual_scale", 3, 71, off, on)) {
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].class_score, b[i].class_score);
+      ASSERT_EQ(a[i].refined, b[i].refined);
+      if (!a[i].refined || !a[i].refinement.covariance) continue;
+      ++refined;
+      EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
+      EXPECT_EQ(a[i].refine_residual_scale, 1.0);
+      EXPECT_EQ(a[i].refine_chi2, b[i].refine_chi2);
+      // 2 per used keypoint with a residual and 1 per uncut box side, less the 4 of the pose.
+      int used = 0;
+      for (int j = 0; j < kNumKeypoints; ++j) used += b[i].keypoint_used[j];
+      const CutSides cut(b[i].box2d);
+      const int sides = 4 - cut.left - cut.top - cut.right - cut.bottom;
+      EXPECT_EQ(b[i].refine_dof, 2 * used + sides - 4);
+      const double scale = b[i].refine_dof > 0 ? std::max(1.0, b[i].refine_chi2 / b[i].refine_dof) : 1.0;
+      EXPECT_NEAR(b[i].refine_residual_scale, scale, 1e-12 * scale);
+      widened += scale > 1.0;
+      const Eigen::Matrix4d expected = scale * *a[i].refinement.covariance;
+      EXPECT_LT((*b[i].refinement.covariance - expected).norm(), 1e-12 * expected.norm());
+    }
+  }
+  EXPECT_GT(refined, 5);
+  EXPECT_GT(widened, 0) << "no car's residuals widened its covariance: the scale is not tested";
+}
+
 // DetectorOptions::frame_ground corrects refined boxes by the plane of the
 // frame's other cars: dims and location scale together, the class score does
 // not move, and the depth variance does not grow.
@@ -687,26 +731,45 @@ TEST(DetectorTest, FrameGroundRescalesRefinedBoxesAndNarrowsTheirDepth) {
 
 // Without refinement the frame ground corrects the fitted lifts, weighed by
 // Detection::lift_covariance: the fit's keypoint covariance at the smallest
-// keypoint sigma, a scale error of the calibrated height sigma along the
-// ray, and the orientation's sigma.
+// keypoint sigma, widened by the fit's reduced chi-square where that is
+// above 1 (lift_residual_scale), a scale error of the calibrated height
+// sigma along the ray, and the orientation's sigma. The update itself
+// weighs the fit at its sigmas: the corrected boxes are those without the
+// widening.
 TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
   DetectorOptions plain;
   plain.threads = 1;
   DetectorOptions options = plain;
   options.frame_ground = true;
+  DetectorOptions unscaled = options;
+  unscaled.residual_scale = false;
   const double h_sigma = Detector(ShippedModelPath(), plain).covariance_dims_sigmas()(0);
-  int corrected = 0, moved = 0, with_covariance = 0;
+  const auto without_scale = ShippedModelWithBoth("frame_ground_unscaled", 3, 31, unscaled, unscaled);
+  int corrected = 0, moved = 0, with_covariance = 0, widened = 0, frame = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("frame_ground_lift", 3, 31, options, plain)) {
+    const std::vector<Detection>& c = without_scale[frame++].first;
     ASSERT_EQ(a.size(), b.size());
+    ASSERT_EQ(a.size(), c.size());
     for (size_t i = 0; i < a.size(); ++i) {
       EXPECT_EQ(a[i].class_score, b[i].class_score);
       EXPECT_FALSE(b[i].ground_corrected);
+      EXPECT_EQ(a[i].box.location_in_cam, c[i].box.location_in_cam);  // the same update
+      EXPECT_EQ(c[i].lift_residual_scale, 1.0);
       ASSERT_EQ(b[i].lift_covariance.has_value(), b[i].has_box3d && b[i].lift.keypoints_fitted > 0);
       if (b[i].lift_covariance) {
         ++with_covariance;
         const double smallest = SmallestUsedSigma(b[i]);
+        // The chi-square of the fit at the keypoint sigma unit, over 2 per
+        // keypoint and 1 per box side less the location's 3.
+        const double unit2 = std::pow(std::min(smallest, 1e3), 2);
+        EXPECT_NEAR(b[i].lift_chi2, (b[i].lift.fit_keypoint_chi2_per_px2 + b[i].lift.fit_box_chi2_per_px2) / unit2,
+                    1e-9 * b[i].lift_chi2);
+        EXPECT_EQ(b[i].lift_dof, 2 * b[i].lift.keypoints_fitted + b[i].lift.fit_box_sides - 3);
+        const double scale = b[i].lift_dof > 0 ? std::max(1.0, b[i].lift_chi2 / b[i].lift_dof) : 1.0;
+        EXPECT_NEAR(b[i].lift_residual_scale, scale, 1e-12 * scale);
+        widened += scale > 1.0;
         const Eigen::Vector3d& t = b[i].box.location_in_cam;
-        const Eigen::Matrix3d expected = std::pow(std::min(smallest, 1e3), 2) * b[i].lift.location_covariance_per_px2 +
+        const Eigen::Matrix3d expected = unit2 * scale * b[i].lift.location_covariance_per_px2 +
                                          h_sigma * h_sigma * t * t.transpose();
         EXPECT_LT((b[i].lift_covariance->topLeftCorner<3, 3>() - expected).norm(), 1e-9 * expected.norm());
         EXPECT_NEAR((*b[i].lift_covariance)(3, 3), std::pow(b[i].orientation.sigma, 2), 1e-15);
@@ -730,6 +793,7 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
     }
   }
   EXPECT_GT(with_covariance, 10);
+  EXPECT_GT(widened, 0) << "no fit's residuals widened its covariance: the scale is not tested";
   EXPECT_GT(corrected, 0) << "no detection was corrected: the test compares nothing";
   EXPECT_GT(moved, 0);
 }

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <iostream>
+#include <optional>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -170,6 +171,59 @@ TEST(FrameGround, ACarOnThePlaneStaysAndItsCovarianceShrinksAlongTheRay) {
 // exceed the covariance before the ground: the gain trusts the plane more than
 // it deserves). With the two sigmas equal it is the plain update's, which the
 // other tests check.
+// FrameGroundObject::reported_covariance: the plane fit and the gain weigh
+// the objects' covariance, the result reports the other one through the same
+// update, (I - K H) C' (I - K H)' + K R K', affine in C'; an object the
+// plane does not correct returns it as given.
+TEST(FrameGround, ReportedCovarianceKeepsTheBoxesAndGoesThroughTheSameUpdate) {
+  std::mt19937 rng(9);
+  Frame f = MakeFrame(&rng, 6, 0.004, -0.006, 0.05);
+  FrameGroundObject far = f.objects[0];
+  far.box.location_in_cam *= 80.0 / far.box.location_in_cam.norm();  // beyond max_distance_m
+  f.objects.push_back(far);
+  const FrameGroundResult plain = ApplyFrameGround(f.objects, FrameGroundOptions());
+  // The widening along each ray, times 0, 1 and 2.
+  std::vector<FrameGroundResult> widened;
+  for (const double times : {0.0, 1.0, 2.0}) {
+    std::vector<FrameGroundObject> objects = f.objects;
+    for (FrameGroundObject& o : objects) {
+      const Eigen::Vector3d u = o.box.location_in_cam.normalized();
+      Eigen::Matrix4d extra = Eigen::Matrix4d::Zero();
+      extra.topLeftCorner<3, 3>() = times * std::pow(0.04 * o.box.location_in_cam.norm(), 2) * u * u.transpose();
+      extra(3, 3) = times * 0.02;
+      o.reported_covariance = o.covariance + extra;
+    }
+    widened.push_back(ApplyFrameGround(objects, FrameGroundOptions()));
+  }
+  const size_t last = f.objects.size() - 1;
+  ASSERT_FALSE(plain.applied[last]);
+  for (size_t k = 0; k < f.objects.size(); ++k) {
+    ASSERT_EQ(plain.applied[k], k != last) << k;
+    for (const FrameGroundResult& w : widened) {
+      ASSERT_EQ(w.applied[k], plain.applied[k]);
+      EXPECT_EQ(w.boxes[k].location_in_cam, plain.boxes[k].location_in_cam) << k;
+      EXPECT_EQ(w.scale[k], plain.scale[k]) << k;
+    }
+    EXPECT_TRUE(widened[0].covariances[k].isApprox(plain.covariances[k], 1e-12)) << k;
+    const Eigen::Matrix4d first = widened[1].covariances[k] - widened[0].covariances[k];
+    const Eigen::Matrix4d second = widened[2].covariances[k] - widened[1].covariances[k];
+    EXPECT_GT(first.norm(), 1e-6) << k;
+    EXPECT_LT((second - first).norm(), 1e-9 * first.norm()) << k;
+    const Eigen::Vector3d u = f.objects[k].box.location_in_cam.normalized();
+    const double added = std::pow(0.04 * f.objects[k].box.location_in_cam.norm(), 2);
+    if (k == last) {  // not corrected: the reported covariance as given
+      Eigen::Matrix4d expected = f.objects[k].covariance;
+      expected.topLeftCorner<3, 3>() += added * u * u.transpose();
+      expected(3, 3) += 0.02;
+      EXPECT_EQ(widened[1].covariances[k], expected);
+    } else {
+      // The update takes part of the widening away along the ray.
+      EXPECT_LT(u.dot(first.topLeftCorner<3, 3>() * u), added) << k;
+      EXPECT_GT(u.dot(first.topLeftCorner<3, 3>() * u), 0.0) << k;
+    }
+  }
+}
+
 TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
   std::mt19937 rng(5);
   Frame f = MakeFrame(&rng, 6, 0.005, 0.008, 0.0);

@@ -246,7 +246,11 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
   EXPECT_EQ(pair.keypoints_fitted, 0);
   EXPECT_EQ(fitted.keypoints_fitted, kNumKeypoints);
   EXPECT_EQ(boxed.keypoints_fitted, kNumKeypoints);
+  EXPECT_EQ(fitted.fit_box_sides, 0);
+  EXPECT_EQ(boxed.fit_box_sides, 4);  // the box lies inside the image
   for (const LiftResult* r : {&fitted, &boxed}) {
+    EXPECT_LT(r->fit_keypoint_chi2_per_px2, 1e-12);
+    EXPECT_LT(r->fit_box_chi2_per_px2, 1e-12);
     EXPECT_LT((r->box.location_in_cam - truth.location_in_cam).norm(), 1e-8);
     EXPECT_LT(std::abs(WrapAngle(r->box.yaw - truth.yaw)), 1e-9);
     EXPECT_NEAR(r->depth_m, truth.location_in_cam.z(), 1e-8);
@@ -263,7 +267,7 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
   std::mt19937 rng(11);
   std::vector<int> all(kNumKeypoints);
   std::iota(all.begin(), all.end(), 0);
-  double pair_error = 0.0, fit_error = 0.0, fit_z2 = 0.0, predicted = 0.0;
+  double pair_error = 0.0, fit_error = 0.0, fit_z2 = 0.0, predicted = 0.0, reduced_chi2 = 0.0;
   const int draws = 400;
   for (int i = 0; i < draws; ++i) {
     ObjectObservation noisy = Observe(truth, t, camera, all, 1.0, &rng);
@@ -271,6 +275,10 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
     ASSERT_TRUE(Lift(noisy, t, camera, LiftOptions(), &pair));
     ASSERT_TRUE(Lift(noisy, t, camera, fit, &fitted));
     EXPECT_LT(KeypointResidual(noisy, t, camera, fitted.box), KeypointResidual(noisy, t, camera, pair.box));
+    // The reported chi-square is the whitened residual at the fitted box.
+    const double chi2 = KeypointResidual(noisy, t, camera, fitted.box);
+    EXPECT_NEAR(fitted.fit_keypoint_chi2_per_px2, chi2, 1e-9 * chi2);
+    reduced_chi2 += chi2 / (2 * kNumKeypoints - 3);
     const double dz = fitted.box.location_in_cam.z() - truth.location_in_cam.z();
     pair_error += std::abs(pair.box.location_in_cam.z() - truth.location_in_cam.z());
     fit_error += std::abs(dz);
@@ -278,6 +286,9 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
     predicted += fitted.relative_depth_sigma_per_px * fitted.depth_m;
   }
   EXPECT_LT(fit_error, 0.5 * pair_error);
+  // 1 px noise at confidence 1: the reduced chi-square (3 of the 28
+  // coordinates fit the location) averages 1.
+  EXPECT_NEAR(reduced_chi2 / draws, 1.0, 0.05);
   const double spread = std::sqrt(fit_z2 / draws);
   EXPECT_NEAR(spread / (predicted / draws), 1.0, 0.15) << spread << " m against " << predicted / draws;
 }
