@@ -229,13 +229,6 @@ int RunDetect(int argc, char** argv) {
                  "widen each car's covariance (the fitted lift's, the refined one's; and the depth sigma that\n"
                  "ranks it) by its fit's reduced chi-square where that is above 1")
       ->capture_default_str();
-  app.add_option("--box-sigma-relative", options.box_sigma_relative,
-                 "lift fit and refinement: the left and right sides' sigma grows with the box, hypot(--box-sigma,\n"
-                 "this fraction of the box's height)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
-  app.add_option("--box-sigma-v-relative", options.box_sigma_v_relative,
-                 "lift fit and refinement: the same for the top and bottom sides, with --box-sigma-v")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));

@@ -331,14 +331,15 @@ ObjectObservation Observe(const Car& car,
 // ---------------------------------------------------------------------------
 // Methods.
 
-enum class Method { kLift, kLiftRefine, kEpnp, kSqpnp, kIterative };
-constexpr std::array<Method, 5> kMethods = {Method::kLift, Method::kLiftRefine,
+enum class Method { kLift, kLiftFit, kLiftRefine, kEpnp, kSqpnp, kIterative };
+constexpr std::array<Method, 6> kMethods = {Method::kLift, Method::kLiftFit, Method::kLiftRefine,
                                             Method::kEpnp, Method::kSqpnp,
                                             Method::kIterative};
 
 const char* MethodName(Method method) {
   switch (method) {
     case Method::kLift: return "lift";
+    case Method::kLiftFit: return "lift_fit";
     case Method::kLiftRefine: return "lift+refine";
     case Method::kEpnp: return "pnp_epnp";
     case Method::kSqpnp: return "pnp_sqpnp";
@@ -424,9 +425,18 @@ Estimate RunMethod(Method method,
                    const Solvers& solvers) {
   Estimate estimate;
   switch (method) {
-    case Method::kLift: {
+    case Method::kLift:
+    case Method::kLiftFit: {
+      // lift_fit: the location fitted to every visible keypoint and the
+      // box's sides (their noise is the keypoints'), Huber at 2 sigmas.
+      LiftOptions options;
+      if (method == Method::kLiftFit) {
+        options.fit_keypoints = true;
+        options.fit_box_sigma = options.fit_box_sigma_v = 1.0;
+        options.fit_huber = 2.0 * solvers.refine_options.noise.keypoint_sigma_px;
+      }
       LiftResult lifted;
-      Lift(observation, tmpl, *solvers.camera, LiftOptions(), &lifted);
+      Lift(observation, tmpl, *solvers.camera, options, &lifted);
       const LiftStatus status = lifted.status;
       estimate.no_pair = status == LiftStatus::kNoVisiblePair;
       if (status == LiftStatus::kOk) {

@@ -87,12 +87,6 @@ void DetectorOptions::Check() const {
                                 std::to_string((*covariance_shift_sigmas)(0)) + ", " +
                                 std::to_string((*covariance_shift_sigmas)(1)) + ") (must be >= 0)");
   }
-  for (const double r : {box_sigma_relative, box_sigma_v_relative}) {
-    if (!(r >= 0.0 && r <= 1.0)) {
-      throw std::invalid_argument("detector: box_sigma_relative = " + std::to_string(r) +
-                                  " (a fraction of the box's height in [0, 1])");
-    }
-  }
   if (!(cut_side_margin >= 0.0 && cut_side_margin <= 0.5)) {
     throw std::invalid_argument("detector: cut_side_margin = " + std::to_string(cut_side_margin) +
                                 " (a fraction of the box in [0, 0.5])");
@@ -281,11 +275,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
                               (!inside[2] && uv.x() > d.box2d(2) - margin * bw) ||
                               (!inside[3] && uv.y() > d.box2d(3) - margin * bh));
     };
-    // This box's side sigmas (DetectorOptions::box_sigma_relative).
+    // The box sides' sigmas (the top and bottom ones 0: the left and right ones').
     RefineOptions::NoiseModel box_noise = refine_options.noise;
     if (box_noise.box_sigma_v_px <= 0.0) box_noise.box_sigma_v_px = box_noise.box_sigma_px;
-    box_noise.box_sigma_px = std::hypot(box_noise.box_sigma_px, impl_->options.box_sigma_relative * bh);
-    box_noise.box_sigma_v_px = std::hypot(box_noise.box_sigma_v_px, impl_->options.box_sigma_v_relative * bh);
     double min_sigma = 1e30;  // over the keypoints the geometry uses
     for (int j = 0; j < kNumKeypoints; ++j) {
       if (!(d.visibility[j] >= impl_->options.visibility_threshold)) continue;
@@ -431,8 +423,6 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
-      o.noise.box_sigma_px = box_noise.box_sigma_px;
-      o.noise.box_sigma_v_px = box_noise.box_sigma_v_px;
       o.noise.keypoint_sigma_px = sigma_unit();
       // The nuisances replace refine_options.covariance's; they apply to the
       // TinySolver back end only (held dims), and are zero otherwise.

@@ -119,12 +119,6 @@ struct DetectorOptions {
   // refined IoU 0.5 50.79 / 37.99 / 32.93 -> 51.73 / 38.50 / 33.53, NEES 5.60
   // -> 4.65 (docs/NETWORK.md "Residual scale").
   bool residual_scale = true;
-  // The 2D box's edge error grows with the box: each side's sigma is
-  // hypot(the refine_options.noise sigma above, box_sigma_relative times the
-  // box's height) for the left and right sides, box_sigma_v_relative for the
-  // top and bottom, in the lift fit and in the refinement. 0: fixed sigmas.
-  double box_sigma_relative = 0.0;
-  double box_sigma_v_relative = 0.0;
   // The covariance's nuisances (RefineOptions::Covariance), errors of the
   // network that the per-keypoint sigmas do not describe. They replace
   // refine_options.covariance's nuisance fields; zeros leave them out, and
