@@ -6,8 +6,9 @@
 // little noise, KITTI P2. Visible keypoints are those on the camera-facing
 // sides of the car (or the 8 nearest, --visibility nearest). For each
 // condition (Gaussian pixel noise sigma in {0.5, 1, 2, 4} px, with and without
-// 2 gross outliers) the same noisy observations go to five methods on one
-// thread: Lift only, Lift + Refine, and cv::solvePnP EPNP / SQPNP / ITERATIVE
+// 2 gross outliers) the same noisy observations go to six methods on one
+// thread: Lift only, the lift fit (LiftOptions::fit_keypoints with the box
+// sides), Lift + Refine, and cv::solvePnP EPNP / SQPNP / ITERATIVE
 // on the same 2D-3D correspondences with known dims. Each car is timed on its
 // own with std::chrono::steady_clock (data generation excluded; the methods
 // take turns car by car); the bench
@@ -333,8 +334,7 @@ ObjectObservation Observe(const Car& car,
 
 enum class Method { kLift, kLiftFit, kLiftRefine, kEpnp, kSqpnp, kIterative };
 constexpr std::array<Method, 6> kMethods = {Method::kLift, Method::kLiftFit, Method::kLiftRefine,
-                                            Method::kEpnp, Method::kSqpnp,
-                                            Method::kIterative};
+                                            Method::kEpnp,  Method::kSqpnp,   Method::kIterative};
 
 const char* MethodName(Method method) {
   switch (method) {

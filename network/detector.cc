@@ -275,9 +275,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
                               (!inside[2] && uv.x() > d.box2d(2) - margin * bw) ||
                               (!inside[3] && uv.y() > d.box2d(3) - margin * bh));
     };
-    // The box sides' sigmas (the top and bottom ones 0: the left and right ones').
-    RefineOptions::NoiseModel box_noise = refine_options.noise;
-    if (box_noise.box_sigma_v_px <= 0.0) box_noise.box_sigma_v_px = box_noise.box_sigma_px;
+    // The box's top and bottom sides' sigma (0: the left and right ones').
+    const RefineOptions::NoiseModel& noise = refine_options.noise;
+    const double box_sigma_v_px = noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px;
     double min_sigma = 1e30;  // over the keypoints the geometry uses
     for (int j = 0; j < kNumKeypoints; ++j) {
       if (!(d.visibility[j] >= impl_->options.visibility_threshold)) continue;
@@ -331,13 +331,12 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     auto lift_options = [&] {
       LiftOptions o = refine_options.lift;
       if (impl_->options.lift_fit == "pair") return o;
-      const auto& noise = box_noise;
       const double unit = sigma_unit();
       o.fit_keypoints = true;
       o.fit_huber = impl_->options.lift_fit_huber * unit;
       if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
         o.fit_box_sigma = noise.box_sigma_px / unit;
-        o.fit_box_sigma_v = noise.box_sigma_v_px / unit;
+        o.fit_box_sigma_v = box_sigma_v_px / unit;
         o.fit_box_border_margin_px = noise.border_margin_px;
       }
       return o;
@@ -379,6 +378,14 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         }
       }
     }
+    if (lifted && d.lift.keypoints_fitted > 0) {
+      const double unit2 = sigma_unit() * sigma_unit();
+      d.lift_chi2 = (d.lift.fit_keypoint_chi2_per_px2 + d.lift.fit_box_chi2_per_px2) / unit2;
+      d.lift_dof = 2 * d.lift.keypoints_fitted + d.lift.fit_box_sides - 3;
+      if (impl_->options.residual_scale && d.lift_dof > 0) {
+        d.lift_residual_scale = std::max(1.0, d.lift_chi2 / d.lift_dof);
+      }
+    }
     if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
@@ -386,14 +393,6 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // that of the pairs' image heights (their points' sigmas, min_sigma /
       // sqrt(confidence)) and of the height h (the calibrated dims sigma, log
       // space).
-      if (d.lift.keypoints_fitted > 0) {
-        const double unit2 = sigma_unit() * sigma_unit();
-        d.lift_chi2 = (d.lift.fit_keypoint_chi2_per_px2 + d.lift.fit_box_chi2_per_px2) / unit2;
-        d.lift_dof = 2 * d.lift.keypoints_fitted + d.lift.fit_box_sides - 3;
-        if (impl_->options.residual_scale && d.lift_dof > 0) {
-          d.lift_residual_scale = std::max(1.0, d.lift_chi2 / d.lift_dof);
-        }
-      }
       const double relative =
           std::hypot(d.lift.relative_depth_sigma_per_px * sigma_unit() * std::sqrt(d.lift_residual_scale),
                      impl_->dims_sigmas(0));
@@ -448,7 +447,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         d.box = d.refinement.box;
         if (d.refinement.covariance) {
           // The refined fit's chi-square: the used keypoints at their
-          // sigmas, the uncut box sides at theirs (the yaw prior left out).
+          // sigmas, the uncut box sides at theirs (the priors left out), over
+          // those residuals less the pose's 4 parameters (7 with refined
+          // dims). It widens the whole covariance, the nuisances' part too.
           double chi2 = 0.0;
           int residuals = 0;
           for (int j = 0; j < kNumKeypoints; ++j) {
@@ -458,16 +459,16 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
             residuals += 2;
           }
           const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(d.box, image_camera);
-          if (rect && refine_options.noise.use_box_fit) {
+          if (rect && noise.use_box_fit) {
             for (int side = 0; side < 4; ++side) {
               if (!inside[side]) continue;
-              const double sigma = side % 2 == 0 ? box_noise.box_sigma_px : box_noise.box_sigma_v_px;
+              const double sigma = side % 2 == 0 ? noise.box_sigma_px : box_sigma_v_px;
               chi2 += std::pow(((*rect)(side) - d.box2d(side)) / sigma, 2);
               ++residuals;
             }
           }
           d.refine_chi2 = chi2;
-          d.refine_dof = residuals - 4;
+          d.refine_dof = residuals - 4 - (o.priors.refine_dimensions ? 3 : 0);
           if (impl_->options.residual_scale && d.refine_dof > 0) {
             d.refine_residual_scale = std::max(1.0, chi2 / d.refine_dof);
           }

@@ -105,16 +105,19 @@ struct DetectorOptions {
     o.covariance.box_sigma_px = 1e6;
     return o;
   }();
-  // The covariances assume the keypoints' predicted sigmas (and the box
-  // sides' above). Where a car's residuals say they were too narrow for it
-  // (reduced chi-square above 1), its covariance is widened by that ratio:
-  // the fitted lift's keypoint part (Detection::lift_covariance and the
-  // depth sigma that ranks the detections; Detection::lift_residual_scale)
-  // and, with refine, the refined covariance (Detection::refine_residual_scale). The
-  // frame ground's update still weighs the unwidened ones (its boxes do not
+  // The covariances (neither has the box term) assume the keypoints'
+  // predicted sigmas. Where a car's residuals say they were too narrow for
+  // it, its covariance is widened by the fit's reduced chi-square when that
+  // is above 1 (the Birge ratio's form; the chi-square counts the box sides
+  // at the sigmas above and no Huber weights, so the factor is an empirical
+  // correction, not the exact posterior): the fitted lift's keypoint part
+  // (Detection::lift_covariance and the depth sigma that ranks the
+  // detections; Detection::lift_residual_scale) and, with refine, the whole
+  // refined covariance (Detection::refine_residual_scale). The frame
+  // ground's update still weighs the unwidened ones (its boxes do not
   // change) and reports the widened ones through it. On the 200 synth_val_p
   // frames AP3D R40 lift-only rose in every cell, IoU 0.5 51.39 / 40.54 /
-  // 35.45 -> 52.88 / 41.37 / 35.88, IoU 0.7 17.47 / 12.64 / 11.30 -> 20.12 /
+  // 35.45 -> 52.86 / 41.37 / 35.88, IoU 0.7 17.47 / 12.64 / 11.30 -> 20.10 /
   // 14.12 / 12.45, and the lift's NEES (no flip) fell from 6.02 to 4.67;
   // refined IoU 0.5 50.79 / 37.99 / 32.93 -> 51.73 / 38.50 / 33.53, NEES 5.60
   // -> 4.65 (docs/NETWORK.md "Residual scale").
@@ -153,7 +156,8 @@ struct DetectorOptions {
   // refine and the covariance (refine_options.covariance.compute, which the
   // geometric scores imply), or, without refine, a lift fit (lift_fit !=
   // "pair"): then the cars are the fitted lifts, with the covariance
-  // Detection::lift_covariance.
+  // Detection::lift_covariance. The update weighs each car's covariance
+  // before residual_scale widens it, and reports the widened one.
   bool frame_ground = false;
   // The covariance assumes a plane height sigma of 0.1 m where the update
   // weighs it at 0.05 m: on the 200 synth_val_p frames the frame ground's
@@ -204,7 +208,8 @@ struct Detection {
   // The lift's depth sigma (m): |Z| * hypot(relative sigma of its pair
   // heights, dims sigma of h); one pair's relative sigma is
   // hypot(sigma_top, sigma_bottom) / h_p (LiftResult::relative_depth_sigma_per_px,
-  // which covers every pair with LiftOptions::combine_pairs). 0 without a 3D box.
+  // which covers every pair with LiftOptions::combine_pairs; with a lift fit
+  // the fit's sqrt(C_zz) / z, times sqrt(lift_residual_scale)). 0 without a 3D box.
   double lift_depth_sigma_m = 0.0;
   // With a lift fit: its chi-square at the fitted pose (keypoints and box
   // sides whitened by their sigmas, LiftResult::fit_*_chi2_per_px2 over the
@@ -216,9 +221,10 @@ struct Detection {
   int lift_dof = 0;
   double lift_residual_scale = 1.0;
   // With refine and a refined covariance: the same for the refined pose
-  // (keypoints and box sides at the refined box, the yaw prior left out;
-  // 4 parameters), and the factor on its covariance
-  // (DetectorOptions::residual_scale).
+  // (keypoints and box sides at the refined box, the priors left out; 4
+  // parameters, 7 with refined dims), and the factor on its covariance
+  // (DetectorOptions::residual_scale): refinement.covariance is the widened
+  // one.
   double refine_chi2 = 0.0;
   int refine_dof = 0;
   double refine_residual_scale = 1.0;
@@ -241,11 +247,12 @@ struct Detection {
   bool refined = false;                  // refinement ran, succeeded and gave a plausible box
   RefineResult refinement;               // with options.refine
   // Without refine, with a lift fit: the covariance of the fitted lift's
-  // [x, y, z, yaw], the fit's (keypoints at their sigmas, no box sides) plus
-  // a scale error of the calibrated height sigma along the location's ray,
-  // and the orientation's sigma for yaw (uncorrelated); what frame_ground
-  // weighs. Unset otherwise. When frame_ground corrects the lift,
-  // ground_covariance is the corrected box's.
+  // [x, y, z, yaw], the fit's (keypoints at their sigmas, no box sides,
+  // times lift_residual_scale) plus a scale error of the calibrated height
+  // sigma along the location's ray, and the orientation's sigma for yaw
+  // (uncorrelated). frame_ground weighs it without lift_residual_scale and
+  // reports it through the update. Unset otherwise. When frame_ground
+  // corrects the lift, ground_covariance is the corrected box's.
   std::optional<Eigen::Matrix4d> lift_covariance;
   std::optional<Eigen::Matrix4d> ground_covariance;
   // DetectorOptions::frame_ground corrected the refined box (without refine,

@@ -5,7 +5,8 @@
 
 Reads `keylift detect --refine` JSON (objects with "refined" and
 "covariance_xyz_yaw"; with --lifted, a run without --refine: "lifted" and
-"lift_covariance_xyz_yaw", the lift fit's) and KITTI label_2 files; matches each frame's detections
+"lift_covariance_xyz_yaw", the lift fit's, or where --frame-ground corrected
+it "ground_corrected" and "ground_covariance_xyz_yaw") and KITTI label_2 files; matches each frame's detections
 to the ground-truth Cars greedily by score with 2D IoU >= 0.5 (as keylift
 eval's pose errors), and prints the NEES e^T C^-1 e of e = refined - truth
 (yaw wrapped to (-pi, pi]): mean, median, the share beyond the 95 % chi-square
@@ -70,7 +71,10 @@ def main():
             objects = json.load(f)["objects"]
         truth = read_labels(os.path.join(args.gt, frame_id + ".txt"))
         for o, car in match_by_score(objects, truth, lambda car: car["box2d"]):
-            box, cov = ("lifted", "lift_covariance_xyz_yaw") if args.lifted else ("refined", "covariance_xyz_yaw")
+            box, cov = ("refined", "covariance_xyz_yaw")
+            if args.lifted:
+                box, cov = ("ground_corrected", "ground_covariance_xyz_yaw") if "ground_corrected" in o else \
+                    ("lifted", "lift_covariance_xyz_yaw")
             if box not in o or cov not in o or car["loc"][2] > args.max_depth:
                 continue
             r = o[box]

@@ -65,13 +65,15 @@ struct FrameGroundObject {
   // update (the plane fit and the gain): the result's is then this one
   // through the same update (Joseph form, as covariance_height_sigma_m). For
   // a car whose measured residuals widen its covariance but whose update is
-  // better at the narrower weights (network/detector.h lift_residual_scale).
+  // better at the narrower weights (network/detector.h residual_scale). The
+  // plane's tilt covariance still comes from the others' `covariance`, so
+  // the reported one is as sure of the plane as the fit was.
   std::optional<Eigen::Matrix4d> reported_covariance;
 };
 
 struct FrameGroundResult {
   std::vector<Box3d> boxes;                 // corrected (or as given)
-  std::vector<Eigen::Matrix4d> covariances; // updated (or as given)
+  std::vector<Eigen::Matrix4d> covariances; // updated (or reported_covariance if set, else covariance)
   std::vector<bool> applied;                // the plane corrected this object
   std::vector<double> scale;                // the factor applied to location and dims (1 if not)
 };

@@ -144,7 +144,9 @@ void FitKeypoints(const ObjectObservation& observation,
   if (!covariance.allFinite() || !(covariance(2, 2) > 0.0)) return;
   // The whitened squared residuals at the fixed point, keypoints and box
   // sides apart (no Huber weights): how well the template at this pose
-  // explains the measurements.
+  // explains the measurements. A keypoint behind the camera there rejects
+  // the fit, as it does at every iterate; the box sides count only with
+  // every corner in front, as in the iterations.
   const Eigen::Matrix3d rotation = RotationY(fitted_yaw);
   double keypoint_chi2 = 0.0;
   for (const Point& point : points) {
@@ -154,16 +156,17 @@ void FitKeypoints(const ObjectObservation& observation,
   }
   double box_chi2 = 0.0;
   int box_sides = 0;
-  if (use_box) {
-    std::array<Eigen::Vector2d, 8> uv;
-    for (int c = 0; c < 8; ++c) {
-      const Eigen::Vector3d x =
-          projection *
-          (location + rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]))
-              .homogeneous();
-      if (!(x.z() > 0.0)) return;
-      uv[c] = x.head<2>() / x.z();
-    }
+  std::array<Eigen::Vector2d, 8> uv;
+  bool corners_in_front = use_box;
+  for (int c = 0; c < 8 && corners_in_front; ++c) {
+    const Eigen::Vector3d x =
+        projection *
+        (location + rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]))
+            .homogeneous();
+    corners_in_front = x.z() > 0.0;
+    uv[c] = x.head<2>() / x.z();
+  }
+  if (corners_in_front) {
     const Eigen::Vector4d& box = *observation.box2d;
     const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
         box, camera.image_width(), camera.image_height(), options.fit_box_border_margin_px);

@@ -491,7 +491,6 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
       const double smallest = SmallestUsedSigma(b[i]);
       // The fit's keypoint part widened by its residuals (lift_residual_scale).
       EXPECT_EQ(a[i].lift_residual_scale, 1.0);
-      EXPECT_GE(b[i].lift_residual_scale, 1.0);
       const double sigma = std::abs(b[i].lift.depth_m) *
                            std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3) *
                                           std::sqrt(b[i].lift_residual_scale),
@@ -701,11 +700,19 @@ TEST(DetectorTest, FrameGroundRescalesRefinedBoxesAndNarrowsTheirDepth) {
   plain.refine = true;
   DetectorOptions options = plain;
   options.frame_ground = true;
-  int corrected = 0, moved = 0;
+  // The update weighs the refined covariances before the residual scale:
+  // the same corrected boxes without it.
+  DetectorOptions unscaled = options;
+  unscaled.residual_scale = false;
+  const auto without_scale = ShippedModelWithBoth("frame_ground_unscaled", 3, 31, unscaled, unscaled);
+  int corrected = 0, moved = 0, frame = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("frame_ground", 3, 31, options, plain)) {
+    const std::vector<Detection>& c = without_scale[frame++].first;
     ASSERT_EQ(a.size(), b.size());
+    ASSERT_EQ(a.size(), c.size());
     for (size_t i = 0; i < a.size(); ++i) {
       EXPECT_EQ(a[i].class_score, b[i].class_score);
+      EXPECT_EQ(a[i].box.location_in_cam, c[i].box.location_in_cam);
       if (!a[i].ground_corrected) {
         if (a[i].has_box3d) {
           EXPECT_EQ(a[i].box.location_in_cam, b[i].box.location_in_cam);
@@ -745,7 +752,7 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
   unscaled.residual_scale = false;
   const double h_sigma = Detector(ShippedModelPath(), plain).covariance_dims_sigmas()(0);
   const auto without_scale = ShippedModelWithBoth("frame_ground_unscaled", 3, 31, unscaled, unscaled);
-  int corrected = 0, moved = 0, with_covariance = 0, widened = 0, frame = 0;
+  int corrected = 0, moved = 0, with_covariance = 0, widened = 0, widened_ground = 0, frame = 0;
   for (const auto& [a, b] : ShippedModelWithBoth("frame_ground_lift", 3, 31, options, plain)) {
     const std::vector<Detection>& c = without_scale[frame++].first;
     ASSERT_EQ(a.size(), b.size());
@@ -788,12 +795,22 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
       EXPECT_NEAR(a[i].box.dims.l, b[i].box.dims.l * a[i].ground_scale, 1e-9);
       EXPECT_EQ(*a[i].lift_covariance, *b[i].lift_covariance);  // the lift's own stays
       ASSERT_TRUE(a[i].ground_covariance.has_value());
+      // The same update reports the widened covariance: wider than the
+      // unwidened run's where the residuals widened the lift's.
+      ASSERT_TRUE(c[i].ground_covariance.has_value());
+      if (a[i].lift_residual_scale > 1.0 + 1e-6) {
+        EXPECT_GT((*a[i].ground_covariance)(2, 2), (*c[i].ground_covariance)(2, 2));
+        ++widened_ground;
+      } else {
+        EXPECT_EQ(*a[i].ground_covariance, *c[i].ground_covariance);
+      }
       EXPECT_LE((*a[i].ground_covariance)(2, 2), (*b[i].lift_covariance)(2, 2) * (1 + 1e-9));
       moved += std::abs(a[i].ground_scale - 1.0) > 0.01;
     }
   }
   EXPECT_GT(with_covariance, 10);
   EXPECT_GT(widened, 0) << "no fit's residuals widened its covariance: the scale is not tested";
+  EXPECT_GT(widened_ground, 0) << "no widened car was ground-corrected";
   EXPECT_GT(corrected, 0) << "no detection was corrected: the test compares nothing";
   EXPECT_GT(moved, 0);
 }

@@ -165,12 +165,6 @@ TEST(FrameGround, ACarOnThePlaneStaysAndItsCovarianceShrinksAlongTheRay) {
   }
 }
 
-// FrameGroundOptions::covariance_height_sigma_m: the boxes are those of the
-// update with height_sigma_m; the covariance is the Joseph form's, wider along
-// the ray the worse the plane is said to be, by a rank-one term (it may then
-// exceed the covariance before the ground: the gain trusts the plane more than
-// it deserves). With the two sigmas equal it is the plain update's, which the
-// other tests check.
 // FrameGroundObject::reported_covariance: the plane fit and the gain weigh
 // the objects' covariance, the result reports the other one through the same
 // update, (I - K H) C' (I - K H)' + K R K', affine in C'; an object the
@@ -217,13 +211,24 @@ TEST(FrameGround, ReportedCovarianceKeepsTheBoxesAndGoesThroughTheSameUpdate) {
       expected(3, 3) += 0.02;
       EXPECT_EQ(widened[1].covariances[k], expected);
     } else {
-      // The update takes part of the widening away along the ray.
-      EXPECT_LT(u.dot(first.topLeftCorner<3, 3>() * u), added) << k;
-      EXPECT_GT(u.dot(first.topLeftCorner<3, 3>() * u), 0.0) << k;
+      // Along the ray the update keeps (1 - k)^2 of the widening, k = H K,
+      // with 1 - k = u' C+ u / u' C u at equal measurement sigmas (C+ the
+      // plain update's covariance): (I - K H)' u = (1 - k) u.
+      const double keep = u.dot(plain.covariances[k].topLeftCorner<3, 3>() * u) /
+                          u.dot(f.objects[k].covariance.topLeftCorner<3, 3>() * u);
+      ASSERT_GT(keep, 0.0);
+      ASSERT_LT(keep, 0.99) << k << ": the plane hardly corrected this car";
+      EXPECT_NEAR(u.dot(first.topLeftCorner<3, 3>() * u), keep * keep * added, 1e-9 * added) << k;
     }
   }
 }
 
+// FrameGroundOptions::covariance_height_sigma_m: the boxes are those of the
+// update with height_sigma_m; the covariance is the Joseph form's, wider along
+// the ray the worse the plane is said to be, by a rank-one term (it may then
+// exceed the covariance before the ground: the gain trusts the plane more than
+// it deserves). With the two sigmas equal it is the plain update's, which the
+// other tests check.
 TEST(FrameGround, CovarianceHeightSigmaWidensTheCovarianceAndKeepsTheBoxes) {
   std::mt19937 rng(5);
   Frame f = MakeFrame(&rng, 6, 0.005, 0.008, 0.0);

@@ -293,6 +293,40 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
   EXPECT_NEAR(spread / (predicted / draws), 1.0, 0.15) << spread << " m against " << predicted / draws;
 }
 
+// LiftResult::fit_keypoint_chi2_per_px2 and fit_box_chi2_per_px2: the
+// whitened squared residuals at the fitted box, each keypoint at its own
+// confidence and each box side at its axis's sigma, without the Huber
+// weights the fit used.
+TEST(Lift, KeypointFitChiSquareIsTheWhitenedResidualAtTheFit) {
+  const FrontLeftCar car;
+  const auto& [camera, t, truth, obs] = car;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> confidence(0.2, 1.0);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  ObjectObservation noisy = obs;
+  for (int j = 0; j < kNumKeypoints; ++j) {
+    noisy.confidence[j] = confidence(rng);
+    noisy.uv_in_image[j] += Eigen::Vector2d(noise(rng), noise(rng)) / std::sqrt(noisy.confidence[j]);
+  }
+  *noisy.box2d += Eigen::Vector4d(1.5, -0.4, -2.0, 0.6);
+  LiftOptions o = KeypointFit();
+  o.fit_box_sigma = 2.0;
+  o.fit_box_sigma_v = 0.7;
+  o.fit_huber = 1.0;  // some residuals beyond it: the chi-square has no Huber weights
+  LiftResult r;
+  ASSERT_TRUE(Lift(noisy, t, camera, o, &r)) << r.message;
+  ASSERT_EQ(r.fit_box_sides, 4);
+  const double keypoints = KeypointResidual(noisy, t, camera, r.box);
+  EXPECT_NEAR(r.fit_keypoint_chi2_per_px2, keypoints, 1e-9 * keypoints);
+  const Eigen::Vector4d rect = *ProjectedRectangle(r.box, camera);
+  double box = 0.0;
+  for (int side = 0; side < 4; ++side) {
+    box += std::pow((rect(side) - (*noisy.box2d)(side)) / (side % 2 == 0 ? 2.0 : 0.7), 2);
+  }
+  EXPECT_NEAR(r.fit_box_chi2_per_px2, box, 1e-9 * box);
+  EXPECT_GT(box, 0.1);
+}
+
 TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
   // Every keypoint 3 px too low (a shared shift the keypoints cannot see):
   // the surer the exact 2D box's sides, the closer the fitted box's
