@@ -78,6 +78,7 @@ void VisitFields(LossConfig& c, V&& visit) {
   visit("consistency_beta", c.consistency_beta);
   visit("consistency_dims_grad", c.consistency_dims_grad);
   visit("consistency_box_weight", c.consistency_box_weight);
+  visit("consistency_lift", c.consistency_lift);
 }
 template <typename V>
 void VisitFields(StageConfig& c, V&& visit) {
@@ -308,6 +309,10 @@ void NetworkConfig::Check() const {
           loss.consistency_dims_grad, "in [0, 1]");
   Require(loss.consistency_box_weight >= 0 && loss.consistency_box_weight <= 1, "loss.consistency_box_weight",
           loss.consistency_box_weight, "in [0, 1]");
+  if (loss.consistency_lift != "pair" && loss.consistency_lift != "fit") {
+    throw std::invalid_argument("network config: loss.consistency_lift = '" + loss.consistency_lift +
+                                "' (pair or fit)");
+  }
   Require(train.images_per_batch >= 1, "train.images_per_batch", train.images_per_batch, ">= 1");
   Require(train.micro_batches >= 1 && train.micro_batches <= 1024, "train.micro_batches", train.micro_batches,
           "in [1, 1024]");

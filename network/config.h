@@ -101,6 +101,13 @@ struct LossConfig {
   // true pose it is not zero, and it teaches the keypoint head to shorten the
   // vertical pairs so that the lift lands farther away (models/README.md).
   double consistency_box_weight = 1.0;
+  // The pose the consistency loss scores: "pair", the paper's lift from the
+  // tallest visible vertical pair (DifferentiableLift), or "fit", that lift
+  // refitted to every visible keypoint (DifferentiableLiftFit: 5 rounds,
+  // each keypoint at its predicted sigma, Huber at 0.5 sigmas, as the
+  // detector's lift fit without the box sides), so that the loss trains the
+  // heads through the pose the detector reports.
+  std::string consistency_lift = "pair";
 };
 
 // A training stage: `iterations` steps with the losses named (the rest off).

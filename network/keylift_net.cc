@@ -263,9 +263,17 @@ std::map<std::string, torch::Tensor> KeyliftNetImpl::Losses(const torch::Tensor&
       const torch::Tensor pt = torch::from_blob(const_cast<double*>(p.data()), {1, 3, 4}, torch::kDouble).clone();
       roi_projections.push_back(pt.expand({head_batch[b].size(0), 3, 4}));
     }
-    const LiftedPose lifted = DifferentiableLift(
-        kp_px.to(torch::kDouble), predicted_visible, dims.to(torch::kDouble), alpha.to(torch::kDouble),
-        template_keypoints_.index_select(0, classes).to(torch::kDouble), torch::cat(roi_projections));
+    const torch::Tensor projections = torch::cat(roi_projections);
+    const torch::Tensor roi_templates = template_keypoints_.index_select(0, classes).to(torch::kDouble);
+    LiftedPose lifted = DifferentiableLift(kp_px.to(torch::kDouble), predicted_visible, dims.to(torch::kDouble),
+                                           alpha.to(torch::kDouble), roi_templates, projections);
+    if (w.consistency_lift == "fit") {
+      // Each keypoint at its predicted sigma in network pixels (as Detect's).
+      const torch::Tensor sigma_px = (torch::exp(kp.log_sigma) * size.mean(2)).detach().to(torch::kDouble);
+      lifted = DifferentiableLiftFit(lifted, kp_px.to(torch::kDouble), predicted_visible, 1.0 / sigma_px.pow(2),
+                                     dims.to(torch::kDouble), alpha.to(torch::kDouble), roi_templates, projections,
+                                     /*iterations=*/5, /*huber=*/0.5);
+    }
     const torch::Tensor valid = lifted.valid.nonzero().flatten();
     if (valid.numel() == 0) {
       losses["consistency"] = Zero(kp.keypoints);

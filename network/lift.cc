@@ -109,6 +109,96 @@ LiftedPose DifferentiableLift(const torch::Tensor& keypoints,
   return out;
 }
 
+LiftedPose DifferentiableLiftFit(const LiftedPose& start,
+                                 const torch::Tensor& keypoints,
+                                 const torch::Tensor& visible,
+                                 const torch::Tensor& weights,
+                                 const torch::Tensor& dims_hwl,
+                                 const torch::Tensor& alpha,
+                                 const torch::Tensor& template_keypoints,
+                                 const torch::Tensor& projection,
+                                 int iterations,
+                                 double huber,
+                                 double min_depth_m) {
+  TORCH_CHECK(keypoints.dim() == 3 && keypoints.size(1) == kNumKeypoints && keypoints.size(2) == 2,
+              "DifferentiableLiftFit: keypoints must be [N, 14, 2]");
+  const int64_t n = keypoints.size(0);
+  TORCH_CHECK(start.location.sizes() == torch::IntArrayRef({n, 3}) && start.yaw.sizes() == torch::IntArrayRef({n}) &&
+                  start.valid.sizes() == torch::IntArrayRef({n}),
+              "DifferentiableLiftFit: start must be DifferentiableLift's pose of the same N instances");
+  TORCH_CHECK(visible.sizes() == torch::IntArrayRef({n, kNumKeypoints}), "DifferentiableLiftFit: visible must be [N, 14]");
+  TORCH_CHECK(weights.sizes() == torch::IntArrayRef({n, kNumKeypoints}), "DifferentiableLiftFit: weights must be [N, 14]");
+  TORCH_CHECK(dims_hwl.sizes() == torch::IntArrayRef({n, 3}), "DifferentiableLiftFit: dims must be [N, 3]");
+  TORCH_CHECK(alpha.sizes() == torch::IntArrayRef({n}), "DifferentiableLiftFit: alpha must be [N]");
+  TORCH_CHECK(template_keypoints.sizes() == torch::IntArrayRef({n, kNumKeypoints, 3}),
+              "DifferentiableLiftFit: template_keypoints must be [N, 14, 3]");
+  TORCH_CHECK(projection.sizes() == torch::IntArrayRef({n, 3, 4}), "DifferentiableLiftFit: projection must be [N, 3, 4]");
+  TORCH_CHECK(iterations >= 1 && huber >= 0.0, "DifferentiableLiftFit: iterations >= 1 and huber >= 0");
+  const auto dtype = keypoints.scalar_type();
+  const torch::Tensor p = projection.to(dtype);
+  const torch::Tensor m = p.narrow(2, 0, 3);                    // [N, 3, 3]
+  const torch::Tensor m4 = p.select(2, 3);                      // [N, 3]
+  const torch::Tensor u = keypoints.select(2, 0), v = keypoints.select(2, 1);  // [N, 14]
+  // Each keypoint's two equations (P_axis - uv_axis P_2) . [X; 1] = 0: the
+  // rows' first three columns a [N, 14, 3] and last column c [N, 14].
+  const torch::Tensor a_u = m.select(1, 0).unsqueeze(1) - u.unsqueeze(2) * m.select(1, 2).unsqueeze(1);
+  const torch::Tensor a_v = m.select(1, 1).unsqueeze(1) - v.unsqueeze(2) * m.select(1, 2).unsqueeze(1);
+  const torch::Tensor c_u = m4.select(1, 0).unsqueeze(1) - u * m4.select(1, 2).unsqueeze(1);
+  const torch::Tensor c_v = m4.select(1, 1).unsqueeze(1) - v * m4.select(1, 2).unsqueeze(1);
+  // The keypoints in the object frame (x along l, y along h, z along w).
+  const torch::Tensor in_obj =
+      torch::stack({template_keypoints.select(2, 0) * dims_hwl.select(1, 2).unsqueeze(1),
+                    template_keypoints.select(2, 1) * dims_hwl.select(1, 0).unsqueeze(1),
+                    template_keypoints.select(2, 2) * dims_hwl.select(1, 1).unsqueeze(1)},
+                   2);  // [N, 14, 3]
+  const torch::Tensor use = visible.to(dtype) * weights.to(dtype).detach();  // [N, 14]
+  const torch::Tensor enough = visible.sum(1) >= 2;
+  const torch::Tensor eye = torch::eye(3, keypoints.options()).expand({n, 3, 3});
+  torch::Tensor location = start.location;
+  torch::Tensor yaw = start.yaw;
+  torch::Tensor ok = enough & start.valid;
+  for (int iteration = 0; iteration < iterations; ++iteration) {
+    const torch::Tensor c = torch::cos(yaw).unsqueeze(1), s = torch::sin(yaw).unsqueeze(1);
+    const torch::Tensor ox = in_obj.select(2, 0), oy = in_obj.select(2, 1), oz = in_obj.select(2, 2);
+    const torch::Tensor offset = torch::stack({c * ox + s * oz, oy, -s * ox + c * oz}, 2);  // [N, 14, 3]
+    const torch::Tensor x = torch::matmul(location.unsqueeze(1) + offset, m.transpose(1, 2)) + m4.unsqueeze(1);
+    const torch::Tensor depth = x.select(2, 2).detach();                                    // [N, 14]
+    const torch::Tensor in_front = (depth > 0.0) | ~visible;
+    ok = ok & in_front.all(1);
+    const torch::Tensor safe_depth = torch::where(depth > 0.0, depth, torch::ones_like(depth));
+    torch::Tensor weight = use / (safe_depth * safe_depth);
+    if (huber > 0.0 && iteration > 0) {
+      const torch::Tensor residual =
+          ((x.narrow(2, 0, 2).detach() / safe_depth.unsqueeze(2) - keypoints.detach()).norm(2, 2)) *
+          torch::sqrt(use);
+      weight = weight * torch::where(residual > huber, huber / residual.clamp_min(1e-300), torch::ones_like(residual));
+    }
+    const torch::Tensor b_u = (a_u * offset).sum(2) + c_u, b_v = (a_v * offset).sum(2) + c_v;  // [N, 14]
+    const torch::Tensor wu = weight.unsqueeze(2);
+    const torch::Tensor normal = torch::matmul((a_u * wu).transpose(1, 2), a_u) +
+                                 torch::matmul((a_v * wu).transpose(1, 2), a_v);            // [N, 3, 3]
+    const torch::Tensor rhs = -((a_u * (weight * b_u).unsqueeze(2)).sum(1) + (a_v * (weight * b_v).unsqueeze(2)).sum(1));
+    // The solver's rank test: the normal matrix's eigenvalues within 1e-12 of the largest.
+    const torch::Tensor eigen = torch::linalg::eigvalsh(normal.detach(), "L");  // ascending
+    ok = ok & (eigen.select(1, 0) > 1e-12 * eigen.select(1, 2));
+    const torch::Tensor solvable = ok.view({n, 1, 1});
+    const torch::Tensor next =
+        torch::linalg::solve(torch::where(solvable, normal, eye),
+                             torch::where(ok.unsqueeze(1), rhs, torch::zeros_like(rhs)).unsqueeze(2), /*left=*/true)
+            .squeeze(2);
+    ok = ok & torch::isfinite(next.detach()).all(1) & (next.select(1, 2).detach() > min_depth_m);
+    location = torch::where(ok.unsqueeze(1), next, location);
+    yaw = torch::where(ok, Wrap(alpha + torch::atan2(location.select(1, 0), location.select(1, 2))), yaw);
+  }
+  LiftedPose out;
+  out.location = torch::where(ok.unsqueeze(1), location, start.location);
+  out.yaw = torch::where(ok, yaw, start.yaw);
+  out.pair = start.pair;
+  out.valid = start.valid;
+  out.fitted = ok;
+  return out;
+}
+
 torch::Tensor CircularMeanAlpha(const torch::Tensor& probabilities) {
   const int64_t bins = probabilities.size(1);
   const torch::Tensor centres =

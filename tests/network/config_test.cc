@@ -77,7 +77,7 @@ NetworkConfig NonDefaultConfig() {
   c.roi.score_threshold = 0.2;
   c.roi.nms_threshold = 0.45;
   c.roi.detections_per_image = 21;
-  c.loss = {0.1, 0.2, 0.3, 0.4, 0.5, 0.011, 0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 0.25, 0.75};
+  c.loss = {0.1, 0.2, 0.3, 0.4, 0.5, 0.011, 0.6, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3, 0.25, 0.75, "fit"};
   c.train.images_per_batch = 3;
   c.train.learning_rate = 3e-4;
   c.train.weight_decay = 0.0;
@@ -112,6 +112,7 @@ TEST(NetworkConfig, JsonRoundTrip) {
   EXPECT_EQ(parsed.train.stages.at(0).consistency_dims_grad, 0.5);
   EXPECT_EQ(parsed.train.stages.at(1).consistency_dims_grad, -1.0);
   EXPECT_EQ(parsed.loss.consistency_box_weight, 0.75);
+  EXPECT_EQ(parsed.loss.consistency_lift, "fit");
   EXPECT_EQ(parsed.train.stages.at(0).consistency_box_weight, 0.0);
   EXPECT_EQ(parsed.train.stages.at(1).consistency_box_weight, -1.0);
   EXPECT_EQ(parsed.train.seed, 12345678901234ull);

@@ -390,5 +390,137 @@ TEST(DifferentiableLift, GradientMatchesFiniteDifferences) {
   }
 }
 
+// DifferentiableLiftFit against the solver's lift fit (fit_keypoints, no box
+// sides), with random per-keypoint confidences (weights = confidence, the
+// solver's sigma 1 / sqrt(confidence) px), without and with Huber.
+TEST(DifferentiableLiftFit, EqualsTheSolversFit) {
+  std::vector<Car> cars = RandomCars(60, 17);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> confidence(0.2, 1.0);
+  for (Car& car : cars) {
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      if (car.observation.IsVisible(k)) car.observation.confidence[k] = confidence(rng);
+    }
+  }
+  const LiftInputs inputs(cars);
+  torch::Tensor weights = torch::zeros({static_cast<int64_t>(cars.size()), kNumKeypoints}, torch::kDouble);
+  for (size_t i = 0; i < cars.size(); ++i) {
+    for (int k = 0; k < kNumKeypoints; ++k) {
+      if (cars[i].observation.IsVisible(k)) weights[i][k] = cars[i].observation.confidence[k];
+    }
+  }
+  const Camera camera = Camera::KittiDefault();
+  for (const double huber : {0.0, 1.0}) {
+    SCOPED_TRACE(::testing::Message() << "huber " << huber);
+    const LiftedPose start = inputs.Lift();
+    const LiftedPose fit = DifferentiableLiftFit(start, inputs.keypoints, inputs.visible, weights, inputs.dims,
+                                                 inputs.alpha, inputs.template_keypoints, inputs.projection,
+                                                 /*iterations=*/20, huber);
+    ASSERT_TRUE(fit.fitted.defined());
+    int fitted = 0;
+    for (size_t i = 0; i < cars.size(); ++i) {
+      SCOPED_TRACE(::testing::Message() << "car " << i);
+      LiftOptions options;
+      options.fit_keypoints = true;
+      options.fit_huber = huber;
+      LiftResult result;
+      ASSERT_TRUE(Lift(cars[i].observation, Templates()[cars[i].template_id].cad, camera, options, &result));
+      ASSERT_EQ(fit.fitted[i].item<bool>(), result.keypoints_fitted > 0);
+      fitted += result.keypoints_fitted > 0;
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(fit.location[i][c].item<double>(), result.box.location_in_cam(c), 1e-6);
+      }
+      EXPECT_NEAR(WrapAngle(fit.yaw[i].item<double>() - result.box.yaw), 0.0, 1e-8);
+    }
+    EXPECT_GT(fitted, 50);
+    // The fit moved the pose: with noise it is not the pair lift's.
+    EXPECT_GT((fit.location - start.location).abs().max().item<double>(), 1e-3);
+  }
+  // One visible keypoint short of two, or a degenerate system: the start's pose.
+  torch::Tensor one = inputs.visible.clone();
+  one.select(0, 0).fill_(false);
+  one[0][kVerticalPairs[0].top] = true;
+  const LiftedPose start = inputs.Lift();
+  const LiftedPose kept = DifferentiableLiftFit(start, inputs.keypoints, one, weights, inputs.dims, inputs.alpha,
+                                                inputs.template_keypoints, inputs.projection);
+  EXPECT_FALSE(kept.fitted[0].item<bool>());
+  EXPECT_TRUE(torch::equal(kept.location[0], start.location[0]));
+  EXPECT_THROW(DifferentiableLiftFit(start, inputs.keypoints, inputs.visible, weights.narrow(1, 0, 13), inputs.dims,
+                                     inputs.alpha, inputs.template_keypoints, inputs.projection),
+               c10::Error);
+}
+
+// Its gradient, that of the weighted least squares at fixed weights, is
+// the fit's own where the residuals vanish (noise-free cars): central
+// differences of the fitted location and yaw in the keypoints, dims and alpha.
+TEST(DifferentiableLiftFit, GradientMatchesFiniteDifferencesWithoutNoise) {
+  std::mt19937 rng(3);
+  std::vector<Car> cars;
+  for (int i = 0; i < 6; ++i) {
+    cars.push_back(RandomCar(&rng, 0.0));
+    // The true alpha (RandomCar's has noise): zero residuals at the fit.
+    const Eigen::Vector3d& t = cars.back().box.location_in_cam;
+    cars.back().alpha = AlphaFromYaw(cars.back().box.yaw, t.x(), t.z());
+  }
+  const LiftInputs base(cars);
+  const torch::Tensor weights = base.visible.to(torch::kDouble) * 0.5;
+  auto outputs = [&](const torch::Tensor& keypoints, const torch::Tensor& dims, const torch::Tensor& alpha) {
+    const LiftedPose start =
+        DifferentiableLift(keypoints, base.visible, dims, alpha, base.template_keypoints, base.projection);
+    const LiftedPose fit = DifferentiableLiftFit(start, keypoints, base.visible, weights, dims, alpha,
+                                                 base.template_keypoints, base.projection, 20);
+    EXPECT_TRUE(fit.fitted.all().item<bool>());
+    return torch::cat({fit.location, fit.yaw.unsqueeze(1)}, 1);
+  };
+  const torch::Tensor keypoints = base.keypoints.clone().requires_grad_(true);
+  const torch::Tensor dims = base.dims.clone().requires_grad_(true);
+  const torch::Tensor alpha = base.alpha.clone().requires_grad_(true);
+  const torch::Tensor out = outputs(keypoints, dims, alpha);
+  std::vector<std::vector<torch::Tensor>> analytic;
+  for (int c = 0; c < 4; ++c) {
+    analytic.push_back(torch::autograd::grad({out.select(1, c).sum()}, {keypoints, dims, alpha}, {},
+                                             /*retain_graph=*/true, /*create_graph=*/false, /*allow_unused=*/true));
+  }
+  torch::NoGradGuard no_grad;
+  auto check = [&](const torch::Tensor& plus, const torch::Tensor& minus, double h,
+                   const std::vector<torch::Tensor>& slot, const std::string& what) {
+    torch::Tensor numeric = plus - minus;
+    numeric.select(1, 3).copy_(torch::atan2(torch::sin(numeric.select(1, 3)), torch::cos(numeric.select(1, 3))));
+    numeric /= 2.0 * h;
+    const torch::Tensor a = torch::stack(slot, 1);
+    const torch::Tensor error = (numeric - a).abs() - 1e-5 * torch::clamp_min(a.abs(), 1.0);
+    EXPECT_TRUE((error <= 0).all().item<bool>()) << what << "\nnumeric\n" << numeric << "\nanalytic\n" << a;
+    return a.abs().max().item<double>();
+  };
+  double largest = 0.0;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    for (int axis = 0; axis < 2; ++axis) {
+      const double h = 1e-5;
+      torch::Tensor plus = base.keypoints.clone(), minus = base.keypoints.clone();
+      plus.select(1, k).select(1, axis) += h;
+      minus.select(1, k).select(1, axis) -= h;
+      std::vector<torch::Tensor> slot;
+      for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][0].select(1, k).select(1, axis));
+      largest = std::max(largest, check(outputs(plus, base.dims, base.alpha), outputs(minus, base.dims, base.alpha),
+                                        h, slot, "keypoint " + std::to_string(k) + " axis " + std::to_string(axis)));
+    }
+  }
+  EXPECT_GT(largest, 1e-2);
+  for (int d = 0; d < 3; ++d) {
+    const double h = 1e-6;
+    torch::Tensor plus = base.dims.clone(), minus = base.dims.clone();
+    plus.select(1, d) += h;
+    minus.select(1, d) -= h;
+    std::vector<torch::Tensor> slot;
+    for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][1].select(1, d));
+    check(outputs(base.keypoints, plus, base.alpha), outputs(base.keypoints, minus, base.alpha), h, slot,
+          "dims " + std::to_string(d));
+  }
+  std::vector<torch::Tensor> slot;
+  for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][2]);
+  check(outputs(base.keypoints, base.dims, base.alpha + 1e-7), outputs(base.keypoints, base.dims, base.alpha - 1e-7),
+        1e-7, slot, "alpha");
+}
+
 }  // namespace
 }  // namespace keylift::network

@@ -222,6 +222,47 @@ TEST(KeyliftNetTest, ConsistencyBoxWeightScalesTheBoxTerm) {
             without_box);
 }
 
+// loss.consistency_lift = "fit" scores the lift refitted to every visible
+// keypoint: on the shipped model's predictions that pose reprojects closer to
+// the ground truth than the one-pair lift (a lower loss), and its gradient
+// reaches the keypoint head, finite and different from the pair's.
+TEST(KeyliftNetTest, ConsistencyLiftFitScoresTheRefittedPose) {
+  const ShippedSetup setup;
+  auto run = [&](const std::string& lift, std::vector<torch::Tensor>* keypoint_grads) {
+    NetworkConfig config = setup.shipped.config;
+    config.loss.consistency_lift = lift;
+    KeyliftNet net = setup.Net(config);
+    torch::manual_seed(11);
+    const torch::Tensor loss = net->Losses(setup.images, setup.targets, {"consistency"}).at("consistency");
+    loss.backward();
+    for (const auto& p : net->named_parameters()) {
+      if (p.key().rfind("keypoint_head.", 0) == 0 && p.value().grad().defined()) {
+        keypoint_grads->push_back(p.value().grad().clone());
+      }
+    }
+    return loss.item<double>();
+  };
+  std::vector<torch::Tensor> pair_grads, fit_grads;
+  const double pair = run("pair", &pair_grads), fit = run("fit", &fit_grads);
+  ASSERT_GT(pair, 0.0) << "no lifted instance: the test compares nothing";
+  EXPECT_TRUE(std::isfinite(fit));
+  EXPECT_LT(fit, pair);
+  ASSERT_EQ(fit_grads.size(), pair_grads.size());
+  ASSERT_FALSE(fit_grads.empty());
+  double total = 0.0;
+  bool differs = false;
+  for (size_t i = 0; i < fit_grads.size(); ++i) {
+    ASSERT_TRUE(torch::isfinite(fit_grads[i]).all().item<bool>()) << i;
+    total += fit_grads[i].abs().sum().item<double>();
+    differs = differs || !torch::allclose(fit_grads[i], pair_grads[i], 1e-3, 1e-8);
+  }
+  EXPECT_GT(total, 0.0);
+  EXPECT_TRUE(differs);
+  NetworkConfig bad = setup.shipped.config;
+  bad.loss.consistency_lift = "tallest";
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
 TEST(KeyliftNetTest, ConsistencyDimsGradScalesOnlyTheDimsHeadGradient) {
   const ShippedSetup setup;
   const LoadedModel& shipped = setup.shipped;
