@@ -178,8 +178,11 @@ LiftedPose DifferentiableLiftFit(const LiftedPose& start,
     const torch::Tensor normal = torch::matmul((a_u * wu).transpose(1, 2), a_u) +
                                  torch::matmul((a_v * wu).transpose(1, 2), a_v);            // [N, 3, 3]
     const torch::Tensor rhs = -((a_u * (weight * b_u).unsqueeze(2)).sum(1) + (a_v * (weight * b_v).unsqueeze(2)).sum(1));
-    // The solver's rank test: the normal matrix's eigenvalues within 1e-12 of the largest.
-    const torch::Tensor eigen = torch::linalg::eigvalsh(normal.detach(), "L");  // ascending
+    // The solver's rank test: the normal matrix's eigenvalues within 1e-12 of
+    // the largest (a non-finite one, e.g. from a NaN keypoint, fails it).
+    ok = ok & torch::isfinite(normal.detach()).flatten(1).all(1) & torch::isfinite(rhs.detach()).all(1);
+    const torch::Tensor eigen =
+        torch::linalg::eigvalsh(torch::where(ok.view({n, 1, 1}), normal.detach(), eye), "L");  // ascending
     ok = ok & (eigen.select(1, 0) > 1e-12 * eigen.select(1, 2));
     const torch::Tensor solvable = ok.view({n, 1, 1});
     const torch::Tensor next =

@@ -445,6 +445,17 @@ TEST(DifferentiableLiftFit, EqualsTheSolversFit) {
                                                 inputs.template_keypoints, inputs.projection);
   EXPECT_FALSE(kept.fitted[0].item<bool>());
   EXPECT_TRUE(torch::equal(kept.location[0], start.location[0]));
+  // A NaN keypoint (a diverged network) keeps its instance's start, and only its.
+  torch::Tensor broken = inputs.keypoints.clone();
+  int64_t visible_k = 0;
+  while (!inputs.visible[1][visible_k].item<bool>()) ++visible_k;
+  broken[1][visible_k][0] = std::nan("");
+  const LiftedPose nan_fit = DifferentiableLiftFit(start, broken, inputs.visible, weights, inputs.dims, inputs.alpha,
+                                                   inputs.template_keypoints, inputs.projection);
+  EXPECT_FALSE(nan_fit.fitted[1].item<bool>());
+  EXPECT_TRUE(torch::equal(nan_fit.location[1], start.location[1]));
+  EXPECT_TRUE(nan_fit.fitted[2].item<bool>());
+  EXPECT_TRUE(torch::isfinite(nan_fit.location.narrow(0, 2, 10)).all().item<bool>());
   EXPECT_THROW(DifferentiableLiftFit(start, inputs.keypoints, inputs.visible, weights.narrow(1, 0, 13), inputs.dims,
                                      inputs.alpha, inputs.template_keypoints, inputs.projection),
                c10::Error);
