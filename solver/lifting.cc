@@ -59,6 +59,39 @@ void FitKeypoints(const ObjectObservation& observation,
   const Eigen::Matrix<double, 3, 4>& projection = camera.projection();
   Eigen::Vector3d location = *location_in_cam;
   double fitted_yaw = *yaw;
+  // The box sides the image border does not cut (fixed), and for each the
+  // box corner extreme on that side at a pose: side(axis, the corner's offset
+  // from the location, its projective depth, its image coordinate on that
+  // axis, the box's side, the side's sigma). False, visiting nothing, when a
+  // corner is behind the camera.
+  std::array<bool, 4> inside{};
+  if (use_box) {
+    inside = BoxFitError::SidesInsideImage(*observation.box2d, camera.image_width(), camera.image_height(),
+                                           options.fit_box_border_margin_px);
+  }
+  auto box_sides = [&](const Eigen::Vector3d& at, const Eigen::Matrix3d& rotation, const auto& side) {
+    std::array<Eigen::Vector3d, 8> offsets;
+    std::array<Eigen::Vector2d, 8> uv;
+    std::array<double, 8> depth;  // projective
+    for (int c = 0; c < 8; ++c) {
+      offsets[c] = rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]);
+      const Eigen::Vector3d x = projection * (at + offsets[c]).homogeneous();
+      if (!(x.z() > 0.0)) return false;
+      depth[c] = x.z();
+      uv[c] = x.head<2>() / x.z();
+    }
+    for (int s = 0; s < 4; ++s) {
+      if (!inside[s]) continue;
+      const int axis = s % 2;
+      int extreme = 0;
+      for (int c = 1; c < 8; ++c) {
+        if (s < 2 ? uv[c](axis) < uv[extreme](axis) : uv[c](axis) > uv[extreme](axis)) extreme = c;
+      }
+      side(axis, offsets[extreme], depth[extreme], uv[extreme](axis), (*observation.box2d)(s),
+           axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v);
+    }
+    return true;
+  };
   Eigen::Matrix3d normal, keypoint_normal;  // the second without the box sides
   for (int iteration = 0; iteration < 20; ++iteration) {
     const Eigen::Matrix3d rotation = RotationY(fitted_yaw);
@@ -92,33 +125,10 @@ void FitKeypoints(const ObjectObservation& observation,
     if (use_box) {
       // Each side of the 2D box the image border does not cut against the
       // corner that is extreme on that side at the current pose.
-      std::array<Eigen::Vector3d, 8> offsets;
-      std::array<Eigen::Vector2d, 8> uv;
-      std::array<double, 8> depth;  // projective
-      bool in_front = true;
-      for (int c = 0; c < 8; ++c) {
-        offsets[c] = rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]);
-        const Eigen::Vector3d x = projection * (location + offsets[c]).homogeneous();
-        in_front = in_front && x.z() > 0.0;
-        depth[c] = x.z();
-        uv[c] = x.head<2>() / x.z();
-      }
-      if (in_front) {
-        const Eigen::Vector4d& box = *observation.box2d;
-        const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
-            box, camera.image_width(), camera.image_height(), options.fit_box_border_margin_px);
-        for (int side = 0; side < 4; ++side) {
-          if (!inside[side]) continue;
-          const int axis = side % 2;
-          int extreme = 0;
-          for (int c = 1; c < 8; ++c) {
-            if (side < 2 ? uv[c](axis) < uv[extreme](axis) : uv[c](axis) > uv[extreme](axis)) extreme = c;
-          }
-          const double sigma = axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v;
-          add(offsets[extreme], depth[extreme], axis, box(side), sigma,
-              huber(std::abs(uv[extreme](axis) - box(side)) / sigma));
-        }
-      }
+      box_sides(location, rotation, [&](int axis, const Eigen::Vector3d& offset, double depth, double uv,
+                                        double target, double sigma) {
+        add(offset, depth, axis, target, sigma, huber(std::abs(uv - target) / sigma));
+      });
     }
     const Eigen::LDLT<Eigen::Matrix3d> solver(normal);
     if (solver.info() != Eigen::Success || !(solver.vectorD().minCoeff() > 1e-12 * solver.vectorD().maxCoeff())) {
@@ -155,36 +165,18 @@ void FitKeypoints(const ObjectObservation& observation,
     keypoint_chi2 += ((x.head<2>() / x.z() - point.uv) / point.sigma).squaredNorm();
   }
   double box_chi2 = 0.0;
-  int box_sides = 0;
-  std::array<Eigen::Vector2d, 8> uv;
-  bool corners_in_front = use_box;
-  for (int c = 0; c < 8 && corners_in_front; ++c) {
-    const Eigen::Vector3d x =
-        projection *
-        (location + rotation * ScaledPointInObject<double>(observation.dims.AsHwl(), kNormalisedBoxCorners[c]))
-            .homogeneous();
-    corners_in_front = x.z() > 0.0;
-    uv[c] = x.head<2>() / x.z();
-  }
-  if (corners_in_front) {
-    const Eigen::Vector4d& box = *observation.box2d;
-    const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
-        box, camera.image_width(), camera.image_height(), options.fit_box_border_margin_px);
-    for (int side = 0; side < 4; ++side) {
-      if (!inside[side]) continue;
-      const int axis = side % 2;
-      double extreme = uv[0](axis);
-      for (int c = 1; c < 8; ++c) extreme = side < 2 ? std::min(extreme, uv[c](axis)) : std::max(extreme, uv[c](axis));
-      const double sigma = axis == 0 ? options.fit_box_sigma : options.fit_box_sigma_v;
-      box_chi2 += std::pow((extreme - box(side)) / sigma, 2);
-      ++box_sides;
-    }
+  int sides_used = 0;
+  if (use_box) {
+    box_sides(location, rotation, [&](int, const Eigen::Vector3d&, double, double uv, double target, double sigma) {
+      box_chi2 += std::pow((uv - target) / sigma, 2);
+      ++sides_used;
+    });
   }
   *location_in_cam = location;
   *yaw = fitted_yaw;
   result->fit_keypoint_chi2_per_px2 = keypoint_chi2;
   result->fit_box_chi2_per_px2 = box_chi2;
-  result->fit_box_sides = box_sides;
+  result->fit_box_sides = sides_used;
   result->keypoints_fitted = static_cast<int>(points.size());
   result->depth_m = location.z();
   result->relative_depth_sigma_per_px = std::sqrt(covariance(2, 2)) / location.z();
