@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "cad_models/template_library.h"
@@ -270,6 +272,78 @@ TEST(AlphaToBin, ConsistentWithTheBinCentres) {
 // d [location, yaw] / d (keypoints, dims, alpha) by autograd against central
 // finite differences of the same function, all in double. The instances are
 // independent, so one perturbed input slot is moved in every instance at once.
+// A lift's pose outputs [N, 4] (location, yaw) of (keypoints, dims, alpha).
+using PoseOf = std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&, const torch::Tensor&)>;
+
+struct GradientCheck {
+  double largest_keypoint = 0.0;    // max |d pose / d keypoint|
+  double smallest_yaw_alpha = 0.0;  // min |d yaw / d alpha|
+};
+
+// The autograd gradient of pose_of at base's inputs against central
+// differences (keypoints 1e-5 px, dims 1e-6 m, alpha 1e-7 rad; yaw
+// differences wrapped), each within `tolerance` relative (absolute below 1).
+void ExpectGradientMatchesCentralDifferences(const PoseOf& pose_of, const LiftInputs& base, double tolerance,
+                                             GradientCheck* check) {
+  const torch::Tensor keypoints = base.keypoints.clone().requires_grad_(true);
+  const torch::Tensor dims = base.dims.clone().requires_grad_(true);
+  const torch::Tensor alpha = base.alpha.clone().requires_grad_(true);
+  const torch::Tensor out = pose_of(keypoints, dims, alpha);
+  // analytic[c] = {d out_c / d keypoints [N, 14, 2], / d dims [N, 3], / d alpha [N]}.
+  std::vector<std::vector<torch::Tensor>> analytic;
+  for (int c = 0; c < 4; ++c) {
+    analytic.push_back(torch::autograd::grad({out.select(1, c).sum()}, {keypoints, dims, alpha}, {},
+                                             /*retain_graph=*/true, /*create_graph=*/false,
+                                             /*allow_unused=*/true));
+    for (auto& g : analytic.back()) {
+      ASSERT_TRUE(g.defined());
+      ASSERT_TRUE(torch::isfinite(g).all().item<bool>());
+    }
+  }
+  torch::NoGradGuard no_grad;
+  // numeric [N, 4] from the outputs at +h and -h against the analytic slot [N, 4].
+  auto expect_close = [&](const torch::Tensor& plus, const torch::Tensor& minus, double h,
+                          const std::vector<torch::Tensor>& slot, const std::string& what) {
+    torch::Tensor numeric = plus - minus;
+    numeric.select(1, 3).copy_(torch::atan2(torch::sin(numeric.select(1, 3)), torch::cos(numeric.select(1, 3))));
+    numeric /= 2.0 * h;
+    const torch::Tensor a = torch::stack(slot, 1);
+    const torch::Tensor error = (numeric - a).abs() - tolerance * torch::clamp_min(a.abs(), 1.0);
+    EXPECT_TRUE((error <= 0).all().item<bool>())
+        << what << ": max error " << error.max().item<double>() << "\nnumeric\n" << numeric << "\nanalytic\n" << a;
+    return a;
+  };
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    for (int axis = 0; axis < 2; ++axis) {
+      const double h = 1e-5;  // px
+      torch::Tensor plus = base.keypoints.clone(), minus = base.keypoints.clone();
+      plus.select(1, k).select(1, axis) += h;
+      minus.select(1, k).select(1, axis) -= h;
+      std::vector<torch::Tensor> slot;
+      for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][0].select(1, k).select(1, axis));
+      const torch::Tensor a = expect_close(pose_of(plus, base.dims, base.alpha), pose_of(minus, base.dims, base.alpha),
+                                           h, slot, "keypoint " + std::to_string(k) + " axis " + std::to_string(axis));
+      check->largest_keypoint = std::max(check->largest_keypoint, a.abs().max().item<double>());
+    }
+  }
+  for (int d = 0; d < 3; ++d) {
+    const double h = 1e-6;  // m
+    torch::Tensor plus = base.dims.clone(), minus = base.dims.clone();
+    plus.select(1, d) += h;
+    minus.select(1, d) -= h;
+    std::vector<torch::Tensor> slot;
+    for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][1].select(1, d));
+    expect_close(pose_of(base.keypoints, plus, base.alpha), pose_of(base.keypoints, minus, base.alpha), h, slot,
+                 "dims " + std::to_string(d));
+  }
+  const double h = 1e-7;  // rad
+  std::vector<torch::Tensor> slot;
+  for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][2]);
+  const torch::Tensor a = expect_close(pose_of(base.keypoints, base.dims, base.alpha + h),
+                                       pose_of(base.keypoints, base.dims, base.alpha - h), h, slot, "alpha");
+  check->smallest_yaw_alpha = a.select(1, 3).abs().min().item<double>();
+}
+
 TEST(DifferentiableLift, GradientMatchesFiniteDifferences) {
   const std::vector<Car> cars = RandomCars(8, 99);
   const LiftInputs base(cars);
@@ -303,91 +377,10 @@ TEST(DifferentiableLift, GradientMatchesFiniteDifferences) {
                            base.template_keypoints, base.projection);
     return torch::cat({lifted.location, lifted.yaw.unsqueeze(1)}, 1);
   };
-  const torch::Tensor keypoints = base.keypoints.clone().requires_grad_(true);
-  const torch::Tensor dims = base.dims.clone().requires_grad_(true);
-  const torch::Tensor alpha = base.alpha.clone().requires_grad_(true);
-  const torch::Tensor out = outputs(keypoints, dims, alpha);
-  // analytic[c] = {d out_c / d keypoints [N, 14, 2], / d dims [N, 3], / d alpha
-  // [N]}.
-  std::vector<std::vector<torch::Tensor>> analytic;
-  for (int c = 0; c < 4; ++c) {
-    analytic.push_back(torch::autograd::grad(
-        {out.select(1, c).sum()}, {keypoints, dims, alpha}, {},
-        /*retain_graph=*/true, /*create_graph=*/false,
-        /*allow_unused=*/true));
-    for (auto& g : analytic.back()) {
-      ASSERT_TRUE(g.defined());
-      ASSERT_TRUE(torch::isfinite(g).all().item<bool>());
-    }
-  }
-  torch::NoGradGuard no_grad;
-  // Central difference of the outputs (yaw difference wrapped).
-  auto central = [&](const torch::Tensor& plus, const torch::Tensor& minus,
-                     double h) {
-    torch::Tensor d = plus - minus;
-    d.select(1, 3).copy_(
-        torch::atan2(torch::sin(d.select(1, 3)), torch::cos(d.select(1, 3))));
-    return d / (2.0 * h);
-  };
-  auto expect_close = [&](const torch::Tensor& numeric,
-                          const torch::Tensor& analytic_slot,
-                          const std::string& what) {
-    // numeric [N, 4], analytic_slot [N, 4].
-    const torch::Tensor tolerance =
-        1e-6 * torch::clamp_min(analytic_slot.abs(), 1.0);
-    const torch::Tensor error = (numeric - analytic_slot).abs();
-    EXPECT_TRUE((error <= tolerance).all().item<bool>())
-        << what << ": max error " << (error - tolerance).max().item<double>()
-        << "\nnumeric\n"
-        << numeric << "\nanalytic\n"
-        << analytic_slot;
-  };
-  double largest = 0.0;
-  for (int k = 0; k < kNumKeypoints; ++k) {
-    for (int axis = 0; axis < 2; ++axis) {
-      const double h = 1e-5;  // px
-      torch::Tensor plus = base.keypoints.clone(),
-                    minus = base.keypoints.clone();
-      plus.select(1, k).select(1, axis) += h;
-      minus.select(1, k).select(1, axis) -= h;
-      const torch::Tensor numeric =
-          central(outputs(plus, base.dims, base.alpha),
-                  outputs(minus, base.dims, base.alpha), h);
-      std::vector<torch::Tensor> slot;
-      for (int c = 0; c < 4; ++c)
-        slot.push_back(analytic[c][0].select(1, k).select(1, axis));
-      const torch::Tensor a = torch::stack(slot, 1);
-      largest = std::max(largest, a.abs().max().item<double>());
-      expect_close(
-          numeric, a,
-          "keypoint " + std::to_string(k) + " axis " + std::to_string(axis));
-    }
-  }
-  EXPECT_GT(largest, 1e-2);  // the keypoints do move the pose
-  for (int d = 0; d < 3; ++d) {
-    const double h = 1e-6;  // m
-    torch::Tensor plus = base.dims.clone(), minus = base.dims.clone();
-    plus.select(1, d) += h;
-    minus.select(1, d) -= h;
-    const torch::Tensor numeric =
-        central(outputs(base.keypoints, plus, base.alpha),
-                outputs(base.keypoints, minus, base.alpha), h);
-    std::vector<torch::Tensor> slot;
-    for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][1].select(1, d));
-    expect_close(numeric, torch::stack(slot, 1), "dims " + std::to_string(d));
-  }
-  {
-    const double h = 1e-7;  // rad
-    const torch::Tensor numeric =
-        central(outputs(base.keypoints, base.dims, base.alpha + h),
-                outputs(base.keypoints, base.dims, base.alpha - h), h);
-    std::vector<torch::Tensor> slot;
-    for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][2]);
-    const torch::Tensor a = torch::stack(slot, 1);
-    EXPECT_GT(a.select(1, 3).abs().min().item<double>(),
-              0.5);  // d yaw / d alpha ~ 1
-    expect_close(numeric, a, "alpha");
-  }
+  GradientCheck check;
+  ExpectGradientMatchesCentralDifferences(outputs, base, 1e-6, &check);
+  EXPECT_GT(check.largest_keypoint, 1e-2);    // the keypoints do move the pose
+  EXPECT_GT(check.smallest_yaw_alpha, 0.5);   // d yaw / d alpha ~ 1
 }
 
 // DifferentiableLiftFit against the solver's lift fit (fit_keypoints, no box
@@ -483,54 +476,9 @@ TEST(DifferentiableLiftFit, GradientMatchesFiniteDifferencesWithoutNoise) {
     EXPECT_TRUE(fit.fitted.all().item<bool>());
     return torch::cat({fit.location, fit.yaw.unsqueeze(1)}, 1);
   };
-  const torch::Tensor keypoints = base.keypoints.clone().requires_grad_(true);
-  const torch::Tensor dims = base.dims.clone().requires_grad_(true);
-  const torch::Tensor alpha = base.alpha.clone().requires_grad_(true);
-  const torch::Tensor out = outputs(keypoints, dims, alpha);
-  std::vector<std::vector<torch::Tensor>> analytic;
-  for (int c = 0; c < 4; ++c) {
-    analytic.push_back(torch::autograd::grad({out.select(1, c).sum()}, {keypoints, dims, alpha}, {},
-                                             /*retain_graph=*/true, /*create_graph=*/false, /*allow_unused=*/true));
-  }
-  torch::NoGradGuard no_grad;
-  auto check = [&](const torch::Tensor& plus, const torch::Tensor& minus, double h,
-                   const std::vector<torch::Tensor>& slot, const std::string& what) {
-    torch::Tensor numeric = plus - minus;
-    numeric.select(1, 3).copy_(torch::atan2(torch::sin(numeric.select(1, 3)), torch::cos(numeric.select(1, 3))));
-    numeric /= 2.0 * h;
-    const torch::Tensor a = torch::stack(slot, 1);
-    const torch::Tensor error = (numeric - a).abs() - 1e-5 * torch::clamp_min(a.abs(), 1.0);
-    EXPECT_TRUE((error <= 0).all().item<bool>()) << what << "\nnumeric\n" << numeric << "\nanalytic\n" << a;
-    return a.abs().max().item<double>();
-  };
-  double largest = 0.0;
-  for (int k = 0; k < kNumKeypoints; ++k) {
-    for (int axis = 0; axis < 2; ++axis) {
-      const double h = 1e-5;
-      torch::Tensor plus = base.keypoints.clone(), minus = base.keypoints.clone();
-      plus.select(1, k).select(1, axis) += h;
-      minus.select(1, k).select(1, axis) -= h;
-      std::vector<torch::Tensor> slot;
-      for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][0].select(1, k).select(1, axis));
-      largest = std::max(largest, check(outputs(plus, base.dims, base.alpha), outputs(minus, base.dims, base.alpha),
-                                        h, slot, "keypoint " + std::to_string(k) + " axis " + std::to_string(axis)));
-    }
-  }
-  EXPECT_GT(largest, 1e-2);
-  for (int d = 0; d < 3; ++d) {
-    const double h = 1e-6;
-    torch::Tensor plus = base.dims.clone(), minus = base.dims.clone();
-    plus.select(1, d) += h;
-    minus.select(1, d) -= h;
-    std::vector<torch::Tensor> slot;
-    for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][1].select(1, d));
-    check(outputs(base.keypoints, plus, base.alpha), outputs(base.keypoints, minus, base.alpha), h, slot,
-          "dims " + std::to_string(d));
-  }
-  std::vector<torch::Tensor> slot;
-  for (int c = 0; c < 4; ++c) slot.push_back(analytic[c][2]);
-  check(outputs(base.keypoints, base.dims, base.alpha + 1e-7), outputs(base.keypoints, base.dims, base.alpha - 1e-7),
-        1e-7, slot, "alpha");
+  GradientCheck check;
+  ExpectGradientMatchesCentralDifferences(outputs, base, 1e-5, &check);
+  EXPECT_GT(check.largest_keypoint, 1e-2);
 }
 
 }  // namespace
