@@ -213,9 +213,14 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--dims", options.dims_mode, "dimensions: mixture (over the class probabilities) or argmax")
       ->capture_default_str()->check(CLI::IsMember({"mixture", "argmax"}));
   app.add_option("--score", options.score_mode,
-                 "detection score: class, geometric (1/(1+sigma_z), sigma_z the refined depth's sigma with\n"
-                 "--refine, else the lift's), class_geometric (their product), auto (= class_geometric)")
+                 "detection score: class, geometric (1/(1+r), r from the reported box's location covariance,\n"
+                 "the refined one with --refine, else the lift's; see --geometric-confidence), class_geometric\n"
+                 "(their product), auto (= class_geometric)")
       ->capture_default_str()->check(CLI::IsMember({"auto", "class", "geometric", "class_geometric"}));
+  app.add_option("--geometric-confidence", options.geometric_confidence,
+                 "the geometric score's r: extent (the bird's-eye location sigma along the box's length and width\n"
+                 "over its length and width, combined) or depth (sigma_z in metres, the earlier definition)")
+      ->capture_default_str()->check(CLI::IsMember({"extent", "depth"}));
   CLI::Option* box_sigma_option =
       app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
                      "refinement: pixel sigma of the 2D-box fit term on every side, or with --box-sigma-v on\n"

@@ -70,6 +70,9 @@ void DetectorOptions::Check() const {
     throw std::invalid_argument("detector: score_mode = '" + score_mode +
                                 "' (auto, class, geometric or class_geometric)");
   }
+  if (geometric_confidence != "extent" && geometric_confidence != "depth") {
+    throw std::invalid_argument("detector: geometric_confidence = '" + geometric_confidence + "' (extent or depth)");
+  }
   if (orientation_sigma_scale && !(*orientation_sigma_scale > 0.0 && std::isfinite(*orientation_sigma_scale))) {
     throw std::invalid_argument("detector: orientation_sigma_scale = " + std::to_string(*orientation_sigma_scale) +
                                 " (must be finite and > 0)");
@@ -401,7 +404,10 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // confidence (the lift's sigma is of another scale) and frame_ground
       // weighs the refined cars.
       if (!impl_->options.refine) {
-        d.geometric_confidence = 1.0 / (1.0 + d.lift_depth_sigma_m);
+        // The pair lift has its depth sigma alone, along z.
+        d.geometric_confidence = GeometricConfidence(
+            Eigen::Matrix2d(Eigen::Vector2d(0.0, d.lift_depth_sigma_m * d.lift_depth_sigma_m).asDiagonal()), d.box,
+            impl_->options.geometric_confidence);
         if (d.lift.keypoints_fitted > 0) {
           const double s = sigma_unit();
           const Eigen::Vector3d& t = d.box.location_in_cam;
@@ -415,6 +421,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
           ground_weight = c;
           c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * s * s * d.lift.location_covariance_per_px2;
           d.lift_covariance = c;
+          d.geometric_confidence = GeometricConfidence(c, d.box, impl_->options.geometric_confidence);
         }
       }
     }
@@ -475,8 +482,9 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
           ground_weight = *d.refinement.covariance;
           *d.refinement.covariance *= d.refine_residual_scale;
         }
-        if (d.refinement.covariance && (*d.refinement.covariance)(2, 2) >= 0.0) {
-          d.geometric_confidence = 1.0 / (1.0 + std::sqrt((*d.refinement.covariance)(2, 2)));
+        if (d.refinement.covariance) {
+          d.geometric_confidence =
+              GeometricConfidence(*d.refinement.covariance, d.box, impl_->options.geometric_confidence);
         }
       }
       if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
@@ -510,9 +518,7 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       if (refined) d.refinement.box = ground.boxes[k];
       d.ground_corrected = true;
       d.ground_scale = ground.scale[k];
-      if (ground.covariances[k](2, 2) >= 0.0) {
-        d.geometric_confidence = 1.0 / (1.0 + std::sqrt(ground.covariances[k](2, 2)));
-      }
+      d.geometric_confidence = GeometricConfidence(ground.covariances[k], d.box, impl_->options.geometric_confidence);
     }
     if (timings != nullptr) timings->refine_ms += ms(ground_start, Clock::now());
   }
@@ -529,6 +535,29 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     }
   }
   return detections;
+}
+
+double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, const std::string& mode) {
+  if (mode != "extent" && mode != "depth") {
+    throw std::invalid_argument("GeometricConfidence: mode = '" + mode + "' (extent or depth)");
+  }
+  if (!cov_xz.allFinite()) return 0.0;
+  if (mode == "depth") return cov_xz(1, 1) >= 0.0 ? 1.0 / (1.0 + std::sqrt(cov_xz(1, 1))) : 0.0;
+  // The box's length axis is R_y(yaw) (1, 0, 0) = (cos, -sin) in (x, z), its
+  // width axis R_y(yaw) (0, 0, 1) = (sin, cos) (DESIGN §2).
+  const Eigen::Vector2d along(std::cos(box.yaw), -std::sin(box.yaw));
+  const Eigen::Vector2d across(std::sin(box.yaw), std::cos(box.yaw));
+  const double var_along = along.dot(cov_xz * along);
+  const double var_across = across.dot(cov_xz * across);
+  if (!(var_along >= 0.0 && var_across >= 0.0)) return 0.0;
+  const double r = std::sqrt(var_along / (box.dims.l * box.dims.l) + var_across / (box.dims.w * box.dims.w));
+  return 1.0 / (1.0 + r);
+}
+
+double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box, const std::string& mode) {
+  Eigen::Matrix2d c;
+  c << cov_xyz_yaw(0, 0), cov_xyz_yaw(0, 2), cov_xyz_yaw(2, 0), cov_xyz_yaw(2, 2);
+  return GeometricConfidence(c, box, mode);
 }
 
 std::string DefaultModelPath() {

@@ -71,17 +71,27 @@ struct DetectorOptions {
   // class (the template is always the most likely class's).
   std::string dims_mode = "mixture";
   // Detection::score: "class" = the box head's car probability; "geometric"
-  // = 1 / (1 + sigma_z) with sigma_z (m) the reported box's depth standard
-  // deviation (with refine the refined covariance's, else the lift's,
-  // Detection::lift_depth_sigma_m); "class_geometric" = their product;
+  // = Detection::geometric_confidence, 1 / (1 + r) with r from the reported
+  // box's location covariance (with refine the refined one, else the lift's;
+  // geometric_confidence below says how); "class_geometric" = their product;
   // "auto" = class_geometric. A detection with no geometric confidence (no
   // 3D box, or with refine no refined covariance) takes the smallest of its
   // frame's others. Without refine, on the 200 synth_val_p frames, AP3D IoU
-  // 0.5 R11 / R40 (easy) with the pair lift: class 26.66 / 22.42, geometric
+  // 0.5 R11 / R40 (easy) with the pair lift (depth confidence): class 26.66 / 22.42, geometric
   // 29.50 / 26.11, class_geometric 30.06 / 26.91; with the keypoints_box fit
   // (no Huber) class 43.26 / 43.52, class_geometric 48.34 / 47.31
   // (docs/NETWORK.md).
   std::string score_mode = "auto";
+  // The geometric confidence 1 / (1 + r): "extent" = r the box's bird's-eye
+  // location sigma in units of its own extent, sqrt(s_l^2 / l^2 + s_w^2 / w^2)
+  // with s_l, s_w the location's standard deviations along the box's length
+  // and width axes (IoU falls with the error relative to the box, so a car
+  // seen end-on tolerates more depth error than one seen side-on); "depth" =
+  // r = sigma_z in metres (the earlier definition). On the 800 synth_val2_p
+  // frames, without refinement, AP3D R40 IoU 0.5 50.84 / 33.31 / 29.00
+  // (depth) against 53.65 / 34.57 / 29.96 (extent), IoU 0.7 14.75 / 9.30 /
+  // 7.49 against 16.29 / 9.98 / 8.03 (models/README.md).
+  std::string geometric_confidence = "extent";
   // score_mode with "auto" resolved.
   std::string ResolvedScoreMode() const;
   // The camera takes each image's size in Detect(). The covariance leaves the box term out
@@ -200,10 +210,11 @@ struct Detection {
   Eigen::Vector4d box2d = Eigen::Vector4d::Zero();  // x1, y1, x2, y2, image pixels
   double score = 0.0;             // ranking score, DetectorOptions::score_mode
   double class_score = 0.0;       // the box head's car probability
-  // 1 / (1 + sigma_z), sigma_z (m) the reported box's depth standard
-  // deviation: with DetectorOptions::refine the refined covariance's (0 when
-  // the refinement failed or has none), without it the lift's
-  // (lift_depth_sigma_m); 0 without a 3D box.
+  // 1 / (1 + r), r from the reported box's location covariance
+  // (DetectorOptions::geometric_confidence): with DetectorOptions::refine the
+  // refined covariance (0 when the refinement failed or has none), without it
+  // the lift's (lift_covariance, or with the pair lift lift_depth_sigma_m
+  // alone, along z); 0 without a 3D box.
   double geometric_confidence = 0.0;
   // The lift's depth sigma (m): |Z| * hypot(relative sigma of its pair
   // heights, dims sigma of h); one pair's relative sigma is
@@ -307,6 +318,14 @@ class Detector {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The geometric confidence 1 / (1 + r) of a box whose bird's-eye location
+// (x, z) has covariance cov_xz, r as DetectorOptions::geometric_confidence
+// ("extent" or "depth") says. 0 when the covariance is not finite or its
+// variance along an axis of the box is negative.
+double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, const std::string& mode);
+// The same from a covariance of [x, y, z, yaw] (its x, z block).
+double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box, const std::string& mode);
 
 // The shipped model: $KEYLIFT_MODEL if set, else models/keylift_small.pt of
 // the source tree, else the installed copy (share/keylift/models).
