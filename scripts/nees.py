@@ -56,11 +56,17 @@ def summary(values):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--gt", required=True, help="label_2 folder")
+    ap.add_argument("--gt", required=True, help="label_2 folder, or a KITTI root (its training/label_2)")
     ap.add_argument("--json", required=True, help="keylift detect's OUT/json folder")
     ap.add_argument("--max-depth", type=float, default=1e9, help="only ground truth nearer than this (m)")
     ap.add_argument("--lifted", action="store_true", help="the fitted lifts and their covariance (no --refine)")
     args = ap.parse_args()
+    if os.path.isdir(os.path.join(args.gt, "training", "label_2")):
+        args.gt = os.path.join(args.gt, "training", "label_2")
+    if not os.path.isdir(args.gt):
+        sys.exit(f"nees.py: --gt {args.gt}: not a folder")
+    if not os.path.isdir(args.json):
+        sys.exit(f"nees.py: --json {args.json}: not a folder")
     all_nees, no_flip = [], []
     singular = 0
     for name in sorted(os.listdir(args.json)):
@@ -69,7 +75,10 @@ def main():
         frame_id = name[:-5]
         with open(os.path.join(args.json, name)) as f:
             objects = json.load(f)["objects"]
-        truth = read_labels(os.path.join(args.gt, frame_id + ".txt"))
+        label = os.path.join(args.gt, frame_id + ".txt")
+        if not os.path.isfile(label):
+            sys.exit(f"nees.py: {os.path.join(args.json, name)} has no label file {label}")
+        truth = read_labels(label)
         for o, car in match_by_score(objects, truth, lambda car: car["box2d"]):
             box, cov = ("refined", "covariance_xyz_yaw")
             if args.lifted:

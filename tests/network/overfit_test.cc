@@ -459,10 +459,11 @@ TEST(DetectorTest, HiddenPairFallbackLiftsWhatHasNoVisiblePair) {
 }
 
 // Without refinement the default score is the class score times
-// 1 / (1 + sigma_z), sigma_z the lift's depth sigma from its pair's keypoint
-// sigmas and the calibrated height sigma; the boxes are those of the class
-// score's run.
-TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
+// 1 / (1 + r), r = sigma_z * hypot(sin(yaw) / l, cos(yaw) / w): the pair
+// lift's depth sigma from its pair's keypoint sigmas and the calibrated height
+// sigma, along z, in units of the box's extent along its length and width
+// axes; the boxes are those of the class score's run.
+TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsLocationConfidence) {
   DetectorOptions by_class;
   by_class.threads = 1;
   by_class.score_mode = "class";
@@ -492,7 +493,9 @@ TEST(DetectorTest, LiftOnlyScoreIsTheClassScoreTimesTheLiftsDepthConfidence) {
       const double sigma =
           b[i].lift.depth_m * std::hypot(std::hypot(top, bottom) / b[i].lift.pair_height_px, h_sigma);
       EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
-      EXPECT_NEAR(b[i].score, b[i].class_score / (1.0 + sigma), 1e-12);
+      const Box3d& box = b[i].box;
+      const double r = sigma * std::hypot(std::sin(box.yaw) / box.dims.l, std::cos(box.yaw) / box.dims.w);
+      EXPECT_NEAR(b[i].score, b[i].class_score / (1.0 + r), 1e-12);
       for (size_t k = 0; k < i; ++k) {
         if (b[k].has_box3d && (a[k].score > a[i].score) != (b[k].score > b[i].score)) ++reordered;
       }
