@@ -237,6 +237,13 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
       ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+  app.add_option("--refine-huber", options.refine_options.noise.keypoint_huber,
+                 "refinement: Huber threshold of each keypoint's residual, in its sigmas (the lift fit's\n"
+                 "is 0.5)")
+      ->capture_default_str()->check(CLI::Range(0.01, 100.0));
+  app.add_option("--refine-box-huber", options.refine_options.noise.box_huber,
+                 "refinement: Huber threshold of each 2D-box side's residual, in its sigmas")
+      ->capture_default_str()->check(CLI::Range(0.01, 100.0));
   app.add_flag("--refine-dims", options.refine_options.priors.refine_dimensions,
                "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma (Ceres back end;\n"
                "its covariance keeps the box term)");
