@@ -283,7 +283,7 @@ int RunDetect(int argc, char** argv) {
                  "keypoint sigma, added to the covariance (0,0: left out; default: the model file's calibration)")
       ->expected(2)->delimiter(',')->check(CLI::Range(0.0, 100.0));
   double orientation_scale = 0.0;
-  app.add_option("--orientation-sigma-scale", orientation_scale,
+  CLI::Option* orientation_scale_option = app.add_option("--orientation-sigma-scale", orientation_scale,
                  "factor on the orientation head's spread (the refiner's yaw prior, its yaw starts, the lift's\n"
                  "yaw variance; default: the model file's calibration, or 1)")
       ->check(CLI::Range(1e-3, 100.0));
@@ -319,7 +319,8 @@ int RunDetect(int argc, char** argv) {
   if (!covariance_dims.empty()) {
     options.covariance_dims_sigmas = Eigen::Vector3d(covariance_dims[0], covariance_dims[1], covariance_dims[2]);
   }
-  if (orientation_scale > 0.0) options.orientation_sigma_scale = orientation_scale;
+  // Given, it is checked by DetectorOptions::Check (NaN passes CLI::Range).
+  if (orientation_scale_option->count() > 0) options.orientation_sigma_scale = orientation_scale;
   if (!covariance_shift.empty()) {
     options.covariance_shift_sigmas = Eigen::Vector2d(covariance_shift[0], covariance_shift[1]);
   }

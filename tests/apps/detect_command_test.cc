@@ -8,7 +8,9 @@
 #include <map>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -402,6 +404,23 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_FALSE(usage_error({"--orientation-sigma-scale", "0.5"}));
   EXPECT_TRUE(usage_error({"--orientation-sigma-scale", "0"}));
   EXPECT_FALSE(usage_error({"--score", "geometric"}));  // the lift's sigma without --refine
+  EXPECT_FALSE(usage_error({"--geometric-confidence", "depth"}));
+  EXPECT_TRUE(usage_error({"--geometric-confidence", "volume"}));
+  EXPECT_FALSE(usage_error({"--refine", "--refine-huber", "0.5", "--refine-box-huber", "1"}));
+  EXPECT_TRUE(usage_error({"--refine", "--refine-huber", "0"}));
+  // NaN passes CLI11's range checks; the options' own checks name it.
+  for (const auto& [flag, field] : std::vector<std::pair<std::string, std::string>>{
+           {"--refine-box-huber", "box_huber = nan"},
+           {"--refine-huber", "keypoint_huber = nan"},
+           {"--orientation-sigma-scale", "orientation_sigma_scale = nan"},
+           {"--box-sigma", "box_sigma_px = nan"}}) {
+    try {
+      RunCommand(&RunDetect, args_with({"--refine", flag, "nan"}));
+      ADD_FAILURE() << flag << " nan was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << flag << ": " << e.what();
+    }
+  }
   EXPECT_FALSE(usage_error({"--frame-ground"}));  // the default lift fit gives it a covariance
   EXPECT_TRUE(usage_error({"--frame-ground", "--lift-fit", "pair"}));  // the control: this needs --refine
   EXPECT_NE(run({"--covariance-dims-sigma", "0.1,0.1,0.1", "--covariance-shift-sigma", "0.5,0.2"}), 2);
