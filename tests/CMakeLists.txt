@@ -19,6 +19,8 @@ if(KEYLIFT_PYTHON3)
   add_test(NAME truth_substitution
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/truth_substitution_test.sh
                    ${PROJECT_SOURCE_DIR}/scripts/truth_substitution.py)
+  add_test(NAME nees
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/nees_test.sh ${PROJECT_SOURCE_DIR}/scripts/nees.py)
   add_test(NAME keypoint_errors
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/keypoint_errors_test.sh
                    ${PROJECT_SOURCE_DIR}/scripts/keypoint_errors.py)
