@@ -71,7 +71,7 @@ int RunCalibrate(int argc, char** argv) {
   app.add_option("--report", report_path, "also write the calibration as JSON here");
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
-      ->capture_default_str()->check(CLI::Range(0.0, 0.999999));
+      ->capture_default_str()->check(FiniteRange(0.0, 0.999999));
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   AddFlipAverageOption(&app, &options.flip_average);
   if (std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;

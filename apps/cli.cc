@@ -1,9 +1,30 @@
 #include "apps/cli.h"
 
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
 #include <exception>
 #include <iostream>
+#include <sstream>
 
 namespace keylift {
+
+CLI::Validator FiniteRange(double min, double max) {
+  std::ostringstream range;
+  range << "[" << min << " - " << max << "]";
+  return CLI::Validator(
+      [min, max, bounds = range.str()](std::string& input) -> std::string {
+        char* end = nullptr;
+        errno = 0;
+        const double value = std::strtod(input.c_str(), &end);
+        if (input.empty() || end != input.c_str() + input.size() || errno == ERANGE) {
+          return "Value " + input + " is not a finite number";
+        }
+        if (!(value >= min && value <= max)) return "Value " + input + " not in range " + bounds;
+        return std::string();
+      },
+      "FLOAT in " + range.str(), "FINITE_RANGE");
+}
 
 void AddFlipAverageOption(CLI::App* app, std::string* mode) {
   app->add_option("--flip-average", *mode,

@@ -42,6 +42,11 @@ class UsageError : public std::invalid_argument {
 // command should go on.
 std::optional<int> ParseCommandLine(CLI::App* app, int argc, char** argv);
 
+// CLI::Range(min, max) for a floating-point flag that also refuses NaN, which
+// CLI11's Range lets through (every comparison with NaN is false): "Value nan
+// not in range ..." at parsing, exit 2.
+CLI::Validator FiniteRange(double min, double max);
+
 // --flip-average auto|on|off (network::DetectorOptions::flip_average) of
 // keylift detect and keylift calibrate.
 void AddFlipAverageOption(CLI::App* app, std::string* mode);

@@ -61,7 +61,7 @@ int RunSolverDemo(int argc, char** argv) {
   std::string objects_out, calib_out, truth_out;
   app.add_option("--cars", num_cars, "number of cars")->capture_default_str()->check(CLI::Range(1, 1000000));
   app.add_option("--seed", seed, "random seed")->capture_default_str();
-  app.add_option("--sigma", sigma_px, "keypoint pixel noise (sd)")->capture_default_str()->check(CLI::Range(0.0, 100.0));
+  app.add_option("--sigma", sigma_px, "keypoint pixel noise (sd)")->capture_default_str()->check(FiniteRange(0.0, 100.0));
   app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
   app.add_option("--objects-out", objects_out, "write the observations as `keylift refine` input");
   app.add_option("--calib-out", calib_out, "write the KITTI calib used");

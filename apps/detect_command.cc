@@ -194,12 +194,12 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--visibility-threshold", options.visibility_threshold,
                  "a keypoint takes part in the lift and refinement at this visibility probability or above")
       ->capture_default_str()
-      ->check(CLI::Range(0.01, 0.99));
+      ->check(FiniteRange(0.01, 0.99));
   app.add_option("--cut-side-margin", options.cut_side_margin,
                  "leave out keypoints within this fraction of the box of a side the image border cuts\n"
                  "(the network squeezes a truncated car's keypoints beyond the border inside; 0: off)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 0.5));
+      ->check(FiniteRange(0.0, 0.5));
   std::string lift_pairs = options.refine_options.lift.combine_pairs ? "combined" : "tallest";
   app.add_option("--lift-pairs", lift_pairs,
                  "lift depth from the tallest visible vertical keypoint pair (the paper's) or from every\n"
@@ -225,71 +225,71 @@ int RunDetect(int argc, char** argv) {
       app.add_option("--box-sigma", options.refine_options.noise.box_sigma_px,
                      "refinement: pixel sigma of the 2D-box fit term on every side, or with --box-sigma-v on\n"
                      "the left and right ones (0: no box term; default 2 px left/right, 0.7 px top/bottom)")
-          ->check(CLI::Range(0.0, 1000.0));
+          ->check(FiniteRange(0.0, 1000.0));
   CLI::Option* box_sigma_v_option =
       app.add_option("--box-sigma-v", options.refine_options.noise.box_sigma_v_px,
                      "refinement: pixel sigma of the 2D box's top and bottom sides (0: --box-sigma's)")
-          ->check(CLI::Range(0.0, 1000.0));
+          ->check(FiniteRange(0.0, 1000.0));
   app.add_option("--residual-scale", options.residual_scale,
                  "widen each car's covariance (the fitted lift's, the refined one's; and the depth sigma that\n"
                  "ranks it) by its fit's reduced chi-square where that is above 1")
       ->capture_default_str();
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+      ->capture_default_str()->check(FiniteRange(0.0, 1e6));
   app.add_option("--refine-huber", options.refine_options.noise.keypoint_huber,
                  "refinement: Huber threshold of each keypoint's residual, in its sigmas (the lift fit's\n"
                  "is 0.5)")
-      ->capture_default_str()->check(CLI::Range(0.01, 100.0));
+      ->capture_default_str()->check(FiniteRange(0.01, 100.0));
   app.add_option("--refine-box-huber", options.refine_options.noise.box_huber,
                  "refinement: Huber threshold of each 2D-box side's residual, in its sigmas")
-      ->capture_default_str()->check(CLI::Range(0.01, 100.0));
+      ->capture_default_str()->check(FiniteRange(0.01, 100.0));
   app.add_flag("--refine-dims", options.refine_options.priors.refine_dimensions,
                "refinement: also refine (h, w, l) around the network's, sigma --dims-sigma (Ceres back end;\n"
                "its covariance keeps the box term)");
   app.add_option("--dims-sigma", options.refine_options.priors.dims_sigma_m, "refinement: dimension prior sigma, m")
-      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+      ->capture_default_str()->check(FiniteRange(0.001, 10.0));
   app.add_flag("--ground", options.refine_options.priors.use_ground_plane,
                "refinement: ground-plane prior, each box's bottom centre --camera-height below the camera\n"
                "(flat ground; with --refine-dims it sets the scale the image alone cannot)");
   app.add_option("--camera-height", options.refine_options.priors.ground_offset_m,
                  "refinement: camera height above the ground, m (KITTI 1.65)")
-      ->capture_default_str()->check(CLI::Range(0.1, 100.0));
+      ->capture_default_str()->check(FiniteRange(0.1, 100.0));
   app.add_flag("--frame-ground", options.frame_ground,
                "fit one ground plane per frame to its refined cars (without --refine, its fitted lifts;\n"
                "--camera-height below the camera, tilt fitted) and correct each car's scale towards the plane\n"
                "of the others (solver/frame_ground.h)");
   app.add_option("--frame-ground-sigma", options.frame_ground_options.height_sigma_m,
                  "--frame-ground: sigma of the ground's height under a car beyond what the fitted tilt explains, m")
-      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+      ->capture_default_str()->check(FiniteRange(0.001, 10.0));
   app.add_option("--frame-ground-covariance-sigma", options.frame_ground_options.covariance_height_sigma_m,
                  "--frame-ground: the ground height sigma the reported covariance assumes, m, an absolute\n"
                  "value (the boxes keep --frame-ground-sigma's update; 0: --frame-ground-sigma)")
-      ->capture_default_str()->check(CLI::Range(0.0, 10.0));
+      ->capture_default_str()->check(FiniteRange(0.0, 10.0));
   double tilt_sigma_deg = options.frame_ground_options.tilt_sigma_rad * 180.0 / M_PI;
   app.add_option("--frame-ground-tilt", tilt_sigma_deg, "--frame-ground: prior sigma of the plane's pitch and roll, degrees")
-      ->capture_default_str()->check(CLI::Range(0.01, 45.0));
+      ->capture_default_str()->check(FiniteRange(0.01, 45.0));
   app.add_option("--ground-sigma", options.refine_options.priors.ground_sigma_m,
                  "refinement: ground-plane prior sigma, m (slopes, pitch, suspension)")
-      ->capture_default_str()->check(CLI::Range(0.001, 10.0));
+      ->capture_default_str()->check(FiniteRange(0.001, 10.0));
   std::vector<double> covariance_dims, covariance_shift;
   app.add_option("--covariance-dims-sigma", covariance_dims,
                  "H,W,L relative uncertainty of the held dimensions, added to the refined covariance (H also\n"
                  "to the lift's depth sigma; 0,0,0: left out; default: the model file's calibration, see\n"
                  "keylift calibrate)")
-      ->expected(3)->delimiter(',')->check(CLI::Range(0.0, 10.0));
+      ->expected(3)->delimiter(',')->check(FiniteRange(0.0, 10.0));
   app.add_option("--covariance-shift-sigma", covariance_shift,
                  "refinement: U,V sigma of a shift shared by an object's keypoints, in its median predicted\n"
                  "keypoint sigma, added to the covariance (0,0: left out; default: the model file's calibration)")
-      ->expected(2)->delimiter(',')->check(CLI::Range(0.0, 100.0));
+      ->expected(2)->delimiter(',')->check(FiniteRange(0.0, 100.0));
   double orientation_scale = 0.0;
   CLI::Option* orientation_scale_option = app.add_option("--orientation-sigma-scale", orientation_scale,
                  "factor on the orientation head's spread (the refiner's yaw prior, its yaw starts, the lift's\n"
                  "yaw variance; default: the model file's calibration, or 1)")
-      ->check(CLI::Range(1e-3, 100.0));
+      ->check(FiniteRange(1e-3, 100.0));
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--score-threshold", options.score_threshold, "drop detections below this box score")
-      ->check(CLI::Range(0.0, 0.999999));
+      ->check(FiniteRange(0.0, 0.999999));
   app.add_option("--shard", shard_text,
                  "K/N: only the K-th of N contiguous blocks of the frame list (0 <= K < N); writes "
                  "OUT/shards/K-of-N.json for keylift merge");

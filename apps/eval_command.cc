@@ -219,7 +219,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--plots", plots_dir, "write precision-recall PNGs into this folder");
   app.add_option("--threads", threads, "worker threads")->check(CLI::Range(1, 256));
   app.add_option("--pose-iou", pose_iou, "2D IoU for matching detections in the pose errors")
-      ->check(CLI::Range(0.01, 1.0));
+      ->check(FiniteRange(0.01, 1.0));
   if (const std::optional<int> code = ParseCommandLine(&app, argc, argv)) return *code;
 
   const auto t0 = std::chrono::steady_clock::now();

@@ -121,14 +121,14 @@ int RunSynth(int argc, char** argv) {
                  "chance per frame of a row of 2-6 cars parked nose to tail along a kerb, taken out "
                  "of the frame's car count (0 = the scenes the shipped model was trained on)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--screens", options.scene.roadside_screen_probability,
                  "chance per car standing off the road of a hedge or low wall between it and the "
                  "road (side cars partly hidden, as on KITTI; with --parked-rows 0.5, 0.5 brings "
                  "occlusion 2 to KITTI's 21 % and occlusion 3 from 1.2-1.4 % to 1.8-2.6 %, KITTI "
                  "3.2 %; 0 = the scenes the shipped model was trained on)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--angled-parking", options.scene.angled_parking_probability,
                  "chance per frame of a parking strip beyond the kerb, bays at right angles or "
                  "45-60 deg to the road, mostly on the left, made of the frame's own cars that do "
@@ -136,13 +136,13 @@ int RunSynth(int argc, char** argv) {
                  "3 to KITTI's 3.2 % over seeds 1 and 2; 0 = the scenes the shipped model was "
                  "trained on)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--realism", options.scene.realism,
                  "realism / domain randomisation strength in [0, 1]: texture, darker facades and "
                  "foliage, exposure with clipping, contrast (0 = the style the shipped model was "
                  "trained on)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--noise", options.scene.max_noise_sigma,
                  "max sensor noise sigma (8-bit levels), uniform per frame")
       ->capture_default_str();
@@ -164,15 +164,15 @@ int RunSynth(int argc, char** argv) {
                  "a largely occluded car truncated by this or more gets occlusion 3 (unknown), "
                  "as on KITTI; 1 = level 2, as keylift wrote before")
       ->capture_default_str()
-      ->check(CLI::Range(0.01, 1.0));
+      ->check(FiniteRange(0.01, 1.0));
   app.add_option("--fully-visible-fraction", options.labels.fully_visible_fraction,
                  "occlusion 0 (fully visible) from this share of a car's pixels visible")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--partly-visible-fraction", options.labels.partly_visible_fraction,
                  "occlusion 1 (partly occluded) from this share visible, below it 2 (largely occluded)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--val-fraction", options.val_fraction, "share of frames in ImageSets/val.txt")
       ->capture_default_str();
   app.add_option("--png-compression", options.png_compression,

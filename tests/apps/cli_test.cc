@@ -2,11 +2,13 @@
 // codes"): 0 ok, 1 bad input, 2 usage, 3 partial; one error line.
 #include "apps/cli.h"
 
+#include <algorithm>
 #include <chrono>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -46,6 +48,31 @@ TEST(CliTest, Cli11ErrorsAreUsageErrors) {
   EXPECT_EQ(RunNamed("eval", &RunEval, {"--gt", "g", "--results", "r", "--iou", "0.6"}).code,
             kExitUsage);
   EXPECT_EQ(RunNamed("show", &RunShow, {"--help"}).code, kExitOk);
+}
+
+// FiniteRange is CLI::Range that also refuses NaN (and infinities, overflow
+// and trailing text); CLI11's Range lets NaN through.
+TEST(CliTest, FiniteRangeRefusesNanAndKeepsTheRange) {
+  for (const std::string bad : {"nan", "NaN", "-nan", "inf", "-inf", "1e400", "0.5x", "", "abc", "2", "-0.1"}) {
+    double value = 0.25;
+    CLI::App app;
+    app.add_option("--v", value)->check(FiniteRange(0.0, 1.0));
+    std::vector<std::string> args = {"--v", bad};
+    std::reverse(args.begin(), args.end());  // CLI11 takes a reversed vector
+    EXPECT_THROW(app.parse(args), CLI::ValidationError) << "'" << bad << "'";
+  }
+  for (const auto& [good, expected] : std::vector<std::pair<std::string, double>>{
+           {"0", 0.0}, {"1", 1.0}, {"0.5", 0.5}, {"1e-3", 1e-3}}) {
+    double value = -1.0;
+    CLI::App app;
+    app.add_option("--v", value)->check(FiniteRange(0.0, 1.0));
+    std::vector<std::string> args = {good, "--v"};
+    EXPECT_NO_THROW(app.parse(args)) << good;
+    EXPECT_EQ(value, expected) << good;
+  }
+  // The flags of a command: refused as usage, exit 2.
+  EXPECT_EQ(RunNamed("eval", &RunEval, {"--gt", "g", "--results", "r", "--pose-iou", "nan"}).code, kExitUsage);
+  EXPECT_EQ(RunNamed("synth", &RunSynth, {"--out", "o", "--realism", "nan"}).code, kExitUsage);
 }
 
 TEST(CliTest, ExceptionsBecomeOneLineAndTheirExitCode) {

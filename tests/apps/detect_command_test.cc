@@ -408,18 +408,10 @@ TEST(DetectCommand, UsageErrors) {
   EXPECT_TRUE(usage_error({"--geometric-confidence", "volume"}));
   EXPECT_FALSE(usage_error({"--refine", "--refine-huber", "0.5", "--refine-box-huber", "1"}));
   EXPECT_TRUE(usage_error({"--refine", "--refine-huber", "0"}));
-  // NaN passes CLI11's range checks; the options' own checks name it.
-  for (const auto& [flag, field] : std::vector<std::pair<std::string, std::string>>{
-           {"--refine-box-huber", "box_huber = nan"},
-           {"--refine-huber", "keypoint_huber = nan"},
-           {"--orientation-sigma-scale", "orientation_sigma_scale = nan"},
-           {"--box-sigma", "box_sigma_px = nan"}}) {
-    try {
-      RunCommand(&RunDetect, args_with({"--refine", flag, "nan"}));
-      ADD_FAILURE() << flag << " nan was accepted";
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << flag << ": " << e.what();
-    }
+  // NaN is refused at parsing (apps/cli.h FiniteRange), as usage.
+  for (const std::string flag : {"--refine-box-huber", "--refine-huber", "--orientation-sigma-scale", "--box-sigma",
+                                  "--frame-ground-sigma", "--covariance-dims-sigma"}) {
+    EXPECT_TRUE(usage_error({"--refine", flag, flag == "--covariance-dims-sigma" ? "0.1,nan,0.1" : "nan"})) << flag;
   }
   EXPECT_FALSE(usage_error({"--frame-ground"}));  // the default lift fit gives it a covariance
   EXPECT_TRUE(usage_error({"--frame-ground", "--lift-fit", "pair"}));  // the control: this needs --refine
