@@ -542,6 +542,7 @@ double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, cons
     throw std::invalid_argument("GeometricConfidence: mode = '" + mode + "' (extent or depth)");
   }
   if (!cov_xz.allFinite()) return 0.0;
+  if (mode == "extent" && !(box.dims.l > 0.0 && box.dims.w > 0.0)) return 0.0;
   if (mode == "depth") return cov_xz(1, 1) >= 0.0 ? 1.0 / (1.0 + std::sqrt(cov_xz(1, 1))) : 0.0;
   // The box's length axis is R_y(yaw) (1, 0, 0) = (cos, -sin) in (x, z), its
   // width axis R_y(yaw) (0, 0, 1) = (sin, cos) (DESIGN §2).

@@ -322,7 +322,8 @@ class Detector {
 // The geometric confidence 1 / (1 + r) of a box whose bird's-eye location
 // (x, z) has covariance cov_xz, r as DetectorOptions::geometric_confidence
 // ("extent" or "depth") says. 0 when the covariance is not finite or its
-// variance along an axis of the box is negative.
+// variance along an axis of the box is negative, or ("extent") the box has
+// no length or width.
 double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, const std::string& mode);
 // The same from a covariance of [x, y, z, yaw] (its x, z block).
 double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box, const std::string& mode);
