@@ -78,7 +78,7 @@ TEST(GeometricConfidence, BadCovariancesGiveZeroAndBadModesThrow) {
   EXPECT_EQ(GeometricConfidence(Eigen::Matrix2d(-DepthOnly(1.0)), Car(0.0), "depth"), 0.0);
   Box3d flat = Car(0.0);
   flat.dims.l = 0.0;
-  EXPECT_EQ(GeometricConfidence(Eigen::Matrix2d::Zero(), flat, "extent"), 0.0);  // not 0/0
+  EXPECT_EQ(GeometricConfidence(Eigen::Matrix2d(Eigen::Matrix2d::Zero()), flat, "extent"), 0.0);  // not 0/0
   flat = Car(0.0);
   flat.dims.w = std::nan("");
   EXPECT_EQ(GeometricConfidence(DepthOnly(1.0), flat, "extent"), 0.0);
