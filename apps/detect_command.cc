@@ -19,6 +19,7 @@
 #include <fstream>
 #include <iostream>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -237,9 +238,11 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--covariance-box-sigma", options.refine_options.covariance.box_sigma_px,
                  "refinement: the box term's sigma in the covariance only, every side (0: the pose's sigmas)")
       ->capture_default_str()->check(FiniteRange(0.0, 1e6));
+  std::ostringstream lift_fit_huber;
+  lift_fit_huber << options.lift_fit_huber;
   app.add_option("--refine-huber", options.refine_options.noise.keypoint_huber,
                  "refinement: Huber threshold of each keypoint's residual, in its sigmas (the lift fit's\n"
-                 "is 0.5)")
+                 "is " + lift_fit_huber.str() + ")")
       ->capture_default_str()->check(FiniteRange(0.01, 100.0));
   app.add_option("--refine-box-huber", options.refine_options.noise.box_huber,
                  "refinement: Huber threshold of each 2D-box side's residual, in its sigmas")

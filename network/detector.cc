@@ -404,10 +404,6 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       // confidence (the lift's sigma is of another scale) and frame_ground
       // weighs the refined cars.
       if (!impl_->options.refine) {
-        // The pair lift has its depth sigma alone, along z.
-        d.geometric_confidence = GeometricConfidence(
-            Eigen::Matrix2d(Eigen::Vector2d(0.0, d.lift_depth_sigma_m * d.lift_depth_sigma_m).asDiagonal()), d.box,
-            impl_->options.geometric_confidence);
         if (d.lift.keypoints_fitted > 0) {
           const double s = sigma_unit();
           const Eigen::Vector3d& t = d.box.location_in_cam;
@@ -421,8 +417,15 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
           ground_weight = c;
           c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * s * s * d.lift.location_covariance_per_px2;
           d.lift_covariance = c;
-          d.geometric_confidence = GeometricConfidence(c, d.box, impl_->options.geometric_confidence);
         }
+        // The fit's covariance; the pair lift has its depth sigma alone, along z.
+        const std::string& mode = impl_->options.geometric_confidence;
+        d.geometric_confidence =
+            d.lift_covariance
+                ? GeometricConfidence(*d.lift_covariance, d.box, mode)
+                : GeometricConfidence(
+                      Eigen::Matrix2d(Eigen::Vector2d(0.0, d.lift_depth_sigma_m * d.lift_depth_sigma_m).asDiagonal()),
+                      d.box, mode);
       }
     }
     const auto refine_start = Clock::now();
