@@ -17,6 +17,9 @@ option(KEYLIFT_BUILD_FUZZERS "Build the libFuzzer harnesses in fuzz/" OFF)
 # Only keylift::solver (Eigen, Ceres, glog): for pose pipelines that need
 # neither OpenCV nor assimp.
 option(KEYLIFT_SOLVER_ONLY "Build only the solver library and its tests" OFF)
+# The Python module `keylift` (python/): on by default, off with a message
+# when pybind11, Python's headers or an interpreter with numpy are missing.
+option(KEYLIFT_WITH_PYTHON "Build the Python module (pybind11, python3-dev, numpy)" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -50,6 +53,12 @@ if(NOT KEYLIFT_SOLVER_ONLY)
 endif()
 if(BUILD_TESTING)
   enable_testing()
+endif()
+if(KEYLIFT_WITH_PYTHON)
+  # After the libraries (it binds those that were built) and before tests/.
+  add_subdirectory(python)
+endif()
+if(BUILD_TESTING)
   add_subdirectory(tests)
 endif()
 if(KEYLIFT_BUILD_BENCH AND NOT KEYLIFT_SOLVER_ONLY)
