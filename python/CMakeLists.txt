@@ -77,4 +77,6 @@ if(TARGET keylift_kitti AND TARGET keylift_cad)
   target_link_libraries(keylift_python PRIVATE keylift::kitti keylift::cad)
   target_compile_definitions(keylift_python PRIVATE KEYLIFT_PYTHON_HAVE_KITTI)
 endif()
-install(TARGETS keylift_python LIBRARY DESTINATION ${KEYLIFT_PYTHON_INSTALL_DIR})
+# COMPONENT python: `cmake --install build --component python` installs the
+# module alone (a plain `cmake --install` installs it with everything else).
+install(TARGETS keylift_python LIBRARY DESTINATION ${KEYLIFT_PYTHON_INSTALL_DIR} COMPONENT python)
