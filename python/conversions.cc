@@ -30,6 +30,22 @@ DoubleArray AsDoubleArray(const py::handle& object,
                           const char* name,
                           const std::vector<py::ssize_t>& shape,
                           const char* shape_text) {
+  const auto check_shape = [&](const DoubleArray& array) {
+    bool ok = array.ndim() == static_cast<py::ssize_t>(shape.size());
+    for (size_t i = 0; ok && i < shape.size(); ++i) {
+      ok = shape[i] < 0 || array.shape(i) == shape[i];
+    }
+    if (!ok) {
+      throw py::value_error(std::string(name) + ": shape " + ShapeString(array) + " is not " +
+                            shape_text);
+    }
+  };
+  // The fast path: already a C-contiguous float64 array (no copy, no cast).
+  if (DoubleArray::check_(object)) {
+    DoubleArray array = py::reinterpret_borrow<DoubleArray>(object);
+    check_shape(array);
+    return array;
+  }
   if (object.is_none()) {
     throw py::type_error(std::string(name) + ": expected an array of shape " + shape_text +
                          ", got None");
@@ -48,14 +64,7 @@ DoubleArray AsDoubleArray(const py::handle& object,
   }
   DoubleArray array = DoubleArray::ensure(raw);
   if (!array) throw py::error_already_set();
-  bool ok = array.ndim() == static_cast<py::ssize_t>(shape.size());
-  for (size_t i = 0; ok && i < shape.size(); ++i) {
-    ok = shape[i] < 0 || array.shape(i) == shape[i];
-  }
-  if (!ok) {
-    throw py::value_error(std::string(name) + ": shape " + ShapeString(array) + " is not " +
-                          shape_text);
-  }
+  check_shape(array);
   return array;
 }
 
