@@ -64,6 +64,9 @@ set(sources module.cc conversions.cc solver_bindings.cc)
 if(TARGET keylift_kitti AND TARGET keylift_cad)
   list(APPEND sources kitti_bindings.cc)
 endif()
+if(TARGET keylift_network)
+  list(APPEND sources detector_bindings.cc)
+endif()
 # NO_EXTRAS: no LTO (it doubles the link time on these 2-core machines).
 pybind11_add_module(keylift_python NO_EXTRAS ${sources})
 set_target_properties(keylift_python PROPERTIES
@@ -76,6 +79,12 @@ target_link_libraries(keylift_python PRIVATE keylift::solver)
 if(TARGET keylift_kitti AND TARGET keylift_cad)
   target_link_libraries(keylift_python PRIVATE keylift::kitti keylift::cad)
   target_compile_definitions(keylift_python PRIVATE KEYLIFT_PYTHON_HAVE_KITTI)
+endif()
+if(TARGET keylift_network)
+  # The detector: libtorch is Debian's shared libtorch 1.13, the same
+  # libraries Debian's python3-torch loads, so both can live in one process.
+  target_link_libraries(keylift_python PRIVATE keylift::network)
+  target_compile_definitions(keylift_python PRIVATE KEYLIFT_PYTHON_HAVE_NETWORK)
 endif()
 # COMPONENT python: `cmake --install build --component python` installs the
 # module alone (a plain `cmake --install` installs it with everything else).

@@ -1,0 +1,197 @@
+// keylift::network::Detector for Python: an HxWx3 uint8 RGB numpy image and a
+// Camera in, the detections out as dicts with the fields of `keylift detect`'s
+// OUT/json/<id>.json objects (plus "kitti": the OUT/data/<id>.txt line).
+//
+// The dict is built here field for field as apps/detect_command.cc's
+// DetectionJson builds its JSON (issue 31 moves that writer into a library;
+// then this file calls it instead); tests/python/test_detector.py checks the
+// two against each other on the real KITTI frames.
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "kitti/label.h"
+#include "network/detector.h"
+#include "python/bindings.h"
+#include "python/conversions.h"
+
+namespace keylift::python {
+
+namespace {
+
+using namespace pybind11::literals;
+
+py::dict BoxDict(const Box3d& box) {
+  py::dict d;
+  d["location_in_cam"] = py::make_tuple(box.location_in_cam.x(), box.location_in_cam.y(), box.location_in_cam.z());
+  d["dims_hwl"] = py::make_tuple(box.dims.h, box.dims.w, box.dims.l);
+  d["yaw"] = box.yaw;
+  return d;
+}
+
+py::list MatrixList(const Eigen::Matrix4d& m) {
+  py::list values;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) values.append(m(r, c));
+  }
+  return values;
+}
+
+// apps/detect_command.cc DetectionJson, as a dict (tuples where it writes
+// arrays of numbers; the test compares through json).
+py::dict DetectionDict(const network::Detection& d, const std::vector<CadTemplate>& templates) {
+  py::list keypoints;
+  for (int k = 0; k < kNumKeypoints; ++k) {
+    py::dict kp;
+    kp["name"] = kKeypointNames[k];
+    kp["uv"] = py::make_tuple(d.keypoints[k].x(), d.keypoints[k].y());
+    kp["visibility"] = d.visibility[k];
+    kp["sigma_px"] = d.keypoint_sigma_px[k];
+    kp["used"] = d.keypoint_used[k];
+    keypoints.append(kp);
+  }
+  py::dict j;
+  j["box2d"] = py::make_tuple(d.box2d(0), d.box2d(1), d.box2d(2), d.box2d(3));
+  j["score"] = d.score;
+  j["class_score"] = d.class_score;
+  j["keypoints"] = keypoints;
+  j["orientation"] = py::dict("alpha"_a = d.orientation.alpha, "sigma"_a = d.orientation.sigma);
+  j["dims_hwl"] = py::make_tuple(d.dims.h, d.dims.w, d.dims.l);
+  j["template_id"] = d.template_id;
+  j["template"] = templates[d.template_id].name;
+  j["template_probs"] = d.template_probs;
+  j["lift_status"] = LiftStatusName(d.lift.status);
+  if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxDict(d.lift.box);
+  if (d.lift_depth_sigma_m > 0.0) j["lift_depth_sigma_m"] = d.lift_depth_sigma_m;
+  if (d.lift.status == LiftStatus::kOk) j["lift_keypoints_fitted"] = d.lift.keypoints_fitted;
+  if (d.lift.status == LiftStatus::kOk && d.lift.keypoints_fitted > 0) {
+    j["lift_fit"] = py::dict("chi2"_a = d.lift_chi2, "dof"_a = d.lift_dof, "residual_scale"_a = d.lift_residual_scale);
+  }
+  if (d.has_box3d) j["geometric_confidence"] = d.geometric_confidence;
+  if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
+  if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
+  if (d.lift_covariance) j["lift_covariance_xyz_yaw"] = MatrixList(*d.lift_covariance);
+  if (!d.refined && d.ground_corrected) {
+    j["ground_corrected"] = BoxDict(d.box);
+    j["ground_scale"] = d.ground_scale;
+    if (d.ground_covariance) j["ground_covariance_xyz_yaw"] = MatrixList(*d.ground_covariance);
+  }
+  if (d.refined) {
+    j["refined"] = BoxDict(d.refinement.box);
+    if (d.refinement.covariance) {
+      j["refine_fit"] = py::dict("chi2"_a = d.refine_chi2, "dof"_a = d.refine_dof,
+                                 "residual_scale"_a = d.refine_residual_scale);
+    }
+    j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
+    if (d.refinement.covariance) j["covariance_xyz_yaw"] = MatrixList(*d.refinement.covariance);
+    if (d.ground_corrected) j["ground_scale"] = d.ground_scale;
+  }
+  j["kitti"] = kitti::FormatLabelLine(d.ToKittiObject());
+  return j;
+}
+
+// One network::Detector per refine setting, made on first use (the setting
+// is a DetectorOptions field fixed at construction).
+class PyDetector {
+ public:
+  PyDetector(std::string model_path, network::DetectorOptions options)
+      : model_path_(std::move(model_path)), options_(std::move(options)) {
+    options_.Check();
+    Get(options_.refine);  // load now: a bad file raises here
+  }
+
+  py::list Detect(const py::object& image, const Camera& camera, bool refine) {
+    const py::array raw = py::array::ensure(image);
+    if (!raw || raw.dtype().kind() != 'u' || raw.itemsize() != 1) {
+      throw py::type_error("image: expected a uint8 array of shape (H, W, 3) (RGB), got " +
+                           (raw ? "dtype " + std::string(py::str(raw.dtype())) : std::string("no array")));
+    }
+    using Bytes = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>;
+    const Bytes rgb = Bytes::ensure(raw);
+    if (rgb.ndim() != 3 || rgb.shape(2) != 3 || rgb.shape(0) < 1 || rgb.shape(1) < 1) {
+      std::string shape = "(";
+      for (py::ssize_t i = 0; i < rgb.ndim(); ++i) shape += (i ? ", " : "") + std::to_string(rgb.shape(i));
+      throw py::value_error("image: shape " + shape + ") is not (H, W, 3) (RGB, uint8)");
+    }
+    const network::Detector& detector = Get(refine);
+    std::vector<network::Detection> detections;
+    {
+      py::gil_scoped_release release;
+      // cv::Mat over the numpy buffer (no copy), then BGR as the detector's
+      // imread path gives it.
+      const cv::Mat view(static_cast<int>(rgb.shape(0)), static_cast<int>(rgb.shape(1)), CV_8UC3,
+                         const_cast<uint8_t*>(rgb.data()));
+      cv::Mat bgr;
+      cv::cvtColor(view, bgr, cv::COLOR_RGB2BGR);
+      detections = detector.Detect(bgr, camera);
+    }
+    py::list out;
+    for (const network::Detection& d : detections) out.append(DetectionDict(d, detector.templates()));
+    return out;
+  }
+
+  const std::string& model_path() const { return model_path_; }
+  const network::Detector& any() { return Get(options_.refine); }
+
+ private:
+  const network::Detector& Get(bool refine) {
+    std::unique_ptr<network::Detector>& slot = refine ? with_refine_ : without_refine_;
+    if (!slot) {
+      network::DetectorOptions options = options_;
+      options.refine = refine;
+      py::gil_scoped_release release;
+      slot = std::make_unique<network::Detector>(model_path_, options);
+    }
+    return *slot;
+  }
+
+  std::string model_path_;
+  network::DetectorOptions options_;
+  std::unique_ptr<network::Detector> with_refine_, without_refine_;
+};
+
+}  // namespace
+
+void BindDetector(py::module_& m) {
+  m.def("default_model_path", &network::DefaultModelPath,
+        "$KEYLIFT_MODEL, else models/keylift_small.pt of the source tree, else the installed copy.");
+  py::class_<PyDetector>(m, "Detector",
+                         "The trained network plus the solver (network/detector.h): images to 3D car boxes.")
+      .def(py::init([](const py::object& model_path, int threads, const std::string& device,
+                       double score_threshold, bool frame_ground, bool refine) {
+             network::DetectorOptions options;
+             options.threads = threads;
+             options.device = device;
+             options.score_threshold = score_threshold;
+             options.frame_ground = frame_ground;
+             options.refine = refine;
+             return std::make_unique<PyDetector>(
+                 model_path.is_none() ? network::DefaultModelPath() : model_path.cast<std::string>(), options);
+           }),
+           "model_path"_a = py::none(), "threads"_a = 2, "device"_a = "cpu", "score_threshold"_a = 0.05,
+           "frame_ground"_a = false, "refine"_a = true,
+           "Loads the model file (default: default_model_path()); raises RuntimeError naming the file for a "
+           "missing, truncated or incompatible one. threads: torch intra-op threads. The other settings "
+           "are keylift detect's defaults (DetectorOptions).")
+      .def("detect", &PyDetector::Detect, "image"_a, "camera"_a, "refine"_a = true,
+           "Detections in an image: image (H, W, 3) uint8, channels R, G, B (as PIL / imageio give them; "
+           "cv2.imread gives B, G, R: reverse it with image[..., ::-1]); camera: the image's Camera (e.g. "
+           "Camera.from_kitti_calib). Returns a list of dicts with the fields of `keylift detect`'s "
+           "json/<id>.json objects (the same names and values; arrays as tuples) plus 'kitti', the "
+           "detection's KITTI result line as in data/<id>.txt. refine: the solver's refinement after the "
+           "lift (a second network instance is loaded on first use of the other setting). The GIL is "
+           "released during detection.")
+      .def_property_readonly("model_path", &PyDetector::model_path)
+      .def_property_readonly("templates", [](PyDetector& d) { return d.any().templates(); },
+                             "the model's CadTemplate list (index = template_id)")
+      .def("__repr__", [](PyDetector& d) { return "Detector('" + d.model_path() + "')"; });
+}
+
+}  // namespace keylift::python
