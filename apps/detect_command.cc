@@ -192,6 +192,10 @@ int RunDetect(int argc, char** argv) {
   app.add_flag("--no-hidden-pair-fallback", no_fallback,
                "no 3D box when no vertical keypoint pair is visible (default: lift from the most visible pair)");
   app.add_flag("--draw", draw, "also write OUT/vis/<id>.png: boxes, keypoints and a bird's-eye view");
+  DrawOptions draw_options;
+  app.add_option("--draw-min-score", draw_options.min_score, "--draw shows the detections scoring at least this")
+      ->capture_default_str()
+      ->check(FiniteRange(0.0, 1.0));
   app.add_option("--visibility-threshold", options.visibility_threshold,
                  "a keypoint takes part in the lift and refinement at this visibility probability or above")
       ->capture_default_str()
@@ -413,7 +417,7 @@ int RunDetect(int argc, char** argv) {
       const std::vector<network::Detection> detections = detector.Detect(image, camera);
       if (draw) {
         WritePngAtomically((fs::path(out_dir) / "vis" / (frame.id + ".png")).string(),
-                           DrawDetections(image, camera, detections));
+                           DrawDetections(image, camera, detections, {}, draw_options));
       }
       std::vector<kitti::Object> objects;
       nlohmann::json list = nlohmann::json::array();

@@ -47,7 +47,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--threads", options.threads, "torch threads")->check(CLI::Range(1, 256));
   app.add_option("--device", options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   app.add_option("--init-backbone", options.init_backbone,
-                 "torchvision ResNet weights, torch.save(dict(model.state_dict()), path)");
+                 "backbone weights: torchvision's (torch.save(dict(model.state_dict()), path)) or Keras'\n"
+                 "ImageNet ResNet50 as TensorFlow.js model.json (bash scripts/fetch_weights.sh prints its path)");
   app.add_option("--init-model", options.init_model,
                  "start from this keylift model file's weights (e.g. models/keylift_small.pt) with a fresh\n"
                  "optimizer and the config's stages from iteration 0: fine-tuning (its network must be\n"

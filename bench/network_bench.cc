@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
     }
     std::vector<keylift::network::ImageTargets> targets;
     for (const auto& s : batch) targets.push_back(keylift::network::MakeImageTargets(s, torch::kCPU));
-    const torch::Tensor images = keylift::network::MakeImageBatch(batch, torch::kCPU);
+    const torch::Tensor images = keylift::network::MakeImageBatch(batch, config.preprocess, torch::kCPU);
     const auto a = Clock::now();
     const auto losses = net->Losses(images, targets, all);
     torch::Tensor loss = torch::zeros({});

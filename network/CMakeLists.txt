@@ -10,6 +10,8 @@ keylift_add_library(NAME network
     calibration.cc
     config.cc
     backbone.cc
+    tfjs_weights.cc
+    keras_resnet.cc
     ops.cc
     rpn.cc
     roi_heads.cc
@@ -22,8 +24,8 @@ keylift_add_library(NAME network
     detector.cc
     distributed.cc
     process_group.cc
-  PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detector.h distributed.h keylift_net.h lift.h
-    model_file.h ops.h roi_heads.h rpn.h trainer.h  # not process_group.h (the trainer's)
+  PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detector.h distributed.h keras_resnet.h
+    keylift_net.h lift.h model_file.h ops.h roi_heads.h rpn.h tfjs_weights.h trainer.h  # not process_group.h (the trainer's)
   PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK keylift::util nlohmann_json::nlohmann_json Threads::Threads)

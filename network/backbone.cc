@@ -7,6 +7,8 @@
 namespace keylift::network {
 namespace {
 
+constexpr size_t kNumLevels = 5;  // P2..P6
+
 int64_t Scaled(double width, int64_t channels) {
   return std::max<int64_t>(8, static_cast<int64_t>(std::lround(width * channels)));
 }
@@ -20,8 +22,27 @@ torch::nn::Conv2d Conv(int64_t in, int64_t out, int64_t kernel, int64_t stride, 
 
 }  // namespace
 
+FrozenBatchNorm2dImpl::FrozenBatchNorm2dImpl(int64_t channels, double eps) : eps_(eps) {
+  weight_ = register_buffer("weight", torch::ones({channels}));
+  bias_ = register_buffer("bias", torch::zeros({channels}));
+  running_mean_ = register_buffer("running_mean", torch::zeros({channels}));
+  running_var_ = register_buffer("running_var", torch::ones({channels}));
+}
+
+torch::Tensor FrozenBatchNorm2dImpl::forward(const torch::Tensor& x) {
+  const torch::Tensor scale = weight_ * torch::rsqrt(running_var_ + eps_);
+  const torch::Tensor shift = bias_ - running_mean_ * scale;
+  return x * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1});
+}
+
 torch::nn::AnyModule MakeNorm(const BackboneConfig& config, int64_t channels) {
-  if (config.norm == "batch") return torch::nn::AnyModule(torch::nn::BatchNorm2d(channels));
+  if (config.norm == "batch") {
+    return torch::nn::AnyModule(
+        torch::nn::BatchNorm2d(torch::nn::BatchNormOptions(channels).eps(config.norm_eps)));
+  }
+  if (config.norm == "frozen_batch") {
+    return torch::nn::AnyModule(FrozenBatchNorm2d(channels, config.norm_eps));
+  }
   if (config.norm == "none") return torch::nn::AnyModule(torch::nn::Identity());
   int64_t groups = std::min<int64_t>(config.norm_groups, channels);
   while (channels % groups != 0) --groups;
@@ -36,8 +57,9 @@ ResidualBlockImpl::ResidualBlockImpl(const BackboneConfig& config,
     : bottleneck_(bottleneck), out_channels_(bottleneck ? planes * 4 : planes) {
   const bool bias = config.norm == "none";
   if (bottleneck) {
-    conv1_ = register_module("conv1", Conv(in_channels, planes, 1, 1, bias));
-    conv2_ = register_module("conv2", Conv(planes, planes, 3, stride, bias));
+    const int64_t stride_1x1 = config.variant == "msra" ? stride : 1;
+    conv1_ = register_module("conv1", Conv(in_channels, planes, 1, stride_1x1, bias));
+    conv2_ = register_module("conv2", Conv(planes, planes, 3, stride / stride_1x1, bias));
     conv3_ = register_module("conv3", Conv(planes, out_channels_, 1, 1, bias));
     bn3_ = MakeNorm(config, out_channels_);
   } else {
@@ -83,7 +105,7 @@ ResnetImpl::ResnetImpl(const BackboneConfig& config) {
   bn1_ = MakeNorm(config, stem);
   register_module("bn1", bn1_.ptr());
   int64_t channels = stem;
-  for (int stage = 0; stage < 4; ++stage) {
+  for (int stage = 0; stage + 1 < config.last_stage; ++stage) {
     const int64_t planes = Scaled(config.width, 64 << stage);
     torch::nn::Sequential layer;
     for (int b = 0; b < blocks[stage]; ++b) {
@@ -94,6 +116,14 @@ ResnetImpl::ResnetImpl(const BackboneConfig& config) {
     }
     layers_.push_back(register_module("layer" + std::to_string(stage + 1), layer));
     stage_channels_.push_back(channels);
+  }
+  // Frozen stages: the stem is stage 1, layer<k> is stage k + 1.
+  if (config.freeze_at >= 1) {
+    for (torch::Tensor& p : conv1_->parameters()) p.set_requires_grad(false);
+    for (torch::Tensor& p : bn1_.ptr()->parameters()) p.set_requires_grad(false);
+  }
+  for (int stage = 2; stage <= config.freeze_at; ++stage) {
+    for (torch::Tensor& p : layers_[stage - 2]->parameters()) p.set_requires_grad(false);
   }
 }
 
@@ -120,7 +150,7 @@ FpnImpl::FpnImpl(const std::vector<int64_t>& in_channels, int64_t out_channels) 
 
 std::vector<torch::Tensor> FpnImpl::forward(const std::vector<torch::Tensor>& features) {
   const size_t n = features.size();
-  std::vector<torch::Tensor> outputs(n + 1);
+  std::vector<torch::Tensor> outputs(kNumLevels);
   torch::Tensor top = lateral_[n - 1]->forward(features[n - 1]);
   outputs[n - 1] = output_[n - 1]->forward(top);
   for (int i = static_cast<int>(n) - 2; i >= 0; --i) {
@@ -128,8 +158,9 @@ std::vector<torch::Tensor> FpnImpl::forward(const std::vector<torch::Tensor>& fe
     top = lateral + torch::upsample_nearest2d(top, {lateral.size(2), lateral.size(3)});
     outputs[i] = output_[i]->forward(top);
   }
-  // P6 for the largest anchors (detectron2 LastLevelMaxPool).
-  outputs[n] = torch::max_pool2d(outputs[n - 1], 1, 2, 0);
+  // The levels above the inputs (P6, and P5 too when cut after res4) for the
+  // largest anchors (detectron2 LastLevelMaxPool).
+  for (size_t i = n; i < kNumLevels; ++i) outputs[i] = torch::max_pool2d(outputs[i - 1], 1, 2, 0);
   return outputs;
 }
 

@@ -22,7 +22,18 @@ void VisitFields(BackboneConfig& c, V&& visit) {
   visit("width", c.width);
   visit("norm", c.norm);
   visit("norm_groups", c.norm_groups);
+  visit("norm_eps", c.norm_eps);
   visit("fpn_channels", c.fpn_channels);
+  visit("variant", c.variant);
+  visit("freeze_at", c.freeze_at);
+  visit("last_stage", c.last_stage);
+}
+template <typename V>
+void VisitFields(PreprocessConfig& c, V&& visit) {
+  visit("channel_order", c.channel_order);
+  visit("divisor", c.divisor);
+  visit("mean", c.mean);
+  visit("std", c.std);
 }
 template <typename V>
 void VisitFields(RpnConfig& c, V&& visit) {
@@ -90,6 +101,19 @@ void VisitFields(StageConfig& c, V&& visit) {
   visit("consistency_box_weight", c.consistency_box_weight);
 }
 template <typename V>
+void VisitFields(PhotometricConfig& c, V&& visit) {
+  visit("probability", c.probability);
+  visit("brightness", c.brightness);
+  visit("contrast", c.contrast);
+  visit("saturation", c.saturation);
+  visit("blur_probability", c.blur_probability);
+  visit("blur_sigma", c.blur_sigma);
+  visit("noise_probability", c.noise_probability);
+  visit("noise_sigma", c.noise_sigma);
+  visit("jpeg_probability", c.jpeg_probability);
+  visit("jpeg_quality_min", c.jpeg_quality_min);
+}
+template <typename V>
 void VisitFields(TrainConfig& c, V&& visit) {
   visit("images_per_batch", c.images_per_batch);
   visit("micro_batches", c.micro_batches);
@@ -104,12 +128,14 @@ void VisitFields(TrainConfig& c, V&& visit) {
   visit("val_frames", c.val_frames);
   visit("synth_seed", c.synth_seed);
   visit("flip_probability", c.flip_probability);
+  visit("photometric", c.photometric);
 }
 template <typename V>
 void VisitFields(NetworkConfig& c, V&& visit) {
   visit("input_width", c.input_width);
   visit("input_height", c.input_height);
   visit("num_geo_classes", c.num_geo_classes);
+  visit("preprocess", c.preprocess);
   visit("backbone", c.backbone);
   visit("rpn", c.rpn);
   visit("roi", c.roi);
@@ -120,11 +146,13 @@ void VisitFields(NetworkConfig& c, V&& visit) {
 template <typename T>
 struct IsStruct : std::false_type {};
 template <> struct IsStruct<BackboneConfig> : std::true_type {};
+template <> struct IsStruct<PreprocessConfig> : std::true_type {};
 template <> struct IsStruct<RpnConfig> : std::true_type {};
 template <> struct IsStruct<RoiConfig> : std::true_type {};
 template <> struct IsStruct<LossConfig> : std::true_type {};
 template <> struct IsStruct<StageConfig> : std::true_type {};
 template <> struct IsStruct<TrainConfig> : std::true_type {};
+template <> struct IsStruct<PhotometricConfig> : std::true_type {};
 template <> struct IsStruct<NetworkConfig> : std::true_type {};
 
 template <typename T>
@@ -253,11 +281,31 @@ void NetworkConfig::Check() const {
   Require(d == 18 || d == 34 || d == 50 || d == 101, "backbone.depth", d, "18, 34, 50 or 101");
   Require(backbone.width >= 0.125 && backbone.width <= 4, "backbone.width", backbone.width,
           "in [0.125, 4]");
-  if (backbone.norm != "group" && backbone.norm != "batch" && backbone.norm != "none") {
+  if (backbone.norm != "group" && backbone.norm != "batch" && backbone.norm != "frozen_batch" &&
+      backbone.norm != "none") {
     throw std::invalid_argument("network config: backbone.norm = '" + backbone.norm +
-                                "' (must be group, batch or none)");
+                                "' (must be group, batch, frozen_batch or none)");
   }
   Require(backbone.norm_groups >= 1, "backbone.norm_groups", backbone.norm_groups, ">= 1");
+  Require(backbone.norm_eps > 0 && backbone.norm_eps < 1, "backbone.norm_eps", backbone.norm_eps,
+          "in (0, 1)");
+  if (backbone.variant != "torchvision" && backbone.variant != "msra") {
+    throw std::invalid_argument("network config: backbone.variant = '" + backbone.variant +
+                                "' (must be torchvision or msra)");
+  }
+  Require(backbone.last_stage == 4 || backbone.last_stage == 5, "backbone.last_stage",
+          backbone.last_stage, "4 or 5");
+  Require(backbone.freeze_at >= 0 && backbone.freeze_at <= backbone.last_stage, "backbone.freeze_at",
+          backbone.freeze_at, "in [0, backbone.last_stage]");
+  if (preprocess.channel_order != "rgb" && preprocess.channel_order != "bgr") {
+    throw std::invalid_argument("network config: preprocess.channel_order = '" +
+                                preprocess.channel_order + "' (must be rgb or bgr)");
+  }
+  Require(preprocess.divisor > 0, "preprocess.divisor", preprocess.divisor, "> 0");
+  Require(preprocess.mean.size() == 3, "preprocess.mean (count)", preprocess.mean.size(), "3");
+  Require(preprocess.std.size() == 3, "preprocess.std (count)", preprocess.std.size(), "3");
+  for (double m : preprocess.mean) Require(std::isfinite(m), "preprocess.mean[]", m, "finite");
+  for (double s : preprocess.std) Require(std::isfinite(s) && s > 0, "preprocess.std[]", s, "> 0");
   Require(backbone.fpn_channels >= 4, "backbone.fpn_channels", backbone.fpn_channels, ">= 4");
   Require(rpn.anchor_sizes.size() == 5, "rpn.anchor_sizes (count)", rpn.anchor_sizes.size(),
           "5, one per FPN level P2..P6");
@@ -349,6 +397,24 @@ void NetworkConfig::Check() const {
   Require(train.val_frames >= 0, "train.val_frames", train.val_frames, ">= 0");
   Require(train.flip_probability >= 0 && train.flip_probability <= 1, "train.flip_probability",
           train.flip_probability, "in [0, 1]");
+  const PhotometricConfig& ph = train.photometric;
+  for (const auto& [name, p] : {std::pair<const char*, double>{"probability", ph.probability},
+                                {"blur_probability", ph.blur_probability},
+                                {"noise_probability", ph.noise_probability},
+                                {"jpeg_probability", ph.jpeg_probability}}) {
+    Require(p >= 0 && p <= 1, std::string("train.photometric.") + name, p, "in [0, 1]");
+  }
+  Require(ph.brightness >= 0 && ph.brightness <= 128, "train.photometric.brightness", ph.brightness,
+          "in [0, 128]");
+  Require(ph.contrast >= 0 && ph.contrast < 1, "train.photometric.contrast", ph.contrast, "in [0, 1)");
+  Require(ph.saturation >= 0 && ph.saturation <= 1, "train.photometric.saturation", ph.saturation,
+          "in [0, 1]");
+  Require(ph.blur_sigma >= 0.3 && ph.blur_sigma <= 10, "train.photometric.blur_sigma", ph.blur_sigma,
+          "in [0.3, 10]");
+  Require(ph.noise_sigma >= 0 && ph.noise_sigma <= 64, "train.photometric.noise_sigma", ph.noise_sigma,
+          "in [0, 64]");
+  Require(ph.jpeg_quality_min >= 1 && ph.jpeg_quality_min <= 95, "train.photometric.jpeg_quality_min",
+          ph.jpeg_quality_min, "in [1, 95]");
 }
 
 NetworkConfig ParseConfigJson(const std::string& text, const std::string& path) {

@@ -26,9 +26,34 @@ namespace keylift::network {
 struct BackboneConfig {
   int depth = 18;          // ResNet 18, 34, 50 or 101
   double width = 0.5;      // channel multiplier (1.0 = torchvision's ResNet)
-  std::string norm = "group";  // "group" (GroupNorm), "batch" (BatchNorm2d) or "none"
+  // "group" (GroupNorm), "batch" (BatchNorm2d), "frozen_batch" (BatchNorm's
+  // statistics and affine held as constants, detectron2's FrozenBatchNorm2d:
+  // for imported ImageNet weights) or "none".
+  std::string norm = "group";
   int norm_groups = 8;     // GroupNorm groups (reduced to a divisor of the channels)
+  double norm_eps = 1e-5;  // BatchNorm epsilon (Keras' ResNet50: 1e-3)
   int fpn_channels = 64;   // FPN output channels (paper / detectron2: 256)
+  // Where a downsampling bottleneck strides: "torchvision" on its 3x3 (ResNet
+  // v1.5), "msra" on its first 1x1 (the original ResNet, Keras' ResNet50).
+  std::string variant = "torchvision";
+  // Stages whose weights do not train (detectron2's FREEZE_AT): 0 none, 1 the
+  // stem (conv1), k >= 2 the stem and res2..res<k>.
+  int freeze_at = 0;
+  // The last ResNet stage built: 5 (C2..C5 feed the FPN) or 4 (cut after
+  // res4: C2..C4 feed it, and the coarser levels come from max pooling).
+  int last_stage = 5;
+};
+
+// How an 8-bit image becomes the network's input, part of the model so that
+// nothing else guesses it: channels in `channel_order` ("rgb" or "bgr"), then
+// (pixel / divisor - mean[c]) / std[c]. The defaults are torchvision's
+// ImageNet convention; Keras' ResNet50 weights need bgr, divisor 1, mean
+// (103.939, 116.779, 123.68), std (1, 1, 1).
+struct PreprocessConfig {
+  std::string channel_order = "rgb";
+  double divisor = 255.0;
+  std::vector<double> mean = {0.485, 0.456, 0.406};
+  std::vector<double> std = {0.229, 0.224, 0.225};
 };
 
 struct RpnConfig {
@@ -121,6 +146,24 @@ struct StageConfig {
   double consistency_box_weight = -1.0;  // loss.consistency_box_weight in this stage; -1: the loss's
 };
 
+// Photometric augmentation of training images (the labels do not change):
+// with `probability`, each image gets a random brightness offset, contrast and
+// saturation factor, then with their own probabilities a Gaussian blur, pixel
+// noise and a JPEG round trip. Real cameras differ from the renderer in all of
+// these. Off (probability 0) in models trained before it.
+struct PhotometricConfig {
+  double probability = 0.0;
+  double brightness = 0.0;    // offset uniform in [-b, b], 8-bit levels
+  double contrast = 0.0;      // factor uniform in [1 - c, 1 + c] about the image mean
+  double saturation = 0.0;    // factor uniform in [1 - s, 1 + s] about the grey value
+  double blur_probability = 0.0;
+  double blur_sigma = 1.0;    // px, uniform in [0.3, blur_sigma]
+  double noise_probability = 0.0;
+  double noise_sigma = 4.0;   // 8-bit levels, uniform in [0, noise_sigma]
+  double jpeg_probability = 0.0;
+  int jpeg_quality_min = 40;  // quality uniform in [jpeg_quality_min, 95]
+};
+
 struct TrainConfig {
   int images_per_batch = 2;       // per micro-batch
   // Gradient accumulation: each optimizer step averages the losses of
@@ -143,6 +186,7 @@ struct TrainConfig {
   // Scenes drawn on the fly by the synth library (keylift train --synth).
   uint64_t synth_seed = 1000;   // frame i of the stream is FrameSeed(synth_seed, i)
   double flip_probability = 0.5;  // horizontal flip augmentation
+  PhotometricConfig photometric;
   int TotalIterations() const;
 };
 
@@ -150,6 +194,7 @@ struct NetworkConfig {
   int input_width = 640;   // network input (images are resized, P2 scaled)
   int input_height = 192;
   int num_geo_classes = 5;  // CAD templates
+  PreprocessConfig preprocess;
   BackboneConfig backbone;
   RpnConfig rpn;
   RoiConfig roi;

@@ -1,6 +1,7 @@
 #include "network/data.h"
 
 #include <cmath>
+#include <random>
 #include <stdexcept>
 
 #include <opencv2/imgcodecs.hpp>
@@ -105,6 +106,42 @@ Eigen::Matrix<double, 3, 4> MirrorProjection(const Eigen::Matrix<double, 3, 4>& 
   Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
   m(0, 0) = -1;
   return f * projection * m;
+}
+
+void PhotometricAugment(TrainingSample* sample, const PhotometricConfig& config, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  auto uniform = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  auto chance = [&](double p) { return uniform(0.0, 1.0) < p; };
+  if (!chance(config.probability) || sample->image.empty()) return;
+  cv::Mat image;
+  sample->image.convertTo(image, CV_32FC3);
+  const double offset = uniform(-config.brightness, config.brightness);
+  const double contrast = uniform(1.0 - config.contrast, 1.0 + config.contrast);
+  const double saturation = uniform(1.0 - config.saturation, 1.0 + config.saturation);
+  cv::Mat grey;
+  cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  cv::Mat grey3;
+  cv::cvtColor(grey, grey3, cv::COLOR_GRAY2BGR);
+  image = grey3 + (image - grey3) * saturation;  // saturation about the grey value
+  const double mean = cv::mean(grey)[0];
+  image = (image - mean) * contrast + mean + offset;
+  if (chance(config.blur_probability)) {
+    const double sigma = uniform(0.3, std::max(0.3, config.blur_sigma));
+    cv::GaussianBlur(image, image, cv::Size(0, 0), sigma);
+  }
+  if (chance(config.noise_probability)) {
+    cv::Mat noise(image.size(), image.type());
+    cv::RNG noise_rng(rng());
+    noise_rng.fill(noise, cv::RNG::NORMAL, cv::Scalar::all(0.0), cv::Scalar::all(uniform(0.0, config.noise_sigma)));
+    image += noise;
+  }
+  image.convertTo(sample->image, CV_8UC3);  // saturates to [0, 255]
+  if (chance(config.jpeg_probability)) {
+    const int quality = static_cast<int>(std::lround(uniform(config.jpeg_quality_min, 95)));
+    std::vector<uchar> bytes;
+    cv::imencode(".jpg", sample->image, bytes, {cv::IMWRITE_JPEG_QUALITY, quality});
+    sample->image = cv::imdecode(bytes, cv::IMREAD_COLOR);
+  }
 }
 
 void FlipSample(TrainingSample* sample) {

@@ -25,6 +25,7 @@
 #include <opencv2/core.hpp>
 
 #include "cad_models/template_library.h"
+#include "network/config.h"
 #include "kitti/calib.h"
 #include "kitti/dataset.h"
 #include "kitti/keypoint_label.h"
@@ -98,6 +99,11 @@ LabelledFrame ReadLabelledFrame(const kitti::Dataset& dataset,
 // Mirrors a sample left-right: image, P2 (cx -> W - 1 - cx, t_x -> -t_x),
 // boxes, keypoints (left/right names swapped), alpha -> pi - alpha.
 void FlipSample(TrainingSample* sample);
+
+// Photometric augmentation of sample->image in place (PhotometricConfig in
+// network/config.h); the labels are unchanged. Deterministic: the same seed
+// gives the same bytes.
+void PhotometricAugment(TrainingSample* sample, const PhotometricConfig& config, uint64_t seed);
 
 // Keypoint j of a car is keypoint kMirroredKeypoint[j] of its mirror image
 // (left and right swapped; DESIGN.md's keypoint order).

@@ -210,7 +210,8 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   if (!resized.isContinuous()) resized = resized.clone();
   torch::set_num_threads(impl_->options.threads);
   const torch::Tensor input =
-      NormaliseImages(torch::from_blob(resized.data, {1, h, w, 3}, torch::kUInt8).clone().to(impl_->device));
+      NormaliseImages(torch::from_blob(resized.data, {1, h, w, 3}, torch::kUInt8).clone().to(impl_->device),
+                      config.preprocess);
   const auto network_start = Clock::now();
   double stage_ms[3] = {0, 0, 0};
   const double sx = static_cast<double>(w) / bgr.cols, sy = static_cast<double>(h) / bgr.rows;

@@ -19,12 +19,18 @@ torch::Tensor Zero(const torch::Tensor& like) { return like.sum() * 0.0; }
 
 }  // namespace
 
-torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8) {
+torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8, const PreprocessConfig& preprocess) {
   TORCH_CHECK(bgr_uint8.dim() == 4 && bgr_uint8.size(3) == 3, "NormaliseImages: need [B, H, W, 3]");
-  const torch::Tensor rgb = bgr_uint8.flip({3}).permute({0, 3, 1, 2}).to(torch::kFloat) / 255.0;
-  const torch::Tensor mean = torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1});
-  const torch::Tensor std = torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1});
-  return ((rgb - mean.to(rgb.device())) / std.to(rgb.device())).contiguous();
+  TORCH_CHECK(preprocess.mean.size() == 3 && preprocess.std.size() == 3,
+              "NormaliseImages: preprocess.mean and .std need 3 values");
+  const torch::Tensor ordered = preprocess.channel_order == "rgb" ? bgr_uint8.flip({3}) : bgr_uint8;
+  const torch::Tensor x = ordered.permute({0, 3, 1, 2}).to(torch::kFloat) / preprocess.divisor;
+  auto per_channel = [&](const std::vector<double>& v) {
+    return torch::tensor({static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2])})
+        .view({1, 3, 1, 1})
+        .to(x.device());
+  };
+  return ((x - per_channel(preprocess.mean)) / per_channel(preprocess.std)).contiguous();
 }
 
 ImageTargets MakeImageTargets(const TrainingSample& sample, const torch::Device& device) {
@@ -55,12 +61,14 @@ ImageTargets MakeImageTargets(const TrainingSample& sample, const torch::Device&
   return t;
 }
 
-torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples, const torch::Device& device) {
+torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples,
+                             const PreprocessConfig& preprocess,
+                             const torch::Device& device) {
   std::vector<torch::Tensor> images;
   for (const TrainingSample& s : samples) {
     images.push_back(torch::from_blob(s.image.data, {s.image.rows, s.image.cols, 3}, torch::kUInt8).clone());
   }
-  return NormaliseImages(torch::stack(images).to(device));
+  return NormaliseImages(torch::stack(images).to(device), preprocess);
 }
 
 KeyliftNetImpl::KeyliftNetImpl(const NetworkConfig& config, const std::vector<CadTemplate>& templates)

@@ -119,10 +119,14 @@ TORCH_MODULE(KeyliftNet);
 ImageTargets MakeImageTargets(const TrainingSample& sample, const torch::Device& device);
 
 // The samples' images as one normalised batch [B, 3, H, W] on `device`.
-torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples, const torch::Device& device);
+torch::Tensor MakeImageBatch(const std::vector<TrainingSample>& samples,
+                             const PreprocessConfig& preprocess,
+                             const torch::Device& device);
 
-// BGR 8-bit pixels [B, H, W, 3] uint8 -> RGB float normalised by ImageNet
-// mean/std [B, 3, H, W] (torchvision's convention, so its weights apply).
-torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8);
+// BGR 8-bit pixels [B, H, W, 3] uint8 (OpenCV's order) -> the network's input
+// [B, 3, H, W] float: channels in preprocess.channel_order, then
+// (pixel / divisor - mean[c]) / std[c]. The model's config holds `preprocess`;
+// pass that one.
+torch::Tensor NormaliseImages(const torch::Tensor& bgr_uint8, const PreprocessConfig& preprocess);
 
 }  // namespace keylift::network

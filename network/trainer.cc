@@ -23,6 +23,7 @@
 #include "kitti/evaluation.h"
 #include "network/data.h"
 #include "network/detector.h"
+#include "network/keras_resnet.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "network/process_group.h"
@@ -103,6 +104,7 @@ class Loader {
                 if ((Mix(key ^ 0xf11bULL) % 1000000) < config_.flip_probability * 1000000) {
                   FlipSample(&sample);
                 }
+                PhotometricAugment(&sample, config_.photometric, Mix(key ^ 0xc010ULL));
                 batch.micro.back().push_back(std::move(sample));
                 break;
               } catch (const std::exception& e) {
@@ -242,6 +244,25 @@ std::string FormatDuration(double seconds) {
   std::snprintf(text, sizeof(text), "%ldh%02ldm%02lds", static_cast<long>(s / 3600),
                 static_cast<long>((s / 60) % 60), static_cast<long>(s % 60));
   return text;
+}
+
+// Keras' ImageNet ResNet50 (a TensorFlow.js model.json) into the backbone.
+// The weights expect their own input convention: the config must say it, so
+// that the model file records it and keylift detect applies it.
+void InitFromKeras(const std::string& path, const NetworkConfig& config, KeyliftNet& net) {
+  const PreprocessConfig keras = KerasResnet50Preprocess();
+  const PreprocessConfig& p = config.preprocess;
+  if (p.channel_order != keras.channel_order || p.divisor != keras.divisor || p.mean != keras.mean ||
+      p.std != keras.std) {
+    throw std::invalid_argument(
+        "train: --init-backbone " + path +
+        " (Keras' ResNet50) needs \"preprocess\": {\"channel_order\": \"bgr\", \"divisor\": 1, "
+        "\"mean\": [103.939, 116.779, 123.68], \"std\": [1, 1, 1]} in the config");
+  }
+  const KerasImportReport report = ImportKerasResnet50(ReadTfjsModel(path), config.backbone, net->backbone()->resnet());
+  std::cerr << "keylift train: " << report.tensors_copied << " backbone tensors from " << path << " ("
+            << report.biases_folded << " convolution biases folded into BatchNorm, " << report.unused.size()
+            << " tensors of the file unused)\n";
 }
 
 }  // namespace
@@ -385,7 +406,9 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   } else {
     torch::manual_seed(config.train.seed);
     net = KeyliftNet(config, templates);
-    if (!options.init_backbone.empty()) {
+    if (!options.init_backbone.empty() && fs::path(options.init_backbone).extension() == ".json") {
+      InitFromKeras(options.init_backbone, config, net);
+    } else if (!options.init_backbone.empty()) {
       std::vector<std::string> missing;
       const int copied = LoadTorchvisionWeights(options.init_backbone, net->backbone()->resnet(), &missing);
       std::cerr << "keylift train: " << copied << " backbone tensors from " << options.init_backbone
@@ -394,8 +417,13 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   }
   net->to(device);
   net->train();
-  torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(run_config.train.learning_rate)
-                                                      .weight_decay(run_config.train.weight_decay));
+  // Frozen backbone stages (backbone.freeze_at) stay out of the optimizer.
+  std::vector<torch::Tensor> trainable;
+  for (const torch::Tensor& p : net->parameters()) {
+    if (p.requires_grad()) trainable.push_back(p);
+  }
+  torch::optim::Adam optimizer(trainable, torch::optim::AdamOptions(run_config.train.learning_rate)
+                                              .weight_decay(run_config.train.weight_decay));
   if (start > 0) {
     LoadOptimizerState(checkpoint, &optimizer);
     // libtorch's zero_grad() leaves a zero gradient on every parameter that
@@ -503,7 +531,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
         const std::vector<TrainingSample>& samples = batch.micro[a];
         std::vector<ImageTargets> targets;
         for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, device));
-        const torch::Tensor images = MakeImageBatch(samples, device);
+        const torch::Tensor images = MakeImageBatch(samples, run_config.preprocess, device);
         const std::map<std::string, torch::Tensor> losses = net->Losses(images, targets, enabled, weights);
         torch::Tensor loss = torch::zeros({}, images.options());
         for (const auto& [name, value] : losses) loss = loss + value;

@@ -37,7 +37,7 @@ struct TrainOptions {
   bool resume = false;
   int threads = 2;
   std::string device = "cpu";          // "cpu" or "cuda"
-  std::string init_backbone;           // torchvision ResNet weights (model_file.h)
+  std::string init_backbone;           // torchvision ResNet weights (model_file.h) or a Keras ResNet50 model.json
   // A keylift model file (models/keylift_small.pt, a run's model.pt or a
   // checkpoint) whose weights a new run starts from, with a fresh optimizer at
   // iteration 0 and the config's stages: fine-tuning. Its network must be

@@ -36,3 +36,8 @@ target_compile_definitions(network_distributed_test PRIVATE KEYLIFT_BINARY="$<TA
 gtest_discover_tests(network_distributed_test DISCOVERY_TIMEOUT 60
   PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 ENVIRONMENT "KEYLIFT_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 target_compile_definitions(network_model_file_test PRIVATE KEYLIFT_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+keylift_add_test(tfjs_weights_test.cc LINK keylift::network)
+# Keras' ImageNet ResNet50 (scripts/fetch_weights.sh) classifying darknet's
+# sample photographs (Debian's darknet package); skips without either.
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+keylift_add_test(keras_resnet_test.cc LINK keylift::network opencv_imgcodecs opencv_imgproc)

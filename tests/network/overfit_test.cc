@@ -178,7 +178,7 @@ struct ShippedSetup {
     }
     if (samples.size() != 2) throw std::runtime_error("no two frames with cars");
     const torch::Device cpu(torch::kCPU);
-    images = MakeImageBatch(samples, cpu);
+    images = MakeImageBatch(samples, shipped.config.preprocess, cpu);
     for (const TrainingSample& s : samples) targets.push_back(MakeImageTargets(s, cpu));
   }
   // A network with the shipped weights and `config`'s loss settings.
