@@ -5,6 +5,7 @@ import json
 import math
 import os
 import subprocess
+import sys
 import tempfile
 import unittest
 
@@ -56,6 +57,18 @@ class CalibAndTemplatesTest(unittest.TestCase):
         # A template's own class centre (or mean dims) is assigned to itself or a neighbour:
         # at least the assignment is deterministic.
         self.assertEqual(library.assign(templates[0].mean_dims), library.assign(templates[0].mean_dims))
+
+
+class ExampleTest(unittest.TestCase):
+    def test_refine_kitti_labels_example(self):
+        kitti, source = kitti_data(), os.environ.get("KEYLIFT_SOURCE_DIR")
+        if kitti is None or not source:
+            self.skipTest("KEYLIFT_DATA is not set (e.g. KEYLIFT_DATA=/work/shared/data)")
+        run = subprocess.run([sys.executable, os.path.join(source, "examples", "python", "refine_kitti_labels.py"),
+                              os.path.join(kitti, "training", "label_2", "000010.txt"),
+                              os.path.join(kitti, "training", "calib", "000010.txt")],
+                             capture_output=True, text=True, check=True)
+        self.assertRegex(run.stdout, r"mean \|depth error\|: lift \d+\.\d+ m, refined \d+\.\d+ m over 8 cars")
 
 
 class EvaluateTest(unittest.TestCase):
