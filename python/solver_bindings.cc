@@ -229,12 +229,20 @@ const RefineOptions& DefaultRefineOptions() {
   return *options;
 }
 
+// The observation is checked after the solve, only when the solver refused
+// it: ValidateObservation is the solver's own first step, and running it
+// twice cost ~0.6 us a car (4 % of a LiftAndRefine). The solver returns a
+// status for any input, NaN included, and never crashes on one.
+bool RefusedInput(const RefineResult& result) {
+  return result.status == RefineStatus::kInvalidInput ||
+         (result.status == RefineStatus::kLiftFailed && result.lift.status == LiftStatus::kInvalidInput);
+}
+
 RefineResult RunRefine(const ObjectObservation& observation,
                        const CadTemplate& cad_template,
                        const Camera& camera,
                        const Box3d* initial,
                        const RefineOptions& options) {
-  CheckObservation(observation, cad_template, "");
   ClearRecordedPriorErrors(options);
   RefineResult result;
   {
@@ -246,6 +254,7 @@ RefineResult RunRefine(const ObjectObservation& observation,
     }
   }
   RaiseRecordedPriorErrors(options);
+  if (RefusedInput(result)) CheckObservation(observation, cad_template, "");
   return result;
 }
 
@@ -373,8 +382,7 @@ RefineBatchResult RunBatch(const py::object& keypoints,
     rows.bins = bins ? bins->data() + i * num_bins : nullptr;
     rows.num_bins = num_bins;
     rows.box2d = box ? box->data() + 4 * i : nullptr;
-    items[i].observation = ObservationFromArrays(rows, "car " + std::to_string(i) + ": ");
-    CheckObservation(items[i].observation, *templates[i], "car " + std::to_string(i) + ": ");
+    items[i].observation = ObservationFromArrays(rows, bins ? "car " + std::to_string(i) + ": " : std::string());
     items[i].cad_template = templates[i];
     items[i].camera = camera_of[i];
   }
@@ -385,6 +393,11 @@ RefineBatchResult RunBatch(const py::object& keypoints,
     out.results = LiftAndRefineBatch(items, options, num_threads);
   }
   RaiseRecordedPriorErrors(options);
+  for (py::ssize_t i = 0; i < n; ++i) {
+    if (RefusedInput(out.results[i])) {
+      CheckObservation(items[i].observation, *templates[i], "car " + std::to_string(i) + ": ");
+    }
+  }
   return out;
 }
 
@@ -919,11 +932,13 @@ void BindSolver(py::module_& m) {
   // --- calls ---
   m.def("lift", [](const ObjectObservation& observation, const CadTemplate& cad_template, const Camera& camera,
                    const LiftOptions* options) {
-          CheckObservation(observation, cad_template, "");
           LiftResult result;
           const LiftOptions defaults;
-          py::gil_scoped_release release;
-          Lift(observation, cad_template, camera, options ? *options : defaults, &result);
+          {
+            py::gil_scoped_release release;
+            Lift(observation, cad_template, camera, options ? *options : defaults, &result);
+          }
+          if (result.status == LiftStatus::kInvalidInput) CheckObservation(observation, cad_template, "");
           return result;
         },
         "observation"_a, "cad_template"_a, "camera"_a, "options"_a = nullptr,

@@ -76,6 +76,7 @@ def main():
     parser.add_argument("--model", help="model file (default: the shipped models/keylift_small.pt)")
     parser.add_argument("--no-refine", action="store_true", help="the closed-form lift only")
     parser.add_argument("--out", help="write a drawing of the detections here (PNG)")
+    parser.add_argument("--min-score", type=float, default=0.0, help="draw detections with this score or more")
     args = parser.parse_args()
     if not keylift.HAVE_DETECTOR:
         raise SystemExit("this keylift module was built without the network (KEYLIFT_WITH_NETWORK=OFF)")
@@ -91,7 +92,7 @@ def main():
         where = "x %.2f y %.2f z %.2f m, yaw %.2f" % (*box["location_in_cam"], box["yaw"]) if box else "no 3D box"
         print("score %.3f  %-10s %s  %s" % (d["score"], d["template"], where, d.get("quality_flags", "")))
     if args.out:
-        draw(image, detections, camera, args.out)
+        draw(image, [d for d in detections if d["score"] >= args.min_score], camera, args.out)
         print("wrote", args.out, "(drawn with", "OpenCV)" if cv2 is not None else "PIL)")
     return 0
 
