@@ -122,9 +122,9 @@ void PhotometricAugment(TrainingSample* sample, const PhotometricConfig& config,
   cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
   cv::Mat grey3;
   cv::cvtColor(grey, grey3, cv::COLOR_GRAY2BGR);
-  image = grey3 + (image - grey3) * saturation;  // saturation about the grey value
+  cv::addWeighted(image, saturation, grey3, 1.0 - saturation, 0.0, image);  // about the grey value
   const double mean = cv::mean(grey)[0];
-  image = (image - mean) * contrast + mean + offset;
+  image.convertTo(image, -1, contrast, (1.0 - contrast) * mean + offset);  // contrast about the mean
   if (chance(config.blur_probability)) {
     const double sigma = uniform(0.3, std::max(0.3, config.blur_sigma));
     cv::GaussianBlur(image, image, cv::Size(0, 0), sigma);
