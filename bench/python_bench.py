@@ -2,10 +2,13 @@
 """The Python module's call overhead against the C++ library, in one run.
 
 One LiftAndRefine per car and one LiftAndRefineBatch (1 thread) over the same
-cars, timed in C++ (tests/python/solver_peer.cc --repeat, the same library
-built into the same build tree) and from Python (keylift.lift_and_refine in
-a loop; keylift.lift_and_refine_batch with its numpy outputs read). The two
-sides alternate `--rounds` times; medians of seconds per round. Cars: the
+cars, timed in C++ and from Python (keylift.lift_and_refine in a loop;
+keylift.lift_and_refine_batch with its numpy outputs read). The C++ peer is
+measured twice: in this process (keylift._time_cpp: the same cars prepared
+once, the library's calls timed in C++; the ratios use it, since it sees
+the same process, memory and moment as the Python side) and as a separate
+program (tests/python/solver_peer.cc --repeat, a cross-check). The sides
+alternate `--rounds` times; medians of seconds per round. Cars: the
 Car labels of $KEYLIFT_DATA/kitti (real poses, CAD keypoints of the C++
 tests' sedan template, 1.5 px noise, ~70 % visible) or, without it, random
 poses. Prints a table and writes JSON.
@@ -57,8 +60,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--peer", required=True, help="tests/python/python_solver_peer of the same build")
     parser.add_argument("--cars", type=int, default=1000)
-    parser.add_argument("--repeat", type=int, default=3, help="rounds per side per alternation")
-    parser.add_argument("--rounds", type=int, default=7, help="alternations of C++ and Python")
+    parser.add_argument("--repeat", type=int, default=2, help="rounds per side per alternation")
+    parser.add_argument("--rounds", type=int, default=21, help="alternations of C++ and Python")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
 
@@ -97,7 +100,13 @@ def main():
                                           **arrays)
         b.location_in_cam, b.yaw, b.status
 
-    timings = {k: [] for k in ("cpp_single", "cpp_batch", "py_single", "py_single_arrays", "py_batch")}
+    def cpp_in_process():
+        t = keylift._time_cpp(cameras=camera, cad_templates=template, options=options, repeat=args.repeat, **{
+            k: arrays[k] for k in ("keypoints", "dims", "confidence", "orientation", "box2d")})
+        return statistics.median(t["single_s"]), statistics.median(t["batch_s"])
+
+    timings = {k: [] for k in ("cpp_single", "cpp_batch", "peer_single", "peer_batch", "py_single",
+                               "py_single_arrays", "py_batch")}
     with tempfile.TemporaryDirectory() as tmp:
         src, out = os.path.join(tmp, "cars.txt"), os.path.join(tmp, "timing.json")
         write_peer_input(src, camera, template, cars)
@@ -105,8 +114,11 @@ def main():
             subprocess.run([args.peer, src, out, "--repeat", str(args.repeat)], check=True)
             with open(out) as f:
                 peer = json.load(f)
-            timings["cpp_single"].append(peer["single_s"])
-            timings["cpp_batch"].append(peer["batch_s"])
+            timings["peer_single"].append(peer["single_s"])
+            timings["peer_batch"].append(peer["batch_s"])
+            single, batch = cpp_in_process()
+            timings["cpp_single"].append(single)
+            timings["cpp_batch"].append(batch)
             for key, fn in (("py_single", python_single_prebuilt), ("py_single_arrays", python_single_from_arrays),
                             ("py_batch", python_batch)):
                 runs = []
@@ -118,6 +130,8 @@ def main():
     med = {k: statistics.median(v) for k, v in timings.items()}
     n = len(cars)
     rows = [
+        ("C++ LiftAndRefine, separate program (cross-check)", med["peer_single"], None, None),
+        ("C++ LiftAndRefineBatch, separate program (cross-check)", med["peer_batch"], None, None),
         ("C++ LiftAndRefine, one call per car", med["cpp_single"], None, None),
         ("Python lift_and_refine (prebuilt observations)", med["py_single"], med["py_single"] / med["cpp_single"], 1.5),
         ("Python ObjectObservation(...) + lift_and_refine", med["py_single_arrays"],
@@ -127,9 +141,9 @@ def main():
     ]
     print("keylift %s, %d cars: %s; medians of %d alternations x %d rounds" % (
         keylift.__version__, n, source, args.rounds, args.repeat))
-    print("%-56s %12s %8s %8s" % ("", "us per car", "ratio", "target"))
+    print("%-58s %12s %8s %8s" % ("", "us per car", "ratio", "target"))
     for name, seconds, ratio, target in rows:
-        print("%-56s %12.2f %8s %8s" % (name, 1e6 * seconds / n, "%.3f" % ratio if ratio else "",
+        print("%-58s %12.2f %8s %8s" % (name, 1e6 * seconds / n, "%.3f" % ratio if ratio else "",
                                         "%.1fx" % target if target else ""))
     result = dict(version=keylift.__version__, cars=n, source=source, rounds=args.rounds, repeat=args.repeat,
                   seconds_per_round_median=med, timings=timings,

@@ -2,6 +2,7 @@
 // OrientationPrior, ObjectObservation, LiftOptions / RefineOptions, the
 // results, lift / refine / lift_and_refine / lift_and_refine_batch and pose
 // priors written in Python (PythonPosePrior).
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -339,6 +340,64 @@ std::vector<const T*> PerCar(const py::handle& objects,
   return per_car;
 }
 
+// The items of a batch from its Python arguments (checked), and the Python
+// objects their template and camera pointers point into.
+struct BatchItems {
+  std::vector<LiftAndRefineItem> items;
+  std::vector<const CadTemplate*> templates;
+  std::vector<py::object> keep_alive;
+};
+
+BatchItems PrepareBatch(const py::object& keypoints,
+                           const py::object& dims,
+                           const py::object& cad_templates,
+                           const py::object& cameras,
+                           const py::object& confidence,
+                           const py::object& visible,
+                           const py::object& orientation,
+                           const py::object& orientation_bins,
+                           const py::object& box2d,
+                           const py::object& template_ids,
+                           const py::object& camera_ids,
+                           const RefineOptions& options,
+                           int num_threads) {
+  const DoubleArray uv = AsDoubleArray(keypoints, "keypoints", {-1, kNumKeypoints, 2}, "(N, 14, 2)");
+  const py::ssize_t n = uv.shape(0);
+  const DoubleArray hwl = AsDoubleArray(dims, "dims", {n, 3}, "(N, 3) = (h, w, l) per car");
+  const auto conf = AsOptionalDoubleArray(confidence, "confidence", {n, kNumKeypoints}, "(N, 14)");
+  const auto vis = AsOptionalDoubleArray(visible, "visible", {n, kNumKeypoints}, "(N, 14)");
+  const auto orient = AsOptionalDoubleArray(orientation, "orientation", {n, 2}, "(N, 2) = (alpha, sigma)");
+  const auto bins = AsOptionalDoubleArray(orientation_bins, "orientation_bins", {n, -1}, "(N, num_bins)");
+  if (orient && bins) throw py::value_error("pass orientation or orientation_bins, not both");
+  const auto box = AsOptionalDoubleArray(box2d, "box2d", {n, 4}, "(N, 4) = (x1, y1, x2, y2)");
+  if (num_threads < 0) throw py::value_error("num_threads = " + std::to_string(num_threads) + " is < 0");
+  BatchItems batch;
+  batch.templates = PerCar<CadTemplate>(cad_templates, template_ids, n, "cad_templates", "template_ids",
+                                        &batch.keep_alive);
+  const std::vector<const Camera*> camera_of = PerCar<Camera>(
+      cameras, camera_ids, n, "cameras", "camera_ids", &batch.keep_alive);
+  options.Check();
+
+  std::vector<LiftAndRefineItem>& items = batch.items;
+  items.resize(n);
+  const int num_bins = bins ? static_cast<int>(bins->shape(1)) : 0;
+  for (py::ssize_t i = 0; i < n; ++i) {
+    ObservationRows rows;
+    rows.keypoints = uv.data() + i * 2 * kNumKeypoints;
+    rows.confidence = conf ? conf->data() + i * kNumKeypoints : nullptr;
+    rows.visible = vis ? vis->data() + i * kNumKeypoints : nullptr;
+    rows.dims_hwl = hwl.data() + 3 * i;
+    rows.orientation = orient ? orient->data() + 2 * i : nullptr;
+    rows.bins = bins ? bins->data() + i * num_bins : nullptr;
+    rows.num_bins = num_bins;
+    rows.box2d = box ? box->data() + 4 * i : nullptr;
+    items[i].observation = ObservationFromArrays(rows, bins ? "car " + std::to_string(i) + ": " : std::string());
+    items[i].cad_template = batch.templates[i];
+    items[i].camera = camera_of[i];
+  }
+  return batch;
+}
+
 RefineBatchResult RunBatch(const py::object& keypoints,
                            const py::object& dims,
                            const py::object& cad_templates,
@@ -353,52 +412,59 @@ RefineBatchResult RunBatch(const py::object& keypoints,
                            const RefineOptions* options_or_null,
                            int num_threads) {
   const RefineOptions& options = options_or_null ? *options_or_null : DefaultRefineOptions();
-  const DoubleArray uv = AsDoubleArray(keypoints, "keypoints", {-1, kNumKeypoints, 2}, "(N, 14, 2)");
-  const py::ssize_t n = uv.shape(0);
-  const DoubleArray hwl = AsDoubleArray(dims, "dims", {n, 3}, "(N, 3) = (h, w, l) per car");
-  const auto conf = AsOptionalDoubleArray(confidence, "confidence", {n, kNumKeypoints}, "(N, 14)");
-  const auto vis = AsOptionalDoubleArray(visible, "visible", {n, kNumKeypoints}, "(N, 14)");
-  const auto orient = AsOptionalDoubleArray(orientation, "orientation", {n, 2}, "(N, 2) = (alpha, sigma)");
-  const auto bins = AsOptionalDoubleArray(orientation_bins, "orientation_bins", {n, -1}, "(N, num_bins)");
-  if (orient && bins) throw py::value_error("pass orientation or orientation_bins, not both");
-  const auto box = AsOptionalDoubleArray(box2d, "box2d", {n, 4}, "(N, 4) = (x1, y1, x2, y2)");
-  if (num_threads < 0) throw py::value_error("num_threads = " + std::to_string(num_threads) + " is < 0");
-  std::vector<py::object> keep_alive;
-  const std::vector<const CadTemplate*> templates = PerCar<CadTemplate>(
-      cad_templates, template_ids, n, "cad_templates", "template_ids", &keep_alive);
-  const std::vector<const Camera*> camera_of = PerCar<Camera>(
-      cameras, camera_ids, n, "cameras", "camera_ids", &keep_alive);
-  options.Check();
-
-  std::vector<LiftAndRefineItem> items(n);
-  const int num_bins = bins ? static_cast<int>(bins->shape(1)) : 0;
-  for (py::ssize_t i = 0; i < n; ++i) {
-    ObservationRows rows;
-    rows.keypoints = uv.data() + i * 2 * kNumKeypoints;
-    rows.confidence = conf ? conf->data() + i * kNumKeypoints : nullptr;
-    rows.visible = vis ? vis->data() + i * kNumKeypoints : nullptr;
-    rows.dims_hwl = hwl.data() + 3 * i;
-    rows.orientation = orient ? orient->data() + 2 * i : nullptr;
-    rows.bins = bins ? bins->data() + i * num_bins : nullptr;
-    rows.num_bins = num_bins;
-    rows.box2d = box ? box->data() + 4 * i : nullptr;
-    items[i].observation = ObservationFromArrays(rows, bins ? "car " + std::to_string(i) + ": " : std::string());
-    items[i].cad_template = templates[i];
-    items[i].camera = camera_of[i];
-  }
+  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, confidence, visible, orientation,
+                                        orientation_bins, box2d, template_ids, camera_ids, options, num_threads);
   ClearRecordedPriorErrors(options);
   RefineBatchResult out;
   {
     py::gil_scoped_release release;
-    out.results = LiftAndRefineBatch(items, options, num_threads);
+    out.results = LiftAndRefineBatch(batch.items, options, num_threads);
   }
   RaiseRecordedPriorErrors(options);
-  for (py::ssize_t i = 0; i < n; ++i) {
+  for (size_t i = 0; i < batch.items.size(); ++i) {
     if (RefusedInput(out.results[i])) {
-      CheckObservation(items[i].observation, *templates[i], "car " + std::to_string(i) + ": ");
+      CheckObservation(batch.items[i].observation, *batch.templates[i], "car " + std::to_string(i) + ": ");
     }
   }
   return out;
+}
+
+// bench/python_bench.py's in-process C++ peer: the batch's cars prepared
+// once, then `repeat` rounds of one LiftAndRefine per car and of
+// LiftAndRefineBatch (1 thread), timed in C++ with the GIL released.
+py::dict TimeCpp(const py::object& keypoints,
+                 const py::object& dims,
+                 const py::object& cad_templates,
+                 const py::object& cameras,
+                 const py::object& confidence,
+                 const py::object& orientation,
+                 const py::object& box2d,
+                 const RefineOptions* options_or_null,
+                 int repeat) {
+  const RefineOptions& options = options_or_null ? *options_or_null : DefaultRefineOptions();
+  const py::none none;
+  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, confidence, none, orientation,
+                                        none, box2d, none, none, options, 1);
+  std::vector<double> single, all;
+  double checksum = 0.0;
+  {
+    py::gil_scoped_release release;
+    for (int r = 0; r < repeat; ++r) {
+      const auto t0 = std::chrono::steady_clock::now();
+      for (const LiftAndRefineItem& item : batch.items) {
+        RefineResult result;
+        LiftAndRefine(item.observation, *item.cad_template, *item.camera, options, &result);
+        checksum += result.box.location_in_cam.z();
+      }
+      const auto t1 = std::chrono::steady_clock::now();
+      const std::vector<RefineResult> results = LiftAndRefineBatch(batch.items, options, 1);
+      const auto t2 = std::chrono::steady_clock::now();
+      if (!results.empty()) checksum += results.back().box.yaw;
+      single.push_back(std::chrono::duration<double>(t1 - t0).count());
+      all.push_back(std::chrono::duration<double>(t2 - t1).count());
+    }
+  }
+  return py::dict("single_s"_a = single, "batch_s"_a = all, "checksum"_a = checksum);
 }
 
 ObjectObservation MakeObservation(const py::object& keypoints,
@@ -970,6 +1036,11 @@ void BindSolver(py::module_& m) {
         "  orientation (N, 2) (alpha, sigma) rad, a row of NaN = no prior; or orientation_bins (N, n);\n"
         "  box2d (N, 4) (x1, y1, x2, y2) px, a row of NaN = no box.\n"
         "Raises ValueError naming the car for an invalid observation. Returns a RefineBatchResult.");
+  m.def("_time_cpp", &TimeCpp, "keypoints"_a, "dims"_a, "cad_templates"_a, "cameras"_a,
+        "confidence"_a = py::none(), "orientation"_a = py::none(), "box2d"_a = py::none(),
+        "options"_a = nullptr, "repeat"_a = 1,
+        "Benchmark hook (bench/python_bench.py): seconds of `repeat` rounds of one C++ LiftAndRefine per "
+        "car and of LiftAndRefineBatch on 1 thread, inputs as lift_and_refine_batch's, prepared once.");
 }
 
 }  // namespace keylift::python

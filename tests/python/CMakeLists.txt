@@ -41,3 +41,10 @@ add_test(NAME python_install
                  -DSITE_DIR=${KEYLIFT_PYTHON_INSTALL_DIR}
                  -DVERSION=${PROJECT_VERSION}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+
+# bench/python_bench.py keeps running (a smoke run: 30 cars, no timing claim).
+add_test(NAME python_bench_smoke
+         COMMAND ${KEYLIFT_PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/python_bench.py
+                 --peer $<TARGET_FILE:python_solver_peer> --cars 30 --rounds 1 --repeat 1
+                 --json ${CMAKE_CURRENT_BINARY_DIR}/python_bench_smoke.json)
+set_tests_properties(python_bench_smoke PROPERTIES ENVIRONMENT "${env}" TIMEOUT 300)
