@@ -120,20 +120,24 @@ class PyDetector {
       for (py::ssize_t i = 0; i < rgb.ndim(); ++i) shape += (i ? ", " : "") + std::to_string(rgb.shape(i));
       throw py::value_error("image: shape " + shape + ") is not (H, W, 3) (RGB, uint8)");
     }
-    const network::Detector& detector = Get(refine);
+    const network::Detector* detector = nullptr;
     std::vector<network::Detection> detections;
     {
+      // The GIL first, then the lock (a thread holding the lock never waits
+      // for the GIL): one detection at a time per Detector.
       py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      detector = &GetLocked(refine);
       // cv::Mat over the numpy buffer (no copy), then BGR as the detector's
       // imread path gives it.
       const cv::Mat view(static_cast<int>(rgb.shape(0)), static_cast<int>(rgb.shape(1)), CV_8UC3,
                          const_cast<uint8_t*>(rgb.data()));
       cv::Mat bgr;
       cv::cvtColor(view, bgr, cv::COLOR_RGB2BGR);
-      detections = detector.Detect(bgr, camera);
+      detections = detector->Detect(bgr, camera);
     }
     py::list out;
-    for (const network::Detection& d : detections) out.append(DetectionDict(d, detector.templates()));
+    for (const network::Detection& d : detections) out.append(DetectionDict(d, detector->templates()));
     return out;
   }
 
@@ -141,12 +145,18 @@ class PyDetector {
   const network::Detector& any() { return Get(options_.refine); }
 
  private:
+  // With the GIL held.
   const network::Detector& Get(bool refine) {
+    py::gil_scoped_release release;
+    std::lock_guard<std::mutex> lock(mutex_);
+    return GetLocked(refine);
+  }
+  // Without the GIL, mutex_ held; loads the model on first use.
+  const network::Detector& GetLocked(bool refine) {
     std::unique_ptr<network::Detector>& slot = refine ? with_refine_ : without_refine_;
     if (!slot) {
       network::DetectorOptions options = options_;
       options.refine = refine;
-      py::gil_scoped_release release;
       slot = std::make_unique<network::Detector>(model_path_, options);
     }
     return *slot;
@@ -154,6 +164,7 @@ class PyDetector {
 
   std::string model_path_;
   network::DetectorOptions options_;
+  std::mutex mutex_;
   std::unique_ptr<network::Detector> with_refine_, without_refine_;
 };
 

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import unittest
 
 import numpy as np
@@ -81,6 +82,25 @@ class DetectorTest(unittest.TestCase):
                 self.assertEqual(json.loads(json.dumps(got)), expected, frame)
                 cars += len(detections)
             self.assertGreater(cars, 10)
+
+    def test_threads_share_a_detector(self):
+        kitti = kitti_data()
+        if kitti is None or Image is None:
+            self.skipTest("needs KEYLIFT_DATA and PIL")
+        image = read_rgb(os.path.join(kitti, "training", "image_2", "000002.png"))
+        camera = keylift.Camera.from_kitti_calib(os.path.join(kitti, "training", "calib", "000002.txt"))
+        expected = [d["kitti"] for d in self.detector.detect(image, camera)]
+        results = [None] * 3
+
+        def work(i):
+            results[i] = [d["kitti"] for d in self.detector.detect(image, camera)]
+
+        threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(results, [expected] * 3)
 
     def test_next_to_debians_torch(self):
         kitti = kitti_data()
