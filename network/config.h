@@ -31,8 +31,8 @@ struct BackboneConfig {
   // for imported ImageNet weights) or "none".
   std::string norm = "group";
   int norm_groups = 8;     // GroupNorm groups (reduced to a divisor of the channels)
-  double norm_eps = 1e-5;  // BatchNorm epsilon (Keras' ResNet50: 1e-3)
   int fpn_channels = 64;   // FPN output channels (paper / detectron2: 256)
+  double norm_eps = 1e-5;  // BatchNorm epsilon (Keras' ResNet50: 1e-3)
   // Where a downsampling bottleneck strides: "torchvision" on its 3x3 (ResNet
   // v1.5), "msra" on its first 1x1 (the original ResNet, Keras' ResNet50).
   std::string variant = "torchvision";

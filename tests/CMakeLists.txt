@@ -13,6 +13,9 @@ endforeach()
 if(TARGET keylift_network AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/network/CMakeLists.txt)
   add_subdirectory(network)
 endif()
+# scripts/fetch_weights.sh's cache and checks, without the network.
+add_test(NAME fetch_weights
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/fetch_weights_test.sh ${PROJECT_SOURCE_DIR}/scripts/fetch_weights.sh)
 # The Python diagnostics in scripts/ (stdlib only), where a python3 is found.
 find_program(KEYLIFT_PYTHON3 python3)
 if(KEYLIFT_PYTHON3)

@@ -221,3 +221,47 @@ TEST(NetworkConfig, ShippedSmallConfigParses) {
 
 }  // namespace
 }  // namespace keylift::network
+
+namespace keylift::network {
+namespace {
+
+// The ImageNet backbone's settings: read, written, and refused when wrong.
+TEST(NetworkConfig, BackboneImportAndPreprocessSettings) {
+  const NetworkConfig parsed = ParseConfigJson(
+      R"({"preprocess": {"channel_order": "bgr", "divisor": 1, "mean": [103.939, 116.779, 123.68], "std": [1, 1, 1]},
+          "backbone": {"depth": 50, "width": 1, "norm": "frozen_batch", "norm_eps": 0.001, "variant": "msra",
+                       "freeze_at": 4, "last_stage": 4},
+          "train": {"photometric": {"probability": 0.8, "jpeg_quality_min": 40}}})",
+      "r50.json");
+  parsed.Check();
+  EXPECT_EQ(parsed.preprocess.channel_order, "bgr");
+  EXPECT_EQ(parsed.preprocess.mean, (std::vector<double>{103.939, 116.779, 123.68}));
+  EXPECT_EQ(parsed.backbone.variant, "msra");
+  EXPECT_EQ(parsed.backbone.freeze_at, 4);
+  EXPECT_EQ(parsed.backbone.last_stage, 4);
+  EXPECT_EQ(parsed.backbone.norm_eps, 0.001);
+  EXPECT_EQ(parsed.train.photometric.probability, 0.8);
+  EXPECT_EQ(ConfigToJson(ParseConfigJson(ConfigToJson(parsed), "again.json")), ConfigToJson(parsed));
+  // A model file written before these settings existed reads as torchvision's convention.
+  const NetworkConfig old = ParseConfigJson(R"({"backbone": {"depth": 18}})", "old.json");
+  EXPECT_EQ(old.preprocess.channel_order, "rgb");
+  EXPECT_EQ(old.preprocess.divisor, 255.0);
+  EXPECT_EQ(old.backbone.variant, "torchvision");
+  EXPECT_EQ(old.backbone.last_stage, 5);
+  EXPECT_EQ(old.train.photometric.probability, 0.0);
+  ExpectError(R"({"preprocess": {"channel_order": "grb"}})", {"tiny.json", "preprocess.channel_order", "grb"});
+  ExpectError(R"({"preprocess": {"mean": [1, 2]}})", {"tiny.json", "preprocess.mean"});
+  ExpectError(R"({"preprocess": {"std": [1, 0, 1]}})", {"tiny.json", "preprocess.std", "0"});
+  ExpectError(R"({"preprocess": {"divisor": 0}})", {"tiny.json", "preprocess.divisor", "0"});
+  ExpectError(R"({"backbone": {"variant": "caffe"}})", {"tiny.json", "backbone.variant", "caffe"});
+  ExpectError(R"({"backbone": {"last_stage": 3}})", {"tiny.json", "backbone.last_stage", "3"});
+  ExpectError(R"({"backbone": {"last_stage": 4, "freeze_at": 5}})", {"tiny.json", "backbone.freeze_at", "5"});
+  ExpectError(R"({"backbone": {"norm_eps": 0}})", {"tiny.json", "backbone.norm_eps", "0"});
+  ExpectError(R"({"train": {"photometric": {"blur_probability": 1.5}}})",
+              {"tiny.json", "train.photometric.blur_probability", "1.5"});
+  ExpectError(R"({"train": {"photometric": {"jpeg_quality_min": 0}}})",
+              {"tiny.json", "train.photometric.jpeg_quality_min", "0"});
+}
+
+}  // namespace
+}  // namespace keylift::network

@@ -93,3 +93,43 @@ TEST(ReadLabelledFrame, ReadsAFrameAndNamesTheFileOfEveryFault) {
 
 }  // namespace
 }  // namespace keylift::network
+
+namespace keylift::network {
+namespace {
+
+TEST(PhotometricAugment, SameSeedSameBytesOtherSeedOtherBytesLabelsKept) {
+  TrainingSample sample;
+  sample.image = cv::Mat(48, 64, CV_8UC3);
+  cv::randu(sample.image, cv::Scalar::all(0), cv::Scalar::all(255));
+  sample.cars.emplace_back();
+  sample.cars.back().box2d = Eigen::Vector4d(1, 2, 30, 40);
+  PhotometricConfig config;
+  config.probability = 1.0;
+  config.brightness = 20;
+  config.contrast = 0.3;
+  config.saturation = 0.4;
+  config.blur_probability = 1.0;
+  config.noise_probability = 1.0;
+  config.jpeg_probability = 1.0;
+  TrainingSample a = sample, b = sample, c = sample;
+  a.image = sample.image.clone();
+  b.image = sample.image.clone();
+  c.image = sample.image.clone();
+  PhotometricAugment(&a, config, 7);
+  PhotometricAugment(&b, config, 7);
+  PhotometricAugment(&c, config, 8);
+  ASSERT_EQ(a.image.type(), CV_8UC3);
+  ASSERT_EQ(a.image.size(), sample.image.size());
+  EXPECT_EQ(cv::norm(a.image, b.image, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a.image, c.image, cv::NORM_L1), 0.0);
+  EXPECT_GT(cv::norm(a.image, sample.image, cv::NORM_L1), 0.0);
+  EXPECT_EQ(a.cars.at(0).box2d, sample.cars.at(0).box2d);
+  // Probability 0 (every model before it): the image is untouched.
+  TrainingSample d = sample;
+  d.image = sample.image.clone();
+  PhotometricAugment(&d, PhotometricConfig(), 7);
+  EXPECT_EQ(cv::norm(d.image, sample.image, cv::NORM_INF), 0.0);
+}
+
+}  // namespace
+}  // namespace keylift::network

@@ -211,6 +211,22 @@ TEST_F(KerasResnetTest, RefusesABackboneTheWeightsDoNotFit) {
   }
 }
 
+// The default preprocessing is torchvision's (what every model before the
+// setting was trained with, bit for bit); Keras' keeps BGR and 0-255.
+TEST(NormaliseImages, FollowsThePreprocessConfig) {
+  const torch::Tensor bgr = torch::tensor({10, 120, 250, 0, 255, 7}, torch::kUInt8).view({1, 1, 2, 3});
+  const torch::Tensor ours = NormaliseImages(bgr, PreprocessConfig());
+  const torch::Tensor rgb = bgr.flip({3}).permute({0, 3, 1, 2}).to(torch::kFloat) / 255.0;
+  const torch::Tensor mean = torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1});
+  const torch::Tensor std = torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1});
+  EXPECT_TRUE(torch::equal(ours, (rgb - mean) / std));
+  const torch::Tensor keras = NormaliseImages(bgr, KerasResnet50Preprocess());
+  ASSERT_EQ(keras.sizes(), (std::vector<int64_t>{1, 3, 1, 2}));
+  EXPECT_FLOAT_EQ(keras[0][0][0][0].item<float>(), 10.0f - 103.939f);   // B stays first
+  EXPECT_FLOAT_EQ(keras[0][2][0][0].item<float>(), 250.0f - 123.68f);   // R last
+  EXPECT_FLOAT_EQ(keras[0][1][0][1].item<float>(), 255.0f - 116.779f);
+}
+
 TEST(FrozenBatchNorm, EqualsBatchNormInEvaluationAndHasNoParameters) {
   torch::manual_seed(3);
   torch::nn::BatchNorm2d bn(torch::nn::BatchNormOptions(4).eps(1e-3));
