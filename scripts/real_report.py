@@ -12,7 +12,8 @@ eval's pose errors do), and prints:
   - the median |depth error| in % of the true depth, and the share within 10 %;
   - false positives per frame: results scoring >= --min-score matching no labelled Car, Van or
     DontCare box at 2D IoU >= 0.5;
-  - each near car (true z < 8 m, truncation < 0.5): found or not, and its depth error.
+  - each near car (true z < 8 m, truncation < 0.5): found or not, and its depth error;
+  - recall of the labelled Cars by true depth: 0-7, 7-15, 15-30 and 30+ m.
 AP2D / AP3D / AOS come from `keylift eval` on the same folders.
 """
 import argparse, glob, json, os, statistics as st, sys
@@ -56,6 +57,8 @@ def main():
         sys.exit(f"{a.gt}: no frames (training/image_2/*.png) and no --ids")
     cars = found = fps = 0
     heights, depths, errors, near = [], [], [], []
+    bins = [(0, 7), (7, 15), (15, 30), (30, float("inf"))]
+    by_depth = [[0, 0] for _ in bins]  # found, labelled
     for i in ids:
         truth = read_lines(os.path.join(a.gt, "training", "label_2", i + ".txt"), 15, "label")
         path = os.path.join(a.results, i + ".txt")
@@ -80,6 +83,10 @@ def main():
                     iou(r["box2d"], t["box2d"]) >= 0.5 for t in truth if t["type"] in ("Car", "Van", "DontCare")):
                 fps += 1
         for k, t in enumerate(labelled):
+            for b, (lo, hi) in enumerate(bins):
+                if lo <= t["z"] < hi:
+                    by_depth[b][1] += 1
+                    by_depth[b][0] += 1 if k in used else 0
             if t["z"] < 8.0 and t["truncated"] < 0.5:
                 match = next((r for r in results if r.get("match") is t), None)
                 near.append({"frame": i, "z": t["z"], "found": match is not None,
@@ -90,12 +97,16 @@ def main():
            "median_box_height_ratio": med(heights), "median_depth_ratio": med(depths),
            "median_abs_depth_error": med(errors),
            "within_10_percent": sum(e <= 0.1 for e in errors),
-           "false_positives_per_frame": fps / len(ids), "min_score": a.min_score, "near_cars": near}
+           "false_positives_per_frame": fps / len(ids), "min_score": a.min_score, "near_cars": near,
+           "recall_by_depth": [{"from_m": lo, "to_m": hi if hi != float("inf") else None, "found": f, "cars": n}
+                               for (lo, hi), (f, n) in zip(bins, by_depth)]}
     print(f"frames {len(ids)}: cars found {found} / {cars} (2D IoU >= 0.5)")
     print(f"median box height ratio {out['median_box_height_ratio']:.3f}, median depth ratio "
           f"{out['median_depth_ratio']:.3f}, median |depth error| {100 * out['median_abs_depth_error']:.1f} % "
           f"({out['within_10_percent']} of {found} within 10 %)")
     print(f"false positives per frame at score >= {a.min_score}: {out['false_positives_per_frame']:.2f}")
+    print("recall by depth: " + ", ".join(
+        f"{lo:g}-{'' if hi == float('inf') else f'{hi:g}'} m {f}/{n}" for (lo, hi), (f, n) in zip(bins, by_depth)))
     for n in near:
         e = "missed" if not n["found"] else f"depth error {100 * n['depth_error']:+.1f} %"
         print(f"near car {n['frame']} at {n['z']:.1f} m: {e}")
