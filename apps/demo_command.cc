@@ -81,7 +81,8 @@ int RunSolverDemo(int argc, char** argv) {
   const double prior_sigma = 10.0 * kPi / 180.0;
 
   RefineOptions options;
-  options.noise.keypoint_sigma_px = std::max(0.5, sigma_px);
+  // Every visible keypoint's sigma in the solver (the noise, at least 0.5 px).
+  const double keypoint_sigma_px = std::max(0.5, sigma_px);
   options.covariance.compute = true;
 
   std::printf("keylift demo: %d cars, seed %u, keypoint noise %.2f px, KITTI P2 (drive 0000)\n",
@@ -121,7 +122,8 @@ int RunSolverDemo(int argc, char** argv) {
           continue;
         }
         record.observation.uv_in_image[id] = noisy;
-        record.observation.confidence[id] = 1.0;
+        record.observation.sigma_px[id] = keypoint_sigma_px;
+        record.confidence[id] = 1.0;
         ++shown;
       }
       if (shown >= 4) break;

@@ -54,7 +54,7 @@ std::vector<double> Numbers(const json& value, const std::string& field, size_t 
   return numbers;
 }
 
-void ParseKeypoint(const json& value, const std::string& field, ObjectObservation* obs, int k) {
+void ParseKeypoint(const json& value, const std::string& field, double keypoint_sigma_px, ObjectRecord* record, int k) {
   if (!value.is_array() || (value.size() != 2 && value.size() != 3)) {
     Fail(field, "expected [u, v] or [u, v, confidence], got " + util::JsonExcerpt(value));
   }
@@ -68,8 +68,15 @@ void ParseKeypoint(const json& value, const std::string& field, ObjectObservatio
         numbers[i], limits::kMaxPixelCoordinate, i == 0 ? "u" : "v", "px");
     if (!problem.empty()) Fail(field + "[" + std::to_string(i) + "]", problem);
   }
-  obs->uv_in_image[k] = Eigen::Vector2d(numbers[0], numbers[1]);
-  obs->confidence[k] = confidence;
+  record->observation.uv_in_image[k] = Eigen::Vector2d(numbers[0], numbers[1]);
+  record->confidence[k] = confidence;
+  // The solver's sigma of a keypoint at this confidence; 0: not visible.
+  const double sigma = confidence > 0.0 ? keypoint_sigma_px / std::sqrt(confidence) : 0.0;
+  if (confidence > 0.0 && !(sigma <= kMaxKeypointSigmaPx)) {
+    Fail(field + "[2]", "confidence " + std::to_string(confidence) + " is too small: its sigma would exceed " +
+                            std::to_string(kMaxKeypointSigmaPx) + " px (use 0 for a keypoint that is not visible)");
+  }
+  record->observation.sigma_px[k] = sigma;
 }
 
 int TemplateId(const json& value,
@@ -98,7 +105,8 @@ int TemplateId(const json& value,
 
 ObjectRecord ParseObject(const json& value,
                          const std::string& field,
-                         const std::vector<cad::TemplateEntry>& templates) {
+                         const std::vector<cad::TemplateEntry>& templates,
+                         double keypoint_sigma_px) {
   if (!value.is_object()) Fail(field, "expected an object");
   for (const char* required : {"dims_hwl", "keypoints"}) {
     if (!value.contains(required)) Fail(field, std::string("missing field \"") + required + "\"");
@@ -131,13 +139,13 @@ ObjectRecord ParseObject(const json& value,
                                      std::to_string(keypoints.size()));
     }
     for (int k = 0; k < kNumKeypoints; ++k) {
-      ParseKeypoint(keypoints[k], field + ".keypoints[" + std::to_string(k) + "]", &obs, k);
+      ParseKeypoint(keypoints[k], field + ".keypoints[" + std::to_string(k) + "]", keypoint_sigma_px, &record, k);
     }
   } else if (keypoints.is_object()) {
     for (const auto& [name, entry] : keypoints.items()) {
       const int k = KeypointIndexFromName(name);
       if (k < 0) Fail(field + ".keypoints", "unknown keypoint name \"" + name.substr(0, 60) + "\"");
-      ParseKeypoint(entry, field + ".keypoints." + name, &obs, k);
+      ParseKeypoint(entry, field + ".keypoints." + name, keypoint_sigma_px, &record, k);
     }
   } else {
     Fail(field + ".keypoints", "expected an array of 14 [u, v, confidence] or an object by name");
@@ -186,7 +194,8 @@ json MaybeNumber(double x) { return std::isfinite(x) ? json(x) : json(nullptr); 
 
 ObjectsFile ParseObjectsJson(const json& document,
                              const std::string& path,
-                             const std::vector<cad::TemplateEntry>& templates) {
+                             const std::vector<cad::TemplateEntry>& templates,
+                             double keypoint_sigma_px) {
   try {
     if (!document.is_object() || !document.contains("objects") ||
         !document["objects"].is_array()) {
@@ -205,7 +214,7 @@ ObjectsFile ParseObjectsJson(const json& document,
     const json& objects = document["objects"];
     for (size_t i = 0; i < objects.size(); ++i) {
       file.objects.push_back(
-          ParseObject(objects[i], "objects[" + std::to_string(i) + "]", templates));
+          ParseObject(objects[i], "objects[" + std::to_string(i) + "]", templates, keypoint_sigma_px));
     }
     return file;
   } catch (const FieldError& e) {
@@ -214,15 +223,16 @@ ObjectsFile ParseObjectsJson(const json& document,
 }
 
 ObjectsFile ReadObjectsJson(const std::string& path,
-                            const std::vector<cad::TemplateEntry>& templates) {
-  return ParseObjectsJson(util::ReadJsonFile(path, "objects file"), path, templates);
+                            const std::vector<cad::TemplateEntry>& templates,
+                            double keypoint_sigma_px) {
+  return ParseObjectsJson(util::ReadJsonFile(path, "objects file"), path, templates, keypoint_sigma_px);
 }
 
 json ObjectToJson(const ObjectRecord& record) {
   const ObjectObservation& obs = record.observation;
   json keypoints = json::array();
   for (int k = 0; k < kNumKeypoints; ++k) {
-    keypoints.push_back({obs.uv_in_image[k].x(), obs.uv_in_image[k].y(), obs.confidence[k]});
+    keypoints.push_back({obs.uv_in_image[k].x(), obs.uv_in_image[k].y(), record.confidence[k]});
   }
   json value = {{"id", record.id},
                 {"template", record.template_id},
@@ -262,6 +272,9 @@ json PoseToJson(const ObjectRecord& record, const RefineResult& result) {
                       {"initial_cost", MaybeNumber(result.summary.initial_cost)},
                       {"final_cost", MaybeNumber(result.summary.final_cost)},
                       {"keypoint_residual_px", residuals},
+                      {"chi2", MaybeNumber(result.summary.chi2)},
+                      {"dof", result.summary.dof},
+                      {"residual_scale", MaybeNumber(result.summary.residual_scale)},
                       {"brief_report", result.summary.BriefReport()}};
   if (result.covariance) {
     json rows = json::array();

@@ -2,6 +2,7 @@
 // objects, writing refined poses, and the KITTI result line of a pose.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,10 @@ struct ObjectRecord {
   std::string id;
   int template_id = 0;
   double score = 1.0;
+  // The file's keypoint confidences c in [0, 1] (0: not visible), and the
+  // observation with each visible keypoint's sigma_px = s / sqrt(c), s the
+  // reader's keypoint_sigma_px (the pixel sigma at confidence 1).
+  std::array<double, kNumKeypoints> confidence{};
   ObjectObservation observation;
 };
 
@@ -30,13 +35,18 @@ struct ObjectsFile {
 // Throws std::runtime_error("path: objects[3].keypoints[5]: ...") naming the
 // offending field, for malformed JSON (with the parser's byte position),
 // missing or mistyped fields, NaN/inf, wrong counts and unknown templates.
+// keypoint_sigma_px: the pixel sigma of a keypoint at confidence 1 (keylift
+// refine --keypoint-sigma).
 ObjectsFile ReadObjectsJson(const std::string& path,
-                            const std::vector<cad::TemplateEntry>& templates);
+                            const std::vector<cad::TemplateEntry>& templates,
+                            double keypoint_sigma_px = 1.0);
 ObjectsFile ParseObjectsJson(const nlohmann::json& document,
                              const std::string& path,
-                             const std::vector<cad::TemplateEntry>& templates);
+                             const std::vector<cad::TemplateEntry>& templates,
+                             double keypoint_sigma_px = 1.0);
 
-// The inverse of ParseObjectsJson for one object (used by `keylift demo`).
+// The inverse of ParseObjectsJson for one object (used by `keylift demo`):
+// the keypoints' confidences are the record's `confidence`.
 nlohmann::json ObjectToJson(const ObjectRecord& record);
 
 nlohmann::json PoseToJson(const ObjectRecord& record, const RefineResult& result);

@@ -38,9 +38,11 @@ int RunRefine(int argc, char** argv) {
   app.add_option("--out", out_path, "output poses as JSON (default: stdout)");
   app.add_option("--kitti-out", kitti_out_path, "also write KITTI result lines (16 columns)");
   app.add_option("--templates", templates_path, "CAD templates.json")->capture_default_str();
-  app.add_option("--keypoint-sigma", options.noise.keypoint_sigma_px,
-                 "keypoint pixel sigma at confidence 1")
-      ->capture_default_str();
+  // Each keypoint's sigma is keypoint_sigma_px / sqrt(its confidence).
+  double keypoint_sigma_px = 1.0;
+  app.add_option("--keypoint-sigma", keypoint_sigma_px, "keypoint pixel sigma at confidence 1")
+      ->capture_default_str()
+      ->check(FiniteRange(1e-3, 1e4));
   app.add_option("--huber", options.noise.keypoint_huber, "per-keypoint Huber threshold (sigmas)")
       ->capture_default_str();
   app.add_flag("!--no-box-fit", options.noise.use_box_fit, "ignore the 2D boxes");
@@ -60,7 +62,7 @@ int RunRefine(int argc, char** argv) {
   // The reader refuses implausible P2s with file and line (solver/plausibility.h).
   const Camera calib_camera = kitti::ReadCalibFile(calib_path).camera2();
   const std::vector<cad::TemplateEntry> library = cad::LoadTemplates(templates_path);
-  const ObjectsFile input = ReadObjectsJson(objects_path, library);
+  const ObjectsFile input = ReadObjectsJson(objects_path, library, keypoint_sigma_px);
   // The objects file says the image size (default KITTI's 1242 x 375); the
   // box fit needs it to know which sides the border cuts.
   const Camera camera = calib_camera.WithImageSize(input.image_width, input.image_height);

@@ -296,7 +296,7 @@ ObjectObservation Observe(const Car& car,
         camera.Project(car.truth.PointInCamera(tmpl.keypoints[i]));
     observation.uv_in_image[i] = uv + Eigen::Vector2d(noise(*rng), noise(*rng));
     if (car.visible[i]) {
-      observation.confidence[i] = 1.0;
+      observation.sigma_px[i] = condition.sigma_px;
       visible.push_back(i);
     }
   }
@@ -368,6 +368,7 @@ struct Solvers {
   cv::Matx33d intrinsics;
   Eigen::Vector3d translation;  // t of P2 = K [I | t]
   RefineOptions refine_options;
+  double keypoint_sigma_px = 1.0;  // px, every visible keypoint's (the condition's noise)
 };
 
 // cv::solvePnP on the visible keypoints (3D = template keypoint * known dims).
@@ -432,8 +433,8 @@ Estimate RunMethod(Method method,
       LiftOptions options;
       if (method == Method::kLiftFit) {
         options.fit_keypoints = true;
-        options.fit_box_sigma = options.fit_box_sigma_v = 1.0;
-        options.fit_huber = 2.0 * solvers.refine_options.noise.keypoint_sigma_px;
+        options.fit_box_sigma = options.fit_box_sigma_v = solvers.keypoint_sigma_px;
+        options.fit_huber = 2.0;
       }
       LiftResult lifted;
       Lift(observation, tmpl, *solvers.camera, options, &lifted);
@@ -710,7 +711,7 @@ int Main(int argc, char** argv) {
                                      camera, condition, &rng));
     }
     solvers.refine_options = RefineOptions();
-    solvers.refine_options.noise.keypoint_sigma_px = condition.sigma_px;
+    solvers.keypoint_sigma_px = condition.sigma_px;
     solvers.refine_options.Check();
     // Methods take turns car by car, so that load from other processes on a
     // shared machine falls on all of them alike and their ratio holds.

@@ -76,7 +76,8 @@ ObjectObservation Observe(const kitti::Object& car,
   for (int k = 0; k < kNumKeypoints; ++k) {
     obs.uv_in_image[k] = label.uv_in_image[k] +
                          Eigen::Vector2d(rng->Normal(0.0, sigma_px), rng->Normal(0.0, sigma_px));
-    obs.confidence[k] = label.visible[k] ? 1.0 : 0.0;
+    // The solver's sigma: the noise, at least 0.5 px; 0: not visible.
+    obs.sigma_px[k] = label.visible[k] ? std::max(sigma_px, 0.5) : 0.0;
   }
   obs.dims = car.box.dims;
   obs.orientation = OrientationPrior{car.box.Alpha(), 0.1};
@@ -130,7 +131,6 @@ int main(int argc, char** argv) {
     if (max_frames >= 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
     RefineOptions refine;
     refine.noise.use_box_fit = false;
-    refine.noise.keypoint_sigma_px = std::max(sigma, 0.5);
     const labelling::KeypointLabelOptions label_options;
 
     if (class_stability) {

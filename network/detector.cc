@@ -291,18 +291,12 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         min_sigma = std::min(min_sigma, d.keypoint_sigma_px[j]);
       }
     }
-    // Confidence c_j = (min sigma / sigma_j)^2 with keypoint_sigma_px = min
-    // sigma, so that the refiner's sigma_j = keypoint_sigma_px / sqrt(c_j) is
-    // the network's own sigma_j.
-    auto confidence = [&](int j) {
-      return std::clamp(std::pow(min_sigma / d.keypoint_sigma_px[j], 2.0), 1e-6, 1.0);
-    };
-    // The pixel sigma of a confidence-1 keypoint, the unit of the lift's and
-    // the refiner's whitened residuals (capped: no keypoint in use leaves
-    // min_sigma at 1e30).
-    auto sigma_unit = [&] { return std::min(min_sigma, 1e3); };
+    // The solver's sigma of keypoint j: the network's, at most 1000 times the
+    // smallest in use (the confidence floor of the earlier observation model,
+    // 1e-6, kept so that results do not change).
+    auto solver_sigma = [&](int j) { return std::min(d.keypoint_sigma_px[j], 1e3 * min_sigma); };
     for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.keypoint_used[j]) observation.confidence[j] = confidence(j);
+      if (d.keypoint_used[j]) observation.sigma_px[j] = solver_sigma(j);
     }
     d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
                               orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
@@ -328,23 +322,21 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     observation.box2d = d.box2d;
     const CadTemplate& cad = impl_->model.templates[d.template_id];
     const auto lift_start = Clock::now();
-    // The lift fit's options in the lift's unit, sigma_unit() (which the
-    // hidden-pair fallback may lower): the refiner's box sigmas over it, and
-    // the Huber threshold (sigmas) times it.
-    auto lift_options = [&] {
+    // The lift fit's options: the refiner's box sigmas, the Huber threshold
+    // in sigmas.
+    const LiftOptions lift_options = [&] {
       LiftOptions o = refine_options.lift;
       if (impl_->options.lift_fit == "pair") return o;
-      const double unit = sigma_unit();
       o.fit_keypoints = true;
-      o.fit_huber = impl_->options.lift_fit_huber * unit;
+      o.fit_huber = impl_->options.lift_fit_huber;
       if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
-        o.fit_box_sigma = noise.box_sigma_px / unit;
-        o.fit_box_sigma_v = box_sigma_v_px / unit;
+        o.fit_box_sigma = noise.box_sigma_px;
+        o.fit_box_sigma_v = box_sigma_v_px;
         o.fit_box_border_margin_px = noise.border_margin_px;
       }
       return o;
-    };
-    bool lifted = Lift(observation, cad, image_camera, lift_options(), &d.lift);
+    }();
+    bool lifted = Lift(observation, cad, image_camera, lift_options, &d.lift);
     if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
       // The pair whose less visible point is the most visible, of those
       // with no point next to a cut side (those stay out): its points count
@@ -364,14 +356,14 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         const VerticalPair& pair = cad.vertical_pairs[best];
         // Tried on a copy: the pair counts as used only if it lifts. A pair
         // point surer than every keypoint in use lowers the smallest sigma,
-        // and every confidence follows.
+        // and with it the cap of every sigma.
         const double kept_min_sigma = min_sigma;
         min_sigma = std::min({min_sigma, d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]});
         ObjectObservation with_pair = observation;
         for (int j = 0; j < kNumKeypoints; ++j) {
-          if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.confidence[j] = confidence(j);
+          if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.sigma_px[j] = solver_sigma(j);
         }
-        lifted = Lift(with_pair, cad, image_camera, lift_options(), &d.lift);
+        lifted = Lift(with_pair, cad, image_camera, lift_options, &d.lift);
         d.lift_from_hidden_pair = lifted;
         if (lifted) {
           observation = with_pair;
@@ -382,40 +374,34 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
       }
     }
     if (lifted && d.lift.keypoints_fitted > 0) {
-      const double unit2 = sigma_unit() * sigma_unit();
-      d.lift_chi2 = (d.lift.fit_keypoint_chi2_per_px2 + d.lift.fit_box_chi2_per_px2) / unit2;
-      d.lift_dof = 2 * d.lift.keypoints_fitted + d.lift.fit_box_sides - 3;
-      if (impl_->options.residual_scale && d.lift_dof > 0) {
-        d.lift_residual_scale = std::max(1.0, d.lift_chi2 / d.lift_dof);
-      }
+      d.lift_chi2 = d.lift.chi2;
+      d.lift_dof = d.lift.dof;
+      if (impl_->options.residual_scale) d.lift_residual_scale = d.lift.residual_scale;
     }
     if (lifted && Plausible(d.lift.box)) {
       d.has_box3d = true;
       d.box = d.lift.box;
       // The lift's depth Z = f * dk_y * h / h_p - t_z: its relative error is
-      // that of the pairs' image heights (their points' sigmas, min_sigma /
-      // sqrt(confidence)) and of the height h (the calibrated dims sigma, log
-      // space).
+      // that of the pairs' image heights (their points' sigmas) and of the
+      // height h (the calibrated dims sigma, log space).
       const double relative =
-          std::hypot(d.lift.relative_depth_sigma_per_px * sigma_unit() * std::sqrt(d.lift_residual_scale),
-                     impl_->dims_sigmas(0));
+          std::hypot(d.lift.relative_depth_sigma * std::sqrt(d.lift_residual_scale), impl_->dims_sigmas(0));
       d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
       // With refinement only a refined covariance gives a geometric
       // confidence (the lift's sigma is of another scale) and frame_ground
       // weighs the refined cars.
       if (!impl_->options.refine) {
         if (d.lift.keypoints_fitted > 0) {
-          const double s = sigma_unit();
           const Eigen::Vector3d& t = d.box.location_in_cam;
           Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
-          c.topLeftCorner<3, 3>() = s * s * d.lift.location_covariance_per_px2 +
+          c.topLeftCorner<3, 3>() = d.lift.location_covariance +
                                     impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
           c(3, 3) = d.orientation.sigma * d.orientation.sigma;
           // The frame ground's update weighs the fit at its sigmas
           // (DetectorOptions::residual_scale); the reported covariance
           // is widened by the residuals.
           ground_weight = c;
-          c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * s * s * d.lift.location_covariance_per_px2;
+          c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * d.lift.location_covariance;
           d.lift_covariance = c;
         }
         // The fit's covariance; the pair lift has its depth sigma alone, along z.
@@ -432,7 +418,6 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
     if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
     if (impl_->options.refine && d.has_box3d) {
       RefineOptions o = refine_options;
-      o.noise.keypoint_sigma_px = sigma_unit();
       // The nuisances replace refine_options.covariance's; they apply to the
       // TinySolver back end only (held dims), and are zero otherwise.
       const bool nuisances = !o.priors.refine_dimensions &&
@@ -456,32 +441,12 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
         d.refined = true;
         d.box = d.refinement.box;
         if (d.refinement.covariance) {
-          // The refined fit's chi-square: the used keypoints at their
-          // sigmas, the uncut box sides at theirs (the priors left out), over
-          // those residuals less the pose's 4 parameters (7 with refined
-          // dims). It widens the whole covariance, the nuisances' part too.
-          double chi2 = 0.0;
-          int residuals = 0;
-          for (int j = 0; j < kNumKeypoints; ++j) {
-            const double r = d.refinement.summary.keypoint_residual_px[j];
-            if (!d.keypoint_used[j] || r < 0.0) continue;
-            chi2 += r * r * observation.confidence[j] / (sigma_unit() * sigma_unit());
-            residuals += 2;
-          }
-          const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(d.box, image_camera);
-          if (rect && noise.use_box_fit) {
-            for (int side = 0; side < 4; ++side) {
-              if (!inside[side]) continue;
-              const double sigma = side % 2 == 0 ? noise.box_sigma_px : box_sigma_v_px;
-              chi2 += std::pow(((*rect)(side) - d.box2d(side)) / sigma, 2);
-              ++residuals;
-            }
-          }
-          d.refine_chi2 = chi2;
-          d.refine_dof = residuals - 4 - (o.priors.refine_dimensions ? 3 : 0);
-          if (impl_->options.residual_scale && d.refine_dof > 0) {
-            d.refine_residual_scale = std::max(1.0, chi2 / d.refine_dof);
-          }
+          // The refined fit's chi-square (RefineSummary::chi2: the used
+          // keypoints and the uncut box sides, the priors left out) widens
+          // the whole covariance, the nuisances' part too.
+          d.refine_chi2 = d.refinement.summary.chi2;
+          d.refine_dof = d.refinement.summary.dof;
+          if (impl_->options.residual_scale) d.refine_residual_scale = d.refinement.summary.residual_scale;
           ground_weight = *d.refinement.covariance;
           *d.refinement.covariance *= d.refine_residual_scale;
         }

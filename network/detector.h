@@ -218,24 +218,24 @@ struct Detection {
   double geometric_confidence = 0.0;
   // The lift's depth sigma (m): |Z| * hypot(relative sigma of its pair
   // heights, dims sigma of h); one pair's relative sigma is
-  // hypot(sigma_top, sigma_bottom) / h_p (LiftResult::relative_depth_sigma_per_px,
+  // hypot(sigma_top, sigma_bottom) / h_p (LiftResult::relative_depth_sigma,
   // which covers every pair with LiftOptions::combine_pairs; with a lift fit
   // the fit's sqrt(C_zz) / z, times sqrt(lift_residual_scale)). 0 without a 3D box.
   double lift_depth_sigma_m = 0.0;
   // With a lift fit: its chi-square at the fitted pose (keypoints and box
-  // sides whitened by their sigmas, LiftResult::fit_*_chi2_per_px2 over the
-  // keypoint sigma unit squared), its degrees of freedom (2 per keypoint,
-  // 1 per box side, less the 3 of the location; 0 without a fit) and the
-  // factor on the fit's keypoint covariance, max(1, chi2 / dof) with
+  // sides whitened by their sigmas), its degrees of freedom (2 per keypoint,
+  // 1 per box side, less the 3 of the location; 0 without a fit): the lift's
+  // LiftResult::chi2 and dof; and the factor on the fit's keypoint
+  // covariance, LiftResult::residual_scale (max(1, chi2 / dof)) with
   // DetectorOptions::residual_scale, else 1.
   double lift_chi2 = 0.0;
   int lift_dof = 0;
   double lift_residual_scale = 1.0;
   // With refine and a refined covariance: the same for the refined pose
-  // (keypoints and box sides at the refined box, the priors left out; 4
-  // parameters, 7 with refined dims), and the factor on its covariance
-  // (DetectorOptions::residual_scale): refinement.covariance is the widened
-  // one.
+  // (RefineSummary::chi2, dof and residual_scale: keypoints and box sides at
+  // the refined box, the priors left out; 4 parameters, 7 with refined dims),
+  // and the factor on its covariance (DetectorOptions::residual_scale):
+  // refinement.covariance is the widened one.
   double refine_chi2 = 0.0;
   int refine_dof = 0;
   double refine_residual_scale = 1.0;

@@ -35,6 +35,8 @@ def walk(a, b, path, stats):
                 stats["max_abs"] = (d, path)
             if r > stats["max_rel"][0]:
                 stats["max_rel"] = (r, path)
+            if "covariance" not in path and r > stats["max_rel_no_cov"][0]:
+                stats["max_rel_no_cov"] = (r, path)
     elif a != b:
         stats["structure"].append(f"{path}: {a!r} vs {b!r}")
 
@@ -56,7 +58,8 @@ def main():
             open(os.path.join(old, "data", f), "rb").read() == open(os.path.join(new, "data", f), "rb").read()
             if os.path.exists(os.path.join(new, "data", f)) else False
             for f in files)
-        stats = {"numbers": 0, "differing": 0, "max_abs": (0.0, ""), "max_rel": (0.0, ""), "structure": []}
+        stats = {"numbers": 0, "differing": 0, "max_abs": (0.0, ""), "max_rel": (0.0, ""), "max_rel_no_cov": (0.0, ""),
+                 "structure": []}
         json_same = 0
         jfiles = sorted(os.listdir(os.path.join(old, "json")))
         for f in jfiles:
@@ -72,7 +75,7 @@ def main():
         line = (f"{run}: data/ {same}/{len(files)} files identical; json/ {json_same}/{len(jfiles)} identical, "
                 f"{stats['differing']} of {stats['numbers']} numbers differ")
         if stats["differing"]:
-            line += f", max abs {stats['max_abs'][0]:.3g} ({stats['max_abs'][1]}), max rel {stats['max_rel'][0]:.3g} ({stats['max_rel'][1]})"
+            line += f", max abs {stats['max_abs'][0]:.3g} ({stats['max_abs'][1]}), max rel {stats['max_rel'][0]:.3g} ({stats['max_rel'][1]}); outside covariances max rel {stats['max_rel_no_cov'][0]:.3g} ({stats['max_rel_no_cov'][1]})"
         print(line)
         for s in stats["structure"][:10]:
             print("   structure:", s)

@@ -27,8 +27,8 @@ LiftStatus Fail(LiftResult* result, LiftStatus status, const std::string& messag
 // iterated weighted linear least squares. A keypoint j at X_j = t + R k_j
 // projects to u_j when (P_0 - u_j P_2) [X_j; 1] = 0 (and the same with P_1,
 // v_j): two equations linear in t. Dividing each by the point's projective
-// depth w_j = P_2 [X_j; 1] (at the previous location) and by sigma_j =
-// 1 / sqrt(confidence_j) makes it the whitened image residual; a box side is
+// depth w_j = P_2 [X_j; 1] (at the previous location) and by sigma_j (the
+// observation's sigma_px) makes it the whitened image residual; a box side is
 // one such equation for the box corner extreme on that side, and fit_huber
 // reweights each point (each side) by Huber's weight at its residual. Leaves
 // the pair lift as it is (keypoints_fitted = 0) when a normal matrix is
@@ -52,7 +52,7 @@ void FitKeypoints(const ObjectObservation& observation,
     if (!observation.IsVisible(j)) continue;
     points.push_back({ScaledPointInObject<double>(observation.dims.AsHwl(), cad_template.keypoints[j]),
                       observation.uv_in_image[j],
-                      1.0 / std::sqrt(std::max(observation.confidence[j], 1e-12))});
+                      observation.sigma_px[j]});
   }
   const bool use_box = options.fit_box_sigma > 0.0 && options.fit_box_sigma_v > 0.0 &&
                        observation.box2d.has_value() && camera.has_image_size();
@@ -174,13 +174,14 @@ void FitKeypoints(const ObjectObservation& observation,
   }
   *location_in_cam = location;
   *yaw = fitted_yaw;
-  result->fit_keypoint_chi2_per_px2 = keypoint_chi2;
-  result->fit_box_chi2_per_px2 = box_chi2;
   result->fit_box_sides = sides_used;
   result->keypoints_fitted = static_cast<int>(points.size());
+  result->chi2 = keypoint_chi2 + box_chi2;
+  result->dof = 2 * result->keypoints_fitted + sides_used - 3;
+  result->residual_scale = ResidualScale(result->chi2, result->dof);
   result->depth_m = location.z();
-  result->relative_depth_sigma_per_px = std::sqrt(covariance(2, 2)) / location.z();
-  result->location_covariance_per_px2 = covariance;
+  result->relative_depth_sigma = std::sqrt(covariance(2, 2)) / location.z();
+  result->location_covariance = covariance;
 }
 
 }  // namespace
@@ -272,14 +273,14 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
 
   // One pair's line: its depth from the pinhole model (step 2), its image
   // midpoint back-projected at that depth (step 3), and its relative depth
-  // error per pixel of keypoint sigma at confidence 1.
+  // error from its points' sigma_px.
   struct PairLine {
     double depth = 0.0;
     Eigen::Vector3d mid_in_cam, mid_in_obj;
-    double relative_sigma_per_px = 0.0;
+    double relative_sigma = 0.0;
     // The weight of the line in a combination: the inverse variance of its
     // inverse projective depth, h_p / A_p with A_p = |K11| dY / K22 (a
-    // constant of the template), in pixels of keypoint sigma at confidence 1.
+    // constant of the template), 1 / px^2.
     double weight = 0.0;
   };
   auto line_of = [&](int p, double height, PairLine* line) -> bool {
@@ -297,11 +298,10 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
         0.5 * (observation.uv_in_image[pair.top] + observation.uv_in_image[pair.bottom]);
     line->mid_in_cam = camera.BackProject(uv_mid, line->depth);
     line->mid_in_obj = ScaledPointInObject<double>(dims.AsHwl(), 0.5 * (k_top + k_bottom));
-    // A confidence far below 1 (a subnormal one passes validation) is
-    // floored so that its sigma stays finite.
-    const double variance = 1.0 / std::max(observation.confidence[pair.top], 1e-12) +
-                            1.0 / std::max(observation.confidence[pair.bottom], 1e-12);
-    line->relative_sigma_per_px = std::sqrt(variance) / height;
+    // px^2; finite, as ValidateObservation bounds each sigma_px.
+    const double variance = observation.sigma_px[pair.top] * observation.sigma_px[pair.top] +
+                            observation.sigma_px[pair.bottom] * observation.sigma_px[pair.bottom];
+    line->relative_sigma = std::sqrt(variance) / height;
     const double a = projective_depth * height;
     line->weight = a * a / variance;
     return true;
@@ -323,7 +323,7 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   // min_pair_height_px tall, with a finite line in front of the camera,
   // weighted by PairLine::weight. The weights do not depend on the measured
   // heights (1 / (Z_p * sigma_rel_p)^2 would: it favours the pairs measured
-  // too tall, and so too near), only on the template and the confidences.
+  // too tall, and so too near), only on the template and the sigmas.
   std::vector<PairLine> lines = {tallest};
   if (options.combine_pairs && std::isfinite(tallest.weight) && tallest.weight > 0.0) {
     for (const auto& [p, height] : visible_pairs) {
@@ -351,8 +351,8 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
   result->depth_m = depth;
   // sigma(D) / D = D * sigma(1 / D) = D / sqrt(sum of weights), D the
   // projective depth (s_p / h_p for one line).
-  result->relative_depth_sigma_per_px =
-      lines.size() == 1 ? tallest.relative_sigma_per_px
+  result->relative_depth_sigma =
+      lines.size() == 1 ? tallest.relative_sigma
                         : (depth + camera.translation().z()) / std::sqrt(weight_sum);
   // Steps 4-5 for the weighted mean of the lines' locations: yaw from the
   // ray of the (mean) keypoint midpoint first, then of the centre.

@@ -26,6 +26,7 @@
 //   }
 #pragma once
 
+#include <algorithm>
 #include <string>
 
 #include "solver/box3d.h"
@@ -38,7 +39,8 @@ namespace keylift {
 enum class LiftStatus {
   kOk = 0,
   kInvalidInput,     // ValidateObservation() failed (non-finite keypoint, prior
-                     // or box, sigma <= 0, confidence outside [0, 1], dims <= 0,
+                     // or box, prior sigma <= 0, keypoint sigma_px out of
+                     // range, dims <= 0,
                      // template failing Check())
   kNoVisiblePair,    // needs >= 1 vertical pair with both keypoints visible
   kDegeneratePair,   // every visible pair has h_p below LiftOptions::min_pair_height_px
@@ -57,38 +59,35 @@ struct LiftOptions {
   // of the camera gives that line's location (steps 2, 3, 5), and the lift
   // is their mean weighted by the inverse variance of each line's inverse
   // depth, (|K11| dY_p / K22)^2 / (sigma_top^2 + sigma_bottom^2), dY_p the
-  // pair's metric height and sigma_j = 1 / sqrt(confidence_j): weights that
-  // do not depend on the measured heights, so the mean is not pulled
-  // towards the pairs measured too tall. Yaw (step 4) follows from the mean.
+  // pair's metric height and sigma_j its points' ObjectObservation::sigma_px:
+  // weights that do not depend on the measured heights, so the mean is not
+  // pulled towards the pairs measured too tall. Yaw (step 4) follows from
+  // the mean.
   bool combine_pairs = false;
   // true: after steps 2-5, the location is fitted to every visible keypoint
   // (not the pairs alone) at the yaw of its own ray (step 4), by weighted
   // linear least squares iterated from the pair lift's pose (a closed form
   // per iteration, no solver; at most 20 iterations, the last one kept):
   // each iteration solves for t with every residual divided by its point's
-  // projective depth at the previous t, so the fixed point has the
-  // whitened reprojection residuals sum_j confidence_j |pi(t + R k_j) -
-  // uv_j|^2 (exact without noise), though not their minimiser in t (the
-  // depths' and yaw's derivatives are left out). Dims and alpha stay as
-  // given. The pair lift is kept (keypoints_fitted = 0) when a normal matrix
-  // is singular or the fit leaves the front of the camera.
+  // projective depth at the previous t and by its sigma_px, so the fixed
+  // point has the whitened reprojection residuals sum_j |pi(t + R k_j) -
+  // uv_j|^2 / sigma_j^2 (exact without noise), though not their minimiser in
+  // t (the depths' and yaw's derivatives are left out). Dims and alpha stay
+  // as given. The pair lift is kept (keypoints_fitted = 0) when a normal
+  // matrix is singular or the fit leaves the front of the camera.
   bool fit_keypoints = false;
-  // > 0 (both): the fit also holds each side of the observation's 2D box
+  // px, > 0 (both): the fit also holds each side of the observation's 2D box
   // that the image border does not cut (within fit_box_border_margin_px of
   // it; needs a camera with an image size) against the box corner extreme on
   // that side at the current pose, at this sigma (left and right; _v: top and
-  // bottom), in units of a confidence-1 keypoint's sigma: the refiner's box
-  // term (solver/residuals.h BoxFitError), linear at a fixed extreme corner.
+  // bottom): the refiner's box term (solver/residuals.h BoxFitError), linear
+  // at a fixed extreme corner. 0 (either): no box sides.
   double fit_box_sigma = 0.0;
   double fit_box_sigma_v = 0.0;
   double fit_box_border_margin_px = 2.0;
-  // > 0: Huber's loss on each keypoint's (2D) and each box side's residual,
-  // by iteratively reweighted least squares from the second iteration on,
-  // with this threshold in pixels of a confidence-1 keypoint (a point of
-  // confidence c is whitened by 1 / sqrt(c)): k sigmas of keypoints whose
-  // confidence-1 sigma is s px is k * s (keylift detect: its
-  // DetectorOptions::lift_fit_huber, 0.5, times its smallest keypoint sigma,
-  // for the keypoints and the box sides alike); 0: plain least squares.
+  // sigmas (whitened units), > 0: Huber's loss on each keypoint's (2D) and
+  // each box side's whitened residual, by iteratively reweighted least
+  // squares from the second iteration on; 0: plain least squares.
   double fit_huber = 0.0;
   void Check() const;  // throws std::invalid_argument
 };
@@ -102,31 +101,45 @@ struct LiftResult {
   double pair_depth_m = 0.0;  // the tallest pair's depth
   // The depth the lift used (pair_depth_m, or the weighted mean with
   // combine_pairs), the number of pairs in it, and the relative standard
-  // deviation of the (projective) depth per pixel of keypoint sigma at
-  // confidence 1: hypot(sigma_top, sigma_bottom) / h_p for one pair, D /
-  // sqrt(sum of the weights) combined. Multiply by the keypoint sigma of
-  // RefineOptions::noise for the relative depth sigma the keypoints give.
-  // With fit_keypoints, depth_m is the fitted location's z and the sigma
-  // sqrt(C_zz) / z, C the fit's (J^T W J)^-1; keypoints_fitted the keypoints
-  // in it (0: not fitted).
+  // deviation of that (projective) depth that the keypoints' sigma_px give
+  // (unitless): hypot(sigma_top, sigma_bottom) / h_p for one pair, D /
+  // sqrt(sum of the weights) combined. With fit_keypoints, depth_m is the
+  // fitted location's z and the relative sigma sqrt(C_zz) / z, C =
+  // location_covariance; keypoints_fitted the keypoints in the fit (0: not
+  // fitted).
   double depth_m = 0.0;
   int pairs_combined = 0;
-  double relative_depth_sigma_per_px = 0.0;
+  double relative_depth_sigma = 0.0;
   int keypoints_fitted = 0;
   // With keypoints_fitted > 0: the fitted location's covariance from the
-  // keypoints alone, (J^T W J)^-1 in m^2 per px^2 of keypoint sigma at
-  // confidence 1 (zero otherwise).
-  Eigen::Matrix3d location_covariance_per_px2 = Eigen::Matrix3d::Zero();
-  // With keypoints_fitted > 0: the sums of squared whitened residuals at the
-  // fitted pose (no Huber weights), in px^2 of keypoint sigma at confidence
-  // 1 (divide by that sigma squared for chi-square): over the fitted
-  // keypoints (2 per keypoint) and over the fit_box_sides box sides used.
-  double fit_keypoint_chi2_per_px2 = 0.0;
-  double fit_box_chi2_per_px2 = 0.0;
+  // keypoints alone (no box sides), (J^T W J)^-1 with W = 1 / sigma_px^2, m^2
+  // (zero otherwise).
+  Eigen::Matrix3d location_covariance = Eigen::Matrix3d::Zero();
+  // With keypoints_fitted > 0 (otherwise 0, 0 and 1): how well the template at
+  // the fitted pose explains the measurements.
+  //   chi2: the sum of squared whitened residuals there (keypoints at their
+  //     sigma_px, box sides at fit_box_sigma(_v); no Huber weights);
+  //   dof: its degrees of freedom, 2 per fitted keypoint + 1 per box side
+  //     used (fit_box_sides) - 3 (the location);
+  //   residual_scale: ResidualScale(chi2, dof), the factor by which the
+  //     sigmas' covariance (location_covariance) would have to widen for the
+  //     residuals to be as large as they are (1 at dof <= 0). Nothing here
+  //     applies it.
+  double chi2 = 0.0;
+  int dof = 0;
+  double residual_scale = 1.0;
   int fit_box_sides = 0;
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };
+
+// The Birge ratio's form of a fit's residual scale: max(1, chi2 / dof) for
+// dof > 0, else 1. A covariance computed from the observation's sigmas,
+// times this, is as wide as the residuals say it should be (never narrower).
+// LiftResult and RefineSummary report it; applying it is the caller's choice.
+inline double ResidualScale(double chi2, int dof) {
+  return dof > 0 ? std::max(1.0, chi2 / dof) : 1.0;
+}
 
 // Inputs first, options, the result last; returns true when result->status
 // is kOk, as Refine() does. Preconditions: ValidateObservation() passes

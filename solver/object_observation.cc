@@ -79,10 +79,10 @@ std::string ValidateObservation(const ObjectObservation& observation,
     }
   }
   for (int i = 0; i < kNumKeypoints; ++i) {
-    const double confidence = observation.confidence[i];
-    if (!(confidence >= 0.0 && confidence <= 1.0)) {
-      msg << "keypoint " << kKeypointNames[i] << " has confidence " << confidence
-          << " (must be in [0, 1])";
+    const double sigma = observation.sigma_px[i];
+    if (!(sigma == 0.0 || (sigma >= kMinKeypointSigmaPx && sigma <= kMaxKeypointSigmaPx))) {
+      msg << "keypoint " << kKeypointNames[i] << " has sigma_px " << sigma << " (must be 0, not visible, or in ["
+          << kMinKeypointSigmaPx << ", " << kMaxKeypointSigmaPx << "] px)";
       return msg.str();
     }
     if (observation.IsVisible(i) && !observation.uv_in_image[i].allFinite()) {
@@ -101,8 +101,8 @@ std::string ValidateObservation(const ObjectObservation& observation,
 }
 
 int ObjectObservation::NumVisible() const {
-  return static_cast<int>(std::count_if(confidence.begin(), confidence.end(),
-                                        [](double c) { return c > 0.0; }));
+  return static_cast<int>(std::count_if(sigma_px.begin(), sigma_px.end(),
+                                        [](double sigma) { return sigma > 0.0; }));
 }
 
 }  // namespace keylift

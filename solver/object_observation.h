@@ -33,13 +33,24 @@ struct OrientationPrior {
   static OrientationPrior FromBins(const std::vector<double>& probabilities);
 };
 
+// The range of a visible keypoint's sigma_px that Lift() and Refine() accept
+// (px): outside it the whitened residuals would overflow or vanish.
+constexpr double kMinKeypointSigmaPx = 1e-6;
+constexpr double kMaxKeypointSigmaPx = 1e6;
+
 struct ObjectObservation {
   // Keypoint pixels in DESIGN §3 order.
   std::array<Eigen::Vector2d, kNumKeypoints> uv_in_image;
-  // 0 = not visible (ignored). In (0, 1]: visible, and the keypoint's pixel
-  // sigma is RefineOptions::keypoint_sigma_px / sqrt(confidence). Lift and
-  // Refine reject values outside [0, 1] (kInvalidInput).
-  std::array<double, kNumKeypoints> confidence;
+  // Each keypoint's standard deviation in pixels (isotropic, the same in u
+  // and v), or 0 when the keypoint is not visible (then it is ignored).
+  // Lift() and Refine() divide keypoint j's reprojection residual by
+  // sigma_px[j]: it is the network's predicted uncertainty, or for a
+  // pipeline with one noise level that level on every visible keypoint.
+  // A visible keypoint needs kMinKeypointSigmaPx <= sigma_px <=
+  // kMaxKeypointSigmaPx; other values (negative, NaN, inf) are rejected
+  // (kInvalidInput). (Before issue 31 this was a confidence c in [0, 1] and
+  // one RefineOptions::NoiseModel::keypoint_sigma_px s: sigma_px = s / sqrt(c).)
+  std::array<double, kNumKeypoints> sigma_px;
   // Dimensions (h, w, l), metres: the dims head's output or known sizes.
   Dimensions dims;
   // Local orientation; absent means "unknown" (Refine then tries several yaws).
@@ -49,15 +60,16 @@ struct ObjectObservation {
 
   ObjectObservation() {
     uv_in_image.fill(Eigen::Vector2d::Zero());
-    confidence.fill(0.0);
+    sigma_px.fill(0.0);
   }
-  bool IsVisible(int keypoint) const { return confidence[keypoint] > 0.0; }
+  bool IsVisible(int keypoint) const { return sigma_px[keypoint] > 0.0; }
   int NumVisible() const;
 };
 
 // Why Lift() and Refine() cannot use `observation` with `cad_template`, in
 // one line naming the value; "" when they can. The one rule both apply:
-// dims finite and > 0; every confidence in [0, 1]; visible keypoints finite;
+// dims finite and > 0; every sigma_px 0 or in [kMinKeypointSigmaPx,
+// kMaxKeypointSigmaPx]; visible keypoints finite;
 // an orientation prior finite with sigma > 0; a 2D box finite with x2 > x1
 // and y2 > y1; the template passing CadTemplate::Check(). What each needs
 // beyond that it checks itself (Lift: a visible vertical pair; Refine: >= 1

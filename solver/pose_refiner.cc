@@ -318,6 +318,41 @@ bool CheckInputs(const ObjectObservation& observation,
   return false;
 }
 
+// RefineSummary::chi2, dof and residual_scale at `box` (the solution), from
+// summary->keypoint_residual_px (filled) and the projected box's rectangle.
+void FitStatistics(const ObjectObservation& observation,
+                   const Camera& camera,
+                   const RefineOptions& options,
+                   const Box3d& box,
+                   RefineSummary* summary) {
+  double chi2 = 0.0;
+  int residuals = 0;
+  for (int i = 0; i < kNumKeypoints; ++i) {
+    const double r = summary->keypoint_residual_px[i];
+    if (!observation.IsVisible(i) || r < 0.0) continue;
+    chi2 += std::pow(r / observation.sigma_px[i], 2);
+    residuals += 2;
+  }
+  if (options.noise.use_box_fit && observation.box2d && camera.has_image_size()) {
+    if (const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(box, camera)) {
+      const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
+          *observation.box2d, camera.image_width(), camera.image_height(), options.noise.border_margin_px);
+      const double sigma_v =
+          options.noise.box_sigma_v_px > 0.0 ? options.noise.box_sigma_v_px : options.noise.box_sigma_px;
+      for (int side = 0; side < 4; ++side) {
+        if (!inside[side]) continue;
+        chi2 += std::pow(((*rect)(side) - (*observation.box2d)(side)) / (side % 2 == 0 ? options.noise.box_sigma_px
+                                                                                        : sigma_v),
+                         2);
+        ++residuals;
+      }
+    }
+  }
+  summary->chi2 = chi2;
+  summary->dof = residuals - 4 - (options.priors.refine_dimensions ? 3 : 0);
+  summary->residual_scale = ResidualScale(summary->chi2, summary->dof);
+}
+
 bool RefineFromStarts(const ObjectObservation& observation,
                       const CadTemplate& cad_template,
                       const Camera& camera,
@@ -385,6 +420,7 @@ bool RefineFromStarts(const ObjectObservation& observation,
     summary.keypoint_residual_px[i] = residual;
     max_residual = std::max(max_residual, residual);
   }
+  FitStatistics(observation, camera, options, box, &summary);
   if (!summary.converged) result->quality_flags |= kQualityNotConverged;
   if (summary.num_visible_keypoints < options.quality.min_visible_keypoints) {
     result->quality_flags |= kQualityFewKeypoints;
@@ -453,7 +489,6 @@ void RefineOptions::Check() const {
   auto positive = [&](double v, const char* field) {
     require(std::isfinite(v) && v > 0.0, field, v);
   };
-  positive(noise.keypoint_sigma_px, "noise.keypoint_sigma_px");
   positive(noise.keypoint_huber, "noise.keypoint_huber");
   positive(noise.box_sigma_px, "noise.box_sigma_px");
   require(std::isfinite(noise.box_sigma_v_px) && noise.box_sigma_v_px >= 0.0, "noise.box_sigma_v_px",

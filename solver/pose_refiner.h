@@ -54,12 +54,10 @@ namespace keylift {
 struct RefineOptions {
   enum class Backend { kAuto, kTinySolver, kCeresProblem };
 
-  // How the observation is weighted: residuals are whitened by these sigmas
-  // and robust (Huber) beyond their thresholds.
+  // How the observation is weighted: residuals are whitened by their sigmas
+  // (each keypoint's is the observation's own, ObjectObservation::sigma_px;
+  // the box's are below) and robust (Huber) beyond their thresholds.
   struct NoiseModel {
-    // px: a keypoint's sigma at confidence 1 (keypoint_sigma_px / sqrt(c)
-    // at confidence c).
-    double keypoint_sigma_px = 1.0;
     // sigmas (whitened units): each keypoint block's own Huber threshold.
     double keypoint_huber = 2.0;
     // The 8 projected corners' bounding rectangle against the 2D box.
@@ -194,6 +192,22 @@ struct RefineSummary {
   double final_cost = 0.0;
   // Reprojection error (px) of each keypoint at the solution; -1 when not visible.
   std::array<double, kNumKeypoints> keypoint_residual_px;
+  // How well the refined box explains the measurements, at the solution:
+  //   chi2: the sum of squared whitened residuals of the visible keypoints
+  //     (keypoint_residual_px / sigma_px) and, with the box fit, of the 2D
+  //     box sides the border does not cut (the projected box's side against
+  //     the observation's, over noise.box_sigma_px or box_sigma_v_px); no
+  //     Huber weights, no priors;
+  //   dof: the number of those residuals (2 per keypoint, 1 per side) less
+  //     the free parameters (4, 7 with priors.refine_dimensions);
+  //   residual_scale: ResidualScale(chi2, dof) (solver/lifting.h), the factor
+  //     by which the covariance would have to widen for the residuals to be as
+  //     large as they are (1 at dof <= 0). RefineResult::covariance is not
+  //     widened by it; applying it is the caller's choice.
+  // Filled whenever the status is kOk.
+  double chi2 = 0.0;
+  int dof = 0;
+  double residual_scale = 1.0;
   std::string message;
 
   RefineSummary() { keypoint_residual_px.fill(-1.0); }

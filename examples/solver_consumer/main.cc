@@ -60,13 +60,12 @@ int main() {
                 keylift::kRearwindowBottomL, keylift::kHeadlightL, keylift::kHeadlightR}) {
     observation.uv_in_image[k] = camera.Project(truth.PointInCamera(cad.keypoints[k])) +
                                  Eigen::Vector2d(noise(rng), noise(rng));
-    observation.confidence[k] = 1.0;
+    observation.sigma_px[k] = 0.3;  // px, the noise above
   }
   observation.dims = truth.dims;
   observation.orientation = keylift::OrientationPrior{truth.Alpha() + 0.05, 0.15};
 
   keylift::RefineOptions options;
-  options.noise.keypoint_sigma_px = 0.3;
   options.covariance.compute = true;
   keylift::RefineResult result;
   if (!keylift::LiftAndRefine(observation, cad, camera, options, &result)) {

@@ -19,10 +19,8 @@ ResidualBlocks BuildResidualBlocks(const ObjectObservation& observation,
   blocks.Reserve<KeypointReprojectionError>(kNumKeypoints);
   for (int i = 0; i < kNumKeypoints; ++i) {
     if (!observation.IsVisible(i)) continue;
-    const double sigma =
-        options.noise.keypoint_sigma_px / std::sqrt(std::min(1.0, observation.confidence[i]));
     blocks.Add(KeypointReprojectionError(camera.projection(), cad_template.keypoints[i],
-                                         observation.uv_in_image[i], sigma),
+                                         observation.uv_in_image[i], observation.sigma_px[i]),
                options.noise.keypoint_huber);
   }
   if (options.noise.use_box_fit && observation.box2d) {

@@ -109,7 +109,7 @@ class ResidualBlocks {
   int num_residuals_ = 0;
 };
 
-// Keypoints (one block each, sigma noise.keypoint_sigma_px / sqrt(confidence),
+// Keypoints (one block each at the observation's sigma_px,
 // Huber), the box fit (sides cut by the border of the camera's image dropped,
 // Huber; CHECKs that the camera has an image size), the orientation,
 // ground-plane and (priors.refine_dimensions) dimension priors.

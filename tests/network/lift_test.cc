@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <random>
@@ -62,7 +63,7 @@ Car RandomCar(std::mt19937* rng, double noise_px) {
       obs.uv_in_image[k] =
           ProjectPoint(camera.projection(), point_in_cam) +
           noise_px * Eigen::Vector2d(normal(*rng), normal(*rng));
-      obs.confidence[k] = 1.0;
+      obs.sigma_px[k] = 1.0;
     } else {
       obs.uv_in_image[k] =
           Eigen::Vector2d(1000.0 * uniform(*rng), 400.0 * uniform(*rng));
@@ -70,11 +71,11 @@ Car RandomCar(std::mt19937* rng, double noise_px) {
   }
   const VerticalPair& forced = kVerticalPairs[(*rng)() % kNumVerticalPairs];
   for (int k : {forced.top, forced.bottom}) {
-    if (obs.confidence[k] > 0.0) continue;
+    if (obs.IsVisible(k)) continue;
     obs.uv_in_image[k] = ProjectPoint(camera.projection(),
                                       car.box.PointInCamera(t.keypoints[k])) +
                          noise_px * Eigen::Vector2d(normal(*rng), normal(*rng));
-    obs.confidence[k] = 1.0;
+    obs.sigma_px[k] = 1.0;
   }
   obs.dims = car.box.dims;
   const Eigen::Vector3d& location = car.box.location_in_cam;
@@ -168,7 +169,7 @@ TEST(DifferentiableLift, InvalidWithoutAUsableVerticalPair) {
   // The rest stay valid and must still equal the solver in the same batch.
   for (int i = 0; i < 4; ++i) {
     for (const VerticalPair& pair : kVerticalPairs) {
-      cars[i].observation.confidence[(i % 2 == 0) ? pair.top : pair.bottom] =
+      cars[i].observation.sigma_px[(i % 2 == 0) ? pair.top : pair.bottom] =
           0.0;
     }
   }
@@ -384,22 +385,25 @@ TEST(DifferentiableLift, GradientMatchesFiniteDifferences) {
 }
 
 // DifferentiableLiftFit against the solver's lift fit (fit_keypoints, no box
-// sides), with random per-keypoint confidences (weights = confidence, the
-// solver's sigma 1 / sqrt(confidence) px), without and with Huber.
+// sides), with random per-keypoint weights w (the solver's sigma_px
+// 1 / sqrt(w)), without and with Huber.
 TEST(DifferentiableLiftFit, EqualsTheSolversFit) {
   std::vector<Car> cars = RandomCars(60, 17);
   std::mt19937 rng(5);
-  std::uniform_real_distribution<double> confidence(0.2, 1.0);
-  for (Car& car : cars) {
+  std::uniform_real_distribution<double> weight(0.2, 1.0);
+  std::vector<std::array<double, kNumKeypoints>> weight_of(cars.size());
+  for (size_t i = 0; i < cars.size(); ++i) {
     for (int k = 0; k < kNumKeypoints; ++k) {
-      if (car.observation.IsVisible(k)) car.observation.confidence[k] = confidence(rng);
+      if (!cars[i].observation.IsVisible(k)) continue;
+      weight_of[i][k] = weight(rng);
+      cars[i].observation.sigma_px[k] = 1.0 / std::sqrt(weight_of[i][k]);
     }
   }
   const LiftInputs inputs(cars);
   torch::Tensor weights = torch::zeros({static_cast<int64_t>(cars.size()), kNumKeypoints}, torch::kDouble);
   for (size_t i = 0; i < cars.size(); ++i) {
     for (int k = 0; k < kNumKeypoints; ++k) {
-      if (cars[i].observation.IsVisible(k)) weights[i][k] = cars[i].observation.confidence[k];
+      if (cars[i].observation.IsVisible(k)) weights[i][k] = weight_of[i][k];
     }
   }
   const Camera camera = Camera::KittiDefault();

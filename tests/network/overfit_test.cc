@@ -532,13 +532,10 @@ TEST(DetectorTest, LiftFitMovesTheLiftAndLeansOnTheBox) {
       ++lifted;
       EXPECT_EQ(a[i].lift.keypoints_fitted, 0);
       fitted += b[i].lift.keypoints_fitted > 0;
-      const double smallest = SmallestUsedSigma(b[i]);
       // The fit's keypoint part widened by its residuals (lift_residual_scale).
       EXPECT_EQ(a[i].lift_residual_scale, 1.0);
       const double sigma = std::abs(b[i].lift.depth_m) *
-                           std::hypot(b[i].lift.relative_depth_sigma_per_px * std::min(smallest, 1e3) *
-                                          std::sqrt(b[i].lift_residual_scale),
-                                      h_sigma);
+                           std::hypot(b[i].lift.relative_depth_sigma * std::sqrt(b[i].lift_residual_scale), h_sigma);
       EXPECT_NEAR(b[i].lift_depth_sigma_m, sigma, 1e-9 * sigma);
       if (b[i].lift.keypoints_fitted > 0) {
         EXPECT_EQ(b[i].lift.depth_m, b[i].box.location_in_cam.z());
@@ -809,18 +806,15 @@ TEST(DetectorTest, FrameGroundWithoutRefinementRescalesTheFittedLifts) {
       ASSERT_EQ(b[i].lift_covariance.has_value(), b[i].has_box3d && b[i].lift.keypoints_fitted > 0);
       if (b[i].lift_covariance) {
         ++with_covariance;
-        const double smallest = SmallestUsedSigma(b[i]);
-        // The chi-square of the fit at the keypoint sigma unit, over 2 per
-        // keypoint and 1 per box side less the location's 3.
-        const double unit2 = std::pow(std::min(smallest, 1e3), 2);
-        EXPECT_NEAR(b[i].lift_chi2, (b[i].lift.fit_keypoint_chi2_per_px2 + b[i].lift.fit_box_chi2_per_px2) / unit2,
-                    1e-9 * b[i].lift_chi2);
+        // The chi-square of the fit (LiftResult::chi2), over 2 per keypoint
+        // and 1 per box side less the location's 3.
+        EXPECT_EQ(b[i].lift_chi2, b[i].lift.chi2);
         EXPECT_EQ(b[i].lift_dof, 2 * b[i].lift.keypoints_fitted + b[i].lift.fit_box_sides - 3);
         const double scale = b[i].lift_dof > 0 ? std::max(1.0, b[i].lift_chi2 / b[i].lift_dof) : 1.0;
         EXPECT_NEAR(b[i].lift_residual_scale, scale, 1e-12 * scale);
         widened += scale > 1.0;
         const Eigen::Vector3d& t = b[i].box.location_in_cam;
-        const Eigen::Matrix3d expected = unit2 * scale * b[i].lift.location_covariance_per_px2 +
+        const Eigen::Matrix3d expected = scale * b[i].lift.location_covariance +
                                          h_sigma * h_sigma * t * t.transpose();
         EXPECT_LT((b[i].lift_covariance->topLeftCorner<3, 3>() - expected).norm(), 1e-9 * expected.norm());
         EXPECT_NEAR((*b[i].lift_covariance)(3, 3), std::pow(b[i].orientation.sigma, 2), 1e-15);

@@ -139,21 +139,22 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   EXPECT_EQ(mean.pairs_combined, kNumVerticalPairs);
   EXPECT_LT((mean.box.location_in_cam - truth.location_in_cam).norm(), 1e-9);
   EXPECT_LT(std::abs(WrapAngle(mean.box.yaw - truth.yaw)), 1e-9);
-  EXPECT_LT(mean.relative_depth_sigma_per_px, tallest.relative_depth_sigma_per_px);
+  EXPECT_LT(mean.relative_depth_sigma, tallest.relative_depth_sigma);
   const VerticalPair& top_pair = kVerticalPairs[tallest.vertical_pair];
-  EXPECT_NEAR(tallest.relative_depth_sigma_per_px, std::sqrt(2.0) / tallest.pair_height_px, 1e-12);
+  // Observe() gives every keypoint sigma_px 1.
+  EXPECT_NEAR(tallest.relative_depth_sigma, std::sqrt(2.0) / tallest.pair_height_px, 1e-12);
 
   // Two pairs, each stretched by a different amount, one with less sure
   // points. Each line alone, and the combination: the depth and the location
   // are the means of the lines' weighted by (|K11| dY_p / K22)^2 /
-  // (1 / c_top + 1 / c_bottom) = (D_p h_p)^2 / (...), D_p the projective
+  // (sigma_top^2 + sigma_bottom^2) = (D_p h_p)^2 / (...), D_p the projective
   // depth, and yaw is the fixed point at the mean location.
   ObjectObservation two = obs;
-  two.confidence.fill(0.0);
+  two.sigma_px.fill(0.0);
   const int other = (tallest.vertical_pair + 1) % kNumVerticalPairs;
   const VerticalPair& other_pair = kVerticalPairs[other];
-  for (int j : {top_pair.top, top_pair.bottom, other_pair.top, other_pair.bottom}) two.confidence[j] = 1.0;
-  two.confidence[other_pair.bottom] = 0.25;
+  for (int j : {top_pair.top, top_pair.bottom, other_pair.top, other_pair.bottom}) two.sigma_px[j] = 1.0;
+  two.sigma_px[other_pair.bottom] = 2.0;
   two.uv_in_image[top_pair.top].y() -= 1.5;
   two.uv_in_image[other_pair.top].y() -= 4.0;
   const double t_z = camera.translation().z();
@@ -163,7 +164,7 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
     ObjectObservation alone = two;
     for (int q = 0; q < kNumVerticalPairs; ++q) {
       if (q == p) continue;
-      alone.confidence[kVerticalPairs[q].top] = alone.confidence[kVerticalPairs[q].bottom] = 0.0;
+      alone.sigma_px[kVerticalPairs[q].top] = alone.sigma_px[kVerticalPairs[q].bottom] = 0.0;
     }
     LiftResult one, one_combined;
     ASSERT_TRUE(Lift(alone, t, camera, LiftOptions(), &one));
@@ -174,8 +175,8 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
     EXPECT_EQ(one_combined.box.location_in_cam, one.box.location_in_cam);
     EXPECT_EQ(one_combined.box.yaw, one.box.yaw);
     const VerticalPair& pair = kVerticalPairs[p];
-    const double variance = 1.0 / alone.confidence[pair.top] + 1.0 / alone.confidence[pair.bottom];
-    EXPECT_NEAR(one.relative_depth_sigma_per_px, std::sqrt(variance) / one.pair_height_px, 1e-12);
+    const double variance = std::pow(alone.sigma_px[pair.top], 2) + std::pow(alone.sigma_px[pair.bottom], 2);
+    EXPECT_NEAR(one.relative_depth_sigma, std::sqrt(variance) / one.pair_height_px, 1e-12);
     const double w = std::pow((one.depth_m + t_z) * one.pair_height_px, 2) / variance;
     weight_sum += w;
     depth_sum += w * one.depth_m;
@@ -186,7 +187,7 @@ TEST(Lift, CombinedPairsAreTheInverseVarianceMeanOfTheirLines) {
   ASSERT_TRUE(Lift(two, t, camera, combined, &both));
   EXPECT_EQ(both.pairs_combined, 2);
   EXPECT_NEAR(both.depth_m, depth_sum / weight_sum, 1e-9);
-  EXPECT_NEAR(both.relative_depth_sigma_per_px, (both.depth_m + t_z) / std::sqrt(weight_sum), 1e-12);
+  EXPECT_NEAR(both.relative_depth_sigma, (both.depth_m + t_z) / std::sqrt(weight_sum), 1e-12);
   Eigen::Vector3d location = Eigen::Vector3d::Zero();
   for (const auto& [w, p] : lines) {
     const VerticalPair& pair = kVerticalPairs[p];
@@ -227,7 +228,8 @@ double KeypointResidual(const ObjectObservation& obs, const CadTemplate& t, cons
   double sum = 0.0;
   for (int j = 0; j < kNumKeypoints; ++j) {
     if (!obs.IsVisible(j)) continue;
-    sum += obs.confidence[j] * (camera.Project(box.PointInCamera(t.keypoints[j])) - obs.uv_in_image[j]).squaredNorm();
+    sum += (camera.Project(box.PointInCamera(t.keypoints[j])) - obs.uv_in_image[j]).squaredNorm() /
+           (obs.sigma_px[j] * obs.sigma_px[j]);
   }
   return sum;
 }
@@ -249,21 +251,22 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
   EXPECT_EQ(fitted.fit_box_sides, 0);
   EXPECT_EQ(boxed.fit_box_sides, 4);  // the box lies inside the image
   for (const LiftResult* r : {&fitted, &boxed}) {
-    EXPECT_LT(r->fit_keypoint_chi2_per_px2, 1e-12);
-    EXPECT_LT(r->fit_box_chi2_per_px2, 1e-12);
+    EXPECT_LT(r->chi2, 1e-12);
+    EXPECT_EQ(r->dof, 2 * kNumKeypoints + r->fit_box_sides - 3);
+    EXPECT_EQ(r->residual_scale, 1.0);
     EXPECT_LT((r->box.location_in_cam - truth.location_in_cam).norm(), 1e-8);
     EXPECT_LT(std::abs(WrapAngle(r->box.yaw - truth.yaw)), 1e-9);
     EXPECT_NEAR(r->depth_m, truth.location_in_cam.z(), 1e-8);
   }
   // The depth sigma is the keypoints' alone, with or without the box
   // sides, and 14 keypoints are surer than one pair.
-  EXPECT_NEAR(boxed.relative_depth_sigma_per_px, fitted.relative_depth_sigma_per_px, 1e-12);
-  EXPECT_LT(fitted.relative_depth_sigma_per_px, 0.5 * pair.relative_depth_sigma_per_px);
+  EXPECT_NEAR(boxed.relative_depth_sigma, fitted.relative_depth_sigma, 1e-12);
+  EXPECT_LT(fitted.relative_depth_sigma, 0.5 * pair.relative_depth_sigma);
 
   // 1 px noise on every keypoint, 400 seeded draws at the same pose: the fit
   // has a lower reprojection error than the pair lift in every draw, a
   // smaller depth error on average, and its depth spread is its predicted
-  // sigma (per px of keypoint sigma at confidence 1, times the depth).
+  // sigma (at the keypoints' sigma_px of 1 px, times the depth).
   std::mt19937 rng(11);
   std::vector<int> all(kNumKeypoints);
   std::iota(all.begin(), all.end(), 0);
@@ -277,36 +280,37 @@ TEST(Lift, KeypointFitIsExactNoiseFreeAndBeatsThePairWithNoise) {
     EXPECT_LT(KeypointResidual(noisy, t, camera, fitted.box), KeypointResidual(noisy, t, camera, pair.box));
     // The reported chi-square is the whitened residual at the fitted box.
     const double chi2 = KeypointResidual(noisy, t, camera, fitted.box);
-    EXPECT_NEAR(fitted.fit_keypoint_chi2_per_px2, chi2, 1e-9 * chi2);
+    EXPECT_NEAR(fitted.chi2, chi2, 1e-9 * chi2);
+    EXPECT_EQ(fitted.dof, 2 * kNumKeypoints - 3);
+    EXPECT_EQ(fitted.residual_scale, ResidualScale(fitted.chi2, fitted.dof));
     reduced_chi2 += chi2 / (2 * kNumKeypoints - 3);
     const double dz = fitted.box.location_in_cam.z() - truth.location_in_cam.z();
     pair_error += std::abs(pair.box.location_in_cam.z() - truth.location_in_cam.z());
     fit_error += std::abs(dz);
     fit_z2 += dz * dz;
-    predicted += fitted.relative_depth_sigma_per_px * fitted.depth_m;
+    predicted += fitted.relative_depth_sigma * fitted.depth_m;
   }
   EXPECT_LT(fit_error, 0.5 * pair_error);
-  // 1 px noise at confidence 1: the reduced chi-square (3 of the 28
+  // 1 px noise at sigma_px 1: the reduced chi-square (3 of the 28
   // coordinates fit the location) averages 1.
   EXPECT_NEAR(reduced_chi2 / draws, 1.0, 0.05);
   const double spread = std::sqrt(fit_z2 / draws);
   EXPECT_NEAR(spread / (predicted / draws), 1.0, 0.15) << spread << " m against " << predicted / draws;
 }
 
-// LiftResult::fit_keypoint_chi2_per_px2 and fit_box_chi2_per_px2: the
-// whitened squared residuals at the fitted box, each keypoint at its own
-// confidence and each box side at its axis's sigma, without the Huber
-// weights the fit used.
+// LiftResult::chi2, dof and residual_scale: the whitened squared residuals at
+// the fitted box, each keypoint at its own sigma_px and each box side at its
+// axis's sigma, without the Huber weights the fit used.
 TEST(Lift, KeypointFitChiSquareIsTheWhitenedResidualAtTheFit) {
   const FrontLeftCar car;
   const auto& [camera, t, truth, obs] = car;
   std::mt19937 rng(23);
-  std::uniform_real_distribution<double> confidence(0.2, 1.0);
+  std::uniform_real_distribution<double> sigma(1.0, 2.2);
   std::normal_distribution<double> noise(0.0, 1.0);
   ObjectObservation noisy = obs;
   for (int j = 0; j < kNumKeypoints; ++j) {
-    noisy.confidence[j] = confidence(rng);
-    noisy.uv_in_image[j] += Eigen::Vector2d(noise(rng), noise(rng)) / std::sqrt(noisy.confidence[j]);
+    noisy.sigma_px[j] = sigma(rng);
+    noisy.uv_in_image[j] += Eigen::Vector2d(noise(rng), noise(rng)) * noisy.sigma_px[j];
   }
   *noisy.box2d += Eigen::Vector4d(1.5, -0.4, -2.0, 0.6);
   LiftOptions o = KeypointFit();
@@ -317,14 +321,15 @@ TEST(Lift, KeypointFitChiSquareIsTheWhitenedResidualAtTheFit) {
   ASSERT_TRUE(Lift(noisy, t, camera, o, &r)) << r.message;
   ASSERT_EQ(r.fit_box_sides, 4);
   const double keypoints = KeypointResidual(noisy, t, camera, r.box);
-  EXPECT_NEAR(r.fit_keypoint_chi2_per_px2, keypoints, 1e-9 * keypoints);
   const Eigen::Vector4d rect = *ProjectedRectangle(r.box, camera);
   double box = 0.0;
   for (int side = 0; side < 4; ++side) {
     box += std::pow((rect(side) - (*noisy.box2d)(side)) / (side % 2 == 0 ? 2.0 : 0.7), 2);
   }
-  EXPECT_NEAR(r.fit_box_chi2_per_px2, box, 1e-9 * box);
+  EXPECT_NEAR(r.chi2, keypoints + box, 1e-9 * (keypoints + box));
   EXPECT_GT(box, 0.1);
+  EXPECT_EQ(r.dof, 2 * kNumKeypoints + 4 - 3);
+  EXPECT_EQ(r.residual_scale, std::max(1.0, r.chi2 / r.dof));
 }
 
 TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
@@ -366,7 +371,7 @@ TEST(Lift, KeypointFitLeansOnTheBoxSidesAtTheirSigma) {
 
 TEST(Lift, KeypointFitWithHuberResistsAnOutlier) {
   // One keypoint 40 px off: plain least squares follows it, Huber's loss at
-  // 2 px (2 sigmas of these confidence-1 keypoints) much less; noise-free,
+  // 2 sigmas (2 px: these keypoints' sigma_px is 1) much less; noise-free,
   // both are exact.
   const FrontLeftCar car;
   const auto& [camera, t, truth, obs] = car;
@@ -403,8 +408,8 @@ TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
   ASSERT_TRUE(Lift(obs, t, camera, LiftOptions(), &pair));
   const VerticalPair& tallest = kVerticalPairs[pair.vertical_pair];
   ObjectObservation two = obs;
-  two.confidence.fill(0.0);
-  two.confidence[tallest.top] = two.confidence[tallest.bottom] = 1.0;
+  two.sigma_px.fill(0.0);
+  two.sigma_px[tallest.top] = two.sigma_px[tallest.bottom] = 1.0;
   const LiftOptions fit = KeypointFit();
   LiftResult fitted;
   ASSERT_TRUE(Lift(two, t, camera, fit, &fitted));
@@ -437,7 +442,10 @@ TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
   EXPECT_EQ(kept.keypoints_fitted, 0);
   EXPECT_EQ(kept.box.location_in_cam, kept_pair.box.location_in_cam);
   EXPECT_EQ(kept.depth_m, kept_pair.depth_m);
-  EXPECT_EQ(kept.relative_depth_sigma_per_px, kept_pair.relative_depth_sigma_per_px);
+  EXPECT_EQ(kept.relative_depth_sigma, kept_pair.relative_depth_sigma);
+  EXPECT_EQ(kept.chi2, 0.0);
+  EXPECT_EQ(kept.dof, 0);
+  EXPECT_EQ(kept.residual_scale, 1.0);
 }
 
 TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
@@ -450,13 +458,13 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
   LiftResult r;
 
   ObjectObservation none = good;
-  none.confidence.fill(0.0);
+  none.sigma_px.fill(0.0);
   EXPECT_FALSE(Lift(none, t, camera, LiftOptions(), &r));
   EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
   EXPECT_FALSE(r.message.empty());
 
   ObjectObservation one = none;
-  one.confidence[kWindshieldTopL] = 1.0;
+  one.sigma_px[kWindshieldTopL] = 1.0;
   EXPECT_FALSE(Lift(one, t, camera, LiftOptions(), &r));
   EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
 
@@ -478,10 +486,11 @@ TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
     EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
   }
 
-  // Confidence outside [0, 1] is a caller error, not "more visible".
-  for (double confidence : {1.5, -0.5}) {
+  // A sigma_px that is negative, not finite or outside [kMinKeypointSigmaPx,
+  // kMaxKeypointSigmaPx] is a caller error, not "not visible".
+  for (double sigma : {-0.5, 1e-9, 1e7, std::nan(""), std::numeric_limits<double>::infinity()}) {
     ObjectObservation bad = good;
-    bad.confidence[kWheelRr] = confidence;
+    bad.sigma_px[kWheelRr] = sigma;
     EXPECT_FALSE(Lift(bad, t, camera, LiftOptions(), &r));
     EXPECT_EQ(r.status, LiftStatus::kInvalidInput);
     EXPECT_NE(r.message.find("wheel_rr"), std::string::npos) << r.message;

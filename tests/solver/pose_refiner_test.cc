@@ -24,6 +24,7 @@ using testing::MakeBox;
 using testing::NearestKeypoints;
 using testing::Observe;
 using testing::SedanTemplate;
+using testing::WithSigma;
 
 double YawError(double a, double b) { return std::abs(WrapAngle(a - b)); }
 
@@ -67,13 +68,12 @@ TEST_F(PoseRefinerTest, NoiseFreeRoundTripRecoversThePose) {
 TEST_F(PoseRefinerTest, BackendsReachTheSameMinimumUnderNoise) {
   for (int trial = 0; trial < 30; ++trial) {
     const Box3d truth = MakeBox(-3.0 + 0.2 * trial, 10.0 + trial, 0.1 * trial);
-    ObjectObservation obs =
-        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 2.0, &rng_);
+    ObjectObservation obs = WithSigma(
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 2.0, &rng_), 2.0);
     obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
-    obs.uv_in_image[obs.confidence[0] > 0 ? 0 : 13] += Eigen::Vector2d(30, -20);  // an outlier
+    obs.uv_in_image[obs.IsVisible(0) ? 0 : 13] += Eigen::Vector2d(30, -20);  // an outlier
     RefineOptions tiny, ceres_problem;
     tiny.solver.backend = RefineOptions::Backend::kTinySolver;
-    tiny.noise.keypoint_sigma_px = ceres_problem.noise.keypoint_sigma_px = 2.0;
     // Tight tolerances: the question is whether both minimise the same cost.
     tiny.solver.function_tolerance = ceres_problem.solver.function_tolerance = 1e-14;
     ceres_problem.solver.backend = RefineOptions::Backend::kCeresProblem;
@@ -93,11 +93,10 @@ TEST_F(PoseRefinerTest, DefaultTolerancesStopWithinNoiseOfTheOptimum) {
   std::uniform_real_distribution<double> x(-8, 8), z(8, 45), yaw(-kPi, kPi);
   for (int trial = 0; trial < 100; ++trial) {
     const Box3d truth = MakeBox(x(rng_), z(rng_), yaw(rng_));
-    ObjectObservation obs =
-        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 0.5, &rng_);
+    ObjectObservation obs = WithSigma(
+        Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9), 0.5, &rng_), 0.5);
     obs.orientation = OrientationPrior{truth.Alpha() + 0.1, 0.17};
     RefineOptions fast, tight;
-    fast.noise.keypoint_sigma_px = tight.noise.keypoint_sigma_px = 0.5;
     fast.covariance.compute = true;
     tight.solver.function_tolerance = 1e-15;
     tight.solver.parameter_tolerance = 1e-14;
@@ -199,13 +198,13 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   };
 
   ObjectObservation none = good;
-  none.confidence.fill(0.0);
+  none.sigma_px.fill(0.0);
   EXPECT_FALSE(LiftAndRefine(none, template_, camera_, options, &r));
   EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
   expect_clean(r);
 
   ObjectObservation one = none;
-  one.confidence[kWheelFl] = 1.0;
+  one.sigma_px[kWheelFl] = 1.0;
   EXPECT_FALSE(LiftAndRefine(one, template_, camera_, options, &r));
   EXPECT_EQ(r.status, RefineStatus::kLiftFailed);
   EXPECT_EQ(r.lift.status, LiftStatus::kNoVisiblePair);
@@ -239,9 +238,9 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
     EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
   }
 
-  for (double confidence : {1.5, -0.5, std::nan("")}) {
+  for (double sigma : {-0.5, 1e-7, 2e6, std::nan(""), std::numeric_limits<double>::infinity()}) {
     ObjectObservation bad = good;
-    bad.confidence[kWheelFr] = confidence;
+    bad.sigma_px[kWheelFr] = sigma;
     EXPECT_FALSE(Refine(bad, template_, camera_, truth, options, &r));
     EXPECT_EQ(r.status, RefineStatus::kInvalidInput);
     EXPECT_NE(r.summary.message.find("wheel_fr"), std::string::npos) << r.summary.message;
@@ -293,7 +292,7 @@ TEST_F(PoseRefinerTest, DegenerateAndBadInputsGiveStatusNeverNaN) {
   }
 
   RefineOptions bad_options;
-  bad_options.noise.keypoint_sigma_px = -1.0;
+  bad_options.noise.keypoint_huber = -1.0;
   EXPECT_THROW(LiftAndRefine(good, template_, camera_, bad_options, &r), std::invalid_argument);
 }
 
@@ -544,6 +543,74 @@ TEST_F(PoseRefinerTest, CustomPriorReachesBothBackendsAndTheCovariance) {
 // different focal length and image size), and uneven work (a third of the
 // objects without an orientation prior take 4 yaw starts): every thread count
 // gives the serial results, in order.
+// RefineSummary::chi2, dof and residual_scale: the whitened squared residuals
+// of the keypoints (at their own sigma_px) and the uncut box sides at the
+// solution, without Huber weights or priors; both back ends agree, and with
+// noise at the stated sigmas the reduced chi-square averages 1.
+TEST_F(PoseRefinerTest, SummaryReportsTheChiSquareAtTheSolution) {
+  std::uniform_real_distribution<double> sigma(0.5, 3.0);
+  const Box3d truth = MakeBox(2.0, 18.0, 0.6);
+  ObjectObservation obs = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 10), 1.0, &rng_);
+  for (double& s : obs.sigma_px) {
+    if (s > 0.0) s = sigma(rng_);
+  }
+  obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
+  *obs.box2d += Eigen::Vector4d(2.0, -1.0, 1.5, 0.5);
+  RefineOptions tiny, ceres_problem;
+  tiny.solver.backend = RefineOptions::Backend::kTinySolver;
+  ceres_problem.solver.backend = RefineOptions::Backend::kCeresProblem;
+  tiny.solver.function_tolerance = ceres_problem.solver.function_tolerance = 1e-14;
+  tiny.noise.box_sigma_v_px = ceres_problem.noise.box_sigma_v_px = 1.5;
+  RefineResult a, b;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, tiny, &a)) << a.summary.message;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, ceres_problem, &b)) << b.summary.message;
+  double chi2 = 0.0;
+  for (int j = 0; j < kNumKeypoints; ++j) {
+    if (!obs.IsVisible(j)) continue;
+    chi2 += (camera_.Project(a.box.PointInCamera(template_.keypoints[j])) - obs.uv_in_image[j]).squaredNorm() /
+            (obs.sigma_px[j] * obs.sigma_px[j]);
+  }
+  const Eigen::Vector4d rect = *ProjectedRectangle(a.box, camera_);
+  for (int side = 0; side < 4; ++side) chi2 += std::pow((rect(side) - (*obs.box2d)(side)) / (side % 2 ? 1.5 : 3.0), 2);
+  EXPECT_NEAR(a.summary.chi2, chi2, 1e-9 * chi2);
+  EXPECT_EQ(a.summary.dof, 2 * 10 + 4 - 4);
+  EXPECT_EQ(a.summary.residual_scale, ResidualScale(a.summary.chi2, a.summary.dof));
+  EXPECT_NEAR(b.summary.chi2, a.summary.chi2, 1e-6 * a.summary.chi2);
+  EXPECT_EQ(b.summary.dof, a.summary.dof);
+  // Without the box fit: the keypoints alone.
+  RefineOptions no_box = tiny;
+  no_box.noise.use_box_fit = false;
+  RefineResult c;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, no_box, &c));
+  EXPECT_EQ(c.summary.dof, 2 * 10 - 4);
+  // With refined dims the 3 dimensions are parameters too.
+  RefineOptions dims = ceres_problem;
+  dims.priors.refine_dimensions = true;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, dims, &c));
+  EXPECT_EQ(c.summary.dof, 2 * 10 + 4 - 7);
+
+  // Noise at each keypoint's sigma_px: chi2 / dof averages 1 (12 keypoints,
+  // dof 20, no box term; the orientation prior's information biases it by at
+  // most 1 / 20).
+  double reduced = 0.0;
+  const int trials = 200;
+  std::normal_distribution<double> noise(0.0, 1.0);
+  for (int trial = 0; trial < trials; ++trial) {
+    ObjectObservation noisy = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 12));
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      if (!noisy.IsVisible(j)) continue;
+      noisy.sigma_px[j] = sigma(rng_);
+      noisy.uv_in_image[j] += noisy.sigma_px[j] * Eigen::Vector2d(noise(rng_), noise(rng_));
+    }
+    noisy.orientation = obs.orientation;
+    RefineResult r;
+    ASSERT_TRUE(LiftAndRefine(noisy, template_, camera_, no_box, &r));
+    ASSERT_EQ(r.summary.dof, 20);
+    reduced += r.summary.chi2 / r.summary.dof;
+  }
+  EXPECT_NEAR(reduced / trials, 1.0, 0.1);
+}
+
 TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
   Eigen::Matrix<double, 3, 4> other_p = camera_.projection();
   other_p.topLeftCorner<2, 2>() *= 1.3;

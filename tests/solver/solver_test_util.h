@@ -62,7 +62,9 @@ inline std::vector<int> NearestKeypoints(const Box3d& box, const CadTemplate& t,
   return ids;
 }
 
-// Projects the chosen keypoints (noise sigma_px, seeded) and the box.
+// Projects the chosen keypoints (noise sigma_px, seeded) and the box; the
+// visible keypoints' ObjectObservation::sigma_px is 1 px (WithSigma sets
+// another).
 inline ObjectObservation Observe(const Box3d& box,
                                  const CadTemplate& t,
                                  const Camera& camera,
@@ -75,10 +77,18 @@ inline ObjectObservation Observe(const Box3d& box,
     Eigen::Vector2d uv = camera.Project(box.PointInCamera(t.keypoints[id]));
     if (sigma_px > 0.0) uv += sigma_px * Eigen::Vector2d(noise(*rng), noise(*rng));
     obs.uv_in_image[id] = uv;
-    obs.confidence[id] = 1.0;
+    obs.sigma_px[id] = 1.0;
   }
   obs.dims = box.dims;
   if (const auto rect = ProjectedRectangle(box, camera)) obs.box2d = *rect;
+  return obs;
+}
+
+// The observation with every visible keypoint's sigma_px = sigma_px.
+inline ObjectObservation WithSigma(ObjectObservation obs, double sigma_px) {
+  for (double& sigma : obs.sigma_px) {
+    if (sigma > 0.0) sigma = sigma_px;
+  }
   return obs;
 }
 
