@@ -10,7 +10,7 @@ the same process, memory and moment as the Python side) and as a separate
 program (tests/python/solver_peer.cc --repeat, a cross-check). The sides
 alternate `--rounds` times; medians of seconds per round. Cars: the
 Car labels of $KEYLIFT_DATA/kitti (real poses, CAD keypoints of the C++
-tests' sedan template, 1.5 px noise, ~70 % visible) or, without it, random
+tests' sedan template, 1.5 px noise, ~70 % visible, sigma_px 1.5 px / sqrt(U(0.3, 1))) or, without it, random
 poses. Prints a table and writes JSON.
 
   PYTHONPATH=build/python /usr/bin/python3 bench/python_bench.py \\
@@ -47,8 +47,8 @@ def kitti_cars(kitti, template, camera, max_cars, rng):
             box = keylift.Box3d(label["location"], label["dims"], label["yaw"])
             uv = camera.project(np.array([box.point_in_camera(k) for k in template.keypoints]))
             uv += rng.normal(0, 1.5, (14, 2))
-            confidence = rng.uniform(0.3, 1.0, 14) * (rng.random(14) < 0.7)
-            cars.append(dict(uv=uv, confidence=confidence, dims=label["dims"],
+            sigma_px = np.where(rng.random(14) < 0.7, 1.5 / np.sqrt(rng.uniform(0.3, 1.0, 14)), 0.0)
+            cars.append(dict(uv=uv, sigma_px=sigma_px, dims=label["dims"],
                              orientation=np.array([label["alpha"] + rng.normal(0, 0.1), 0.2]),
                              box2d=label["box2d"]))
             if len(cars) == max_cars:
@@ -78,10 +78,10 @@ def main():
         source = "random poses (KEYLIFT_DATA not set)"
     options = keylift.RefineOptions()
 
-    observations = [keylift.ObjectObservation(c["uv"], confidence=c["confidence"], dims=c["dims"],
+    observations = [keylift.ObjectObservation(c["uv"], sigma_px=c["sigma_px"], dims=c["dims"],
                                               orientation=c["orientation"], box2d=c["box2d"]) for c in cars]
     arrays = dict(keypoints=np.stack([c["uv"] for c in cars]), dims=np.stack([c["dims"] for c in cars]),
-                  confidence=np.stack([c["confidence"] for c in cars]),
+                  sigma_px=np.stack([c["sigma_px"] for c in cars]),
                   orientation=np.stack([c["orientation"] for c in cars]),
                   box2d=np.stack([c["box2d"] for c in cars]))
 
@@ -91,7 +91,7 @@ def main():
 
     def python_single_from_arrays():
         for c in cars:
-            obs = keylift.ObjectObservation(c["uv"], confidence=c["confidence"], dims=c["dims"],
+            obs = keylift.ObjectObservation(c["uv"], sigma_px=c["sigma_px"], dims=c["dims"],
                                             orientation=c["orientation"], box2d=c["box2d"])
             keylift.lift_and_refine(obs, template, camera, options)
 
@@ -102,7 +102,7 @@ def main():
 
     def cpp_in_process():
         t = keylift._time_cpp(cameras=camera, cad_templates=template, options=options, repeat=args.repeat, **{
-            k: arrays[k] for k in ("keypoints", "dims", "confidence", "orientation", "box2d")})
+            k: arrays[k] for k in ("keypoints", "dims", "sigma_px", "orientation", "box2d")})
         return statistics.median(t["single_s"]), statistics.median(t["batch_s"])
 
     timings = {k: [] for k in ("cpp_single", "cpp_batch", "peer_single", "peer_batch", "py_single",

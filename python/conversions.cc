@@ -103,10 +103,10 @@ ObjectObservation ObservationFromArrays(const ObservationRows& rows, const std::
   ObjectObservation observation;
   for (int i = 0; i < kNumKeypoints; ++i) {
     observation.uv_in_image[i] = Eigen::Vector2d(rows.keypoints[2 * i], rows.keypoints[2 * i + 1]);
-    const double confidence = rows.confidence ? rows.confidence[i] : 1.0;
+    const double sigma = rows.sigma_px ? rows.sigma_px[i] : rows.sigma_px_all;
     const bool visible = rows.visible ? rows.visible[i] != 0.0 : true;
-    // NaN confidence stays NaN (and is refused below) even when not visible.
-    observation.confidence[i] = visible || std::isnan(confidence) ? confidence : 0.0;
+    // A NaN sigma stays NaN (and is refused) even where not visible.
+    observation.sigma_px[i] = visible || std::isnan(sigma) ? sigma : 0.0;
   }
   observation.dims = Dimensions{rows.dims_hwl[0], rows.dims_hwl[1], rows.dims_hwl[2]};
   if (rows.bins != nullptr) {

@@ -48,7 +48,8 @@ py::array_t<double> ToVector(const Eigen::Ref<const Eigen::VectorXd>& vector);
 // One car's inputs as raw rows (pointers into the checked arrays above).
 struct ObservationRows {
   const double* keypoints = nullptr;    // [14, 2] px
-  const double* confidence = nullptr;   // [14] in [0, 1], 0 = not visible; null: all 1
+  const double* sigma_px = nullptr;     // [14] px, 0 = not visible; null: sigma_px_all on all
+  double sigma_px_all = 1.0;            // px, when sigma_px is null
   const double* visible = nullptr;      // [14] 0/1 (nonzero = visible); null: all visible
   const double* dims_hwl = nullptr;     // [3] m
   const double* orientation = nullptr;  // [2] (alpha, sigma) rad; null or all NaN: none
@@ -57,16 +58,17 @@ struct ObservationRows {
   const double* box2d = nullptr;        // [4] (x1, y1, x2, y2) px; null or all NaN: none
 };
 
-// The ObjectObservation of one car: confidence_i = confidence[i] where
-// visible[i] != 0, else 0. Values are not checked here (the template is not
-// known yet): CheckObservation does that where the observation is used.
+// The ObjectObservation of one car: sigma_px_i = sigma_px[i] (or
+// sigma_px_all) where visible[i] != 0, else 0 (not visible). Values are not
+// checked here (the template is not known yet): CheckObservation does that
+// where the observation is used.
 // Throws py::value_error, prefixed by `where` ("" or "car 3: "), for bad
 // orientation bins.
 ObjectObservation ObservationFromArrays(const ObservationRows& rows, const std::string& where);
 
 // Throws py::value_error(where + message) when ValidateObservation fails (NaN
-// in a visible keypoint, a confidence outside [0, 1], dims <= 0, a half-NaN
-// box, ...): Python callers get an exception naming the value instead of the
+// in a visible keypoint, a sigma_px outside [1e-6, 1e6] px, dims <= 0, a
+// half-NaN box, ...): Python callers get an exception naming the value instead of the
 // kInvalidInput status C++ callers get.
 void CheckObservation(const ObjectObservation& observation,
                       const CadTemplate& cad_template,

@@ -7,7 +7,7 @@
 //
 //   import keylift, numpy as np
 //   camera = keylift.Camera(721.5, 721.5, 609.6, 172.9, 1242, 375)
-//   obs = keylift.ObjectObservation(uv, confidence=np.ones(14), dims=(1.5, 1.6, 3.9))
+//   obs = keylift.ObjectObservation(uv, sigma_px=2.0, dims=(1.5, 1.6, 3.9))
 //   result = keylift.lift_and_refine(obs, template, camera)
 //   print(result.box, result.quality_flags)
 #include <pybind11/pybind11.h>

@@ -60,6 +60,27 @@ Dimensions DimsFromObject(const py::handle& object, const char* name) {
   return Dimensions{a.at(0), a.at(1), a.at(2)};
 }
 
+// A sigma_px argument: None (1 px on every visible keypoint), a number (that
+// on every one) or an array of `shape` (0 = not visible).
+struct SigmaArgument {
+  std::optional<DoubleArray> array;
+  double all = 1.0;
+};
+
+SigmaArgument SigmaFromObject(const py::handle& object,
+                              const std::vector<py::ssize_t>& shape,
+                              const char* shape_text) {
+  SigmaArgument sigma;
+  if (object.is_none()) return sigma;
+  const py::array raw = py::array::ensure(object);
+  if (raw && raw.ndim() == 0) {
+    sigma.all = AsDoubleArray(raw, "sigma_px", {}, "() or (14,)").data()[0];
+    return sigma;
+  }
+  sigma.array = AsDoubleArray(object, "sigma_px", shape, shape_text);
+  return sigma;
+}
+
 Eigen::Vector3d Vector3FromObject(const py::handle& object, const char* name) {
   const DoubleArray a = AsDoubleArray(object, name, {3}, "(3,)");
   return Eigen::Vector3d(a.at(0), a.at(1), a.at(2));
@@ -352,7 +373,7 @@ BatchItems PrepareBatch(const py::object& keypoints,
                            const py::object& dims,
                            const py::object& cad_templates,
                            const py::object& cameras,
-                           const py::object& confidence,
+                           const py::object& sigma_px,
                            const py::object& visible,
                            const py::object& orientation,
                            const py::object& orientation_bins,
@@ -364,7 +385,7 @@ BatchItems PrepareBatch(const py::object& keypoints,
   const DoubleArray uv = AsDoubleArray(keypoints, "keypoints", {-1, kNumKeypoints, 2}, "(N, 14, 2)");
   const py::ssize_t n = uv.shape(0);
   const DoubleArray hwl = AsDoubleArray(dims, "dims", {n, 3}, "(N, 3) = (h, w, l) per car");
-  const auto conf = AsOptionalDoubleArray(confidence, "confidence", {n, kNumKeypoints}, "(N, 14)");
+  const SigmaArgument sigma = SigmaFromObject(sigma_px, {n, kNumKeypoints}, "(N, 14) px, or a number");
   const auto vis = AsOptionalDoubleArray(visible, "visible", {n, kNumKeypoints}, "(N, 14)");
   const auto orient = AsOptionalDoubleArray(orientation, "orientation", {n, 2}, "(N, 2) = (alpha, sigma)");
   const auto bins = AsOptionalDoubleArray(orientation_bins, "orientation_bins", {n, -1}, "(N, num_bins)");
@@ -384,7 +405,8 @@ BatchItems PrepareBatch(const py::object& keypoints,
   for (py::ssize_t i = 0; i < n; ++i) {
     ObservationRows rows;
     rows.keypoints = uv.data() + i * 2 * kNumKeypoints;
-    rows.confidence = conf ? conf->data() + i * kNumKeypoints : nullptr;
+    rows.sigma_px = sigma.array ? sigma.array->data() + i * kNumKeypoints : nullptr;
+    rows.sigma_px_all = sigma.all;
     rows.visible = vis ? vis->data() + i * kNumKeypoints : nullptr;
     rows.dims_hwl = hwl.data() + 3 * i;
     rows.orientation = orient ? orient->data() + 2 * i : nullptr;
@@ -402,7 +424,7 @@ RefineBatchResult RunBatch(const py::object& keypoints,
                            const py::object& dims,
                            const py::object& cad_templates,
                            const py::object& cameras,
-                           const py::object& confidence,
+                           const py::object& sigma_px,
                            const py::object& visible,
                            const py::object& orientation,
                            const py::object& orientation_bins,
@@ -412,7 +434,7 @@ RefineBatchResult RunBatch(const py::object& keypoints,
                            const RefineOptions* options_or_null,
                            int num_threads) {
   const RefineOptions& options = options_or_null ? *options_or_null : DefaultRefineOptions();
-  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, confidence, visible, orientation,
+  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, sigma_px, visible, orientation,
                                         orientation_bins, box2d, template_ids, camera_ids, options, num_threads);
   ClearRecordedPriorErrors(options);
   RefineBatchResult out;
@@ -436,14 +458,14 @@ py::dict TimeCpp(const py::object& keypoints,
                  const py::object& dims,
                  const py::object& cad_templates,
                  const py::object& cameras,
-                 const py::object& confidence,
+                 const py::object& sigma_px,
                  const py::object& orientation,
                  const py::object& box2d,
                  const RefineOptions* options_or_null,
                  int repeat) {
   const RefineOptions& options = options_or_null ? *options_or_null : DefaultRefineOptions();
   const py::none none;
-  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, confidence, none, orientation,
+  const BatchItems batch = PrepareBatch(keypoints, dims, cad_templates, cameras, sigma_px, none, orientation,
                                         none, box2d, none, none, options, 1);
   std::vector<double> single, all;
   double checksum = 0.0;
@@ -468,19 +490,20 @@ py::dict TimeCpp(const py::object& keypoints,
 }
 
 ObjectObservation MakeObservation(const py::object& keypoints,
-                                  const py::object& confidence,
+                                  const py::object& sigma_px,
                                   const py::object& visible,
                                   const py::object& dims,
                                   const py::object& orientation,
                                   const py::object& box2d) {
   const DoubleArray uv = AsDoubleArray(keypoints, "keypoints", {kNumKeypoints, 2}, "(14, 2)");
-  const auto conf = AsOptionalDoubleArray(confidence, "confidence", {kNumKeypoints}, "(14,)");
+  const SigmaArgument sigma = SigmaFromObject(sigma_px, {kNumKeypoints}, "(14,) px, or a number");
   const auto vis = AsOptionalDoubleArray(visible, "visible", {kNumKeypoints}, "(14,)");
   const Dimensions d = DimsFromObject(dims, "dims");
   const double hwl[3] = {d.h, d.w, d.l};
   ObservationRows rows;
   rows.keypoints = uv.data();
-  rows.confidence = conf ? conf->data() : nullptr;
+  rows.sigma_px = sigma.array ? sigma.array->data() : nullptr;
+  rows.sigma_px_all = sigma.all;
   rows.visible = vis ? vis->data() : nullptr;
   rows.dims_hwl = hwl;
   std::optional<OrientationPrior> prior;
@@ -698,13 +721,13 @@ void BindSolver(py::module_& m) {
            });
 
   py::class_<ObjectObservation>(m, "ObjectObservation",
-                                "What a 2D pipeline says about one car: 14 keypoints, their confidence, dims, "
+                                "What a 2D pipeline says about one car: 14 keypoints, their pixel sigmas, dims, "
                                 "the orientation prior and the 2D box.")
-      .def(py::init(&MakeObservation), "keypoints"_a, "confidence"_a = py::none(), "visible"_a = py::none(),
+      .def(py::init(&MakeObservation), "keypoints"_a, "sigma_px"_a = py::none(), "visible"_a = py::none(),
            "dims"_a, "orientation"_a = py::none(), "box2d"_a = py::none(),
-           "keypoints: (14, 2) px, DESIGN order; confidence: (14,) in [0, 1] (0 = not visible; the "
-           "pixel sigma is RefineOptions.noise.keypoint_sigma_px / sqrt(confidence)), default 1; "
-           "visible: (14,) bool, default all (confidence is zeroed where not visible); dims (h, w, l) m; "
+           "keypoints: (14, 2) px, DESIGN order; sigma_px: (14,) each keypoint's pixel sigma (0 = not "
+           "visible; visible ones in [1e-6, 1e6] px), or one number for all, default 1 px; visible: "
+           "(14,) bool, default all (sigma_px is zeroed where not visible); dims (h, w, l) m; "
            "orientation: OrientationPrior, (alpha, sigma) or None; box2d: (x1, y1, x2, y2) px or None. "
            "Values are checked when the observation is used (lift/refine raise ValueError).")
       .def_property("uv_in_image", [](const ObjectObservation& o) {
@@ -715,12 +738,12 @@ void BindSolver(py::module_& m) {
              const DoubleArray a = AsDoubleArray(v, "uv_in_image", {kNumKeypoints, 2}, "(14, 2)");
              for (int i = 0; i < kNumKeypoints; ++i) o.uv_in_image[i] = Eigen::Vector2d(a.at(i, 0), a.at(i, 1));
            }, "(14, 2) px")
-      .def_property("confidence", [](const ObjectObservation& o) {
-             return ToVector(Eigen::Map<const Eigen::VectorXd>(o.confidence.data(), kNumKeypoints));
+      .def_property("sigma_px", [](const ObjectObservation& o) {
+             return ToVector(Eigen::Map<const Eigen::VectorXd>(o.sigma_px.data(), kNumKeypoints));
            }, [](ObjectObservation& o, const py::object& v) {
-             const DoubleArray a = AsDoubleArray(v, "confidence", {kNumKeypoints}, "(14,)");
-             for (int i = 0; i < kNumKeypoints; ++i) o.confidence[i] = a.at(i);
-           }, "(14,) in [0, 1]")
+             const DoubleArray a = AsDoubleArray(v, "sigma_px", {kNumKeypoints}, "(14,)");
+             for (int i = 0; i < kNumKeypoints; ++i) o.sigma_px[i] = a.at(i);
+           }, "(14,) px, 0 = not visible")
       .def_readwrite("dims", &ObjectObservation::dims)
       .def_readwrite("orientation", &ObjectObservation::orientation)
       .def_property("box2d", [](const ObjectObservation& o) -> py::object {
@@ -794,7 +817,6 @@ void BindSolver(py::module_& m) {
       .value("CERES_PROBLEM", RefineOptions::Backend::kCeresProblem);
   py::class_<RefineOptions::NoiseModel>(refine_options, "NoiseModel")
       .def(py::init<>())
-      .def_readwrite("keypoint_sigma_px", &RefineOptions::NoiseModel::keypoint_sigma_px)
       .def_readwrite("keypoint_huber", &RefineOptions::NoiseModel::keypoint_huber)
       .def_readwrite("use_box_fit", &RefineOptions::NoiseModel::use_box_fit)
       .def_readwrite("box_sigma_px", &RefineOptions::NoiseModel::box_sigma_px)
@@ -892,11 +914,13 @@ void BindSolver(py::module_& m) {
       .def_readonly("pair_depth_m", &LiftResult::pair_depth_m)
       .def_readonly("depth_m", &LiftResult::depth_m)
       .def_readonly("pairs_combined", &LiftResult::pairs_combined)
-      .def_readonly("relative_depth_sigma_per_px", &LiftResult::relative_depth_sigma_per_px)
+      .def_readonly("relative_depth_sigma", &LiftResult::relative_depth_sigma)
       .def_readonly("keypoints_fitted", &LiftResult::keypoints_fitted)
-      .def_property_readonly("location_covariance_per_px2", [](const LiftResult& r) { return ToArray(r.location_covariance_per_px2); }, "(3, 3)")
-      .def_readonly("fit_keypoint_chi2_per_px2", &LiftResult::fit_keypoint_chi2_per_px2)
-      .def_readonly("fit_box_chi2_per_px2", &LiftResult::fit_box_chi2_per_px2)
+      .def_property_readonly("location_covariance", [](const LiftResult& r) { return ToArray(r.location_covariance); },
+                             "(3, 3) m^2, the keypoint fit's (zero without fit_keypoints)")
+      .def_readonly("chi2", &LiftResult::chi2)
+      .def_readonly("dof", &LiftResult::dof)
+      .def_readonly("residual_scale", &LiftResult::residual_scale)
       .def_readonly("fit_box_sides", &LiftResult::fit_box_sides)
       .def_readonly("alpha_guessed", &LiftResult::alpha_guessed)
       .def("__repr__", [](const LiftResult& r) {
@@ -904,7 +928,8 @@ void BindSolver(py::module_& m) {
                return "LiftResult(status=" + std::string(LiftStatusName(r.status)) + ", message='" + r.message + "')";
              }
              return "LiftResult(status=ok, box=" + BoxRepr(r.box) + ", vertical_pair=" + std::to_string(r.vertical_pair) +
-                    ", depth_m=" + Num(r.depth_m) + ", keypoints_fitted=" + std::to_string(r.keypoints_fitted) + ")";
+                    ", depth_m=" + Num(r.depth_m) + ", keypoints_fitted=" + std::to_string(r.keypoints_fitted) +
+                    (r.keypoints_fitted > 0 ? ", chi2=" + Num(r.chi2) + ", dof=" + std::to_string(r.dof) : std::string()) + ")";
            });
   py::class_<RefineSummary>(m, "RefineSummary")
       .def_readonly("converged", &RefineSummary::converged)
@@ -916,13 +941,18 @@ void BindSolver(py::module_& m) {
       .def_property_readonly("keypoint_residual_px", [](const RefineSummary& s) {
              return ToVector(Eigen::Map<const Eigen::VectorXd>(s.keypoint_residual_px.data(), kNumKeypoints));
            }, "(14,) px at the solution, -1 where not visible")
+      .def_readonly("chi2", &RefineSummary::chi2)
+      .def_readonly("dof", &RefineSummary::dof)
+      .def_readonly("residual_scale", &RefineSummary::residual_scale)
       .def_readonly("message", &RefineSummary::message)
       .def("brief_report", &RefineSummary::BriefReport)
       .def("__repr__", [](const RefineSummary& s) {
              return "RefineSummary(converged=" + std::string(s.converged ? "True" : "False") + ", iterations=" +
                     std::to_string(s.iterations) + ", num_starts=" + std::to_string(s.num_starts) +
                     ", num_visible_keypoints=" + std::to_string(s.num_visible_keypoints) + ", initial_cost=" +
-                    Num(s.initial_cost) + ", final_cost=" + Num(s.final_cost) + ", message='" + s.message + "')";
+                    Num(s.initial_cost) + ", final_cost=" + Num(s.final_cost) + ", chi2=" + Num(s.chi2) +
+                    ", dof=" + std::to_string(s.dof) + ", residual_scale=" + Num(s.residual_scale) +
+                    ", message='" + s.message + "')";
            });
   py::class_<RefineResult>(m, "RefineResult")
       .def_readonly("status", &RefineResult::status)
@@ -978,6 +1008,15 @@ void BindSolver(py::module_& m) {
       .def_property_readonly("final_cost", [](const RefineBatchResult& b) {
              return BatchScalars<double>(b, [](const RefineResult& r) { return r.summary.final_cost; });
            })
+      .def_property_readonly("chi2", [](const RefineBatchResult& b) {
+             return BatchScalars<double>(b, [](const RefineResult& r) { return r.summary.chi2; });
+           }, "(N,) RefineSummary.chi2")
+      .def_property_readonly("dof", [](const RefineBatchResult& b) {
+             return BatchScalars<int32_t>(b, [](const RefineResult& r) { return r.summary.dof; });
+           })
+      .def_property_readonly("residual_scale", [](const RefineBatchResult& b) {
+             return BatchScalars<double>(b, [](const RefineResult& r) { return r.summary.residual_scale; });
+           })
       .def_property_readonly("iterations", [](const RefineBatchResult& b) {
              return BatchScalars<int32_t>(b, [](const RefineResult& r) { return r.summary.iterations; });
            })
@@ -1025,19 +1064,19 @@ void BindSolver(py::module_& m) {
         "lift() with options.lift, then refine(); status LIFT_FAILED (and result.lift says why) when the "
         "lift fails.");
   m.def("lift_and_refine_batch", &RunBatch, "keypoints"_a, "dims"_a, "cad_templates"_a, "cameras"_a,
-        "confidence"_a = py::none(), "visible"_a = py::none(), "orientation"_a = py::none(),
+        "sigma_px"_a = py::none(), "visible"_a = py::none(), "orientation"_a = py::none(),
         "orientation_bins"_a = py::none(), "box2d"_a = py::none(), "template_ids"_a = py::none(),
         "camera_ids"_a = py::none(), "options"_a = nullptr, "num_threads"_a = 1,
         "lift_and_refine of N cars on num_threads threads (0 = all cores), the GIL released.\n"
         "  keypoints (N, 14, 2) px; dims (N, 3) (h, w, l) m;\n"
         "  cad_templates: a CadTemplate or a list (one per car, or indexed by template_ids (N,));\n"
         "  cameras: a Camera or a list (one per car, or indexed by camera_ids (N,));\n"
-        "  confidence (N, 14) in [0, 1] (default 1); visible (N, 14) bool (default all);\n"
+        "  sigma_px (N, 14) px, 0 = not visible, or one number (default 1); visible (N, 14) bool (default all);\n"
         "  orientation (N, 2) (alpha, sigma) rad, a row of NaN = no prior; or orientation_bins (N, n);\n"
         "  box2d (N, 4) (x1, y1, x2, y2) px, a row of NaN = no box.\n"
         "Raises ValueError naming the car for an invalid observation. Returns a RefineBatchResult.");
   m.def("_time_cpp", &TimeCpp, "keypoints"_a, "dims"_a, "cad_templates"_a, "cameras"_a,
-        "confidence"_a = py::none(), "orientation"_a = py::none(), "box2d"_a = py::none(),
+        "sigma_px"_a = py::none(), "orientation"_a = py::none(), "box2d"_a = py::none(),
         "options"_a = nullptr, "repeat"_a = 1,
         "Benchmark hook (bench/python_bench.py): seconds of `repeat` rounds of one C++ LiftAndRefine per "
         "car and of LiftAndRefineBatch on 1 thread, inputs as lift_and_refine_batch's, prepared once.");

@@ -47,7 +47,6 @@ def main():
     library = keylift.load_templates(args.templates)
     rng = np.random.default_rng(args.seed)
     options = keylift.RefineOptions()
-    options.noise.keypoint_sigma_px = args.sigma
     options.covariance.compute = True
 
     print("%5s %-10s %8s %10s %10s %9s  %s" % ("line", "template", "depth m", "lift err", "refine err",
@@ -63,7 +62,7 @@ def main():
         visible = np.zeros(14, bool)
         visible[np.argsort(np.linalg.norm(points, axis=1))[:args.visible]] = True
         alpha = car["alpha"] + rng.normal(0.0, args.alpha_sigma)
-        observation = keylift.ObjectObservation(uv, visible=visible, dims=car["dims"],
+        observation = keylift.ObjectObservation(uv, sigma_px=args.sigma, visible=visible, dims=car["dims"],
                                                 orientation=(alpha, args.alpha_sigma), box2d=car["box2d"])
         result = keylift.lift_and_refine(observation, template, camera, options)
         z = car["location"][2]

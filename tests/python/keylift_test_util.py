@@ -34,37 +34,38 @@ def nearest_keypoints(box, template, n):
 
 
 def observe_arrays(box, template, camera, visible, sigma_px=0.0, rng=None):
-    """(uv (14, 2), confidence (14,), box2d (4,)) of a car at `box`, as the C++
-    Observe(): visible keypoints projected (plus noise), the projected box."""
+    """(uv (14, 2), sigma (14,), box2d (4,)) of a car at `box`, as the C++
+    Observe(): visible keypoints projected (plus noise of sigma_px), their
+    sigma (sigma_px, or 1 px without noise; 0 = not visible), the projected box."""
     uv = np.zeros((14, 2))
-    confidence = np.zeros(14)
+    sigma = np.zeros(14)
     points = np.array([box.point_in_camera(template.keypoints[i]) for i in visible])
     uv[visible] = camera.project(points)
     if sigma_px > 0:
         uv[visible] += sigma_px * rng.standard_normal((len(visible), 2))
-    confidence[visible] = 1.0
+    sigma[visible] = sigma_px if sigma_px > 0 else 1.0
     corners = camera.project(box.corners_in_camera())
     box2d = np.concatenate([corners.min(axis=0), corners.max(axis=0)])
-    return uv, confidence, box2d
+    return uv, sigma, box2d
 
 
 def observe(box, template, camera, visible, sigma_px=0.0, rng=None, alpha_sigma=None):
-    uv, confidence, box2d = observe_arrays(box, template, camera, visible, sigma_px, rng)
+    uv, sigma, box2d = observe_arrays(box, template, camera, visible, sigma_px, rng)
     orientation = None if alpha_sigma is None else (box.alpha(), alpha_sigma)
-    return keylift.ObjectObservation(uv, confidence=confidence, dims=box.dims,
+    return keylift.ObjectObservation(uv, sigma_px=sigma, dims=box.dims,
                                      orientation=orientation, box2d=box2d)
 
 
 def random_cars(n, seed, camera, template, sigma_px=1.0, num_visible=8):
     """n cars at random poses in front of the camera: a list of dicts with the
-    arrays of one observation (uv, confidence, dims, orientation, box2d)."""
+    arrays of one observation (uv, sigma_px, dims, orientation, box2d)."""
     rng = np.random.default_rng(seed)
     cars = []
     while len(cars) < n:
         box = make_box(rng.uniform(-12, 12), rng.uniform(6, 60), rng.uniform(-math.pi, math.pi))
         visible = nearest_keypoints(box, template, num_visible)
-        uv, confidence, box2d = observe_arrays(box, template, camera, visible, sigma_px, rng)
-        cars.append(dict(uv=uv, confidence=confidence, dims=np.array(SEDAN_DIMS),
+        uv, sigma, box2d = observe_arrays(box, template, camera, visible, sigma_px, rng)
+        cars.append(dict(uv=uv, sigma_px=sigma, dims=np.array(SEDAN_DIMS),
                          orientation=np.array([box.alpha() + rng.normal(0, 0.1), 0.2]),
                          box2d=box2d, truth=box))
     return cars
@@ -116,7 +117,7 @@ def write_peer_input(path, camera, template, cars, covariance=False, ground=Fals
         f.write("%d %d %d %d %d\n" % (covariance, ground, refine_dims, fit_keypoints, box_fit))
         f.write("%d\n" % len(cars))
         for car in cars:
-            values = list(car["uv"].ravel()) + list(car["confidence"]) + list(car["dims"])
+            values = list(car["uv"].ravel()) + list(car["sigma_px"]) + list(car["dims"])
             f.write(" ".join(r(float(x)) for x in values))
             o = car.get("orientation")
             f.write(" 1 %r %r" % (float(o[0]), float(o[1])) if o is not None else " 0 0 0")
@@ -142,9 +143,10 @@ def read_peer_output(path):
             rows.append(dict(status=int(v[0]), quality_flags=int(v[1]), location=np.array(x[2:5]),
                              dims=np.array(x[5:8]), yaw=x[8], converged=bool(int(v[9])),
                              iterations=int(v[10]), num_starts=int(v[11]), initial_cost=x[12],
-                             final_cost=x[13], residuals=np.array(x[14:28]),
-                             has_covariance=bool(int(v[28])),
-                             covariance=np.array(x[29:45]).reshape(4, 4),
-                             lift_status=int(v[45]), lift_location=np.array(x[46:49]),
-                             lift_yaw=x[49], lift_depth=x[50]))
+                             final_cost=x[13], chi2=x[14], dof=int(v[15]), residual_scale=x[16],
+                             residuals=np.array(x[17:31]), has_covariance=bool(int(v[31])),
+                             covariance=np.array(x[32:48]).reshape(4, 4),
+                             lift_status=int(v[48]), lift_location=np.array(x[49:52]),
+                             lift_yaw=x[52], lift_depth=x[53], lift_chi2=x[54], lift_dof=int(v[55]),
+                             lift_residual_scale=x[56]))
     return rows

@@ -15,7 +15,7 @@
 //   P(12 row-major) image_width image_height
 //   template: keypoints(14 x 3) mean_dims(h w l) vertical_pairs(4 x 2)
 //   options: covariance ground refine_dims fit_keypoints box_fit (0/1 each)
-//   N, then per car: uv(14 x 2) confidence(14) dims(3)
+//   N, then per car: uv(14 x 2) sigma_px(14) dims(3)
 //     has_orientation alpha sigma has_box x1 y1 x2 y2
 #include <algorithm>
 #include <chrono>
@@ -82,7 +82,7 @@ Input ReadInput(const std::string& path) {
       o.uv_in_image[k].x() = Read<double>(in, "u");
       o.uv_in_image[k].y() = Read<double>(in, "v");
     }
-    for (int k = 0; k < kNumKeypoints; ++k) o.confidence[k] = Read<double>(in, "confidence");
+    for (int k = 0; k < kNumKeypoints; ++k) o.sigma_px[k] = Read<double>(in, "sigma_px");
     o.dims.h = Read<double>(in, "h");
     o.dims.w = Read<double>(in, "w");
     o.dims.l = Read<double>(in, "l");
@@ -109,6 +109,9 @@ void WriteResult(std::FILE* out, const RefineResult& r) {
   std::fprintf(out, " %d %d %d", r.summary.converged ? 1 : 0, r.summary.iterations, r.summary.num_starts);
   g(r.summary.initial_cost);
   g(r.summary.final_cost);
+  g(r.summary.chi2);
+  std::fprintf(out, " %d", r.summary.dof);
+  g(r.summary.residual_scale);
   for (double v : r.summary.keypoint_residual_px) g(v);
   std::fprintf(out, " %d", r.covariance ? 1 : 0);
   for (int j = 0; j < 16; ++j) g(r.covariance ? (*r.covariance)(j / 4, j % 4) : 0.0);
@@ -116,6 +119,9 @@ void WriteResult(std::FILE* out, const RefineResult& r) {
   for (int j = 0; j < 3; ++j) g(r.lift.box.location_in_cam[j]);
   g(r.lift.box.yaw);
   g(r.lift.depth_m);
+  g(r.lift.chi2);
+  std::fprintf(out, " %d", r.lift.dof);
+  g(r.lift.residual_scale);
   std::fprintf(out, "\n");
 }
 

@@ -16,22 +16,22 @@ class ErrorTest(unittest.TestCase):
     truth = make_box(1.0, 15.0, 0.4)
 
     def arrays(self):
-        uv, confidence, box2d = observe_arrays(self.truth, self.template, self.camera,
+        uv, sigma_px, box2d = observe_arrays(self.truth, self.template, self.camera,
                                                nearest_keypoints(self.truth, self.template, 8))
-        return uv, confidence, box2d
+        return uv, sigma_px, box2d
 
     def obs(self, **changes):
-        uv, confidence, box2d = self.arrays()
-        args = dict(keypoints=uv, confidence=confidence, dims=self.truth.dims, orientation=(0.3, 0.2), box2d=box2d)
+        uv, sigma_px, box2d = self.arrays()
+        args = dict(keypoints=uv, sigma_px=sigma_px, dims=self.truth.dims, orientation=(0.3, 0.2), box2d=box2d)
         args.update(changes)
         return keylift.ObjectObservation(**args)
 
     def test_wrong_shapes(self):
-        uv, confidence, box2d = self.arrays()
+        uv, sigma_px, box2d = self.arrays()
         with self.assertRaisesRegex(ValueError, r"keypoints: shape \(13, 2\) is not \(14, 2\)"):
             self.obs(keypoints=uv[:13])
-        with self.assertRaisesRegex(ValueError, r"confidence: shape \(14, 1\) is not \(14,\)"):
-            self.obs(confidence=confidence[:, None])
+        with self.assertRaisesRegex(ValueError, r"sigma_px: shape \(14, 1\) is not \(14,\) px, or a number"):
+            self.obs(sigma_px=sigma_px[:, None])
         with self.assertRaisesRegex(ValueError, r"box2d: shape \(3,\)"):
             self.obs(box2d=box2d[:3])
         with self.assertRaisesRegex(ValueError, r"dims: shape \(2,\)"):
@@ -49,7 +49,7 @@ class ErrorTest(unittest.TestCase):
         for name, value, pattern in (
                 ("keypoints", np.zeros((n, 14, 3)), r"keypoints: shape \(5, 14, 3\) is not \(N, 14, 2\)"),
                 ("dims", np.ones((n - 1, 3)), r"dims: shape \(4, 3\) is not \(N, 3\)"),
-                ("confidence", np.ones((n, 13)), r"confidence: shape \(5, 13\)"),
+                ("sigma_px", np.ones((n, 13)), r"sigma_px: shape \(5, 13\)"),
                 ("orientation", np.ones((n, 3)), r"orientation: shape \(5, 3\)"),
                 ("box2d", np.ones(4), r"box2d: shape \(4,\)"),
                 ("camera_ids", np.array([0, 0, 0, 0, 1]), r"camera_ids\[4\] = 1 is not an index into cameras"),
@@ -61,18 +61,21 @@ class ErrorTest(unittest.TestCase):
             keylift.lift_and_refine_batch(**good, orientation=np.zeros((n, 2)), orientation_bins=np.ones((n, 72)))
 
     def test_nan_and_bad_values_name_the_value(self):
-        uv, confidence, box2d = self.arrays()
-        visible = int(np.flatnonzero(confidence)[0])
+        uv, sigma_px, box2d = self.arrays()
+        visible = int(np.flatnonzero(sigma_px)[0])
         bad_uv = uv.copy()
         bad_uv[visible, 1] = np.nan
         with self.assertRaisesRegex(ValueError, "keypoint %s is visible but not finite" % keylift.KEYPOINT_NAMES[visible]):
             keylift.lift(self.obs(keypoints=bad_uv), self.template, self.camera)
-        hidden = int(np.flatnonzero(confidence == 0)[0])
+        hidden = int(np.flatnonzero(sigma_px == 0)[0])
         ok_uv = uv.copy()
         ok_uv[hidden] = np.nan  # not visible: ignored
         self.assertTrue(keylift.lift_and_refine(self.obs(keypoints=ok_uv), self.template, self.camera).ok)
         cases = (
-            (dict(confidence=np.where(confidence > 0, 1.5, 0.0)), "confidence"),
+            (dict(sigma_px=np.where(sigma_px > 0, -1.0, 0.0)), "sigma"),
+            (dict(sigma_px=np.where(sigma_px > 0, 1e7, 0.0)), "sigma"),
+            (dict(sigma_px=np.where(sigma_px > 0, np.nan, 0.0)), "sigma"),
+            (dict(sigma_px=float("inf")), "sigma"),
             (dict(dims=(np.nan, 1.6, 3.9)), r"dimensions \(h, w, l\) = \(nan"),
             (dict(dims=(-1.5, 1.6, 3.9)), "dimensions"),
             (dict(orientation=(0.3, 0.0)), "sigma"),
@@ -92,7 +95,7 @@ class ErrorTest(unittest.TestCase):
             k = np.repeat(uv[None], 4, 0)
             k[2, visible, 0] = np.inf
             keylift.lift_and_refine_batch(k, np.tile(self.truth.dims.as_hwl(), (4, 1)), self.template,
-                                          self.camera, confidence=np.repeat(confidence[None], 4, 0))
+                                          self.camera, sigma_px=np.repeat(sigma_px[None], 4, 0))
         with self.assertRaisesRegex(ValueError, "orientation_bins"):
             keylift.lift_and_refine_batch(np.repeat(uv[None], 1, 0), np.ones((1, 3)), self.template,
                                           self.camera, orientation_bins=np.zeros((1, 72)))
@@ -119,8 +122,8 @@ class ErrorTest(unittest.TestCase):
         with self.assertRaisesRegex(ValueError, "num_yaw_starts"):
             keylift.lift_and_refine(obs, self.template, self.camera, options)
         options = keylift.RefineOptions()
-        options.noise.keypoint_sigma_px = float("nan")
-        with self.assertRaisesRegex(ValueError, "keypoint_sigma_px"):
+        options.noise.box_sigma_px = float("nan")
+        with self.assertRaisesRegex(ValueError, "box_sigma_px"):
             options.check()
         lift_options = keylift.LiftOptions()
         lift_options.min_depth_m = -1
@@ -132,13 +135,13 @@ class ErrorTest(unittest.TestCase):
             keylift.lift_and_refine(obs, self.template, self.camera, options)
 
     def test_wrong_dtype(self):
-        uv, confidence, _ = self.arrays()
+        uv, sigma_px, _ = self.arrays()
         with self.assertRaisesRegex(TypeError, r"keypoints: dtype <U\d+ is not a real number type"):
             self.obs(keypoints=uv.astype(str))
         with self.assertRaisesRegex(TypeError, "keypoints: dtype complex128"):
             self.obs(keypoints=uv.astype(complex))
-        with self.assertRaisesRegex(TypeError, "confidence: dtype object"):
-            self.obs(confidence=np.array([object()] * 14))
+        with self.assertRaisesRegex(TypeError, "sigma_px: dtype object"):
+            self.obs(sigma_px=np.array([object()] * 14))
         with self.assertRaisesRegex(TypeError, "keypoints: expected an array of shape \\(14, 2\\), got None"):
             self.obs(keypoints=None)
         with self.assertRaisesRegex(TypeError, "cameras: expected a Camera or a list of them"):
@@ -154,11 +157,11 @@ class ErrorTest(unittest.TestCase):
         cast = keylift.lift_and_refine(self.obs(keypoints=uv.astype(np.float32)), self.template, self.camera)
         np.testing.assert_array_equal(cast.box.location_in_cam, f32.box.location_in_cam)
         self.assertTrue(exact.ok)
-        as_bool = self.obs(confidence=confidence.astype(bool))
-        np.testing.assert_array_equal(as_bool.confidence, confidence)
+        as_bool = self.obs(sigma_px=sigma_px.astype(bool))
+        np.testing.assert_array_equal(as_bool.sigma_px, sigma_px)
 
     def test_non_contiguous_arrays_give_the_contiguous_result(self):
-        uv, confidence, box2d = self.arrays()
+        uv, sigma_px, box2d = self.arrays()
         expected = keylift.lift_and_refine(self.obs(), self.template, self.camera)
         strided = np.zeros((14, 4))
         strided[:, ::2] = uv
@@ -171,7 +174,7 @@ class ErrorTest(unittest.TestCase):
         big = np.zeros((n, 14, 2, 2))
         big[..., 0] = uv
         batch = keylift.lift_and_refine_batch(big[..., 0], np.tile(self.truth.dims.as_hwl(), (n, 1)).T.copy().T,
-                                              self.template, self.camera, confidence=np.tile(confidence, (n, 1)),
+                                              self.template, self.camera, sigma_px=np.tile(sigma_px, (n, 1)),
                                               orientation=np.tile([0.3, 0.2], (n, 1)),
                                               box2d=np.tile(box2d, (n, 1))[:, ::1])
         for i in range(n):

@@ -57,32 +57,32 @@ class LeakTest(unittest.TestCase):
 
     def setUp(self):
         truth = make_box(1.0, 15.0, 0.4)
-        self.uv, self.confidence, self.box2d = observe_arrays(truth, self.template, self.camera,
+        self.uv, self.sigma_px, self.box2d = observe_arrays(truth, self.template, self.camera,
                                                               nearest_keypoints(truth, self.template, 8))
         self.dims = truth.dims.as_hwl()
 
     def test_single_call_and_its_results(self):
         options = keylift.RefineOptions()
         options.covariance.compute = True
-        uv, confidence, dims, box2d = self.uv, self.confidence, self.dims, self.box2d
+        uv, sigma_px, dims, box2d = self.uv, self.sigma_px, self.dims, self.box2d
 
         def call():
-            obs = keylift.ObjectObservation(uv, confidence=confidence, dims=dims, orientation=(0.3, 0.2),
+            obs = keylift.ObjectObservation(uv, sigma_px=sigma_px, dims=dims, orientation=(0.3, 0.2),
                                             box2d=box2d)
             r = keylift.lift_and_refine(obs, self.template, self.camera, options)
             (r.box.location_in_cam, r.covariance, r.quality_flags, r.summary.keypoint_residual_px,
              r.lift.box, repr(r))
 
-        self.measure("lift_and_refine", call, [self.template, self.camera, options, uv, confidence, dims, box2d])
+        self.measure("lift_and_refine", call, [self.template, self.camera, options, uv, sigma_px, dims, box2d])
 
     def test_error_path(self):
         bad = self.uv.copy()
-        bad[np.flatnonzero(self.confidence)[0]] = np.nan
-        confidence = self.confidence
+        bad[np.flatnonzero(self.sigma_px)[0]] = np.nan
+        sigma_px = self.sigma_px
 
         def call():
             try:
-                keylift.lift(keylift.ObjectObservation(bad, confidence=confidence, dims=self.dims),
+                keylift.lift(keylift.ObjectObservation(bad, sigma_px=sigma_px, dims=self.dims),
                              self.template, self.camera)
             except ValueError:
                 pass
@@ -95,20 +95,20 @@ class LeakTest(unittest.TestCase):
             except TypeError:
                 pass
 
-        self.measure("error paths", call, [bad, confidence, self.template, self.camera])
+        self.measure("error paths", call, [bad, sigma_px, self.template, self.camera])
 
     def test_batch(self):
         n = 4
         keypoints = np.repeat(self.uv[None], n, 0)
         dims = np.tile(self.dims, (n, 1))
-        confidence = np.tile(self.confidence, (n, 1))
+        sigma_px = np.tile(self.sigma_px, (n, 1))
         cameras = [self.camera]
 
         def call():
-            b = keylift.lift_and_refine_batch(keypoints, dims, self.template, cameras, confidence=confidence)
+            b = keylift.lift_and_refine_batch(keypoints, dims, self.template, cameras, sigma_px=sigma_px)
             b.location_in_cam, b.yaw, b.covariance, b[0]
 
-        self.measure("lift_and_refine_batch", call, [keypoints, dims, confidence, cameras, self.template])
+        self.measure("lift_and_refine_batch", call, [keypoints, dims, sigma_px, cameras, self.template])
 
     def test_python_prior(self):
         def residuals(pose):
@@ -117,7 +117,7 @@ class LeakTest(unittest.TestCase):
         prior = keylift.PythonPosePrior(1, residuals)
         options = keylift.RefineOptions()
         options.priors.custom = [prior]
-        obs = keylift.ObjectObservation(self.uv, confidence=self.confidence, dims=self.dims, box2d=self.box2d,
+        obs = keylift.ObjectObservation(self.uv, sigma_px=self.sigma_px, dims=self.dims, box2d=self.box2d,
                                         orientation=(0.3, 0.2))
 
         def call():

@@ -15,7 +15,7 @@ TOLERANCE = 1e-12
 
 
 def observation(car):
-    return keylift.ObjectObservation(car["uv"], confidence=car["confidence"], dims=car["dims"],
+    return keylift.ObjectObservation(car["uv"], sigma_px=car["sigma_px"], dims=car["dims"],
                                      orientation=car.get("orientation"), box2d=car.get("box2d"))
 
 
@@ -37,6 +37,11 @@ class PeerTest(unittest.TestCase):
         close(py.summary.initial_cost, cpp["initial_cost"], "initial_cost")
         close(py.summary.final_cost, cpp["final_cost"], "final_cost")
         close(py.summary.keypoint_residual_px, cpp["residuals"], "residuals")
+        close(py.summary.chi2, cpp["chi2"], "chi2")
+        self.assertEqual(py.summary.dof, cpp["dof"], where)
+        close(py.summary.residual_scale, cpp["residual_scale"], "residual_scale")
+        close(py.lift.chi2, cpp["lift_chi2"], "lift chi2")
+        self.assertEqual(py.lift.dof, cpp["lift_dof"], where)
         self.assertEqual(py.summary.iterations, cpp["iterations"], where)
         self.assertEqual(py.summary.num_starts, cpp["num_starts"], where)
         self.assertEqual(py.covariance is not None, cpp["has_covariance"], where)
@@ -81,7 +86,7 @@ class PeerTest(unittest.TestCase):
         if not refine_from_lift:
             batch = keylift.lift_and_refine_batch(
                 np.stack([c["uv"] for c in cars]), np.stack([c["dims"] for c in cars]), self.template, camera,
-                confidence=np.stack([c["confidence"] for c in cars]),
+                sigma_px=np.stack([c["sigma_px"] for c in cars]),
                 orientation=np.stack([c["orientation"] if c.get("orientation") is not None else [np.nan] * 2
                                       for c in cars]),
                 box2d=np.stack([c["box2d"] if c.get("box2d") is not None else [np.nan] * 4 for c in cars]),
@@ -116,8 +121,8 @@ class PeerTest(unittest.TestCase):
                 box = keylift.Box3d(label["location"], label["dims"], label["yaw"])
                 points = np.array([box.point_in_camera(k) for k in self.template.keypoints])
                 uv = camera.project(points) + rng.normal(0, 1.5, (14, 2))
-                confidence = rng.uniform(0.3, 1.0, 14) * (rng.random(14) < 0.7)
-                cars.append(dict(uv=uv, confidence=confidence, dims=label["dims"],
+                sigma_px = np.where(rng.random(14) < 0.7, 1.5 / np.sqrt(rng.uniform(0.3, 1.0, 14)), 0.0)
+                cars.append(dict(uv=uv, sigma_px=sigma_px, dims=label["dims"],
                                  orientation=np.array([label["alpha"], 0.2]), box2d=label["box2d"]))
         self.assertGreater(len(cars), 300)
         self.assertGreater(self.compare(cars, camera, covariance=True), 250)

@@ -104,7 +104,6 @@ class LiftAndRefineTest(unittest.TestCase):
                       sigma_px=0.5, rng=np.random.default_rng(3), alpha_sigma=0.2)
         start = keylift.Box3d(truth.location_in_cam + np.array([0.3, 0.0, 1.0]), truth.dims, truth.yaw + 0.1)
         options = keylift.RefineOptions()
-        options.noise.keypoint_sigma_px = 0.5
         options.covariance.compute = True
         result = keylift.refine(obs, self.template, self.camera, start, options)
         self.assertTrue(result.ok)
@@ -138,6 +137,34 @@ class LiftAndRefineTest(unittest.TestCase):
         self.assertIsInstance(result.quality_flags, keylift.QualityFlag)
         self.assertEqual(keylift.quality_flags_to_string(int(result.quality_flags)), "few_keypoints")
 
+    def test_summary_chi2_at_the_stated_sigmas(self):
+        # Noise-free: chi2 ~ 0; noise at the stated sigma: reduced chi2 ~ 1 over many cars.
+        cars = random_cars(300, 17, self.camera, self.template, sigma_px=1.5)
+        options = keylift.RefineOptions()
+        options.noise.use_box_fit = False  # the box term's sigma is not the noise's
+        batch = keylift.lift_and_refine_batch(np.stack([c["uv"] for c in cars]), np.stack([c["dims"] for c in cars]),
+                                              self.template, self.camera,
+                                              sigma_px=np.stack([c["sigma_px"] for c in cars]),
+                                              orientation=np.stack([c["orientation"] for c in cars]),
+                                              options=options)
+        ok = batch.ok
+        self.assertGreater(ok.sum(), 250)
+        # The median of chi2 / dof with 12 degrees of freedom is 0.945 (a few
+        # cars refined to a wrong yaw would pull a mean).
+        reduced = np.median(batch.chi2[ok] / batch.dof[ok])
+        self.assertGreater(reduced, 0.8)
+        self.assertLess(reduced, 1.1)
+        np.testing.assert_array_equal(batch.dof[ok], 2 * 8 - 4)
+        np.testing.assert_allclose(batch.residual_scale[ok], np.maximum(1.0, batch.chi2[ok] / batch.dof[ok]))
+        truth = make_box(1.0, 15.0, 0.4)
+        exact = keylift.lift_and_refine(observe(truth, self.template, self.camera,
+                                                nearest_keypoints(truth, self.template, 8), alpha_sigma=0.2),
+                                        self.template, self.camera, options)
+        self.assertLess(exact.summary.chi2, 1e-12)
+        self.assertEqual(exact.summary.dof, 12)
+        self.assertEqual(exact.summary.residual_scale, 1.0)
+        self.assertIn("chi2=", repr(exact.summary))
+
     def test_box_fit_needs_an_image_size(self):
         truth = make_box(1.0, 20.0, 0.3)
         camera = keylift.Camera(self.camera.projection)  # no image size
@@ -155,11 +182,11 @@ class LiftAndRefineTest(unittest.TestCase):
         for car, cid in zip(cars, camera_ids):
             if cid == 1:  # re-observe with the second camera
                 from keylift_test_util import observe_arrays
-                car["uv"], car["confidence"], car["box2d"] = observe_arrays(
+                car["uv"], car["sigma_px"], car["box2d"] = observe_arrays(
                     car["truth"], self.template, second, nearest_keypoints(car["truth"], self.template, 8))
         args = dict(keypoints=np.stack([c["uv"] for c in cars]), dims=np.stack([c["dims"] for c in cars]),
                     cad_templates=self.template, cameras=[self.camera, second], camera_ids=camera_ids,
-                    confidence=np.stack([c["confidence"] for c in cars]),
+                    sigma_px=np.stack([c["sigma_px"] for c in cars]),
                     orientation=np.stack([c["orientation"] for c in cars]),
                     box2d=np.stack([c["box2d"] for c in cars]))
         serial = keylift.lift_and_refine_batch(**args, num_threads=1)
@@ -171,7 +198,7 @@ class LiftAndRefineTest(unittest.TestCase):
             np.testing.assert_array_equal(batch.quality_flags, serial.quality_flags)
         for i, (car, cid) in enumerate(zip(cars, camera_ids)):
             o = car["orientation"]
-            obs = keylift.ObjectObservation(car["uv"], confidence=car["confidence"], dims=car["dims"],
+            obs = keylift.ObjectObservation(car["uv"], sigma_px=car["sigma_px"], dims=car["dims"],
                                             orientation=None if np.isnan(o[0]) else o, box2d=car["box2d"])
             single = keylift.lift_and_refine(obs, self.template, [self.camera, second][cid])
             self.assertEqual(single.status, serial[i].status)
@@ -183,14 +210,14 @@ class LiftAndRefineTest(unittest.TestCase):
         self.assertTrue(np.isnan(serial.covariance).all())
         self.assertIn("40 cars", repr(serial))
 
-    def test_visible_mask_equals_zero_confidence(self):
+    def test_visible_mask_equals_zero_sigma(self):
         truth = make_box(-2.0, 14.0, 2.0)
         obs = observe(truth, self.template, self.camera, list(range(14)), alpha_sigma=0.2)
         visible = np.zeros(14, bool)
         visible[nearest_keypoints(truth, self.template, 7)] = True
         masked = keylift.ObjectObservation(obs.uv_in_image, visible=visible, dims=obs.dims,
                                            orientation=obs.orientation, box2d=obs.box2d)
-        zeroed = keylift.ObjectObservation(obs.uv_in_image, confidence=visible.astype(float), dims=obs.dims,
+        zeroed = keylift.ObjectObservation(obs.uv_in_image, sigma_px=visible.astype(float), dims=obs.dims,
                                            orientation=obs.orientation, box2d=obs.box2d)
         a = keylift.lift_and_refine(masked, self.template, self.camera)
         b = keylift.lift_and_refine(zeroed, self.template, self.camera)
