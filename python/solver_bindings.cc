@@ -726,7 +726,8 @@ void BindSolver(py::module_& m) {
       .def(py::init(&MakeObservation), "keypoints"_a, "sigma_px"_a = py::none(), "visible"_a = py::none(),
            "dims"_a, "orientation"_a = py::none(), "box2d"_a = py::none(),
            "keypoints: (14, 2) px, DESIGN order; sigma_px: (14,) each keypoint's pixel sigma (0 = not "
-           "visible; visible ones in [1e-6, 1e6] px), or one number for all, default 1 px; visible: "
+           "visible; visible ones in [1e-6, 1e6] px), or one number for every keypoint (all visible "
+           "unless `visible` says otherwise), default 1 px; visible: "
            "(14,) bool, default all (sigma_px is zeroed where not visible); dims (h, w, l) m; "
            "orientation: OrientationPrior, (alpha, sigma) or None; box2d: (x1, y1, x2, y2) px or None. "
            "Values are checked when the observation is used (lift/refine raise ValueError).")
@@ -1071,7 +1072,8 @@ void BindSolver(py::module_& m) {
         "  keypoints (N, 14, 2) px; dims (N, 3) (h, w, l) m;\n"
         "  cad_templates: a CadTemplate or a list (one per car, or indexed by template_ids (N,));\n"
         "  cameras: a Camera or a list (one per car, or indexed by camera_ids (N,));\n"
-        "  sigma_px (N, 14) px, 0 = not visible, or one number (default 1); visible (N, 14) bool (default all);\n"
+        "  sigma_px (N, 14) px, 0 = not visible, or one number for every keypoint (default 1 px);\n"
+        "  visible (N, 14) bool (default all; sigma_px is zeroed where not visible);\n"
         "  orientation (N, 2) (alpha, sigma) rad, a row of NaN = no prior; or orientation_bins (N, n);\n"
         "  box2d (N, 4) (x1, y1, x2, y2) px, a row of NaN = no box.\n"
         "Raises ValueError naming the car for an invalid observation. Returns a RefineBatchResult.");
