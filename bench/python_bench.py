@@ -8,7 +8,8 @@ measured twice: in this process (keylift._time_cpp: the same cars prepared
 once, the library's calls timed in C++; the ratios use it, since it sees
 the same process, memory and moment as the Python side) and as a separate
 program (tests/python/solver_peer.cc --repeat, a cross-check). The sides
-alternate `--rounds` times; medians of seconds per round. Cars: the
+alternate `--rounds` times; medians of seconds per round (and the ratio of
+the fastest rounds, the least disturbed on a shared machine). Cars: the
 Car labels of $KEYLIFT_DATA/kitti (real poses, CAD keypoints of the C++
 tests' sedan template, 1.5 px noise, ~70 % visible, sigma_px 1.5 px / sqrt(U(0.3, 1))) or, without it, random
 poses. Prints a table and writes JSON.
@@ -60,8 +61,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--peer", required=True, help="tests/python/python_solver_peer of the same build")
     parser.add_argument("--cars", type=int, default=1000)
-    parser.add_argument("--repeat", type=int, default=2, help="rounds per side per alternation")
-    parser.add_argument("--rounds", type=int, default=21, help="alternations of C++ and Python")
+    parser.add_argument("--repeat", type=int, default=1, help="rounds per side per alternation")
+    parser.add_argument("--rounds", type=int, default=41, help="alternations of C++ and Python")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
 
@@ -127,30 +128,55 @@ def main():
                     fn()
                     runs.append(time.perf_counter() - t0)
                 timings[key].append(statistics.median(runs))
+    # The batch's own cost, without the solver's: the same number of cars with
+    # no visible keypoint (each refused at once), C++ and Python alternating.
+    # It bounds the overhead from above: those cars are also re-validated to
+    # look for a message, which cars the solver accepts are not.
+    empty = dict(arrays, sigma_px=np.zeros((len(cars), 14)))
+    overhead = {"cpp": [], "py": []}
+    for _ in range(args.rounds):
+        overhead["cpp"].append(keylift._time_cpp(cameras=camera, cad_templates=template, options=options, repeat=1,
+                                                 **{k: empty[k] for k in ("keypoints", "dims", "sigma_px",
+                                                                          "orientation", "box2d")})["batch_s"][0])
+        t0 = time.perf_counter()
+        b = keylift.lift_and_refine_batch(cameras=camera, cad_templates=template, options=options, num_threads=1,
+                                          **empty)
+        b.location_in_cam, b.yaw, b.status
+        overhead["py"].append(time.perf_counter() - t0)
+    overhead_us = 1e6 * (statistics.median(overhead["py"]) - statistics.median(overhead["cpp"])) / len(cars)
     med = {k: statistics.median(v) for k, v in timings.items()}
+    # The fastest round of each: the least disturbed by the other jobs on a
+    # shared machine (a second view of the same ratios).
+    best = {k: min(v) for k, v in timings.items()}
     n = len(cars)
     rows = [
-        ("C++ LiftAndRefine, separate program (cross-check)", med["peer_single"], None, None),
-        ("C++ LiftAndRefineBatch, separate program (cross-check)", med["peer_batch"], None, None),
-        ("C++ LiftAndRefine, one call per car", med["cpp_single"], None, None),
-        ("Python lift_and_refine (prebuilt observations)", med["py_single"], med["py_single"] / med["cpp_single"], 1.5),
-        ("Python ObjectObservation(...) + lift_and_refine", med["py_single_arrays"],
-         med["py_single_arrays"] / med["cpp_single"], 1.5),
-        ("C++ LiftAndRefineBatch (1 thread)", med["cpp_batch"], None, None),
-        ("Python lift_and_refine_batch (1 thread, outputs read)", med["py_batch"], med["py_batch"] / med["cpp_batch"], 1.1),
+        ("C++ LiftAndRefine, separate program (cross-check)", "peer_single", None, None),
+        ("C++ LiftAndRefineBatch, separate program (cross-check)", "peer_batch", None, None),
+        ("C++ LiftAndRefine, one call per car", "cpp_single", None, None),
+        ("Python lift_and_refine (prebuilt observations)", "py_single", "cpp_single", 1.5),
+        ("Python ObjectObservation(...) + lift_and_refine", "py_single_arrays", "cpp_single", 1.5),
+        ("C++ LiftAndRefineBatch (1 thread)", "cpp_batch", None, None),
+        ("Python lift_and_refine_batch (1 thread, outputs read)", "py_batch", "cpp_batch", 1.1),
     ]
     print("keylift %s, %d cars: %s; medians of %d alternations x %d rounds" % (
         keylift.__version__, n, source, args.rounds, args.repeat))
-    print("%-58s %12s %8s %8s" % ("", "us per car", "ratio", "target"))
-    for name, seconds, ratio, target in rows:
-        print("%-58s %12.2f %8s %8s" % (name, 1e6 * seconds / n, "%.3f" % ratio if ratio else "",
-                                        "%.1fx" % target if target else ""))
+    print("%-58s %12s %8s %10s %8s" % ("", "us per car", "ratio", "ratio min", "target"))
+    for name, key, peer, target in rows:
+        print("%-58s %12.2f %8s %10s %8s" % (
+            name, 1e6 * med[key] / n, "%.3f" % (med[key] / med[peer]) if peer else "",
+            "%.3f" % (best[key] / best[peer]) if peer else "", "%.1fx" % target if target else ""))
     result = dict(version=keylift.__version__, cars=n, source=source, rounds=args.rounds, repeat=args.repeat,
                   seconds_per_round_median=med, timings=timings,
                   us_per_car={k: 1e6 * v / n for k, v in med.items()},
                   ratio_single=med["py_single"] / med["cpp_single"],
                   ratio_single_from_arrays=med["py_single_arrays"] / med["cpp_single"],
-                  ratio_batch=med["py_batch"] / med["cpp_batch"])
+                  ratio_batch=med["py_batch"] / med["cpp_batch"],
+                  ratio_min_single=best["py_single"] / best["cpp_single"],
+                  ratio_min_single_from_arrays=best["py_single_arrays"] / best["cpp_single"],
+                  ratio_min_batch=best["py_batch"] / best["cpp_batch"])
+    print("batch overhead bound (cars refused at once): %.3f us per car = %.1f %% of a C++ batch car" % (
+        overhead_us, 100 * overhead_us / (1e6 * med["cpp_batch"] / n)))
+    result["batch_overhead_us_per_car_bound"] = overhead_us
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
