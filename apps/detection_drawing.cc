@@ -22,7 +22,7 @@ bool PlaceLabel(const cv::Mat& canvas, const std::string& text, cv::Point anchor
   const int step = size.height + baseline + 1;
   for (int k : {0, 1, 2, 3, -1, -2, -3}) {
     cv::Point p(std::clamp(anchor.x, 0, std::max(0, canvas.cols - size.width)), anchor.y + k * step);
-    p.y = std::clamp(p.y, size.height, canvas.rows - baseline);
+    p.y = std::clamp(p.y, size.height, std::max(size.height, canvas.rows - baseline));
     const cv::Rect r(p.x, p.y - size.height, size.width, size.height + baseline);
     if (std::none_of(placed->begin(), placed->end(), [&](const cv::Rect& q) { return (q & r).area() > 0; })) {
       placed->push_back(r);

@@ -297,6 +297,15 @@ void NetworkConfig::Check() const {
           backbone.last_stage, "4 or 5");
   Require(backbone.freeze_at >= 0 && backbone.freeze_at <= backbone.last_stage, "backbone.freeze_at",
           backbone.freeze_at, "in [0, backbone.last_stage]");
+  if (backbone.freeze_at > 0 && backbone.norm == "batch") {
+    throw std::invalid_argument(
+        "network config: backbone.freeze_at = " + std::to_string(backbone.freeze_at) +
+        " with backbone.norm = batch (BatchNorm's statistics would still move in training: use frozen_batch)");
+  }
+  if (backbone.variant == "msra" && (d == 18 || d == 34)) {
+    throw std::invalid_argument("network config: backbone.variant = msra needs a bottleneck ResNet (depth 50 or "
+                                "101), not depth " + std::to_string(d));
+  }
   if (preprocess.channel_order != "rgb" && preprocess.channel_order != "bgr") {
     throw std::invalid_argument("network config: preprocess.channel_order = '" +
                                 preprocess.channel_order + "' (must be rgb or bgr)");

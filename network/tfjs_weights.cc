@@ -28,6 +28,14 @@ bool LittleEndianHost() {
   return first == 1;
 }
 
+// The string at config[key], or "" when absent; an error naming the file
+// when it is there and not a string.
+std::string StringOr(const json& object, const char* key, const std::string& path) {
+  if (!object.is_object() || !object.contains(key)) return "";
+  if (!object[key].is_string()) Fail(path, std::string(key) + " is not a string: " + util::JsonExcerpt(object[key]));
+  return object[key].get<std::string>();
+}
+
 std::vector<int> IntList(const json& config, const char* key) {
   std::vector<int> out;
   if (!config.contains(key) || !config[key].is_array()) return out;
@@ -43,11 +51,12 @@ TfjsLayer ParseLayer(const json& layer, const std::string& path) {
   }
   const json& config = layer["config"];
   TfjsLayer out;
-  out.name = config.value("name", layer.value("name", std::string()));
-  out.class_name = layer.value("class_name", std::string());
+  out.name = StringOr(config, "name", path);
+  if (out.name.empty()) out.name = StringOr(layer, "name", path);
+  out.class_name = StringOr(layer, "class_name", path);
   out.strides = IntList(config, "strides");
   out.kernel_size = IntList(config, "kernel_size");
-  if (config.contains("padding") && config["padding"].is_string()) out.padding = config["padding"];
+  out.padding = StringOr(config, "padding", path);
   if (config.contains("use_bias") && config["use_bias"].is_boolean()) out.use_bias = config["use_bias"];
   if (config.contains("epsilon")) {
     if (!config["epsilon"].is_number()) Fail(path, "layer " + out.name + ": epsilon is not a number");
@@ -84,7 +93,8 @@ ManifestEntry ParseEntry(const json& w, const std::string& path) {
   }
   ManifestEntry e;
   e.name = w["name"];
-  const std::string dtype = w.value("dtype", std::string("float32"));
+  std::string dtype = StringOr(w, "dtype", path);
+  if (dtype.empty()) dtype = "float32";
   if (dtype != "float32") Fail(path, e.name + ": dtype " + dtype + " (only float32 is read)");
   if (w.contains("quantization")) Fail(path, e.name + ": quantised weights are not supported");
   if (!w.contains("shape") || !w["shape"].is_array()) Fail(path, e.name + ": no shape array");
@@ -116,6 +126,7 @@ std::vector<char> ReadShards(const json& group, const fs::path& dir, const std::
     std::error_code ec;
     if (!fs::is_regular_file(shard, ec)) Fail(shard.string(), "missing shard (named in " + path + ")");
     std::ifstream in(shard, std::ios::binary);
+    if (!in) Fail(shard.string(), "cannot open the shard (named in " + path + ")");
     const std::vector<char> data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (in.bad()) Fail(shard.string(), "read error");
     bytes.insert(bytes.end(), data.begin(), data.end());
@@ -142,7 +153,7 @@ TfjsModel ReadTfjsModel(const std::string& model_json_path) {
   if (!LittleEndianHost()) Fail(model_json_path, "TF.js shards are little-endian; this host is not");
   const json root = util::ReadJsonFile(model_json_path, "TensorFlow.js model.json");
   if (!root.is_object()) Fail(model_json_path, "not a JSON object");
-  const std::string format = root.value("format", std::string());
+  const std::string format = StringOr(root, "format", model_json_path);
   if (format != "layers-model") {
     Fail(model_json_path, "format '" + format + "' (expected layers-model, a Keras model)");
   }

@@ -495,7 +495,7 @@ TrainSummary Train(const NetworkConfig& config, const TrainOptions& options) {
   std::string calibration_error;
   auto last_log = begin;
   int64_t images_since_log = 0;
-  const std::vector<torch::Tensor> parameters = net->parameters();
+  const std::vector<torch::Tensor>& parameters = trainable;  // frozen stages have no gradient
   if (start < total) {
     Loader loader(*source, train, start, total, rank);
     for (int64_t iteration = start; iteration < total; ++iteration) {

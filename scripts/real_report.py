@@ -7,7 +7,7 @@
 For the frames given (default: every frame with an image under KITTI_ROOT/training/image_2) it
 matches the result lines to the labelled Cars by 2D IoU >= 0.5, greedily by score (as keylift
 eval's pose errors do), and prints:
-  - cars found: labelled Cars with a match / labelled Cars;
+  - cars found: labelled Cars with a match at any score / labelled Cars;
   - the median ratio of predicted to true 2D box height, and of predicted to true depth z;
   - the median |depth error| in % of the true depth, and the share within 10 %;
   - false positives per frame: results scoring >= --min-score matching no labelled Car, Van or
@@ -76,8 +76,9 @@ def main():
                 used.add(best)
                 t = labelled[best]
                 heights.append((r["box2d"][3] - r["box2d"][1]) / (t["box2d"][3] - t["box2d"][1]))
-                depths.append(r["z"] / t["z"])
-                errors.append(abs(r["z"] - t["z"]) / t["z"])
+                if r["z"] > 0:  # 2D-only results (z = -1000) have no depth
+                    depths.append(r["z"] / t["z"])
+                    errors.append(abs(r["z"] - t["z"]) / t["z"])
                 r["match"] = t
             elif r["score"] >= a.min_score and not any(
                     iou(r["box2d"], t["box2d"]) >= 0.5 for t in truth if t["type"] in ("Car", "Van", "DontCare")):
@@ -90,7 +91,8 @@ def main():
             if t["z"] < 8.0 and t["truncated"] < 0.5:
                 match = next((r for r in results if r.get("match") is t), None)
                 near.append({"frame": i, "z": t["z"], "found": match is not None,
-                             "depth_error": None if match is None else (match["z"] - t["z"]) / t["z"]})
+                             "depth_error": None if match is None or match["z"] <= 0
+                             else (match["z"] - t["z"]) / t["z"]})
         found += len(used)
     med = lambda v: st.median(v) if v else float("nan")
     out = {"frames": len(ids), "cars": cars, "found": found,
@@ -108,7 +110,8 @@ def main():
     print("recall by depth: " + ", ".join(
         f"{lo:g}-{'' if hi == float('inf') else f'{hi:g}'} m {f}/{n}" for (lo, hi), (f, n) in zip(bins, by_depth)))
     for n in near:
-        e = "missed" if not n["found"] else f"depth error {100 * n['depth_error']:+.1f} %"
+        e = ("missed" if not n["found"] else "no depth" if n["depth_error"] is None
+             else f"depth error {100 * n['depth_error']:+.1f} %")
         print(f"near car {n['frame']} at {n['z']:.1f} m: {e}")
     if a.json:
         tmp = a.json + ".tmp"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package keylift needs. Idempotent: packages already
-# installed are skipped, so a second run does nothing and needs no network.
+# installed are skipped, so a second run installs nothing (it fetches the ImageNet
+# weights again only if the first fetch failed).
 #   bash scripts/setup.sh               # everything: build + test dependencies, libtorch
 #   bash scripts/setup.sh --no-network  # without libtorch (configure with -DKEYLIFT_WITH_NETWORK=OFF)
 # python3-torchvision is only used by one test (torchvision weights load into

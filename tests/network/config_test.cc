@@ -251,12 +251,15 @@ TEST(NetworkConfig, BackboneImportAndPreprocessSettings) {
   EXPECT_EQ(old.train.photometric.probability, 0.0);
   ExpectError(R"({"preprocess": {"channel_order": "grb"}})", {"tiny.json", "preprocess.channel_order", "grb"});
   ExpectError(R"({"preprocess": {"mean": [1, 2]}})", {"tiny.json", "preprocess.mean"});
-  ExpectError(R"({"preprocess": {"std": [1, 0, 1]}})", {"tiny.json", "preprocess.std", "0"});
-  ExpectError(R"({"preprocess": {"divisor": 0}})", {"tiny.json", "preprocess.divisor", "0"});
+  ExpectError(R"({"preprocess": {"std": [1, 0, 1]}})", {"tiny.json", "preprocess.std[] = 0.000000"});
+  ExpectError(R"({"preprocess": {"divisor": 0}})", {"tiny.json", "preprocess.divisor = 0.000000"});
   ExpectError(R"({"backbone": {"variant": "caffe"}})", {"tiny.json", "backbone.variant", "caffe"});
   ExpectError(R"({"backbone": {"last_stage": 3}})", {"tiny.json", "backbone.last_stage", "3"});
   ExpectError(R"({"backbone": {"last_stage": 4, "freeze_at": 5}})", {"tiny.json", "backbone.freeze_at", "5"});
-  ExpectError(R"({"backbone": {"norm_eps": 0}})", {"tiny.json", "backbone.norm_eps", "0"});
+  ExpectError(R"({"backbone": {"norm_eps": 0}})", {"tiny.json", "backbone.norm_eps = 0.000000"});
+  ExpectError(R"({"backbone": {"norm": "batch", "freeze_at": 2}})",
+              {"tiny.json", "backbone.freeze_at = 2 with backbone.norm = batch"});
+  ExpectError(R"({"backbone": {"depth": 18, "variant": "msra"}})", {"tiny.json", "msra", "depth 18"});
   ExpectError(R"({"train": {"photometric": {"blur_probability": 1.5}}})",
               {"tiny.json", "train.photometric.blur_probability", "1.5"});
   ExpectError(R"({"train": {"photometric": {"jpeg_quality_min": 0}}})",

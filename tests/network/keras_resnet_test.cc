@@ -151,7 +151,7 @@ TEST_F(KerasResnetTest, AWrongMappingMisclassifies) {
     const TfjsModel* model;
     const PreprocessConfig* preprocess;
   };
-  // (This file's convolution biases are all zero, so leaving them out changes
+  // (This file's convolution biases are zero, conv1's below 1e-8, so leaving them out changes
   // nothing here: FoldsConvolutionBiasesIntoBatchNorm checks the folding.)
   for (const Case& c : {Case{"rgb for bgr", model_, &rgb}, Case{"transposed kernels", &transposed, &bgr}}) {
     std::string report;
@@ -264,6 +264,14 @@ TEST(MsraResnet, StridesOnTheFirst1x1AndFreezesTheStagesAsked) {
   EXPECT_FALSE(params["layer1.2.conv3.weight"].requires_grad());
   EXPECT_TRUE(params["layer2.0.conv1.weight"].requires_grad());
   EXPECT_TRUE(params["layer3.5.conv2.weight"].requires_grad());
+  // Cut after res4, the FPN still gives the RPN five levels, P5 and P6 by pooling.
+  Fpn fpn(resnet->stage_channels(), 16);
+  const std::vector<torch::Tensor> p = fpn->forward(c);
+  ASSERT_EQ(p.size(), 5u);
+  EXPECT_EQ(p[0].sizes(), (std::vector<int64_t>{1, 16, 16, 24}));
+  EXPECT_EQ(p[3].sizes(), (std::vector<int64_t>{1, 16, 2, 3}));
+  EXPECT_EQ(p[4].sizes(), (std::vector<int64_t>{1, 16, 1, 2}));
+  EXPECT_TRUE(torch::equal(p[3], torch::max_pool2d(p[2], 1, 2, 0)));
   // The torchvision variant strides on the 3x3: the two place it differently.
   BackboneConfig tv = config;
   tv.variant = "torchvision";

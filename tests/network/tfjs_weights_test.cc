@@ -93,6 +93,10 @@ TEST(TfjsWeights, RefusesOtherDtypesQuantisationAndNonFiniteValues) {
   int32.replace(int32.rfind(f32), f32.size(), R"("dtype": "int32")");
   const std::string p1 = dir.Write("int32.json", int32);
   ExpectErrorContaining([&] { ReadTfjsModel(p1); }, "c/bias: dtype int32");
+  std::string numeric = text;
+  numeric.replace(numeric.rfind(f32), f32.size(), R"("dtype": 32)");
+  const std::string p0 = dir.Write("numeric.json", numeric);
+  ExpectErrorContaining([&] { ReadTfjsModel(p0); }, "numeric.json: dtype is not a string");
   const std::string p2 = dir.Write("q.json", ModelJson(R"(, "quantization": {"dtype": "uint8"})"));
   ExpectErrorContaining([&] { ReadTfjsModel(p2); }, "c/bias: quantised weights");
   std::vector<float> bad = Nine();
