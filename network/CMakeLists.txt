@@ -20,11 +20,12 @@ keylift_add_library(NAME network
     model_file.cc
     trainer.cc
     detector.cc
+    validation.cc
     distributed.cc
     process_group.cc
   PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detector.h distributed.h keylift_net.h lift.h
-    model_file.h ops.h roi_heads.h rpn.h trainer.h  # not process_group.h (the trainer's)
-  PUBLIC_LINK keylift::solver keylift::cad keylift::kitti keylift::synth
+    model_file.h ops.h roi_heads.h rpn.h trainer.h validation.h  # not process_group.h (the trainer's)
+  PUBLIC_LINK keylift::solver keylift::inference keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_LINK keylift::util nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(keylift_network PUBLIC ${TORCH_LIBRARIES})

@@ -11,37 +11,14 @@
 #include <opencv2/imgproc.hpp>
 #include <torch/torch.h>
 
-#include "kitti/box_overlap.h"
 #include "kitti/calib.h"
-#include "kitti/dataset.h"
-#include "kitti/evaluation.h"
-#include "kitti/image_sets.h"
-#include "kitti/keypoint_label.h"
 #include "network/data.h"
+#include "inference/from_heads.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "solver/geometry.h"
-#include "solver/residuals.h"
-#include "solver/plausibility.h"
 
 namespace keylift::network {
-namespace {
-
-// A box keylift's own readers accept (solver/plausibility.h): finite, within
-// 1e4 m, dims in (0, 100] m. A keypoints-only refinement of a car with few
-// visible keypoints can run off along the depth direction (measured: x =
-// -3e6 m on a held-out frame with --box-sigma 0); such a result is dropped for
-// the lifted box instead of being written.
-bool Plausible(const Box3d& b) {
-  for (int k = 0; k < 3; ++k) {
-    if (!(std::abs(b.location_in_cam[k]) <= limits::kMaxDistanceM)) return false;
-  }
-  return std::isfinite(b.yaw) && b.dims.h > 0 && b.dims.w > 0 && b.dims.l > 0 &&
-         b.dims.h <= limits::kMaxDimensionM && b.dims.w <= limits::kMaxDimensionM &&
-         b.dims.l <= limits::kMaxDimensionM;
-}
-
-}  // namespace
 
 void DetectorOptions::Check() const {
   if (threads < 1 || threads > 256) {
@@ -152,6 +129,145 @@ cv::Mat ToBgr8(const cv::Mat& image) {
   }
   return bgr;
 }
+namespace {
+
+// DetectorOptions::geometric_confidence's enum; throws std::invalid_argument
+// for an unknown name.
+inference::GeometricConfidenceMode GeometricMode(const std::string& name) {
+  inference::GeometricConfidenceMode mode;
+  if (!inference::StringToGeometricConfidenceMode(name, &mode)) {
+    throw std::invalid_argument("GeometricConfidence: mode = '" + name + "' (extent or depth)");
+  }
+  return mode;
+}
+
+void Require(bool known, const char* field) {
+  if (!known) throw std::invalid_argument(std::string("detector: unknown ") + field);
+}
+
+// The inference stages' options of the detector's (names checked by
+// DetectorOptions::Check) with the model's resolved nuisances.
+inference::InferenceOptions ToInferenceOptions(const DetectorOptions& options,
+                                               const Eigen::Vector3d& dims_sigmas,
+                                               const Eigen::Vector2d& shift_sigmas,
+                                               double orientation_sigma_scale) {
+  inference::InferenceOptions o;
+  o.score_threshold = options.score_threshold;
+  o.visibility_threshold = options.visibility_threshold;
+  o.hidden_pair_fallback = options.hidden_pair_fallback;
+  o.cut_side_margin = options.cut_side_margin;
+  Require(inference::StringToDimsMode(options.dims_mode, &o.dims_mode), "dims_mode");
+  o.orientation_sigma_scale = orientation_sigma_scale;
+  Require(inference::StringToLiftFit(options.lift_fit, &o.lift_fit), "lift_fit");
+  o.lift_fit_huber = options.lift_fit_huber;
+  o.refine = options.refine;
+  o.refine_options = options.refine_options;
+  o.residual_scale = options.residual_scale;
+  o.covariance_dims_sigmas = dims_sigmas;
+  o.covariance_shift_sigmas = shift_sigmas;
+  o.frame_ground = options.frame_ground;
+  o.frame_ground_options = options.frame_ground_options;
+  o.frame_ground_min_class_score = options.frame_ground_min_class_score;
+  Require(inference::StringToScoreMode(options.ResolvedScoreMode(), &o.score_mode), "score_mode");
+  o.geometric_confidence = GeometricMode(options.geometric_confidence);
+  return o;
+}
+
+// The network's detections, decoded into the original image's pixels: the
+// inference stages' input. raw: boxes [D, 4], keypoints [D, 14, 2] and
+// keypoint_sigma [D, 14] in network pixels; sx, sy the network's size over
+// the image's.
+std::vector<inference::DetectionHeads> DecodeHeads(const NetworkDetections& raw, double sx, double sy) {
+  // Network pixels -> original pixels (inverse of ScalePixel).
+  auto back = [&](double u, double v) { return Eigen::Vector2d((u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5); };
+  auto cpu = [](const torch::Tensor& t) { return t.to(torch::kCPU, torch::kDouble).contiguous(); };
+  const torch::Tensor boxes = cpu(raw.boxes), scores = cpu(raw.scores), keypoints = cpu(raw.keypoints);
+  const torch::Tensor visibility = cpu(raw.visibility), sigma = cpu(raw.keypoint_sigma);
+  const torch::Tensor orientation = cpu(raw.orientation), class_probs = cpu(raw.class_probs);
+  const torch::Tensor dims = cpu(raw.dims), dims_per_class = cpu(raw.dims_per_class);
+  const int64_t n = boxes.size(0);
+  const int64_t classes = class_probs.size(1);
+  const double scale = 0.5 * (1.0 / sx + 1.0 / sy);
+  std::vector<inference::DetectionHeads> heads(n);
+  for (int64_t i = 0; i < n; ++i) {
+    inference::DetectionHeads& d = heads[i];
+    d.class_score = scores.data_ptr<double>()[i];
+    const double* b = boxes.data_ptr<double>() + 4 * i;
+    const Eigen::Vector2d a = back(b[0], b[1]), c = back(b[2], b[3]);
+    d.box2d << a.x(), a.y(), c.x(), c.y();
+    for (int j = 0; j < kNumKeypoints; ++j) {
+      const double* k = keypoints.data_ptr<double>() + (i * kNumKeypoints + j) * 2;
+      d.keypoints[j] = back(k[0], k[1]);
+      d.visibility[j] = visibility.data_ptr<double>()[i * kNumKeypoints + j];
+      d.keypoint_sigma_px[j] = std::max(0.05, sigma.data_ptr<double>()[i * kNumKeypoints + j] * scale);
+    }
+    d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
+                              orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
+    d.class_probs.assign(class_probs.data_ptr<double>() + i * classes,
+                         class_probs.data_ptr<double>() + (i + 1) * classes);
+    for (int64_t c = 0; c < classes; ++c) {
+      const double* dm = dims_per_class.data_ptr<double>() + 3 * (i * classes + c);
+      d.dims_per_class.push_back(Dimensions{dm[0], dm[1], dm[2]});
+    }
+    const double* dm = dims.data_ptr<double>() + 3 * i;
+    d.dims = Dimensions{dm[0], dm[1], dm[2]};
+  }
+  return heads;
+}
+
+// A Detection (the detector's public result) of one object's stage results.
+Detection ToDetection(const inference::DetectedObject& o, const inference::InferenceOptions& options) {
+  Detection d;
+  const inference::DetectionHeads& heads = o.heads;
+  d.box2d = heads.box2d;
+  d.score = o.score;
+  d.class_score = heads.class_score;
+  d.geometric_confidence = o.geometric_confidence;
+  d.keypoints = heads.keypoints;
+  d.visibility = heads.visibility;
+  d.keypoint_sigma_px = heads.keypoint_sigma_px;
+  d.orientation_bins = heads.orientation_bins;
+  d.orientation = *o.selected.observation.orientation;
+  d.template_probs = heads.class_probs;
+  d.template_id = o.selected.template_id;
+  d.dims = o.selected.observation.dims;
+  d.cut_side_keypoints = o.selected.cut_side_keypoints;
+  const inference::LiftedObject& lifted = o.lifted;
+  d.lift = lifted.lift;
+  d.lift_from_hidden_pair = lifted.from_hidden_pair;
+  d.keypoint_used = lifted.used;
+  d.lift_chi2 = lifted.chi2;
+  d.lift_dof = lifted.dof;
+  d.lift_residual_scale = lifted.residual_scale;
+  d.has_box3d = lifted.has_box3d;
+  if (d.has_box3d) d.lift_depth_sigma_m = lifted.depth_sigma_m;
+  if (!options.refine) d.lift_covariance = lifted.covariance;
+  if (o.refined) {
+    d.refinement = o.refined->refinement;
+    d.refined = o.refined->refined;
+    if (d.refined) {
+      // The reported covariance is the widened one (RefinedObject::covariance).
+      d.refinement.covariance = o.refined->covariance;
+      d.refine_chi2 = o.refined->chi2;
+      d.refine_dof = o.refined->dof;
+      d.refine_residual_scale = o.refined->residual_scale;
+    }
+  }
+  if (o.ground) {
+    d.ground_corrected = true;
+    d.ground_scale = o.ground->scale;
+    if (d.refined) {
+      d.refinement.box = o.ground->box;
+      d.refinement.covariance = o.ground->covariance;
+    } else {
+      d.ground_covariance = o.ground->covariance;
+    }
+  }
+  if (d.has_box3d) d.box = o.box();
+  return d;
+}
+
+}  // namespace
 
 struct Detector::Impl {
   DetectorOptions options;
@@ -161,6 +277,7 @@ struct Detector::Impl {
   Eigen::Vector2d shift_sigmas = Eigen::Vector2d::Zero();
   double orientation_sigma_scale = 1.0;
   bool flip_average = false;  // resolved
+  inference::InferenceOptions inference;  // of the options, with the resolved nuisances
 };
 
 Detector::Detector(const std::string& model_path, DetectorOptions options) : impl_(new Impl) {
@@ -176,6 +293,9 @@ Detector::Detector(const std::string& model_path, DetectorOptions options) : imp
       options.orientation_sigma_scale.value_or(calibration ? calibration->orientation_sigma_scale : 1.0);
   impl_->flip_average = options.flip_average == "on" ||
                         (options.flip_average == "auto" && impl_->model.config.train.flip_probability > 0.0);
+  impl_->inference = ToInferenceOptions(options, impl_->dims_sigmas, impl_->shift_sigmas,
+                                        impl_->orientation_sigma_scale);
+  impl_->inference.Check();
   impl_->device = torch::Device(options.device);
   at::globalContext().setFlushDenormal(true);  // see trainer.cc
   impl_->model.net->to(impl_->device);
@@ -192,14 +312,10 @@ const std::optional<CovarianceCalibration>& Detector::calibration() const { retu
 const Eigen::Vector3d& Detector::covariance_dims_sigmas() const { return impl_->dims_sigmas; }
 const Eigen::Vector2d& Detector::covariance_shift_sigmas() const { return impl_->shift_sigmas; }
 double Detector::orientation_sigma_scale() const { return impl_->orientation_sigma_scale; }
-
 std::vector<Detection> Detector::Detect(const cv::Mat& image,
                                         const Camera& camera,
                                         DetectTimings* timings) const {
   using Clock = std::chrono::steady_clock;
-  auto ms = [](Clock::time_point a, Clock::time_point b) {
-    return std::chrono::duration<double, std::milli>(b - a).count();
-  };
   const auto start = Clock::now();
   const cv::Mat bgr = ToBgr8(image);
   const NetworkConfig& config = impl_->model.config;
@@ -217,316 +333,31 @@ std::vector<Detection> Detector::Detect(const cv::Mat& image,
   const NetworkDetections raw =
       impl_->model.net->Detect(input, {ScaleProjection(camera.projection(), sx, sy)}, stage_ms,
                                impl_->flip_average)[0];
+  // The box fit drops the sides that this image's border cuts.
+  const Camera image_camera = camera.WithImageSize(bgr.cols, bgr.rows);
+  inference::InferenceTimings stage_timings;
+  const std::vector<inference::DetectedObject> objects =
+      inference::FromHeads(DecodeHeads(raw, sx, sy), impl_->model.templates, image_camera, impl_->inference,
+                           &stage_timings);
   if (timings != nullptr) {
-    timings->preprocess_ms = ms(start, network_start);
+    timings->preprocess_ms = std::chrono::duration<double, std::milli>(network_start - start).count();
     timings->backbone_ms = stage_ms[0];
     timings->rpn_ms = stage_ms[1];
     timings->heads_ms = stage_ms[2];
-    timings->lift_ms = 0;
-    timings->refine_ms = 0;
+    timings->lift_ms = stage_timings.lift_ms;
+    timings->refine_ms = stage_timings.refine_ms;
   }
-  // Network pixels -> original pixels (inverse of ScalePixel).
-  auto back = [&](double u, double v) {
-    return Eigen::Vector2d((u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5);
-  };
-  const torch::Tensor boxes = raw.boxes.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor scores = raw.scores.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor keypoints = raw.keypoints.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor visibility = raw.visibility.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor sigma = raw.keypoint_sigma.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor orientation = raw.orientation.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor class_probs = raw.class_probs.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor dims = raw.dims.to(torch::kCPU, torch::kDouble).contiguous();
-  const torch::Tensor dims_per_class = raw.dims_per_class.to(torch::kCPU, torch::kDouble).contiguous();
-  const int64_t n = boxes.size(0);
-  const int64_t classes = class_probs.size(1);
-  const double scale = 0.5 * (1.0 / sx + 1.0 / sy);
-  const RefineOptions& refine_options = impl_->options.refine_options;
-  // The box fit drops the sides that this image's border cuts.
-  const Camera image_camera = camera.WithImageSize(bgr.cols, bgr.rows);
   std::vector<Detection> detections;
-  // Per detection: the fitted lift's covariance at the fit's own sigmas,
-  // which the frame ground weighs (unset without a fit).
-  std::vector<std::optional<Eigen::Matrix4d>> ground_weights;
-  for (int64_t i = 0; i < n; ++i) {
-    Detection d;
-    std::optional<Eigen::Matrix4d> ground_weight;
-    d.class_score = d.score = scores.data_ptr<double>()[i];
-    if (d.score < impl_->options.score_threshold) continue;
-    const double* b = boxes.data_ptr<double>() + 4 * i;
-    const Eigen::Vector2d a = back(b[0], b[1]), c = back(b[2], b[3]);
-    d.box2d << a.x(), a.y(), c.x(), c.y();
-    ObjectObservation observation;
-    for (int j = 0; j < kNumKeypoints; ++j) {
-      const double* k = keypoints.data_ptr<double>() + (i * kNumKeypoints + j) * 2;
-      d.keypoints[j] = back(k[0], k[1]);
-      d.visibility[j] = visibility.data_ptr<double>()[i * kNumKeypoints + j];
-      d.keypoint_sigma_px[j] = std::max(0.05, sigma.data_ptr<double>()[i * kNumKeypoints + j] * scale);
-      observation.uv_in_image[j] = d.keypoints[j];
-    }
-    // The sides of the box that the image border cuts (those the box fit
-    // drops), and the keypoints predicted next to them
-    // (DetectorOptions::cut_side_margin).
-    const double margin = impl_->options.cut_side_margin;
-    const std::array<bool, 4> inside = BoxFitError::SidesInsideImage(
-        d.box2d, bgr.cols, bgr.rows, refine_options.noise.border_margin_px);
-    const double bw = d.box2d(2) - d.box2d(0), bh = d.box2d(3) - d.box2d(1);
-    auto next_to_cut_side = [&](int j) {
-      const Eigen::Vector2d& uv = d.keypoints[j];
-      return margin > 0.0 && ((!inside[0] && uv.x() < d.box2d(0) + margin * bw) ||
-                              (!inside[1] && uv.y() < d.box2d(1) + margin * bh) ||
-                              (!inside[2] && uv.x() > d.box2d(2) - margin * bw) ||
-                              (!inside[3] && uv.y() > d.box2d(3) - margin * bh));
-    };
-    // The box's top and bottom sides' sigma (0: the left and right ones').
-    const RefineOptions::NoiseModel& noise = refine_options.noise;
-    const double box_sigma_v_px = noise.box_sigma_v_px > 0.0 ? noise.box_sigma_v_px : noise.box_sigma_px;
-    double min_sigma = 1e30;  // over the keypoints the geometry uses
-    for (int j = 0; j < kNumKeypoints; ++j) {
-      if (!(d.visibility[j] >= impl_->options.visibility_threshold)) continue;
-      if (next_to_cut_side(j)) {
-        ++d.cut_side_keypoints;
-      } else {
-        d.keypoint_used[j] = true;
-        min_sigma = std::min(min_sigma, d.keypoint_sigma_px[j]);
-      }
-    }
-    // The solver's sigma of keypoint j: the network's, at most 1000 times the
-    // smallest in use (the confidence floor of the earlier observation model,
-    // 1e-6, kept so that results do not change).
-    auto solver_sigma = [&](int j) { return std::min(d.keypoint_sigma_px[j], 1e3 * min_sigma); };
-    for (int j = 0; j < kNumKeypoints; ++j) {
-      if (d.keypoint_used[j]) observation.sigma_px[j] = solver_sigma(j);
-    }
-    d.orientation_bins.assign(orientation.data_ptr<double>() + i * kNumOrientationBins,
-                              orientation.data_ptr<double>() + (i + 1) * kNumOrientationBins);
-    d.orientation = OrientationPrior::FromBins(d.orientation_bins);
-    d.orientation.sigma *= impl_->orientation_sigma_scale;
-    d.template_probs.assign(class_probs.data_ptr<double>() + i * classes,
-                            class_probs.data_ptr<double>() + (i + 1) * classes);
-    d.template_id = static_cast<int>(std::max_element(d.template_probs.begin(), d.template_probs.end()) -
-                                     d.template_probs.begin());
-    if (impl_->options.dims_mode == "argmax") {
-      const double* dm = dims.data_ptr<double>() + 3 * i;
-      d.dims = Dimensions{dm[0], dm[1], dm[2]};
-    } else {
-      Eigen::Vector3d log_hwl = Eigen::Vector3d::Zero();
-      for (int64_t c = 0; c < classes; ++c) {
-        const double* dm = dims_per_class.data_ptr<double>() + 3 * (i * classes + c);
-        log_hwl += d.template_probs[c] * Eigen::Vector3d(std::log(dm[0]), std::log(dm[1]), std::log(dm[2]));
-      }
-      d.dims = Dimensions::FromHwl(log_hwl.array().exp().matrix());
-    }
-    observation.dims = d.dims;
-    observation.orientation = d.orientation;
-    observation.box2d = d.box2d;
-    const CadTemplate& cad = impl_->model.templates[d.template_id];
-    const auto lift_start = Clock::now();
-    // The lift fit's options: the refiner's box sigmas, the Huber threshold
-    // in sigmas.
-    const LiftOptions lift_options = [&] {
-      LiftOptions o = refine_options.lift;
-      if (impl_->options.lift_fit == "pair") return o;
-      o.fit_keypoints = true;
-      o.fit_huber = impl_->options.lift_fit_huber;
-      if (impl_->options.lift_fit == "keypoints_box" && noise.use_box_fit) {
-        o.fit_box_sigma = noise.box_sigma_px;
-        o.fit_box_sigma_v = box_sigma_v_px;
-        o.fit_box_border_margin_px = noise.border_margin_px;
-      }
-      return o;
-    }();
-    bool lifted = Lift(observation, cad, image_camera, lift_options, &d.lift);
-    if (!lifted && d.lift.status == LiftStatus::kNoVisiblePair && impl_->options.hidden_pair_fallback) {
-      // The pair whose less visible point is the most visible, of those
-      // with no point next to a cut side (those stay out): its points count
-      // as visible, weighted by their own sigmas.
-      int best = -1;
-      double best_visibility = -1.0;
-      for (int p = 0; p < kNumVerticalPairs; ++p) {
-        const VerticalPair& pair = cad.vertical_pairs[p];
-        if (next_to_cut_side(pair.top) || next_to_cut_side(pair.bottom)) continue;
-        const double v = std::min(d.visibility[pair.top], d.visibility[pair.bottom]);
-        if (v > best_visibility) {
-          best_visibility = v;
-          best = p;
-        }
-      }
-      if (best >= 0) {
-        const VerticalPair& pair = cad.vertical_pairs[best];
-        // Tried on a copy: the pair counts as used only if it lifts. A pair
-        // point surer than every keypoint in use lowers the smallest sigma,
-        // and with it the cap of every sigma.
-        const double kept_min_sigma = min_sigma;
-        min_sigma = std::min({min_sigma, d.keypoint_sigma_px[pair.top], d.keypoint_sigma_px[pair.bottom]});
-        ObjectObservation with_pair = observation;
-        for (int j = 0; j < kNumKeypoints; ++j) {
-          if (d.keypoint_used[j] || j == pair.top || j == pair.bottom) with_pair.sigma_px[j] = solver_sigma(j);
-        }
-        lifted = Lift(with_pair, cad, image_camera, lift_options, &d.lift);
-        d.lift_from_hidden_pair = lifted;
-        if (lifted) {
-          observation = with_pair;
-          d.keypoint_used[pair.top] = d.keypoint_used[pair.bottom] = true;
-        } else {
-          min_sigma = kept_min_sigma;
-        }
-      }
-    }
-    if (lifted && d.lift.keypoints_fitted > 0) {
-      d.lift_chi2 = d.lift.chi2;
-      d.lift_dof = d.lift.dof;
-      if (impl_->options.residual_scale) d.lift_residual_scale = d.lift.residual_scale;
-    }
-    if (lifted && Plausible(d.lift.box)) {
-      d.has_box3d = true;
-      d.box = d.lift.box;
-      // The lift's depth Z = f * dk_y * h / h_p - t_z: its relative error is
-      // that of the pairs' image heights (their points' sigmas) and of the
-      // height h (the calibrated dims sigma, log space).
-      const double relative =
-          std::hypot(d.lift.relative_depth_sigma * std::sqrt(d.lift_residual_scale), impl_->dims_sigmas(0));
-      d.lift_depth_sigma_m = std::abs(d.lift.depth_m) * relative;
-      // With refinement only a refined covariance gives a geometric
-      // confidence (the lift's sigma is of another scale) and frame_ground
-      // weighs the refined cars.
-      if (!impl_->options.refine) {
-        if (d.lift.keypoints_fitted > 0) {
-          const Eigen::Vector3d& t = d.box.location_in_cam;
-          Eigen::Matrix4d c = Eigen::Matrix4d::Zero();
-          c.topLeftCorner<3, 3>() = d.lift.location_covariance +
-                                    impl_->dims_sigmas(0) * impl_->dims_sigmas(0) * t * t.transpose();
-          c(3, 3) = d.orientation.sigma * d.orientation.sigma;
-          // The frame ground's update weighs the fit at its sigmas
-          // (DetectorOptions::residual_scale); the reported covariance
-          // is widened by the residuals.
-          ground_weight = c;
-          c.topLeftCorner<3, 3>() += (d.lift_residual_scale - 1.0) * d.lift.location_covariance;
-          d.lift_covariance = c;
-        }
-        // The fit's covariance; the pair lift has its depth sigma alone, along z.
-        const std::string& mode = impl_->options.geometric_confidence;
-        d.geometric_confidence =
-            d.lift_covariance
-                ? GeometricConfidence(*d.lift_covariance, d.box, mode)
-                : GeometricConfidence(
-                      Eigen::Matrix2d(Eigen::Vector2d(0.0, d.lift_depth_sigma_m * d.lift_depth_sigma_m).asDiagonal()),
-                      d.box, mode);
-      }
-    }
-    const auto refine_start = Clock::now();
-    if (timings != nullptr) timings->lift_ms += ms(lift_start, refine_start);
-    if (impl_->options.refine && d.has_box3d) {
-      RefineOptions o = refine_options;
-      // The nuisances replace refine_options.covariance's; they apply to the
-      // TinySolver back end only (held dims), and are zero otherwise.
-      const bool nuisances = !o.priors.refine_dimensions &&
-                             o.solver.backend != RefineOptions::Backend::kCeresProblem;
-      o.covariance.dims_sigma_fraction =
-          nuisances ? impl_->dims_sigmas : Eigen::Vector3d::Zero();
-      o.covariance.keypoint_shift_sigma_px.setZero();
-      std::vector<double> sigmas;
-      for (int j = 0; j < kNumKeypoints; ++j) {
-        if (d.keypoint_used[j]) sigmas.push_back(d.keypoint_sigma_px[j]);
-      }
-      if (nuisances && !sigmas.empty()) {  // a lifted box has >= 2 visible keypoints
-        std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
-        o.covariance.keypoint_shift_sigma_px =
-            impl_->shift_sigmas * std::min(sigmas[sigmas.size() / 2], 1e3);
-      }
-      o.covariance.compute = o.covariance.compute || impl_->options.ResolvedScoreMode() != "class" ||
-                             impl_->options.frame_ground;
-      if (LiftAndRefine(observation, cad, image_camera, o, &d.refinement) &&
-          !(d.refinement.quality_flags & kQualityBehindCamera) && Plausible(d.refinement.box)) {
-        d.refined = true;
-        d.box = d.refinement.box;
-        if (d.refinement.covariance) {
-          // The refined fit's chi-square (RefineSummary::chi2: the used
-          // keypoints and the uncut box sides, the priors left out) widens
-          // the whole covariance, the nuisances' part too.
-          d.refine_chi2 = d.refinement.summary.chi2;
-          d.refine_dof = d.refinement.summary.dof;
-          if (impl_->options.residual_scale) d.refine_residual_scale = d.refinement.summary.residual_scale;
-          ground_weight = *d.refinement.covariance;
-          *d.refinement.covariance *= d.refine_residual_scale;
-        }
-        if (d.refinement.covariance) {
-          d.geometric_confidence =
-              GeometricConfidence(*d.refinement.covariance, d.box, impl_->options.geometric_confidence);
-        }
-      }
-      if (timings != nullptr) timings->refine_ms += ms(refine_start, Clock::now());
-    }
-    ground_weights.push_back(ground_weight);
-    detections.push_back(std::move(d));
-  }
-  if (impl_->options.frame_ground) {  // timed as part of the refinement
-    const auto ground_start = Clock::now();
-    std::vector<FrameGroundObject> objects;
-    std::vector<Detection*> owners;
-    // The refined cars, or without refinement the fitted lifts.
-    const bool refined = impl_->options.refine;
-    for (Detection& d : detections) {
-      const std::optional<Eigen::Matrix4d>& covariance = refined ? d.refinement.covariance : d.lift_covariance;
-      if ((refined && !d.refined) || !d.has_box3d || !covariance) continue;
-      FrameGroundObject o{d.box, *covariance, d.class_score >= impl_->options.frame_ground_min_class_score, {}};
-      if (ground_weights[&d - detections.data()]) {
-        o.covariance = *ground_weights[&d - detections.data()];
-        o.reported_covariance = *covariance;
-      }
-      objects.push_back(o);
-      owners.push_back(&d);
-    }
-    const FrameGroundResult ground = ApplyFrameGround(objects, impl_->options.frame_ground_options);
-    for (size_t k = 0; k < owners.size(); ++k) {
-      if (!ground.applied[k] || !Plausible(ground.boxes[k])) continue;
-      Detection& d = *owners[k];
-      d.box = ground.boxes[k];
-      (refined ? d.refinement.covariance : d.ground_covariance) = ground.covariances[k];
-      if (refined) d.refinement.box = ground.boxes[k];
-      d.ground_corrected = true;
-      d.ground_scale = ground.scale[k];
-      d.geometric_confidence = GeometricConfidence(ground.covariances[k], d.box, impl_->options.geometric_confidence);
-    }
-    if (timings != nullptr) timings->refine_ms += ms(ground_start, Clock::now());
-  }
-  const std::string score_mode = impl_->options.ResolvedScoreMode();
-  if (score_mode != "class") {
-    double lowest = 1.0;
-    for (const Detection& d : detections) {
-      if (d.geometric_confidence > 0) lowest = std::min(lowest, d.geometric_confidence);
-    }
-    for (Detection& d : detections) {
-      const double g = d.geometric_confidence > 0 ? d.geometric_confidence : lowest;
-      d.score = score_mode == "geometric" ? g * (d.geometric_confidence > 0 ? 1.0 : d.class_score)
-                                                         : g * d.class_score;
-    }
-  }
+  for (const inference::DetectedObject& o : objects) detections.push_back(ToDetection(o, impl_->inference));
   return detections;
 }
 
 double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, const std::string& mode) {
-  if (mode != "extent" && mode != "depth") {
-    throw std::invalid_argument("GeometricConfidence: mode = '" + mode + "' (extent or depth)");
-  }
-  if (!cov_xz.allFinite()) return 0.0;
-  if (mode == "extent" && !(box.dims.l > 0.0 && box.dims.w > 0.0)) return 0.0;
-  if (mode == "depth") return cov_xz(1, 1) >= 0.0 ? 1.0 / (1.0 + std::sqrt(cov_xz(1, 1))) : 0.0;
-  // The box's length axis is R_y(yaw) (1, 0, 0) = (cos, -sin) in (x, z), its
-  // width axis R_y(yaw) (0, 0, 1) = (sin, cos) (DESIGN §2).
-  const Eigen::Vector2d along(std::cos(box.yaw), -std::sin(box.yaw));
-  const Eigen::Vector2d across(std::sin(box.yaw), std::cos(box.yaw));
-  const double var_along = along.dot(cov_xz * along);
-  const double var_across = across.dot(cov_xz * across);
-  if (!(var_along >= 0.0 && var_across >= 0.0)) return 0.0;
-  const double r = std::sqrt(var_along / (box.dims.l * box.dims.l) + var_across / (box.dims.w * box.dims.w));
-  return 1.0 / (1.0 + r);
+  return inference::GeometricConfidence(cov_xz, box, GeometricMode(mode));
 }
 
 double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box, const std::string& mode) {
-  Eigen::Matrix2d c;
-  c << cov_xyz_yaw(0, 0), cov_xyz_yaw(0, 2), cov_xyz_yaw(2, 0), cov_xyz_yaw(2, 2);
-  return GeometricConfidence(c, box, mode);
+  return inference::GeometricConfidence(cov_xyz_yaw, box, GeometricMode(mode));
 }
 
 std::string DefaultModelPath() {
@@ -534,74 +365,6 @@ std::string DefaultModelPath() {
   const std::string in_source = std::string(KEYLIFT_SOURCE_DIR) + "/models/keylift_small.pt";
   if (std::filesystem::exists(in_source)) return in_source;
   return KEYLIFT_INSTALLED_MODEL;
-}
-
-ValidationResult Validate(const std::string& model_path,
-                          const std::string& root,
-                          const std::string& split,
-                          int max_frames,
-                          const DetectorOptions& options) {
-  // The calibration below measures the orientation heads' own spreads.
-  DetectorOptions raw = options;
-  raw.orientation_sigma_scale = 1.0;
-  const Detector detector(model_path, raw);
-  const kitti::Dataset dataset(root);
-  std::vector<std::string> ids =
-      split.empty() ? dataset.IdsIn("label_2") : kitti::ReadImageSet(dataset.ImageSetPath(split));
-  if (max_frames > 0 && static_cast<int>(ids.size()) > max_frames) ids.resize(max_frames);
-  std::vector<kitti::EvalFrame> frames;
-  CalibrationAccumulator calibration;
-  double error_sum = 0.0;
-  int64_t error_count = 0;
-  for (const std::string& id : ids) {
-    const LabelledFrame labelled = ReadLabelledFrame(dataset, id, cv::IMREAD_UNCHANGED, false);
-    kitti::EvalFrame frame;
-    frame.id = id;
-    frame.ground_truth = labelled.labels;
-    const std::vector<Detection> detections = detector.Detect(labelled.image, labelled.calib.camera2());
-    for (const Detection& d : detections) frame.detections.push_back(d.ToKittiObject());
-    if (labelled.has_keypoints) {
-      const std::vector<kitti::KeypointLabel>& labels = labelled.keypoints;
-      calibration.Add(detections, frame.ground_truth, labels);
-      for (size_t g = 0; g < labels.size(); ++g) {
-        if (!labels[g].labelled()) continue;
-        // The best-overlapping detection, if IoU >= 0.5.
-        const Eigen::Vector4d& gt = frame.ground_truth[g].box2d;
-        double best = 0.5;
-        const Detection* match = nullptr;
-        for (const Detection& d : detections) {
-          const double iou = kitti::ImageBoxOverlap(gt, d.box2d);
-          if (iou >= best) {
-            best = iou;
-            match = &d;
-          }
-        }
-        if (match == nullptr) continue;
-        for (int j = 0; j < kNumKeypoints; ++j) {
-          if (!labels[g].visible[j]) continue;
-          error_sum += (match->keypoints[j] - labels[g].uv_in_image[j]).norm();
-          ++error_count;
-        }
-      }
-    }
-    frames.push_back(std::move(frame));
-  }
-  const std::vector<kitti::EvaluationResult> results = kitti::EvaluateSets(
-      frames, {kitti::OverlapThresholds::Strict(), kitti::OverlapThresholds::Loose()}, options.threads);
-  ValidationResult v;
-  v.frames = static_cast<int>(frames.size());
-  const int moderate = static_cast<int>(kitti::Difficulty::kModerate);
-  v.ap2d_moderate_r40 = results[0].Get(kitti::EvalClass::kCar, kitti::EvalMetric::kImage).curves[moderate].ApR40();
-  v.ap3d_moderate_r40_iou07 = results[0].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
-  v.ap3d_moderate_r40_iou05 = results[1].Get(kitti::EvalClass::kCar, kitti::EvalMetric::k3d).curves[moderate].ApR40();
-  v.mean_keypoint_error_px = error_count > 0 ? error_sum / error_count : 0.0;
-  try {
-    v.calibration = calibration.Finish(root + (split.empty() ? "" : " split " + split) + ", " +
-                                       std::to_string(calibration.frames()) + " frames");
-  } catch (const std::exception& e) {  // too few cars; never a reason to stop training
-    v.calibration_error = e.what();
-  }
-  return v;
 }
 
 }  // namespace keylift::network

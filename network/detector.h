@@ -10,9 +10,11 @@
 // Images of any size, colour or greyscale, 8 or 16 bit: the image is converted
 // to 8-bit BGR, resized to the network input and P2 scaled to match
 // (network/data.h); every output is in the original image's pixels and in
-// camera 0 metres. With options.refine, each lifted box goes through the
-// solver's LiftAndRefine with the network's per-keypoint sigmas.
-// No torch in this header.
+// camera 0 metres. Detect() runs the network, decodes its tensors into
+// inference::DetectionHeads and calls inference::FromHeads (inference/, the
+// torch-free stages: select keypoints -> lift -> refine -> frame ground ->
+// score); DetectorOptions become its InferenceOptions. Validate() lives in
+// network/validation.h. No torch in this header.
 #pragma once
 
 #include <array>
@@ -319,11 +321,10 @@ class Detector {
   std::unique_ptr<Impl> impl_;
 };
 
-// The geometric confidence 1 / (1 + r) of a box whose bird's-eye location
-// (x, z) has covariance cov_xz, r as DetectorOptions::geometric_confidence
-// ("extent" or "depth") says. 0 when the covariance is not finite or its
-// variance along an axis of the box is negative, or ("extent") the box has
-// no length or width.
+// inference::GeometricConfidence by the name of its mode: the geometric
+// confidence 1 / (1 + r) of a box whose bird's-eye location (x, z) has
+// covariance cov_xz, r as DetectorOptions::geometric_confidence ("extent" or
+// "depth") says; throws std::invalid_argument for another name.
 double GeometricConfidence(const Eigen::Matrix2d& cov_xz, const Box3d& box, const std::string& mode);
 // The same from a covariance of [x, y, z, yaw] (its x, z block).
 double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box, const std::string& mode);
@@ -331,24 +332,6 @@ double GeometricConfidence(const Eigen::Matrix4d& cov_xyz_yaw, const Box3d& box,
 // The shipped model: $KEYLIFT_MODEL if set, else models/keylift_small.pt of
 // the source tree, else the installed copy (share/keylift/models).
 std::string DefaultModelPath();
-
-// Quick validation on a KITTI-layout root with keypoints_2 (training/).
-struct ValidationResult {
-  int frames = 0;
-  double ap2d_moderate_r40 = 0.0;         // Car, IoU 0.7
-  double ap3d_moderate_r40_iou05 = 0.0;   // Car, lifted boxes
-  double ap3d_moderate_r40_iou07 = 0.0;
-  double mean_keypoint_error_px = 0.0;    // visible keypoints of matched cars (IoU >= 0.5)
-  // The covariance calibration measured on the same detections (as keylift
-  // calibrate would), or why there is none (too few cars matched).
-  std::optional<CovarianceCalibration> calibration;
-  std::string calibration_error;
-};
-ValidationResult Validate(const std::string& model_path,
-                          const std::string& root,
-                          const std::string& split,
-                          int max_frames,
-                          const DetectorOptions& options);
 
 // 8-bit BGR of any image OpenCV reads (grey, BGRA, 16 bit); throws
 // std::invalid_argument for an empty or unsupported image.

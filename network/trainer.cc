@@ -23,6 +23,7 @@
 #include "kitti/evaluation.h"
 #include "network/data.h"
 #include "network/detector.h"
+#include "network/validation.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "network/process_group.h"

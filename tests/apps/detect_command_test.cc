@@ -24,6 +24,7 @@
 #include "kitti/label.h"
 #include "network/config.h"
 #include "network/detector.h"
+#include "network/validation.h"
 #include "network/trainer.h"
 #include "tests/apps/run_command.h"
 #include "tests/synth/synth_test_util.h"

@@ -24,6 +24,7 @@
 #include "network/config.h"
 #include "network/data.h"
 #include "network/detector.h"
+#include "network/validation.h"
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "network/roi_heads.h"
