@@ -257,6 +257,7 @@ json PoseToJson(const ObjectRecord& record, const RefineResult& result) {
                    {"vertical_pair", result.lift.vertical_pair},
                    {"pair_height_px", result.lift.pair_height_px},
                    {"pair_depth_m", result.lift.pair_depth_m}};
+  if (result.lift.from_box2d) value["lift"]["from_box2d"] = true;
   if (result.status != RefineStatus::kOk) return value;
   const Box3d& box = result.box;
   value["location"] = {box.location_in_cam.x(), box.location_in_cam.y(), box.location_in_cam.z()};

@@ -46,6 +46,11 @@ int RunRefine(int argc, char** argv) {
   app.add_option("--huber", options.noise.keypoint_huber, "per-keypoint Huber threshold (sigmas)")
       ->capture_default_str();
   app.add_flag("!--no-box-fit", options.noise.use_box_fit, "ignore the 2D boxes");
+  // A car with no visible vertical pair starts from its 2D box (flagged lift_from_box).
+  options.lift.box_fallback = true;
+  app.add_flag("!--no-box-fallback", options.lift.box_fallback,
+               "no pose for a car without a visible vertical keypoint pair (default: lift it from its 2D box,\n"
+               "quality flag lift_from_box)");
   app.add_flag("--refine-dims", options.priors.refine_dimensions,
                "also refine (h, w, l) around the given dims (prior --dims-sigma)");
   app.add_option("--dims-sigma", options.priors.dims_sigma_m, "dimension prior sigma (m)")

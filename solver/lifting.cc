@@ -184,6 +184,70 @@ void FitKeypoints(const ObjectObservation& observation,
   result->location_covariance = covariance;
 }
 
+// LiftOptions::box_fallback (see lifting.h): the box of the observation's
+// dims at alpha whose projected rectangle has the 2D box's centre and height
+// (or width) and, per image axis, its centre there (or its one uncut side),
+// by a fixed point in the 3D box centre's image position and depth.
+LiftStatus LiftFromBox(const ObjectObservation& observation,
+                       const Camera& camera,
+                       double alpha,
+                       const LiftOptions& options,
+                       LiftResult* result) {
+  const Eigen::Vector4d& box2d = *observation.box2d;
+  std::array<bool, 4> inside = {true, true, true, true};
+  if (camera.has_image_size()) {
+    inside = BoxFitError::SidesInsideImage(box2d, camera.image_width(), camera.image_height(),
+                                           options.fit_box_border_margin_px);
+  }
+  const bool use_height = inside[1] && inside[3];
+  if (!use_height && !(inside[0] && inside[2])) {
+    return Fail(result, LiftStatus::kNoVisiblePair,
+                "no vertical pair has both keypoints visible, and the image border cuts the 2D box on both axes");
+  }
+  const int axis = use_height ? 1 : 0;
+  const Dimensions& dims = observation.dims;
+  const double t_z = camera.translation().z();
+  // Start: the car's height (length) over the box's at the focal length.
+  const double extent = box2d(axis + 2) - box2d(axis);
+  double projective_depth = std::abs(use_height ? camera.fy() : camera.fx()) *
+                            (use_height ? dims.h : std::max(dims.l, dims.w)) / extent;
+  Eigen::Vector2d centre_uv = 0.5 * (box2d.head<2>() + box2d.tail<2>());
+  Box3d box;
+  box.dims = dims;
+  for (int iteration = 0; iteration < 50; ++iteration) {
+    // The 3D box's centre at this depth and pixel; location = its bottom centre (y down).
+    const Eigen::Vector3d centre_in_cam = camera.BackProject(centre_uv, projective_depth - t_z);
+    box.yaw = YawFromAlpha(alpha, centre_in_cam.x(), centre_in_cam.z());
+    box.location_in_cam = centre_in_cam + Eigen::Vector3d(0.0, 0.5 * dims.h, 0.0);
+    const std::optional<Eigen::Vector4d> rect = ProjectedRectangle(box, camera, options.min_depth_m);
+    if (!rect || !box.location_in_cam.allFinite()) {
+      return Fail(result, LiftStatus::kBehindCamera, "the box fallback's box is not in front of the camera");
+    }
+    const double ratio = ((*rect)(axis + 2) - (*rect)(axis)) / extent;
+    // Per axis: the centres aligned when both sides are uncut, else the uncut side.
+    Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+    for (int a = 0; a < 2; ++a) {
+      if (inside[a] && inside[a + 2]) {
+        shift(a) = 0.5 * (box2d(a) + box2d(a + 2) - (*rect)(a) - (*rect)(a + 2));
+      } else if (inside[a] || inside[a + 2]) {
+        const int side = inside[a] ? a : a + 2;
+        shift(a) = box2d(side) - (*rect)(side);
+      }
+    }
+    projective_depth *= ratio;
+    centre_uv += shift;
+    if (std::abs(ratio - 1.0) < 1e-12 && shift.norm() < 1e-9) break;
+  }
+  if (!box.location_in_cam.allFinite() || !(box.location_in_cam.z() > options.min_depth_m)) {
+    return Fail(result, LiftStatus::kBehindCamera, "the box fallback's box is not in front of the camera");
+  }
+  result->from_box2d = true;
+  result->depth_m = box.location_in_cam.z();
+  result->box = box;
+  result->status = LiftStatus::kOk;
+  return LiftStatus::kOk;
+}
+
 }  // namespace
 
 const char* LiftStatusName(LiftStatus status) {
@@ -257,6 +321,9 @@ LiftStatus LiftValidated(const ObjectObservation& observation,
       best_height = height;
       best = p;
     }
+  }
+  if (visible_pairs.empty() && options.box_fallback && observation.box2d && observation.NumVisible() > 0) {
+    return LiftFromBox(observation, camera, alpha, options, result);
   }
   if (visible_pairs.empty()) {
     return Fail(result, LiftStatus::kNoVisiblePair,

@@ -89,6 +89,17 @@ struct LiftOptions {
   // each box side's whitened residual, by iteratively reweighted least
   // squares from the second iteration on; 0: plain least squares.
   double fit_huber = 0.0;
+  // true: an observation with no visible vertical pair but >= 1 visible
+  // keypoint and a 2D box is lifted from the box instead (kNoVisiblePair
+  // otherwise): at the orientation prior's alpha and the observation's dims,
+  // the location whose projected 3D box has the 2D box's height (its width
+  // when the border cuts the top or bottom; none when it cuts a side on both
+  // axes) and, per image axis, its centre (or the uncut side), by a
+  // fixed-point iteration (at most 50 steps). LiftResult::
+  // from_box2d says so (vertical_pair -1); LiftAndRefine then refines it and
+  // raises kQualityLiftFromBox. Off by default (the result used to be a
+  // failure); keylift refine turns it on.
+  bool box_fallback = false;
   void Check() const;  // throws std::invalid_argument
 };
 
@@ -129,6 +140,10 @@ struct LiftResult {
   int dof = 0;
   double residual_scale = 1.0;
   int fit_box_sides = 0;
+  // LiftOptions::box_fallback: lifted from the 2D box (no visible vertical
+  // pair); vertical_pair is -1, pair_height_px, pair_depth_m and
+  // relative_depth_sigma 0 (the box's sigma is not the lift's to know).
+  bool from_box2d = false;
   // True when the observation had no orientation prior and alpha = 0 was used.
   bool alpha_guessed = false;
 };

@@ -587,7 +587,8 @@ std::string QualityFlagsToString(uint32_t flags) {
       {kQualityHighResidual, "high_residual"},
       {kQualityYawAmbiguous, "yaw_ambiguous"},
       {kQualityCovarianceFailed, "covariance_failed"},
-      {kQualityBehindCamera, "behind_camera"}};
+      {kQualityBehindCamera, "behind_camera"},
+      {kQualityLiftFromBox, "lift_from_box"}};
   std::string text;
   for (const auto& [bit, name] : kNames) {
     if (flags & bit) text += (text.empty() ? "" : ",") + std::string(name);
@@ -686,6 +687,7 @@ bool LiftAndRefine(const ObjectObservation& observation,
   const bool ok =
       RefineFromStarts(observation, cad_template, camera, starts, options, result);
   result->lift = lifted;
+  if (lifted.from_box2d) result->quality_flags |= kQualityLiftFromBox;
   return ok;
 }
 

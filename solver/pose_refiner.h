@@ -167,6 +167,7 @@ enum QualityFlag : uint32_t {
   kQualityYawAmbiguous = 1u << 4,      // another start far in yaw tied (QualityThresholds)
   kQualityCovarianceFailed = 1u << 5,  // requested but rank deficient
   kQualityBehindCamera = 1u << 6,      // the refined box centre is not in front
+  kQualityLiftFromBox = 1u << 7,       // LiftAndRefine started from the 2D box (LiftOptions::box_fallback)
 };
 
 std::string QualityFlagsToString(uint32_t flags);

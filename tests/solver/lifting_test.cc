@@ -448,6 +448,53 @@ TEST(Lift, KeypointFitKeepsThePairLiftWhenItCannotFit) {
   EXPECT_EQ(kept.residual_scale, 1.0);
 }
 
+// LiftOptions::box_fallback: no visible vertical pair, but a 2D box and
+// some keypoints: the box of the given dims at alpha whose projected
+// rectangle is the 2D box, flagged; off (the default) it stays kNoVisiblePair.
+TEST(Lift, BoxFallbackLiftsACarWithNoVisiblePairFromItsBox) {
+  const Camera camera = Camera::KittiDefault();
+  const CadTemplate t = SedanTemplate(true);
+  for (const Box3d& truth : {MakeBox(1.0, 15.0, 0.3), MakeBox(-7.0, 30.0, -2.0), MakeBox(4.0, 8.0, 1.6)}) {
+    ObjectObservation obs = Observe(truth, t, camera, {kWheelFl, kWheelRl, kHeadlightL});
+    obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+    LiftResult r;
+    EXPECT_FALSE(Lift(obs, t, camera, LiftOptions(), &r));
+    EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
+    LiftOptions fallback;
+    fallback.box_fallback = true;
+    ASSERT_TRUE(Lift(obs, t, camera, fallback, &r)) << r.message;
+    EXPECT_TRUE(r.from_box2d);
+    EXPECT_EQ(r.vertical_pair, -1);
+    EXPECT_LT((r.box.location_in_cam - truth.location_in_cam).norm(), 1e-6 * truth.location_in_cam.norm())
+        << truth.location_in_cam.transpose() << " box " << obs.box2d->transpose() << " got "
+        << r.box.location_in_cam.transpose() << " rect " << ProjectedRectangle(r.box, camera)->transpose();
+    EXPECT_LT(std::abs(WrapAngle(r.box.yaw - truth.yaw)), 1e-6);
+    EXPECT_LT((*ProjectedRectangle(r.box, camera) - *obs.box2d).cwiseAbs().maxCoeff(), 1e-6);
+    // Without a box, or without a visible keypoint, there is nothing to lift.
+    ObjectObservation no_box = obs;
+    no_box.box2d.reset();
+    EXPECT_FALSE(Lift(no_box, t, camera, fallback, &r));
+    EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
+    ObjectObservation nothing = obs;
+    nothing.sigma_px.fill(0.0);
+    EXPECT_FALSE(Lift(nothing, t, camera, fallback, &r));
+    EXPECT_EQ(r.status, LiftStatus::kNoVisiblePair);
+  }
+  // A box cut by the border at the top and the bottom lifts from its width;
+  // cut on both axes, not at all.
+  const Box3d truth = MakeBox(1.0, 15.0, 0.3);
+  ObjectObservation obs = Observe(truth, t, camera, {kWheelFl, kWheelRl});
+  obs.orientation = OrientationPrior{truth.Alpha(), 0.1};
+  const Camera short_image = camera.WithImageSize(1242, static_cast<int>((*obs.box2d)(3)));
+  LiftOptions fallback;
+  fallback.box_fallback = true;
+  LiftResult r;
+  ASSERT_TRUE(Lift(obs, t, short_image, fallback, &r)) << r.message;
+  EXPECT_LT((r.box.location_in_cam - truth.location_in_cam).norm(), 1e-6 * truth.location_in_cam.norm());
+  const Camera tiny = camera.WithImageSize(static_cast<int>((*obs.box2d)(2)), static_cast<int>((*obs.box2d)(3)));
+  EXPECT_FALSE(Lift(obs, t, tiny, fallback, &r));
+}
+
 TEST(Lift, DegenerateInputsGiveAStatusNeverNaN) {
   const Camera camera = Camera::KittiDefault();
   const CadTemplate t = SedanTemplate(true);

@@ -611,6 +611,33 @@ TEST_F(PoseRefinerTest, SummaryReportsTheChiSquareAtTheSolution) {
   EXPECT_NEAR(reduced / trials, 1.0, 0.1);
 }
 
+// A car with no visible vertical pair: LiftAndRefine fails unless
+// LiftOptions::box_fallback, which starts from the 2D box and flags it.
+TEST_F(PoseRefinerTest, BoxFallbackRefinesACarWithoutAVisiblePair) {
+  const Box3d truth = MakeBox(2.0, 14.0, 0.8);
+  ObjectObservation obs =
+      Observe(truth, template_, camera_, {kWheelFl, kWheelFr, kWheelRl, kHeadlightL, kHeadlightR}, 0.5, &rng_);
+  obs.orientation = OrientationPrior{truth.Alpha() + 0.05, 0.17};
+  RefineOptions options;
+  RefineResult r;
+  EXPECT_FALSE(LiftAndRefine(obs, template_, camera_, options, &r));
+  EXPECT_EQ(r.status, RefineStatus::kLiftFailed);
+  options.lift.box_fallback = true;
+  ASSERT_TRUE(LiftAndRefine(obs, template_, camera_, options, &r)) << r.summary.message;
+  EXPECT_TRUE(r.lift.from_box2d);
+  EXPECT_TRUE(r.quality_flags & kQualityLiftFromBox);
+  EXPECT_NE(QualityFlagsToString(r.quality_flags).find("lift_from_box"), std::string::npos);
+  EXPECT_LT((r.box.location_in_cam - truth.location_in_cam).norm(), 0.05 * truth.location_in_cam.norm());
+  // With a visible pair the fallback changes nothing.
+  const ObjectObservation with_pair = Observe(truth, template_, camera_, NearestKeypoints(truth, template_, 9));
+  RefineResult a, b;
+  RefineOptions plain;
+  ASSERT_TRUE(LiftAndRefine(with_pair, template_, camera_, plain, &a));
+  ASSERT_TRUE(LiftAndRefine(with_pair, template_, camera_, options, &b));
+  EXPECT_EQ(a.box.location_in_cam, b.box.location_in_cam);
+  EXPECT_FALSE(b.quality_flags & kQualityLiftFromBox);
+}
+
 TEST_F(PoseRefinerTest, BatchEqualsSerialWhateverTheThreadCount) {
   Eigen::Matrix<double, 3, 4> other_p = camera_.projection();
   other_p.topLeftCorner<2, 2>() *= 1.3;
