@@ -64,10 +64,10 @@ std::vector<DetectedObject> FromHeads(const std::vector<DetectionHeads>& heads,
   for (size_t i = 0; i < heads.size(); ++i) {
     if (heads[i].class_score < options.score_threshold) continue;
     CheckHeads(heads[i], i, templates.size());
-    const auto lift_start = Clock::now();
     DetectedObject o;
     o.heads = heads[i];
     o.selected = SelectKeypoints(o.heads, camera, options);
+    const auto lift_start = Clock::now();
     const CadTemplate& cad_template = templates[o.selected.template_id];
     o.lifted = LiftObject(o.selected, o.heads, cad_template, camera, options);
     const auto refine_start = Clock::now();

@@ -41,7 +41,7 @@ struct DetectedObject {
 
 // Wall time of the stages, milliseconds (summed over the detections).
 struct InferenceTimings {
-  double lift_ms = 0;    // SelectKeypoints + LiftObject
+  double lift_ms = 0;    // LiftObject (SelectKeypoints, like the decoding, is not timed)
   double refine_ms = 0;  // RefineObject + GroundFrame
 };
 
