@@ -27,6 +27,7 @@
 #include "network/keylift_net.h"
 #include "network/model_file.h"
 #include "network/process_group.h"
+#include "network/validation.h"
 #include "util/file_io.h"
 
 namespace keylift::network {
