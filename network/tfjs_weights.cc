@@ -56,7 +56,8 @@ TfjsLayer ParseLayer(const json& layer, const std::string& path) {
   out.class_name = StringOr(layer, "class_name", path);
   out.strides = IntList(config, "strides");
   out.kernel_size = IntList(config, "kernel_size");
-  out.padding = StringOr(config, "padding", path);
+  // ZeroPadding2D's padding is a list of pairs; only Conv2D's and pooling's is kept.
+  if (config.contains("padding") && config["padding"].is_string()) out.padding = config["padding"];
   if (config.contains("use_bias") && config["use_bias"].is_boolean()) out.use_bias = config["use_bias"];
   if (config.contains("epsilon")) {
     if (!config["epsilon"].is_number()) Fail(path, "layer " + out.name + ": epsilon is not a number");

@@ -66,13 +66,18 @@ class KerasResnetTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!fs::exists(WeightsPath()) || !fs::exists(std::string(kPhotos) + "/eagle.jpg")) return;
-    model_ = new TfjsModel(ReadTfjsModel(WeightsPath()));
+    try {
+      model_ = new TfjsModel(ReadTfjsModel(WeightsPath()));
+    } catch (const std::exception& e) {
+      error_ = e.what();  // weights that exist but do not read fail every test
+    }
   }
   static void TearDownTestSuite() {
     delete model_;
     model_ = nullptr;
   }
   void SetUp() override {
+    ASSERT_TRUE(error_.empty()) << error_;
     if (model_ == nullptr) {
       GTEST_SKIP() << "needs " << WeightsPath() << " (bash scripts/fetch_weights.sh) and " << kPhotos
                    << " (Debian's darknet package)";
@@ -90,8 +95,10 @@ class KerasResnetTest : public ::testing::Test {
     return torch::softmax(KerasImagenetLogits(model, c.back()), 1)[0];
   }
   static TfjsModel* model_;
+  static std::string error_;
 };
 TfjsModel* KerasResnetTest::model_ = nullptr;
+std::string KerasResnetTest::error_;
 
 TEST_F(KerasResnetTest, ImportsEveryConvolutionAndFoldsItsBias) {
   const BackboneConfig config = KerasResnet50Backbone(5, 5);

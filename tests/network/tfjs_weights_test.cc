@@ -31,7 +31,8 @@ std::string ModelJson(const std::string& weights_extra = "", const std::string& 
   return R"({"format": "layers-model", "modelTopology": {"model_config": {"class_name": "Model", "config": {"layers": [
       {"name": "c", "class_name": "Conv2D", "config": {"name": "c", "strides": [2, 2], "kernel_size": [1, 1],
        "padding": "valid", "use_bias": true}},
-      {"name": "bn", "class_name": "BatchNormalization", "config": {"name": "bn", "epsilon": 0.001}}]}}},
+      {"name": "bn", "class_name": "BatchNormalization", "config": {"name": "bn", "epsilon": 0.001}},
+      {"name": "pad", "class_name": "ZeroPadding2D", "config": {"name": "pad", "padding": [[3, 3], [3, 3]]}}]}}},
     "weightsManifest": [{"paths": )" + paths + R"(, "weights": [
       {"name": "c/kernel", "shape": [1, 1, 2, 3], "dtype": "float32"},
       {"name": "c/bias", "shape": [3], "dtype": "float32")" + weights_extra + R"(}]}]})";
@@ -57,6 +58,8 @@ TEST(TfjsWeights, ReadsTensorsAcrossShardsInManifestOrder) {
   EXPECT_TRUE(m.Layer("c").use_bias);
   EXPECT_DOUBLE_EQ(m.Layer("bn").epsilon, 0.001);
   EXPECT_EQ(m.Layer("bn").class_name, "BatchNormalization");
+  EXPECT_EQ(m.Layer("pad").class_name, "ZeroPadding2D");  // a list of pairs as padding reads
+  EXPECT_EQ(m.Layer("pad").padding, "");
   ExpectErrorContaining([&] { m.Weight("nope"); }, "no weight named nope");
   ExpectErrorContaining([&] { m.Layer("nope"); }, "no layer named nope");
 }
