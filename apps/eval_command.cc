@@ -15,7 +15,6 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -164,22 +163,6 @@ void PrintClassTable(EvalClass cls,
   std::printf("\n");
 }
 
-nlohmann::json CurveJson(const PrCurve& c) {
-  nlohmann::json j;
-  j["ap_r11"] = c.ApR11();
-  j["ap_r40"] = c.ApR40();
-  j["num_ground_truth"] = c.num_ground_truth;
-  j["num_thresholds"] = c.num_thresholds;
-  j["precision"] = c.precision;
-  j["recall_at_threshold"] = c.recall;
-  if (c.has_aos) {
-    j["aos_r11"] = c.AosR11();
-    j["aos_r40"] = c.AosR40();
-    j["aos"] = c.aos;
-  }
-  return j;
-}
-
 // Calls visit(set, class, metric, result) for every evaluated
 // (IoU set, class, metric) of the results, in table order.
 template <typename Visit>
@@ -300,47 +283,21 @@ int RunEval(int argc, char** argv) {
   const auto t3 = std::chrono::steady_clock::now();
 
   if (!json_path.empty()) {
-    nlohmann::json j;
-    j["ground_truth"] = input.ground_truth_dir;
-    j["results"] = input.results_dir;
-    j["split"] = split;
-    j["frames_evaluated"] = input.frames.size();
-    j["frames_in_split"] = input.num_split_frames;
-    j["result_files"] = input.num_result_files;
-    j["skipped_outside_split"] = input.skipped_outside_split.size();
-    j["aos_computed"] = results[0].aos_computed;
-    for (const auto& set : sets) j["iou_" + set.name];  // present even when empty
-    ForEachEvaluated(results, [&](size_t s, EvalClass cls, EvalMetric metric,
-                                  const kitti::MetricResult& r) {
-          nlohmann::json& jm = j["iou_" + sets[s].name][kitti::EvalClassName(cls)]
-                                [kitti::EvalMetricName(metric)];
-          jm["min_overlap"] = results[s].thresholds.Get(metric, cls);
-          for (int d = 0; d < kitti::kNumDifficulties; ++d) {
-            jm[kitti::DifficultyName(static_cast<Difficulty>(d))] = CurveJson(r.curves[d]);
-          }
-        });
-    j["pose_errors"] = {{"class", "Car"},
-                        {"match", "greedy by score, 2D IoU >= min_iou"},
-                        {"min_iou", pose_iou},
-                        {"num_matched", pose.num_matched},
-                        {"num_detections", pose.num_detections},
-                        {"num_without_3d", pose.num_without_3d},
-                        {"num_ground_truth", pose.num_ground_truth},
-                        {"mean_abs_h_m", pose.mean_abs_h},
-                        {"mean_abs_w_m", pose.mean_abs_w},
-                        {"mean_abs_l_m", pose.mean_abs_l},
-                        {"mean_abs_orientation_rad", pose.mean_abs_orientation},
-                        {"mean_abs_orientation_mod_pi_rad", pose.mean_abs_orientation_mod_pi}};
-    j["seconds"] = {{"load", Seconds(t0, t1)}, {"evaluate", Seconds(t1, t2)},
-                    {"total", Seconds(t0, t3)}};
-    j["threads"] = threads;
+    kitti::EvaluationReport report;
+    report.split = split;
+    for (const auto& set : sets) report.set_names.push_back(set.name);
+    report.results = results;
+    report.pose = pose;
+    report.pose_min_iou = pose_iou;
+    report.load_s = Seconds(t0, t1);
+    report.evaluate_s = Seconds(t1, t2);
+    report.total_s = Seconds(t0, t3);
+    report.threads = threads;
     const std::filesystem::path parent = std::filesystem::path(json_path).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
-    // Paths are bytes, JSON strings UTF-8: a path that is not valid UTF-8 is
-    // written with U+FFFD for its bad bytes instead of failing after the
-    // tables were printed.
-    util::WriteFileAtomically(
-        json_path, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+    // A path that is not valid UTF-8 is written with U+FFFD for its bad
+    // bytes instead of failing after the tables were printed.
+    util::WriteFileAtomically(json_path, kitti::EvaluationJson(input, report));
   }
   std::printf("\ntime: load %.3f s, evaluate %.3f s, total %.3f s (%d threads)\n",
               Seconds(t0, t1), Seconds(t1, t2), Seconds(t0, t3), threads);

@@ -6,6 +6,8 @@
 #include <system_error>
 #include <unordered_set>
 
+#include <nlohmann/json.hpp>
+
 #include "kitti/dataset.h"
 #include "kitti/image_sets.h"
 #include "util/file_io.h"
@@ -98,6 +100,70 @@ EvalInput LoadEvalInput(const EvalInputOptions& options) {
     if (!e.empty()) throw std::runtime_error(e);
   }
   return input;
+}
+
+namespace {
+
+nlohmann::json CurveJson(const PrCurve& c) {
+  nlohmann::json j;
+  j["ap_r11"] = c.ApR11();
+  j["ap_r40"] = c.ApR40();
+  j["num_ground_truth"] = c.num_ground_truth;
+  j["num_thresholds"] = c.num_thresholds;
+  j["precision"] = c.precision;
+  j["recall_at_threshold"] = c.recall;
+  if (c.has_aos) {
+    j["aos_r11"] = c.AosR11();
+    j["aos_r40"] = c.AosR40();
+    j["aos"] = c.aos;
+  }
+  return j;
+}
+
+}  // namespace
+
+std::string EvaluationJson(const EvalInput& input, const EvaluationReport& report) {
+  nlohmann::json j;
+  j["ground_truth"] = input.ground_truth_dir;
+  j["results"] = input.results_dir;
+  j["split"] = report.split;
+  j["frames_evaluated"] = input.frames.size();
+  j["frames_in_split"] = input.num_split_frames;
+  j["result_files"] = input.num_result_files;
+  j["skipped_outside_split"] = input.skipped_outside_split.size();
+  j["aos_computed"] = !report.results.empty() && report.results[0].aos_computed;
+  for (size_t s = 0; s < report.results.size(); ++s) {
+    nlohmann::json& set = j["iou_" + report.set_names.at(s)];  // null when nothing was evaluated
+    for (int c = 0; c < kNumEvalClasses; ++c) {
+      for (int m = 0; m < kNumEvalMetrics; ++m) {
+        const EvalClass cls = static_cast<EvalClass>(c);
+        const EvalMetric metric = static_cast<EvalMetric>(m);
+        const MetricResult& r = report.results[s].Get(cls, metric);
+        if (!r.evaluated) continue;
+        nlohmann::json& jm = set[EvalClassName(cls)][EvalMetricName(metric)];
+        jm["min_overlap"] = report.results[s].thresholds.Get(metric, cls);
+        for (int d = 0; d < kNumDifficulties; ++d) {
+          jm[DifficultyName(static_cast<Difficulty>(d))] = CurveJson(r.curves[d]);
+        }
+      }
+    }
+  }
+  const PoseErrors& pose = report.pose;
+  j["pose_errors"] = {{"class", "Car"},
+                      {"match", "greedy by score, 2D IoU >= min_iou"},
+                      {"min_iou", report.pose_min_iou},
+                      {"num_matched", pose.num_matched},
+                      {"num_detections", pose.num_detections},
+                      {"num_without_3d", pose.num_without_3d},
+                      {"num_ground_truth", pose.num_ground_truth},
+                      {"mean_abs_h_m", pose.mean_abs_h},
+                      {"mean_abs_w_m", pose.mean_abs_w},
+                      {"mean_abs_l_m", pose.mean_abs_l},
+                      {"mean_abs_orientation_rad", pose.mean_abs_orientation},
+                      {"mean_abs_orientation_mod_pi_rad", pose.mean_abs_orientation_mod_pi}};
+  j["seconds"] = {{"load", report.load_s}, {"evaluate", report.evaluate_s}, {"total", report.total_s}};
+  j["threads"] = report.threads;
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
 }
 
 }  // namespace keylift::kitti

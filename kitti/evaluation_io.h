@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "kitti/evaluation.h"
+#include "kitti/pose_errors.h"
 
 namespace keylift::kitti {
 
@@ -44,5 +45,23 @@ struct EvalInput {
 // frame without a ground-truth file, a malformed ground-truth file, a
 // missing split file.
 EvalInput LoadEvalInput(const EvalInputOptions& options);
+
+// What an evaluation run measured, for EvaluationJson.
+struct EvaluationReport {
+  std::string split;                          // the split file, "" for none
+  std::vector<std::string> set_names;         // "0.5", "0.7": one per results entry
+  std::vector<EvaluationResult> results;
+  PoseErrors pose;
+  double pose_min_iou = 0.5;
+  double load_s = 0.0, evaluate_s = 0.0, total_s = 0.0;
+  int threads = 1;
+};
+
+// The document `keylift eval --json` writes and keylift.evaluate() returns
+// (one writer for both): input counts, per IoU set / class / metric /
+// difficulty the AP, AOS and precision-recall curves, the pose errors, the
+// timings. Pretty-printed, ending in a newline; bytes of a path that are not
+// UTF-8 become U+FFFD.
+std::string EvaluationJson(const EvalInput& input, const EvaluationReport& report);
 
 }  // namespace keylift::kitti

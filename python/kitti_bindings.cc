@@ -33,36 +33,12 @@ struct TemplateLibrary {
   std::vector<cad::TemplateEntry> entries;
 };
 
-py::list CurveList(const std::array<double, kitti::kNumRecallPoints>& values) {
-  py::list out;
-  for (double v : values) out.append(v);
-  return out;
-}
-
-// apps/eval_command.cc CurveJson, as a dict.
-py::dict CurveDict(const kitti::PrCurve& c) {
-  py::dict d;
-  d["ap_r11"] = c.ApR11();
-  d["ap_r40"] = c.ApR40();
-  d["num_ground_truth"] = c.num_ground_truth;
-  d["num_thresholds"] = c.num_thresholds;
-  d["precision"] = CurveList(c.precision);
-  d["recall_at_threshold"] = CurveList(c.recall);
-  if (c.has_aos) {
-    d["aos_r11"] = c.AosR11();
-    d["aos_r40"] = c.AosR40();
-    d["aos"] = CurveList(c.aos);
-  }
-  return d;
-}
-
 double Seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-// The document `keylift eval --json` writes (apps/eval_command.cc), field for
-// field and in its order.
-py::dict Evaluate(const std::string& gt,
+// The document `keylift eval --json` writes (kitti::EvaluationJson).
+py::object Evaluate(const std::string& gt,
                   const std::string& results_dir,
                   const std::string& iou,
                   const std::string& split,
@@ -104,54 +80,18 @@ py::dict Evaluate(const std::string& gt,
     pose = kitti::ComputePoseErrors(input.frames, pose_options);
     t2 = std::chrono::steady_clock::now();
   }
-  py::dict j;
-  j["ground_truth"] = input.ground_truth_dir;
-  j["results"] = input.results_dir;
-  j["split"] = split;
-  j["frames_evaluated"] = input.frames.size();
-  j["frames_in_split"] = input.num_split_frames;
-  j["result_files"] = input.num_result_files;
-  j["skipped_outside_split"] = input.skipped_outside_split.size();
-  j["aos_computed"] = results[0].aos_computed;
-  for (size_t s = 0; s < sets.size(); ++s) {
-    py::dict per_class;
-    for (int c = 0; c < kitti::kNumEvalClasses; ++c) {
-      for (int m = 0; m < kitti::kNumEvalMetrics; ++m) {
-        const auto cls = static_cast<kitti::EvalClass>(c);
-        const auto metric = static_cast<kitti::EvalMetric>(m);
-        const kitti::MetricResult& r = results[s].Get(cls, metric);
-        if (!r.evaluated) continue;
-        const char* class_name = kitti::EvalClassName(cls);
-        if (!per_class.contains(class_name)) per_class[class_name] = py::dict();
-        py::dict jm;
-        jm["min_overlap"] = results[s].thresholds.Get(metric, cls);
-        for (int d = 0; d < kitti::kNumDifficulties; ++d) {
-          jm[kitti::DifficultyName(static_cast<kitti::Difficulty>(d))] = CurveDict(r.curves[d]);
-        }
-        per_class[class_name].cast<py::dict>()[kitti::EvalMetricName(metric)] = jm;
-      }
-    }
-    // `keylift eval --json` writes null for a set with nothing evaluated.
-    j[("iou_" + sets[s].first).c_str()] = per_class.empty() ? py::object(py::none()) : py::object(per_class);
-  }
-  py::dict p;
-  p["class"] = "Car";
-  p["match"] = "greedy by score, 2D IoU >= min_iou";
-  p["min_iou"] = pose_iou;
-  p["num_matched"] = pose.num_matched;
-  p["num_detections"] = pose.num_detections;
-  p["num_without_3d"] = pose.num_without_3d;
-  p["num_ground_truth"] = pose.num_ground_truth;
-  p["mean_abs_h_m"] = pose.mean_abs_h;
-  p["mean_abs_w_m"] = pose.mean_abs_w;
-  p["mean_abs_l_m"] = pose.mean_abs_l;
-  p["mean_abs_orientation_rad"] = pose.mean_abs_orientation;
-  p["mean_abs_orientation_mod_pi_rad"] = pose.mean_abs_orientation_mod_pi;
-  j["pose_errors"] = p;
-  const auto t3 = std::chrono::steady_clock::now();
-  j["seconds"] = py::dict("load"_a = Seconds(t0, t1), "evaluate"_a = Seconds(t1, t2), "total"_a = Seconds(t0, t3));
-  j["threads"] = threads;
-  return j;
+  kitti::EvaluationReport report;
+  report.split = split;
+  for (const auto& set : sets) report.set_names.push_back(set.first);
+  report.results = std::move(results);
+  report.pose = pose;
+  report.pose_min_iou = pose_iou;
+  report.load_s = Seconds(t0, t1);
+  report.evaluate_s = Seconds(t1, t2);
+  report.total_s = Seconds(t0, std::chrono::steady_clock::now());
+  report.threads = threads;
+  // The one writer of `keylift eval --json`'s document, parsed into dicts.
+  return py::module_::import("json").attr("loads")(kitti::EvaluationJson(input, report));
 }
 
 py::array_t<double> Matrix(const Eigen::Ref<const Eigen::MatrixXd>& m) { return ToArray(m); }
