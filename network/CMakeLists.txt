@@ -22,10 +22,11 @@ keylift_add_library(NAME network
     model_file.cc
     trainer.cc
     detector.cc
+    detection_json.cc
     validation.cc
     distributed.cc
     process_group.cc
-  PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detector.h distributed.h keras_resnet.h
+  PUBLIC_HEADERS backbone.h calibration.h config.h consistency_loss.h data.h detection_json.h detector.h distributed.h keras_resnet.h
     keylift_net.h lift.h model_file.h ops.h roi_heads.h rpn.h tfjs_weights.h trainer.h validation.h  # not process_group.h (the trainer's)
   PUBLIC_LINK keylift::solver keylift::inference keylift::cad keylift::kitti keylift::synth
     opencv_core opencv_imgproc opencv_imgcodecs

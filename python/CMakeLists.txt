@@ -83,7 +83,8 @@ endif()
 if(TARGET keylift_network)
   # The detector: libtorch is Debian's shared libtorch 1.13, the same
   # libraries Debian's python3-torch loads, so both can live in one process.
-  target_link_libraries(keylift_python PRIVATE keylift::network)
+  find_package(nlohmann_json 3 REQUIRED)
+  target_link_libraries(keylift_python PRIVATE keylift::network nlohmann_json::nlohmann_json)
   target_compile_definitions(keylift_python PRIVATE KEYLIFT_PYTHON_HAVE_NETWORK)
 endif()
 # COMPONENT python: `cmake --install build --component python` installs the

@@ -2,10 +2,9 @@
 // Camera in, the detections out as dicts with the fields of `keylift detect`'s
 // OUT/json/<id>.json objects (plus "kitti": the OUT/data/<id>.txt line).
 //
-// The dict is built here field for field as apps/detect_command.cc's
-// DetectionJson builds its JSON (issue 31 moves that writer into a library;
-// then this file calls it instead); tests/python/test_detector.py checks the
-// two against each other on the real KITTI frames.
+// The dict is network::DetectionJson's object, the writer keylift detect
+// uses; tests/python/test_detector.py checks the two against each other on
+// the real KITTI frames.
 #include <memory>
 #include <mutex>
 #include <string>
@@ -18,6 +17,7 @@
 #include <pybind11/stl.h>
 
 #include "kitti/label.h"
+#include "network/detection_json.h"
 #include "network/detector.h"
 #include "python/bindings.h"
 #include "python/conversions.h"
@@ -28,73 +28,12 @@ namespace {
 
 using namespace pybind11::literals;
 
-py::dict BoxDict(const Box3d& box) {
-  py::dict d;
-  d["location_in_cam"] = py::make_tuple(box.location_in_cam.x(), box.location_in_cam.y(), box.location_in_cam.z());
-  d["dims_hwl"] = py::make_tuple(box.dims.h, box.dims.w, box.dims.l);
-  d["yaw"] = box.yaw;
-  return d;
-}
-
-py::list MatrixList(const Eigen::Matrix4d& m) {
-  py::list values;
-  for (int r = 0; r < 4; ++r) {
-    for (int c = 0; c < 4; ++c) values.append(m(r, c));
-  }
-  return values;
-}
-
-// apps/detect_command.cc DetectionJson, as a dict (tuples where it writes
-// arrays of numbers; the test compares through json).
+// The object `keylift detect` writes (network::DetectionJson) as a dict, plus
+// "kitti": its OUT/data/<id>.txt line.
 py::dict DetectionDict(const network::Detection& d, const std::vector<CadTemplate>& templates) {
-  py::list keypoints;
-  for (int k = 0; k < kNumKeypoints; ++k) {
-    py::dict kp;
-    kp["name"] = kKeypointNames[k];
-    kp["uv"] = py::make_tuple(d.keypoints[k].x(), d.keypoints[k].y());
-    kp["visibility"] = d.visibility[k];
-    kp["sigma_px"] = d.keypoint_sigma_px[k];
-    kp["used"] = d.keypoint_used[k];
-    keypoints.append(kp);
-  }
-  py::dict j;
-  j["box2d"] = py::make_tuple(d.box2d(0), d.box2d(1), d.box2d(2), d.box2d(3));
-  j["score"] = d.score;
-  j["class_score"] = d.class_score;
-  j["keypoints"] = keypoints;
-  j["orientation"] = py::dict("alpha"_a = d.orientation.alpha, "sigma"_a = d.orientation.sigma);
-  j["dims_hwl"] = py::make_tuple(d.dims.h, d.dims.w, d.dims.l);
-  j["template_id"] = d.template_id;
-  j["template"] = templates[d.template_id].name;
-  j["template_probs"] = d.template_probs;
-  j["lift_status"] = LiftStatusName(d.lift.status);
-  if (d.lift.status == LiftStatus::kOk) j["lifted"] = BoxDict(d.lift.box);
-  if (d.lift_depth_sigma_m > 0.0) j["lift_depth_sigma_m"] = d.lift_depth_sigma_m;
-  if (d.lift.status == LiftStatus::kOk) j["lift_keypoints_fitted"] = d.lift.keypoints_fitted;
-  if (d.lift.status == LiftStatus::kOk && d.lift.keypoints_fitted > 0) {
-    j["lift_fit"] = py::dict("chi2"_a = d.lift_chi2, "dof"_a = d.lift_dof, "residual_scale"_a = d.lift_residual_scale);
-  }
-  if (d.has_box3d) j["geometric_confidence"] = d.geometric_confidence;
-  if (d.lift_from_hidden_pair) j["lift_from_hidden_pair"] = true;
-  if (d.cut_side_keypoints > 0) j["cut_side_keypoints"] = d.cut_side_keypoints;
-  if (d.lift_covariance) j["lift_covariance_xyz_yaw"] = MatrixList(*d.lift_covariance);
-  if (!d.refined && d.ground_corrected) {
-    j["ground_corrected"] = BoxDict(d.box);
-    j["ground_scale"] = d.ground_scale;
-    if (d.ground_covariance) j["ground_covariance_xyz_yaw"] = MatrixList(*d.ground_covariance);
-  }
-  if (d.refined) {
-    j["refined"] = BoxDict(d.refinement.box);
-    if (d.refinement.covariance) {
-      j["refine_fit"] = py::dict("chi2"_a = d.refine_chi2, "dof"_a = d.refine_dof,
-                                 "residual_scale"_a = d.refine_residual_scale);
-    }
-    j["quality_flags"] = QualityFlagsToString(d.refinement.quality_flags);
-    if (d.refinement.covariance) j["covariance_xyz_yaw"] = MatrixList(*d.refinement.covariance);
-    if (d.ground_corrected) j["ground_scale"] = d.ground_scale;
-  }
+  nlohmann::json j = network::DetectionJson(d, templates);
   j["kitti"] = kitti::FormatLabelLine(d.ToKittiObject());
-  return j;
+  return py::module_::import("json").attr("loads")(j.dump());
 }
 
 // One network::Detector per refine setting, made on first use (the setting
@@ -195,7 +134,7 @@ void BindDetector(py::module_& m) {
            "Detections in an image: image (H, W, 3) uint8, channels R, G, B (as PIL / imageio give them; "
            "cv2.imread gives B, G, R: reverse it with image[..., ::-1]); camera: the image's Camera (e.g. "
            "Camera.from_kitti_calib). Returns a list of dicts with the fields of `keylift detect`'s "
-           "json/<id>.json objects (the same names and values; arrays as tuples) plus 'kitti', the "
+           "json/<id>.json objects (the same names and values; arrays as lists) plus 'kitti', the "
            "detection's KITTI result line as in data/<id>.txt. refine: the solver's refinement after the "
            "lift (a second network instance is loaded on first use of the other setting). The GIL is "
            "released during detection.")
